@@ -1,0 +1,131 @@
+"""Motor babbling: the grid schedule and the feedback rule of the paper (Methods, "Data Collection").
+
+* The action space is discretised at 9 degrees per joint (21 values from -90 to +90 each).
+* Commands come from a seeded random permutation of the whole grid, cut into blocks, each block
+  traversed in boustrophedon (snake) order. Within a block the first joints change slowly and
+  the last ones jump: consecutive commands mix small and large moves, as the paper's traversal
+  does, and any prefix of the schedule covers the action space uniformly. Command ``k`` is a pure
+  function of (seed, k), so an interrupted collection resumes exactly.
+* Feedback: after a command, the joints are read until every one is within 0.5 degree of its
+  target (then a frame is captured) or 1 s has passed on the backend's clock (a collision, with
+  the ground or with itself: the command is dropped and logged, and the arm goes back to the
+  last configuration it reached, so motion "in that direction" stops).
+
+Backend-agnostic: works with any :class:`~ffksm_lite.backend.RobotBackend`. Notebook
+``01_data_collection`` explains it; :mod:`ffksm_lite.collect` runs it into a dataset.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .backend import RobotBackend
+
+__all__ = ["grid_values_deg", "BabbleSchedule", "MoveResult", "RobotStuckError", "move_with_feedback", "retreat"]
+
+log = logging.getLogger(__name__)
+
+
+def grid_values_deg(limits_deg: np.ndarray, step_deg: float) -> list[np.ndarray]:
+    """Grid values of each joint: lower, lower + step, ... up to upper (inclusive within 1e-9)."""
+    if step_deg <= 0:
+        raise ValueError(f"step_deg must be positive, got {step_deg}")
+    out = []
+    for lo, hi in np.asarray(limits_deg, dtype=float):
+        n = int(np.floor((hi - lo) / step_deg + 1e-9)) + 1
+        out.append(lo + step_deg * np.arange(n))
+    return out
+
+
+class BabbleSchedule:
+    """The deterministic sequence of babbling commands (degrees) over the joint grid."""
+
+    def __init__(self, limits_deg: np.ndarray, step_deg: float = 9.0, seed: int = 0, block_size: int = 2000):
+        if block_size < 1:
+            raise ValueError("block_size must be >= 1")
+        self.values = grid_values_deg(limits_deg, step_deg)
+        self.shape = tuple(len(v) for v in self.values)
+        self.size = int(np.prod(self.shape))
+        self.block_size = block_size
+        self._perm = np.random.default_rng(seed).permutation(self.size)
+        self._blocks: dict[int, np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return self.size
+
+    def command(self, k: int) -> np.ndarray:
+        """The k-th command (4,) in degrees; the sequence visits every grid point once."""
+        if not 0 <= k < self.size:
+            raise IndexError(f"command index {k} outside the schedule of {self.size} grid points")
+        b, i = divmod(k, self.block_size)
+        if b not in self._blocks:
+            flat = self._perm[b * self.block_size : (b + 1) * self.block_size]
+            self._blocks = {b: flat[np.argsort(self._snake_rank(flat), kind="stable")]}
+        idx = np.unravel_index(self._blocks[b][i], self.shape)
+        return np.array([self.values[j][idx[j]] for j in range(len(self.shape))])
+
+    def _snake_rank(self, flat: np.ndarray) -> np.ndarray:
+        """Rank of grid points in the reflected (boustrophedon) order of the whole grid."""
+        digits = np.unravel_index(flat, self.shape)
+        rank = np.zeros(len(flat), dtype=np.int64)
+        prev = np.zeros(len(flat), dtype=np.int64)
+        for j, n in enumerate(self.shape):
+            d = np.where(prev % 2 == 0, digits[j], n - 1 - digits[j]) if j else digits[j]
+            rank = rank * n + d
+            prev = d
+        return rank
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    reached: bool
+    angles_deg: np.ndarray  # (4,) last reading
+    elapsed_s: float
+
+
+class RobotStuckError(RuntimeError):
+    """The arm could not return to a configuration it had reached before."""
+
+
+def move_with_feedback(
+    backend: RobotBackend,
+    target_deg: np.ndarray,
+    tol_deg: float = 0.5,
+    timeout_s: float = 1.0,
+    poll_s: float = 1.0 / 240.0,
+) -> MoveResult:
+    """Command ``target_deg`` and poll the joints until all are within ``tol_deg`` or time runs out."""
+    target = np.asarray(target_deg, dtype=float)
+    backend.command_joints_deg(target)
+    t0 = backend.now_s()
+    while True:
+        q = backend.read_joints_deg()
+        elapsed = backend.now_s() - t0
+        if np.all(np.abs(q - target) <= tol_deg):
+            return MoveResult(True, q, elapsed)
+        if elapsed >= timeout_s:
+            return MoveResult(False, q, elapsed)
+        backend.wait_s(poll_s)
+
+
+def retreat(backend: RobotBackend, fallbacks_deg, tol_deg: float, timeout_s: float, poll_s: float) -> np.ndarray:
+    """After a collision, go back to a configuration reached before; returns the one reached.
+
+    ``fallbacks_deg`` lists earlier reached commands, most recent first (the caller appends the
+    home pose). A configuration in grazing contact can hold the arm a degree away from where it
+    was captured; then the next older one is tried. Raises :class:`RobotStuckError` if none is
+    reached.
+    """
+    res = None
+    for target in fallbacks_deg:
+        res = move_with_feedback(backend, target, tol_deg, timeout_s, poll_s)
+        if res.reached:
+            return np.asarray(target, dtype=float)
+        log.debug("retreat to %s not reached, at %s", np.round(target, 2), np.round(res.angles_deg, 2))
+    at = np.round(res.angles_deg, 2).tolist() if res is not None else "unknown"
+    raise RobotStuckError(
+        f"after a collision the arm reached none of {len(fallbacks_deg)} earlier configurations; it is at {at} deg"
+    )
