@@ -12,6 +12,7 @@ calls it at book scale.
 
 from __future__ import annotations
 
+import json
 import logging
 import shutil
 from collections import deque
@@ -30,7 +31,7 @@ from .records import KIND_COLLISION, KIND_SAMPLE, Record, RecordLayout, RecordWr
 from .segment import SegmentConfig, segment_frames
 from .urdf import RobotModel
 
-__all__ = ["CollectConfig", "CollectionMismatchError", "collect", "segment_dataset"]
+__all__ = ["CollectConfig", "CollectionMismatchError", "collect", "collect_in_sim", "segment_dataset"]
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +52,7 @@ class CollectConfig:
     step_deg: float = 9.0
     tol_deg: float = 0.5
     timeout_s: float = 1.0
-    poll_s: float = 1.0 / 240.0
+    poll_s: float = 1.0 / 120.0  # how often the joints are read while moving
     seed: int = 0
     test_fraction: float = 1.0 / 6.0
     val_fraction: float = 0.2
@@ -104,19 +105,19 @@ def collect(
         "camera": camera_dict,
         "scene": scene_dict,
     }
+    want = _identity(header)
     if (out / "manifest.json").exists():
         ds = load_dataset(out)
-        done = {"config": ds.manifest["collection"]["config"], "robot_sha": ds.manifest["robot"]["urdf_sha256"]}
-        if done != {"config": cfg.identity(), "robot_sha": robot.urdf_sha256}:
-            raise CollectionMismatchError(f"{out} already holds a finished dataset made with another configuration or robot")
+        m = ds.manifest
+        if _identity({"config": m["collection"]["config"], "robot": m["robot"], "scene": m["scene"], "camera": m["camera"]}) != want:
+            raise CollectionMismatchError(f"{out} already holds a finished dataset made with another configuration, scene or robot")
         log.info("%s: already collected (%d samples)", out, len(ds))
         return ds
 
     log_dir = out / "collection"
     head_path = log_dir / "collect.json"
     if head_path.exists():
-        old = read_json(head_path)
-        if old.get("config") != header["config"] or old.get("robot", {}).get("urdf_sha256") != robot.urdf_sha256:
+        if _identity(read_json(head_path)) != want:
             raise CollectionMismatchError(
                 f"{log_dir} holds an unfinished collection with another configuration or robot; "
                 "finish it with its own settings, or choose another output folder"
@@ -171,6 +172,13 @@ def collect(
     return _finalize(out, robot, cfg, header, layout)
 
 
+def _identity(header: dict) -> str:
+    """What must agree between a collection and its resumption: config, robot, scene, camera."""
+    keep = {"config": header.get("config"), "robot": (header.get("robot") or {}).get("urdf_sha256"),
+            "scene": header.get("scene"), "camera": header.get("camera")}
+    return json.dumps(keep, sort_keys=True)
+
+
 def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, layout: RecordLayout) -> Dataset:
     from .records import scan
 
@@ -218,3 +226,17 @@ def segment_dataset(path: str | Path, config: SegmentConfig | None = None) -> Da
     background, body, ee = segment_frames(ds.rgb, cfg)
     write_segmentation(path, background, body, ee, cfg.to_dict())
     return load_dataset(path)
+
+
+def collect_in_sim(
+    robot: RobotModel,
+    out_dir: str | Path,
+    config: CollectConfig | None = None,
+    scene=None,
+    progress: bool = True,
+) -> Dataset:
+    """:func:`collect` on a fresh :class:`~ffksm_lite.sim.SimBackend` of ``robot`` in ``scene``."""
+    from .sim import SceneConfig, SimBackend
+
+    with SimBackend(robot, scene or SceneConfig()) as sim:
+        return collect(sim, robot, out_dir, config, sim.camera.to_dict(), sim.scene.to_dict(), progress=progress)

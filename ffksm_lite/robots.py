@@ -39,6 +39,7 @@ __all__ = [
     "ARM_NAMES",
     "make_arm",
     "replace_dims",
+    "load_robot",
 ]
 
 COLORS_RGBA: dict[str, tuple[float, float, float, float]] = {
@@ -310,3 +311,19 @@ def replace_dims(dims: ArmDimensions, **changes) -> ArmDimensions:
     """A copy of ``dims`` with some fields changed (for tests and for readers' own variants)."""
     return dataclasses.replace(dims, **changes)
 
+
+
+def load_robot(name: str | None = None, urdf: str | Path | None = None, ee_link: str | None = None):
+    """The :class:`~ffksm_lite.urdf.RobotModel` of a book arm (``name``) or of a URDF file.
+
+    Exactly one of ``name`` and ``urdf`` is given; ``ee_link`` names the end-effector link of a
+    URDF (default: its deepest link). Raises ``RobotDescriptionError`` for a URDF that does not fit.
+    """
+    from .urdf import load_urdf, parse_urdf
+
+    if (name is None) == (urdf is None):
+        raise ValueError("give either a robot name or a URDF path, not both or neither")
+    if urdf is not None:
+        return load_urdf(urdf, ee_link=ee_link)
+    spec = make_arm(name)
+    return parse_urdf(spec.to_urdf(), source=f"builtin:{name}", ee_link=ee_link or spec.ee_link)

@@ -12,7 +12,10 @@ Notebook ``01_data_collection`` walks through it.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import sys
 import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -72,6 +75,28 @@ def make_camera(robot: RobotModel, scene: SceneConfig) -> PinholeCamera:
     return look_at(eye, robot.J_world, (0.0, 0.0, 1.0), scene.fov_deg, scene.width, scene.height, sampling="tiny_renderer")
 
 
+@contextlib.contextmanager
+def _quiet_c_output():
+    """Silence what C code writes to file descriptors 1 and 2 (Python's own streams are untouched)."""
+    saved = []
+    try:
+        for stream in (sys.__stdout__, sys.__stderr__):
+            try:
+                fd = stream.fileno()
+            except (AttributeError, ValueError, OSError):
+                continue
+            stream.flush()
+            saved.append((fd, os.dup(fd)))
+        with open(os.devnull, "wb") as null:
+            for fd, _ in saved:
+                os.dup2(null.fileno(), fd)
+        yield
+    finally:
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
 class SimBackend:
     """A pybullet arm behind the :class:`~ffksm_lite.backend.RobotBackend` interface.
 
@@ -93,11 +118,12 @@ class SimBackend:
     def connect(self) -> None:
         if self._client is not None:
             return
-        import pybullet
-        from pybullet_utils import bullet_client
+        with _quiet_c_output():  # pybullet prints its build time and argv[0] from C
+            import pybullet
+            from pybullet_utils import bullet_client
 
-        self._pb = pybullet
-        c = self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+            self._pb = pybullet
+            c = self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._cid = c._client
         c.setTimeStep(self.scene.timestep_s)
         c.setPhysicsEngineParameter(numSolverIterations=self.scene.solver_iterations)

@@ -1,0 +1,155 @@
+"""Command line: ``python -m ffksm_lite <verb> ...`` for everything a researcher runs at scale.
+
+Verbs: ``collect`` (babble in the simulator into a dataset), ``segment`` (re-segment a dataset),
+``export-urdf`` (write a book arm's URDF for another simulator) and ``reproduce`` (execute the
+book's notebooks at a profile). ``--help`` on each lists every option. Errors about inputs
+(a URDF that does not fit, a damaged dataset, a bad option) print one line and exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from . import __version__
+
+__all__ = ["main", "build_parser"]
+
+log = logging.getLogger("ffksm_lite")
+
+
+def _add_robot_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--robot", choices=("arm1", "arm2", "arm3"), default=None, help="one of the book's arms (default: arm2)")
+    g.add_argument("--urdf", type=Path, default=None, help="a URDF of your own 4-revolute-joint yaw-pitch arm instead")
+    p.add_argument("--ee-link", default=None, help="the end-effector link of --urdf (default: its deepest link)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .collect import CollectConfig
+    from .segment import SegmentConfig
+    from .sim import SceneConfig
+
+    cc, sc, sg = CollectConfig(), SceneConfig(), SegmentConfig()
+    parser = argparse.ArgumentParser(prog="python -m ffksm_lite", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--version", action="version", version=f"ffksm_lite {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
+
+    p = sub.add_parser(
+        "collect",
+        help="babble in the simulator and write a dataset",
+        description="Motor babbling with the paper's feedback rule in the pybullet world; writes a dataset folder "
+        "(manifest, robot.urdf, arrays.npz, segmentation.npz). Re-running on an interrupted folder resumes it.",
+    )
+    _add_robot_args(p)
+    p.add_argument("--out", type=Path, required=True, help="dataset folder to create or resume")
+    p.add_argument("--samples", type=int, default=cc.n_samples, help=f"frames to capture (default {cc.n_samples}: 10,000 train/val + 2,000 test)")
+    p.add_argument("--width", type=int, default=sc.width, help=f"image width in pixels (default {sc.width})")
+    p.add_argument("--height", type=int, default=sc.height, help=f"image height in pixels (default {sc.height})")
+    p.add_argument("--fov-deg", type=float, default=sc.fov_deg, help=f"vertical field of view (default {sc.fov_deg:g})")
+    p.add_argument("--distance-m", type=float, default=sc.camera_distance_m, help=f"camera distance from J (default {sc.camera_distance_m:g} m)")
+    p.add_argument("--step-deg", type=float, default=cc.step_deg, help=f"babbling grid step (default {cc.step_deg:g} deg)")
+    p.add_argument("--tol-deg", type=float, default=cc.tol_deg, help=f"capture when every joint is this close to its command (default {cc.tol_deg:g} deg)")
+    p.add_argument("--timeout-s", type=float, default=cc.timeout_s, help=f"a command not reached in this time is a collision (default {cc.timeout_s:g} s)")
+    p.add_argument("--test-fraction", type=float, default=cc.test_fraction, help="share of samples held out for test (default 1/6)")
+    p.add_argument("--val-fraction", type=float, default=cc.val_fraction, help=f"share of the rest for validation (default {cc.val_fraction:g})")
+    p.add_argument("--seed", type=int, default=cc.seed, help=f"seed of the schedule and the splits (default {cc.seed})")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser(
+        "segment",
+        help="(re-)segment a dataset with the paper's colour rule",
+        description="Median background, body where an RGB channel differs from it by more than --body-threshold, "
+        "end effector where the RGB distance to --ee-color is below --ee-threshold. Replaces segmentation.npz.",
+    )
+    p.add_argument("dataset", type=Path, help="a finished dataset folder")
+    p.add_argument("--background", choices=("median", "median_unpainted"), default=sg.background,
+                   help="'median': the paper's rule as written; 'median_unpainted' (default): leave frames where a pixel shows robot paint out of its median")
+    p.add_argument("--body-threshold", type=float, default=sg.body_threshold, help=f"default {sg.body_threshold:g}")
+    p.add_argument("--ee-threshold", type=float, default=sg.ee_threshold, help=f"default {sg.ee_threshold:g}")
+    p.add_argument("--ee-color", type=float, nargs=3, default=sg.ee_color_rgb, metavar=("R", "G", "B"), help="end-effector colour in [0, 1] (default 0 0 1)")
+
+    p = sub.add_parser("export-urdf", help="write one of the book's arms as a URDF file",
+                       description="Writes the URDF the package generates for a book arm, for use in other simulators.")
+    p.add_argument("--robot", choices=("arm1", "arm2", "arm3"), required=True, help="which arm")
+    p.add_argument("--out", type=Path, required=True, help="the .urdf file to write")
+
+    p = sub.add_parser("reproduce", help="execute the book's notebooks at a profile",
+                       description="Runs every notebook in notebooks/ in order with papermill into a run folder "
+                       "(executed .ipynb with figures, datasets); stops at the first failing notebook and shows its failing cell.")
+    p.add_argument("--profile", choices=("ci", "book", "paper"), default="book", help="scale of every notebook (default book)")
+    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<profile>)")
+    p.add_argument("--only", nargs="*", default=None, help="run only notebooks whose name starts with one of these (e.g. 01 02)")
+    return parser
+
+
+def _cmd_collect(args) -> int:
+    from .collect import CollectConfig, collect_in_sim
+    from .robots import load_robot
+    from .sim import SceneConfig
+
+    robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
+    scene = SceneConfig(width=args.width, height=args.height, fov_deg=args.fov_deg, camera_distance_m=args.distance_m)
+    cfg = CollectConfig(
+        n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
+        seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction,
+    )
+    log.info("collect %s into %s: %s", robot.name, args.out, json.dumps(cfg.identity()))
+    ds = collect_in_sim(robot, args.out, cfg, scene, progress=not args.no_progress)
+    m = ds.manifest
+    print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}))
+    return 0
+
+
+def _cmd_segment(args) -> int:
+    from .collect import segment_dataset
+    from .segment import SegmentConfig, mask_iou
+
+    cfg = SegmentConfig(body_threshold=args.body_threshold, ee_threshold=args.ee_threshold,
+                        ee_color_rgb=tuple(args.ee_color), background=args.background)
+    ds = segment_dataset(args.dataset, cfg)
+    out = {"dataset": str(ds.path), "segmentation": cfg.to_dict()}
+    if ds.gt_body is not None:
+        out["body_iou_mean"] = float(mask_iou(ds.body_mask, ds.gt_body).mean())
+        out["ee_iou_mean"] = float(mask_iou(ds.ee_mask, ds.gt_ee).mean())
+    print(json.dumps(out))
+    return 0
+
+
+def _cmd_export_urdf(args) -> int:
+    from .robots import make_arm
+
+    path = make_arm(args.robot).write_urdf(args.out)
+    print(path)
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .notebooks import run_book
+
+    out = args.out or Path("runs") / args.profile
+    summary = run_book(args.profile, out, only=args.only)
+    print(json.dumps(summary, indent=2))
+    return 0 if summary["ok"] else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .dataset import DatasetNotFinishedError
+    from .records import CorruptFileError
+    from .urdf import RobotDescriptionError
+
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    handlers = {"collect": _cmd_collect, "segment": _cmd_segment, "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce}
+    try:
+        return handlers[args.verb](args)
+    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; what was collected so far is kept, run the same command again to resume", file=sys.stderr)
+        return 130

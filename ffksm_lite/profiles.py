@@ -1,0 +1,39 @@
+"""Scale profiles: one knob (``profile``) sizes every notebook and command.
+
+* ``ci``: what the test suite runs on 2 CPU cores; small, but every assertion checks something real.
+* ``book``: a reader's laptop; results a reader believes, minutes per notebook.
+* ``paper``: the paper's own sizes (12,000 samples at 100x100, ...), for a long CPU run or a GPU.
+
+Each notebook's ``parameters`` cell holds ``profile = "book"``; the tests inject ``"ci"``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+__all__ = ["Profile", "PROFILES", "get_profile"]
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    collect_samples: int  # babbling samples per robot (train + val + test)
+    image_size: int  # frames are image_size x image_size
+    iou_frames: int  # frames scored against the exact masks in 02_segmentation
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+PROFILES = {
+    "ci": Profile("ci", collect_samples=400, image_size=100, iou_frames=300),
+    "book": Profile("book", collect_samples=3000, image_size=100, iou_frames=500),
+    "paper": Profile("paper", collect_samples=12000, image_size=100, iou_frames=2000),
+}
+
+
+def get_profile(name: str) -> Profile:
+    try:
+        return PROFILES[name]
+    except KeyError:
+        raise ValueError(f"unknown profile {name!r}; choose one of {', '.join(PROFILES)}") from None
