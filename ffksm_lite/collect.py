@@ -90,12 +90,15 @@ def collect(
     scene_dict: dict | None = None,
     progress: bool = True,
     on_sample: Callable[[int], None] | None = None,
+    schedule=None,
 ) -> Dataset:
     """Babble on ``backend`` until ``config.n_samples`` frames are captured; returns the dataset.
 
     ``camera_dict`` (the camera's intrinsics and extrinsics) and ``scene_dict`` go into the
     manifest; for the simulator pass ``sim.camera.to_dict()`` and ``sim.scene.to_dict()``.
     ``on_sample(n)`` is called after each captured sample (tests use it to interrupt).
+    ``schedule`` replaces the babbling grid: anything with ``len()`` and ``command(k)`` returning
+    degrees (4,); it must give the same commands when the collection is resumed.
     """
     cfg = config or CollectConfig()
     out = Path(out_dir)
@@ -129,7 +132,8 @@ def collect(
     layout = RecordLayout(H, W, first.ground_truth is not None)
     atomic_write_json(head_path, header | {"layout": layout.to_dict()})
 
-    schedule = BabbleSchedule(robot.limits_deg, cfg.step_deg, cfg.seed, cfg.block_size)
+    if schedule is None:
+        schedule = BabbleSchedule(robot.limits_deg, cfg.step_deg, cfg.seed, cfg.block_size)
     writer = RecordWriter(log_dir / "samples.rec", layout, cfg.fsync_every)
     records = writer.open()
     n_done = sum(r.kind == KIND_SAMPLE for r in records)

@@ -30,6 +30,8 @@ MAGIC = b"FFKR"
 _HEAD = struct.Struct("<4sII")
 _FIXED = struct.Struct("<Bq4d4dd")  # kind, command index, commanded (4), reached (4), time
 KIND_SAMPLE, KIND_COLLISION = 0, 1
+RECORD_HEADER_BYTES = _HEAD.size
+COLLISION_PAYLOAD_BYTES = _FIXED.size
 
 
 class CorruptFileError(ValueError):
@@ -122,13 +124,14 @@ def scan(path: str | Path, layout: RecordLayout) -> tuple[list[Record], int, boo
     path = Path(path)
     data = path.read_bytes() if path.exists() else b""
     records, off = [], 0
+    sizes = {_FIXED.size, layout.sample_payload_bytes}
     while off < len(data):
         if len(data) - off < _HEAD.size:
             return records, off, True
         magic, n, crc = _HEAD.unpack_from(data, off)
-        end = off + _HEAD.size + n
-        if magic != MAGIC:
+        if magic != MAGIC or n not in sizes:
             raise CorruptFileError(path, f"bad record header at byte {off} (record {len(records)})")
+        end = off + _HEAD.size + n
         if end > len(data):
             return records, off, True
         payload = data[off + _HEAD.size : end]

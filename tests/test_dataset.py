@@ -1,0 +1,187 @@
+"""The dataset format: round trip, resume after interruption, refusal of damaged files."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from ffksm_lite.collect import CollectConfig, CollectionMismatchError, collect_in_sim
+from ffksm_lite.dataset import DatasetNotFinishedError, load_dataset
+from ffksm_lite.io import atomic_write_bytes
+from ffksm_lite.records import CorruptFileError
+
+CFG = CollectConfig(n_samples=30, seed=7)
+
+
+class Interrupt(Exception):
+    pass
+
+
+def _interrupted(robot, out, after):
+    """Collect until ``after`` samples are in, then raise as a crash would."""
+    from ffksm_lite.collect import collect
+    from ffksm_lite.sim import SimBackend
+
+    def stop(n):
+        if n >= after:
+            raise Interrupt
+
+    with SimBackend(robot) as sim, pytest.raises(Interrupt):
+        collect(sim, robot, out, CFG, sim.camera.to_dict(), sim.scene.to_dict(), progress=False, on_sample=stop)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    from ffksm_lite.robots import load_robot
+
+    return collect_in_sim(load_robot("arm2"), tmp_path_factory.mktemp("ref") / "ds", CFG, progress=False)
+
+
+def _same(a, b):
+    """Same commands, splits and (up to the 0.5 degree capture tolerance) the same frames.
+
+    A resumed run starts moving from another configuration than the uninterrupted one did, so
+    physics reaches each command by a slightly different path: readings differ by at most the
+    capture tolerance on either side, and the silhouettes by a few edge pixels.
+    """
+    from ffksm_lite.segment import mask_iou
+
+    np.testing.assert_array_equal(a.angles_cmd_deg, b.angles_cmd_deg)
+    np.testing.assert_array_equal(a.split, b.split)
+    assert np.abs(a.angles_deg - b.angles_deg).max() <= 1.0
+    assert mask_iou(a.gt_body, b.gt_body).min() > 0.85
+
+
+def test_round_trip_and_manifest(reference):
+    ds = load_dataset(reference.path)
+    _same(ds, reference)
+    m = ds.manifest
+    assert m["format"] == "ffksm-dataset/1" and m["n_samples"] == 30
+    assert m["robot"]["name"] == "arm2" and len(m["robot"]["urdf_sha256"]) == 64
+    assert m["camera"]["width"] == 100 and m["camera"]["fov_deg"] == 42
+    assert m["collection"]["config"]["seed"] == 7 and m["package_version"]
+    assert m["segmentation"]["body_threshold"] == 0.15 and m["segmentation"]["ee_threshold"] == 0.4
+    assert set(m["files"]) == {"robot.urdf", "arrays.npz", "segmentation.npz"}
+    assert m["splits"]["test"] == 5 and m["splits"]["val"] == 5 and m["splits"]["train"] == 20
+    assert ds.rgb.shape == (30, 100, 100, 3) and ds.rgb.dtype == np.uint8
+    assert ds.body_mask.shape == (30, 100, 100) and ds.body_mask.dtype == bool
+    assert not (reference.path / "collection").exists()
+    cam = ds.camera
+    np.testing.assert_allclose(cam.position_world, [1.0, 0.0, 0.1])
+
+
+def test_collecting_again_returns_the_finished_dataset(reference, arm2):
+    again = collect_in_sim(arm2, reference.path, CFG, progress=False)
+    assert again.manifest["created_utc"] == reference.manifest["created_utc"]
+    with pytest.raises(CollectionMismatchError):
+        collect_in_sim(arm2, reference.path, CollectConfig(n_samples=31, seed=7), progress=False)
+
+
+def test_an_interrupted_collection_resumes_to_the_same_dataset(tmp_path, arm2, reference):
+    out = tmp_path / "ds"
+    _interrupted(arm2, out, after=12)
+    with pytest.raises(DatasetNotFinishedError, match="in progress or was interrupted"):
+        load_dataset(out)
+    _same(collect_in_sim(arm2, out, CFG, progress=False), reference)
+
+
+def test_a_partial_last_record_is_dropped_and_recollected(tmp_path, arm2, reference):
+    out = tmp_path / "ds"
+    _interrupted(arm2, out, after=10)
+    rec = out / "collection" / "samples.rec"
+    data = rec.read_bytes()
+    rec.write_bytes(data[:-1234])  # the sample in flight, cut mid-write
+    _same(collect_in_sim(arm2, out, CFG, progress=False), reference)
+
+
+def test_damage_inside_the_record_log_is_refused(tmp_path, arm2):
+    out = tmp_path / "ds"
+    _interrupted(arm2, out, after=10)
+    rec = out / "collection" / "samples.rec"
+    good = rec.read_bytes()
+    from ffksm_lite.records import COLLISION_PAYLOAD_BYTES, KIND_COLLISION, KIND_SAMPLE, RECORD_HEADER_BYTES, RecordLayout, scan
+
+    layout = RecordLayout(100, 100, True)
+    records, _, _ = scan(rec, layout)
+    first_sample = next(i for i, r in enumerate(records) if r.kind == KIND_SAMPLE)
+    sizes = {KIND_SAMPLE: layout.sample_payload_bytes, KIND_COLLISION: COLLISION_PAYLOAD_BYTES}
+    offset = sum(RECORD_HEADER_BYTES + sizes[r.kind] for r in records[:first_sample])
+    data = bytearray(good)
+    data[offset + RECORD_HEADER_BYTES + 5000] ^= 0xFF  # a pixel of the first sample, with more records after it
+    rec.write_bytes(bytes(data))
+    with pytest.raises(CorruptFileError, match=rf"samples\.rec: checksum mismatch in record {first_sample}"):
+        collect_in_sim(arm2, out, CFG, progress=False)
+    data = bytearray(good)
+    data[offset + 6] ^= 0x10  # its length field: must not pass for a cut-off tail
+    rec.write_bytes(bytes(data))
+    with pytest.raises(CorruptFileError, match=rf"samples\.rec: bad record header at byte {offset}"):
+        collect_in_sim(arm2, out, CFG, progress=False)
+
+
+def test_resuming_with_another_configuration_is_refused(tmp_path, arm2):
+    out = tmp_path / "ds"
+    _interrupted(arm2, out, after=5)
+    with pytest.raises(CollectionMismatchError, match="unfinished collection"):
+        collect_in_sim(arm2, out, CollectConfig(n_samples=30, seed=8), progress=False)
+
+
+@pytest.mark.parametrize("damage", ["flip", "truncate", "delete"])
+def test_a_damaged_arrays_file_is_refused_naming_it(tmp_path, reference, damage):
+    ds_dir = tmp_path / "ds"
+    shutil.copytree(reference.path, ds_dir)
+    arrays = ds_dir / "arrays.npz"
+    data = bytearray(arrays.read_bytes())
+    if damage == "flip":
+        data[len(data) // 2] ^= 0x01
+        arrays.write_bytes(bytes(data))
+    elif damage == "truncate":
+        arrays.write_bytes(bytes(data[: len(data) // 3]))
+    else:
+        arrays.unlink()
+    with pytest.raises(CorruptFileError, match=r"arrays\.npz"):
+        load_dataset(ds_dir)
+
+
+def test_a_truncated_npz_is_refused_even_without_checksums(tmp_path, reference):
+    ds_dir = tmp_path / "ds"
+    shutil.copytree(reference.path, ds_dir)
+    seg = ds_dir / "segmentation.npz"
+    seg.write_bytes(seg.read_bytes()[:500])
+    with pytest.raises(CorruptFileError, match=r"segmentation\.npz"):
+        load_dataset(ds_dir, verify=False)
+
+
+def test_a_manifest_that_is_not_json_is_refused(tmp_path, reference):
+    ds_dir = tmp_path / "ds"
+    shutil.copytree(reference.path, ds_dir)
+    (ds_dir / "manifest.json").write_text('{"format": "ffksm-dataset/1", ')
+    with pytest.raises(CorruptFileError, match=r"manifest\.json: .*not valid JSON"):
+        load_dataset(ds_dir)
+    (ds_dir / "manifest.json").write_text(json.dumps({"format": "something-else"}))
+    with pytest.raises(CorruptFileError, match="not an ffksm-dataset/1 manifest"):
+        load_dataset(ds_dir)
+
+
+def test_an_empty_folder_is_no_dataset(tmp_path):
+    with pytest.raises(DatasetNotFinishedError, match="manifest.json: missing"):
+        (tmp_path / "x").mkdir() or load_dataset(tmp_path / "x")
+
+
+def test_atomic_write_leaves_the_old_file_when_interrupted(tmp_path):
+    target = tmp_path / "f.bin"
+    atomic_write_bytes(target, b"old")
+
+    class Boom(Exception):
+        pass
+
+    from ffksm_lite.io import atomic_write_with
+
+    def write(f):
+        f.write(b"half")
+        raise Boom
+
+    with pytest.raises(Boom):
+        atomic_write_with(target, write)
+    assert target.read_bytes() == b"old"
+    assert list(tmp_path.iterdir()) == [target]
