@@ -1,10 +1,12 @@
 """Motor babbling: the grid schedule and the feedback rule of the paper (Methods, "Data Collection").
 
 * The action space is discretised at 9 degrees per joint (21 values from -90 to +90 each).
-* Commands come from a seeded random permutation of the whole grid, cut into blocks, each block
-  traversed in boustrophedon (snake) order. Within a block the first joints change slowly and
-  the last ones jump: consecutive commands mix small and large moves, as the paper's traversal
-  does, and any prefix of the schedule covers the action space uniformly. Command ``k`` is a pure
+* Commands come from a seeded random permutation of the whole grid, cut into blocks of 100, each
+  block traversed in boustrophedon (snake) order. Within a block the first joints change slowly
+  and the last ones jump: consecutive commands mix small and large moves, as the paper's
+  traversal does. Each block is a uniform sample of the action space, so any prefix of the
+  schedule is too, up to its last, partial block (larger blocks mean smaller moves but a more
+  lopsided prefix: with blocks of 2,000, the first 400 commands all had A0 < -54 degrees). Command ``k`` is a pure
   function of (seed, k), so an interrupted collection resumes exactly.
 * Feedback: after a command, the joints are read until every one is within 0.5 degree of its
   target (then a frame is captured) or 1 s has passed on the backend's clock (a collision, with
@@ -36,14 +38,14 @@ def grid_values_deg(limits_deg: np.ndarray, step_deg: float) -> list[np.ndarray]
     out = []
     for lo, hi in np.asarray(limits_deg, dtype=float):
         n = int(np.floor((hi - lo) / step_deg + 1e-9)) + 1
-        out.append(lo + step_deg * np.arange(n))
+        out.append(np.round(lo + step_deg * np.arange(n), 9))
     return out
 
 
 class BabbleSchedule:
     """The deterministic sequence of babbling commands (degrees) over the joint grid."""
 
-    def __init__(self, limits_deg: np.ndarray, step_deg: float = 9.0, seed: int = 0, block_size: int = 2000):
+    def __init__(self, limits_deg: np.ndarray, step_deg: float = 9.0, seed: int = 0, block_size: int = 100):
         if block_size < 1:
             raise ValueError("block_size must be >= 1")
         self.values = grid_values_deg(limits_deg, step_deg)
@@ -96,14 +98,20 @@ def move_with_feedback(
     tol_deg: float = 0.5,
     timeout_s: float = 1.0,
     poll_s: float = 1.0 / 240.0,
+    trace: list | None = None,
 ) -> MoveResult:
-    """Command ``target_deg`` and poll the joints until all are within ``tol_deg`` or time runs out."""
+    """Command ``target_deg`` and poll the joints until all are within ``tol_deg`` or time runs out.
+
+    ``trace``, if given, receives one ``(elapsed_s, angles_deg)`` pair per reading.
+    """
     target = np.asarray(target_deg, dtype=float)
     backend.command_joints_deg(target)
     t0 = backend.now_s()
     while True:
         q = backend.read_joints_deg()
         elapsed = backend.now_s() - t0
+        if trace is not None:
+            trace.append((elapsed, q))
         if np.all(np.abs(q - target) <= tol_deg):
             return MoveResult(True, q, elapsed)
         if elapsed >= timeout_s:

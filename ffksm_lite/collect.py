@@ -31,7 +31,7 @@ from .records import KIND_COLLISION, KIND_SAMPLE, Record, RecordLayout, RecordWr
 from .segment import SegmentConfig, segment_frames
 from .urdf import RobotModel
 
-__all__ = ["CollectConfig", "CollectionMismatchError", "collect", "collect_in_sim", "segment_dataset"]
+__all__ = ["CollectConfig", "CollectionMismatchError", "collect", "collect_in_sim", "book_dataset", "segment_dataset"]
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +56,7 @@ class CollectConfig:
     seed: int = 0
     test_fraction: float = 1.0 / 6.0
     val_fraction: float = 0.2
-    block_size: int = 2000
+    block_size: int = 100
     fsync_every: int = 64
     segmentation: SegmentConfig = field(default_factory=SegmentConfig)
 
@@ -244,3 +244,15 @@ def collect_in_sim(
 
     with SimBackend(robot, scene or SceneConfig()) as sim:
         return collect(sim, robot, out_dir, config, sim.camera.to_dict(), sim.scene.to_dict(), progress=progress)
+
+
+def book_dataset(robot_name: str, n_samples: int, root: str | Path, seed: int = 0, progress: bool = True) -> Dataset:
+    """The simulated dataset of a book arm that the notebooks share, under ``root``.
+
+    Its folder name says what it holds (``arm2_n3000_s0``); the first notebook that needs it
+    collects it, later ones load it (and an interrupted collection resumes).
+    """
+    from .robots import load_robot
+
+    out = Path(root) / f"{robot_name}_n{n_samples}_s{seed}"
+    return collect_in_sim(load_robot(robot_name), out, CollectConfig(n_samples=n_samples, seed=seed), progress=progress)

@@ -64,7 +64,8 @@ def execute_notebook(source: Path, output: Path, parameters: dict, cwd: Path | N
     nbformat.write(nb, tmp_in)
     t0 = time.perf_counter()
     env_backend = os.environ.get("MPLBACKEND")
-    os.environ["MPLBACKEND"] = "Agg"
+    # The kernel inherits this: the inline backend renders figures into the notebook, headless.
+    os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
     try:
         papermill.execute_notebook(
             str(tmp_in), str(output), parameters=parameters, cwd=str(cwd or source.parent),

@@ -1,0 +1,54 @@
+"""Figures shared by the notebooks (matplotlib only; nothing here is needed headless)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["show_images", "mask_comparison", "plot_joint_traces"]
+
+
+def show_images(images, titles=None, ncols: int = 6, size: float = 2.0, cmap=None, suptitle: str | None = None):
+    """A grid of images (RGB uint8 or masks); returns the figure."""
+    import matplotlib.pyplot as plt
+
+    n = len(images)
+    nrows = int(np.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(size * ncols, size * nrows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for i, img in enumerate(images):
+        ax = axes.ravel()[i]
+        ax.imshow(img, cmap=cmap if np.asarray(img).ndim == 2 else None, interpolation="nearest")
+        if titles is not None:
+            ax.set_title(titles[i], fontsize=8)
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout()
+    return fig
+
+
+def mask_comparison(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """An RGB image of two masks (H, W): both white, only predicted red, only true blue."""
+    out = np.zeros(pred.shape + (3,), np.uint8)
+    out[pred & truth] = (255, 255, 255)
+    out[pred & ~truth] = (230, 40, 40)
+    out[~pred & truth] = (40, 90, 255)
+    return out
+
+
+def plot_joint_traces(traces: dict, targets: dict, joint_names, tol_deg: float, timeout_s: float):
+    """Joint angles over time for several moves: ``traces[label] = [(t, q_deg), ...]``."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(traces), figsize=(5.5 * len(traces), 3.2), squeeze=False)
+    for ax, (label, trace) in zip(axes[0], traces.items()):
+        t = np.array([p[0] for p in trace])
+        q = np.array([p[1] for p in trace])
+        for j, name in enumerate(joint_names):
+            (line,) = ax.plot(t, q[:, j], label=name)
+            ax.axhspan(targets[label][j] - tol_deg, targets[label][j] + tol_deg, color=line.get_color(), alpha=0.15)
+        ax.axvline(timeout_s, color="k", ls="--", lw=0.8)
+        ax.set(title=label, xlabel="time since command (s)", ylabel="joint angle (deg)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
