@@ -112,17 +112,19 @@ def collect(
     if (out / "manifest.json").exists():
         ds = load_dataset(out)
         m = ds.manifest
-        if _identity({"config": m["collection"]["config"], "robot": m["robot"], "scene": m["scene"], "camera": m["camera"]}) != want:
-            raise CollectionMismatchError(f"{out} already holds a finished dataset made with another configuration, scene or robot")
+        have = _identity({"config": m["collection"]["config"], "robot": m["robot"], "scene": m["scene"], "camera": m["camera"]})
+        if have != want:
+            raise CollectionMismatchError(f"{out} already holds a finished dataset made differently ({_differences(have, want)})")
         log.info("%s: already collected (%d samples)", out, len(ds))
         return ds
 
     log_dir = out / "collection"
     head_path = log_dir / "collect.json"
     if head_path.exists():
-        if _identity(read_json(head_path)) != want:
+        have = _identity(read_json(head_path))
+        if have != want:
             raise CollectionMismatchError(
-                f"{log_dir} holds an unfinished collection with another configuration or robot; "
+                f"{log_dir} holds an unfinished collection made differently ({_differences(have, want)}); "
                 "finish it with its own settings, or choose another output folder"
             )
     else:
@@ -181,6 +183,18 @@ def _identity(header: dict) -> str:
     keep = {"config": header.get("config"), "robot": (header.get("robot") or {}).get("urdf_sha256"),
             "scene": header.get("scene"), "camera": header.get("camera")}
     return json.dumps(keep, sort_keys=True)
+
+
+def _differences(have: str, want: str) -> str:
+    a, b = json.loads(have), json.loads(want)
+    diffs = []
+    for section in a:
+        if isinstance(a[section], dict) and isinstance(b.get(section), dict):
+            diffs += [f"{section}.{k}: {a[section].get(k)!r} there, {b[section].get(k)!r} asked"
+                      for k in sorted(set(a[section]) | set(b[section])) if a[section].get(k) != b[section].get(k)]
+        elif a[section] != b.get(section):
+            diffs.append(f"{section} differs")
+    return "; ".join(diffs[:4]) or "unknown difference"
 
 
 def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, layout: RecordLayout) -> Dataset:

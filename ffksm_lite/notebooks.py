@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -99,7 +100,10 @@ def _describe_failure(output: Path, exc) -> str:
                 break
     except Exception:  # the report must not hide the original failure
         lines.append("\n".join(exc.traceback)[-6000:])
-    return "\n".join(lines)
+    return _ANSI.sub("", "\n".join(lines))
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
 
 def run_book(profile: str, out: Path, only: list[str] | None = None) -> dict:

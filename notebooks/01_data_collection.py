@@ -169,7 +169,8 @@ fig = viz.show_images(ds.rgb[idx], [str(np.round(ds.angles_deg[i]).astype(int)) 
 #
 # * every captured reading is within 0.5 degree of its command;
 # * re-posing the simulated arm at a sample's recorded angles renders (almost) the same image;
-# * the end-effector position from forward kinematics projects inside the end effector's exact mask;
+# * the end-effector position from forward kinematics projects onto the end effector's exact mask
+#   (within a pixel or two: the cube's centre can be hidden behind another link);
 # * no dropped (colliding) command appears among the samples, and the splits are 8:2 plus a held-out test set.
 
 # %%
@@ -187,11 +188,12 @@ print("silhouette IoU of re-rendered samples:", np.round(agree, 3))
 assert min(agree) > 0.95
 
 u, v, _ = ds.camera.project(ds.ee_position_world_m)
-visible = ds.gt_ee.sum(axis=(1, 2)) > 4
-rows, cols = np.clip(np.round(v).astype(int), 0, 99), np.clip(np.round(u).astype(int), 0, 99)
-inside = ds.gt_ee[np.arange(len(ds)), rows, cols][visible].mean()
-print(f"end-effector FK position inside its mask in {inside:.1%} of the frames where it is visible")
-assert inside > 0.9
+gap_px = []  # from the projected FK end effector to the nearest pixel of its exact mask
+for k in np.flatnonzero(ds.gt_ee.sum(axis=(1, 2)) > 4):
+    r, c = np.nonzero(ds.gt_ee[k])
+    gap_px.append(np.hypot(r - v[k], c - u[k]).min())
+print(f"FK end effector to its mask: median {np.median(gap_px):.2f} px, max {np.max(gap_px):.2f} px over {len(gap_px)} frames")
+assert np.median(gap_px) < 1.0 and np.max(gap_px) < 3.0  # the end-effector cube is about 5 px wide
 
 sample_set = {tuple(c) for c in ds.angles_cmd_deg}
 assert not any(tuple(c) in sample_set for c in ds.collisions_cmd_deg)

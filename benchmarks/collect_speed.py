@@ -1,0 +1,100 @@
+"""Benchmark: samples per second of `collect` at 100x100 on this machine.
+
+Measures, in one run and on the same machine:
+  * end to end: `collect_in_sim` from an empty folder to a finished, segmented dataset;
+  * the babbling loop alone (command, feedback, capture; no disk), with the default poll
+    interval and with one physics step per poll, as a ratio.
+The paper's authors' own pybullet collection loop, run headless on this 2-core machine, kept 50 to
+75 images per second (figure from the issue that asked for this benchmark); the aim is 4x that.
+
+    ./dev run python benchmarks/collect_speed.py [--samples 2000] [--robot arm2]
+
+Prints a summary and writes benchmarks/results/collect_speed.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ffksm_lite.babble import BabbleSchedule, move_with_feedback, retreat
+from ffksm_lite.collect import CollectConfig, collect_in_sim
+from ffksm_lite.io import atomic_write_json
+from ffksm_lite.robots import load_robot
+from ffksm_lite.sim import SimBackend
+
+AUTHORS_IMAGES_PER_S = (50, 75)
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
+
+
+def loop_only(robot, n_commands: int, poll_s: float) -> dict:
+    cfg = CollectConfig()
+    schedule = BabbleSchedule(robot.limits_deg, cfg.step_deg, seed=1)
+    with SimBackend(robot) as sim:
+        t0, n = time.perf_counter(), 0
+        for k in range(n_commands):
+            res = move_with_feedback(sim, schedule.command(k), cfg.tol_deg, cfg.timeout_s, poll_s)
+            if res.reached:
+                sim.capture()
+                n += 1
+            else:
+                retreat(sim, [np.zeros(4)], cfg.tol_deg, cfg.timeout_s, poll_s)
+        dt = time.perf_counter() - t0
+    return {"poll_s": poll_s, "commands": n_commands, "samples": n, "seconds": dt, "samples_per_s": n / dt}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--samples", type=int, default=2000)
+    ap.add_argument("--robot", default="arm2")
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "collect_speed.json")
+    args = ap.parse_args()
+    robot = load_robot(args.robot)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        ds = collect_in_sim(robot, Path(tmp) / "ds", CollectConfig(n_samples=args.samples, seed=1), progress=False)
+        end_to_end_s = time.perf_counter() - t0
+    loops = [loop_only(robot, args.samples, p) for p in (CollectConfig().poll_s, 1.0 / 240.0)]
+    result = {
+        "benchmark": "collect_speed",
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "machine": machine(),
+        "robot": args.robot,
+        "image": [100, 100],
+        "end_to_end": {"samples": len(ds), "collisions": ds.manifest["collection"]["n_collisions"],
+                       "seconds": end_to_end_s, "samples_per_s": len(ds) / end_to_end_s},
+        "loop_only": loops,
+        "authors_images_per_s": AUTHORS_IMAGES_PER_S,
+        "speedup_vs_authors": [len(ds) / end_to_end_s / a for a in AUTHORS_IMAGES_PER_S[::-1]],
+        "poll_every_step_vs_default": loops[1]["samples_per_s"] / loops[0]["samples_per_s"],
+    }
+    atomic_write_json(args.out, result)
+    e = result["end_to_end"]
+    print(f"machine: {result['machine']['cpu']} ({result['machine']['cores']} cores)")
+    print(f"collect end to end: {e['samples']} samples in {e['seconds']:.1f} s = {e['samples_per_s']:.0f} samples/s "
+          f"({result['speedup_vs_authors'][0]:.1f}x to {result['speedup_vs_authors'][1]:.1f}x the authors' 50-75/s)")
+    for lp in loops:
+        print(f"babbling loop only, poll every {lp['poll_s'] * 1000:.1f} ms: {lp['samples_per_s']:.0f} samples/s")
+    print(f"written to {args.out}")
+
+
+if __name__ == "__main__":
+    main()
