@@ -1,7 +1,8 @@
 """Benchmark: samples per second of `collect` at 100x100 on this machine.
 
 Measures, in one run and on the same machine:
-  * end to end: `collect_in_sim` from an empty folder to a finished, segmented dataset;
+  * end to end: `collect_in_sim` from an empty folder to a finished, segmented dataset, with one
+    simulator process and with two (the default of `collect` and of the notebooks);
   * the babbling loop alone (command, feedback, capture; no disk), with the default poll
     interval and with one physics step per poll, as a ratio.
 The paper's authors' own pybullet collection loop, run headless on this 2-core machine, kept 50 to
@@ -68,10 +69,14 @@ def main() -> None:
     args = ap.parse_args()
     robot = load_robot(args.robot)
 
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        ds = collect_in_sim(robot, Path(tmp) / "ds", CollectConfig(n_samples=args.samples, seed=1), progress=False)
-        end_to_end_s = time.perf_counter() - t0
+    end_to_end = {}
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            ds = collect_in_sim(robot, Path(tmp) / "ds", CollectConfig(n_samples=args.samples, seed=1, workers=workers), progress=False)
+            dt = time.perf_counter() - t0
+        end_to_end[workers] = {"workers": workers, "samples": len(ds), "collisions": ds.manifest["collection"]["n_collisions"],
+                               "seconds": dt, "samples_per_s": len(ds) / dt}
     loops = [loop_only(robot, args.samples, p) for p in (CollectConfig().poll_s, 1.0 / 240.0)]
     result = {
         "benchmark": "collect_speed",
@@ -79,18 +84,19 @@ def main() -> None:
         "machine": machine(),
         "robot": args.robot,
         "image": [100, 100],
-        "end_to_end": {"samples": len(ds), "collisions": ds.manifest["collection"]["n_collisions"],
-                       "seconds": end_to_end_s, "samples_per_s": len(ds) / end_to_end_s},
+        "end_to_end": list(end_to_end.values()),
         "loop_only": loops,
         "authors_images_per_s": AUTHORS_IMAGES_PER_S,
-        "speedup_vs_authors": [len(ds) / end_to_end_s / a for a in AUTHORS_IMAGES_PER_S[::-1]],
+        "speedup_vs_authors": [end_to_end[2]["samples_per_s"] / a for a in AUTHORS_IMAGES_PER_S[::-1]],
+        "two_workers_vs_one": end_to_end[2]["samples_per_s"] / end_to_end[1]["samples_per_s"],
         "poll_every_step_vs_default": loops[1]["samples_per_s"] / loops[0]["samples_per_s"],
     }
     atomic_write_json(args.out, result)
-    e = result["end_to_end"]
     print(f"machine: {result['machine']['cpu']} ({result['machine']['cores']} cores)")
-    print(f"collect end to end: {e['samples']} samples in {e['seconds']:.1f} s = {e['samples_per_s']:.0f} samples/s "
-          f"({result['speedup_vs_authors'][0]:.1f}x to {result['speedup_vs_authors'][1]:.1f}x the authors' 50-75/s)")
+    for e in result["end_to_end"]:
+        print(f"collect end to end, {e['workers']} worker(s): {e['samples']} samples in {e['seconds']:.1f} s = {e['samples_per_s']:.0f} samples/s")
+    print(f"two workers: {result['speedup_vs_authors'][0]:.1f}x to {result['speedup_vs_authors'][1]:.1f}x the authors' 50-75/s; "
+          f"{result['two_workers_vs_one']:.2f}x one worker")
     for lp in loops:
         print(f"babbling loop only, poll every {lp['poll_s'] * 1000:.1f} ms: {lp['samples_per_s']:.0f} samples/s")
     print(f"written to {args.out}")

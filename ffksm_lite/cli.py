@@ -58,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--test-fraction", type=float, default=cc.test_fraction, help="share of samples held out for test (default 1/6)")
     p.add_argument("--val-fraction", type=float, default=cc.val_fraction, help=f"share of the rest for validation (default {cc.val_fraction:g})")
     p.add_argument("--seed", type=int, default=cc.seed, help=f"seed of the schedule and the splits (default {cc.seed})")
+    p.add_argument("--workers", type=int, default=2,
+                   help="simulator processes babbling in parallel (default 2); part of the dataset's identity, so keep it to resume")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser(
@@ -96,7 +98,7 @@ def _cmd_collect(args) -> int:
     scene = SceneConfig(width=args.width, height=args.height, fov_deg=args.fov_deg, camera_distance_m=args.distance_m)
     cfg = CollectConfig(
         n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
-        seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction,
+        seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction, workers=args.workers,
     )
     log.info("collect %s into %s: %s", robot.name, args.out, json.dumps(cfg.identity()))
     ds = collect_in_sim(robot, args.out, cfg, scene, progress=not args.no_progress)

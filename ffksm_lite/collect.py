@@ -58,6 +58,7 @@ class CollectConfig:
     val_fraction: float = 0.2
     block_size: int = 100
     fsync_every: int = 64
+    workers: int = 1  # simulator processes babbling in parallel (each its own share of the blocks)
     segmentation: SegmentConfig = field(default_factory=SegmentConfig)
 
     def __post_init__(self):
@@ -67,6 +68,8 @@ class CollectConfig:
             raise ValueError(f"tol_deg must be in (0, step_deg), got {self.tol_deg}")
         if self.timeout_s <= 0 or self.poll_s <= 0:
             raise ValueError("timeout_s and poll_s must be positive")
+        if self.workers < 1 or self.block_size < 1:
+            raise ValueError("workers and block_size must be >= 1")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -98,16 +101,119 @@ def collect(
     manifest; for the simulator pass ``sim.camera.to_dict()`` and ``sim.scene.to_dict()``.
     ``on_sample(n)`` is called after each captured sample (tests use it to interrupt).
     ``schedule`` replaces the babbling grid: anything with ``len()`` and ``command(k)`` returning
-    degrees (4,); it must give the same commands when the collection is resumed.
+    degrees (4,); it must give the same commands when the collection is resumed. One backend is
+    one worker: ``config.workers`` must be 1 here (:func:`collect_in_sim` runs several).
     """
     cfg = config or CollectConfig()
+    if cfg.workers != 1:
+        raise ValueError(f"collect() drives one backend; workers={cfg.workers} needs collect_in_sim()")
     out = Path(out_dir)
-    header = {
-        "config": cfg.identity(),
-        "robot": robot_manifest(robot),
-        "camera": camera_dict,
-        "scene": scene_dict,
-    }
+    header = _header(cfg, robot, camera_dict, scene_dict)
+    done = _finished_or_check(out, header)
+    if done is not None:
+        return done
+    first = backend.capture()
+    layout = RecordLayout(first.rgb.shape[0], first.rgb.shape[1], first.ground_truth is not None)
+    atomic_write_json(out / "collection" / "collect.json", header | {"layout": layout.to_dict()})
+    schedule = schedule if schedule is not None else BabbleSchedule(robot.limits_deg, cfg.step_deg, cfg.seed, cfg.block_size)
+    with tqdm(total=cfg.n_samples, desc=f"collect {robot.name}", unit="sample", disable=not progress) as bar:
+
+        def counted(n_done: int) -> None:
+            bar.update(n_done - bar.n)
+            if on_sample is not None:
+                on_sample(n_done)
+
+        babble_worker(backend, robot, _log_path(out, 0, 1), layout, cfg, schedule, worker=0, quota=cfg.n_samples, on_sample=counted)
+    return _finalize(out, robot, cfg, header, layout)
+
+
+def babble_worker(
+    backend: RobotBackend,
+    robot: RobotModel,
+    log_path: Path,
+    layout: RecordLayout,
+    cfg: CollectConfig,
+    schedule,
+    worker: int,
+    quota: int,
+    on_sample: Callable[[int], None] | None = None,
+) -> int:
+    """One worker's babbling loop: its blocks of the schedule, appended to its own record log.
+
+    Worker ``w`` of ``cfg.workers`` takes the schedule's blocks w, w + W, w + 2W, ... in order and
+    stops after ``quota`` samples; an existing log is resumed after its last command. Returns the
+    number of samples in the log.
+    """
+    writer = RecordWriter(log_path, layout, cfg.fsync_every)
+    records = writer.open()
+    n_done = sum(r.kind == KIND_SAMPLE for r in records)
+    if records:
+        log.info("%s: resuming after command %d (%d samples)", log_path, records[-1].command_index, n_done)
+    if on_sample is not None and n_done:
+        on_sample(n_done)
+    # Where to retreat after a collision: the last commands that were reached, newest first, then
+    # home (readings can sit a hair outside the joint limits, commands never do).
+    home = np.clip(np.zeros(4), *robot.limits_deg.T)
+    good = deque((r.commanded_deg for r in records if r.kind == KIND_SAMPLE), maxlen=8)
+    start = records[-1].command_index + 1 if records else 0
+    try:
+        for k in _worker_commands(len(schedule), cfg.block_size, worker, cfg.workers, start):
+            if n_done >= quota:
+                break
+            cmd = schedule.command(k)
+            res = move_with_feedback(backend, cmd, cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
+            if res.reached:
+                cap = backend.capture()
+                gt = cap.ground_truth
+                writer.append(
+                    Record(
+                        KIND_SAMPLE, k, cmd, cap.angles_deg, cap.time_s, cap.rgb,
+                        gt.body_mask if gt else None, gt.ee_mask if gt else None,
+                        gt.ee_position_world_m if gt else None,
+                    )
+                )
+                good.append(cmd)
+                n_done += 1
+                if on_sample is not None:
+                    on_sample(n_done)
+            else:
+                log.debug("command %d %s not reached in %.2f s: collision, dropped", k, cmd, res.elapsed_s)
+                writer.append(Record(KIND_COLLISION, k, cmd, res.angles_deg, backend.now_s()))
+                retreat(backend, [*reversed(good), home], cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
+    finally:
+        writer.close()
+    if n_done < quota:
+        log.warning("worker %d ran out of grid after %d of %d samples", worker, n_done, quota)
+    return n_done
+
+
+def _worker_commands(n_commands: int, block_size: int, worker: int, workers: int, start: int):
+    """Command indices of one worker, from ``start`` on: blocks worker, worker + workers, ..."""
+    first_block = start // block_size
+    b = first_block + (worker - first_block) % workers
+    while b * block_size < n_commands:
+        lo = max(b * block_size, start)
+        yield from range(lo, min((b + 1) * block_size, n_commands))
+        b += workers
+
+
+def _quotas(n_samples: int, workers: int) -> list[int]:
+    return [n_samples // workers + (w < n_samples % workers) for w in range(workers)]
+
+
+def _log_path(out: Path, worker: int, workers: int) -> Path:
+    return out / "collection" / ("samples.rec" if workers == 1 else f"samples_w{worker}.rec")
+
+
+def _header(cfg: CollectConfig, robot: RobotModel, camera_dict, scene_dict) -> dict:
+    return {"config": cfg.identity(), "robot": robot_manifest(robot), "camera": camera_dict, "scene": scene_dict}
+
+
+def _finished_or_check(out: Path, header: dict) -> Dataset | None:
+    """The finished dataset in ``out`` if it matches ``header``; None if there is work to do.
+
+    Refuses (:class:`CollectionMismatchError`) a finished or unfinished collection made differently.
+    """
     want = _identity(header)
     if (out / "manifest.json").exists():
         ds = load_dataset(out)
@@ -117,65 +223,17 @@ def collect(
             raise CollectionMismatchError(f"{out} already holds a finished dataset made differently ({_differences(have, want)})")
         log.info("%s: already collected (%d samples)", out, len(ds))
         return ds
-
-    log_dir = out / "collection"
-    head_path = log_dir / "collect.json"
+    head_path = out / "collection" / "collect.json"
     if head_path.exists():
         have = _identity(read_json(head_path))
         if have != want:
             raise CollectionMismatchError(
-                f"{log_dir} holds an unfinished collection made differently ({_differences(have, want)}); "
+                f"{head_path.parent} holds an unfinished collection made differently ({_differences(have, want)}); "
                 "finish it with its own settings, or choose another output folder"
             )
     else:
         atomic_write_json(head_path, header | {"layout": None})
-    first = backend.capture()
-    H, W = first.rgb.shape[:2]
-    layout = RecordLayout(H, W, first.ground_truth is not None)
-    atomic_write_json(head_path, header | {"layout": layout.to_dict()})
-
-    if schedule is None:
-        schedule = BabbleSchedule(robot.limits_deg, cfg.step_deg, cfg.seed, cfg.block_size)
-    writer = RecordWriter(log_dir / "samples.rec", layout, cfg.fsync_every)
-    records = writer.open()
-    n_done = sum(r.kind == KIND_SAMPLE for r in records)
-    k = records[-1].command_index + 1 if records else 0
-    if records:
-        log.info("%s: resuming after %d commands (%d samples)", out, k, n_done)
-    # Where to retreat after a collision: the last commands that were reached, newest first, then
-    # home (readings can sit a hair outside the joint limits, commands never do).
-    home = np.clip(np.zeros(4), *robot.limits_deg.T)
-    good = deque((r.commanded_deg for r in records if r.kind == KIND_SAMPLE), maxlen=8)
-    try:
-        with tqdm(total=cfg.n_samples, initial=n_done, desc=f"collect {robot.name}", unit="sample", disable=not progress) as bar:
-            while n_done < cfg.n_samples and k < len(schedule):
-                cmd = schedule.command(k)
-                res = move_with_feedback(backend, cmd, cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
-                if res.reached:
-                    cap = backend.capture()
-                    gt = cap.ground_truth
-                    writer.append(
-                        Record(
-                            KIND_SAMPLE, k, cmd, cap.angles_deg, cap.time_s, cap.rgb,
-                            gt.body_mask if gt else None, gt.ee_mask if gt else None,
-                            gt.ee_position_world_m if gt else None,
-                        )
-                    )
-                    good.append(cmd)
-                    n_done += 1
-                    bar.update(1)
-                    if on_sample is not None:
-                        on_sample(n_done)
-                else:
-                    log.debug("command %d %s not reached in %.2f s: collision, dropped", k, cmd, res.elapsed_s)
-                    writer.append(Record(KIND_COLLISION, k, cmd, res.angles_deg, backend.now_s()))
-                    retreat(backend, [*reversed(good), home], cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
-                k += 1
-    finally:
-        writer.close()
-    if n_done < cfg.n_samples:
-        log.warning("the whole grid (%d commands) gave only %d of %d samples", len(schedule), n_done, cfg.n_samples)
-    return _finalize(out, robot, cfg, header, layout)
+    return None
 
 
 def _identity(header: dict) -> str:
@@ -200,8 +258,11 @@ def _differences(have: str, want: str) -> str:
 def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, layout: RecordLayout) -> Dataset:
     from .records import scan
 
-    records, _, _ = scan(out / "collection" / "samples.rec", layout)
-    samples = [r for r in records if r.kind == KIND_SAMPLE][: cfg.n_samples]
+    records = []
+    for w in range(cfg.workers):
+        records += scan(_log_path(out, w, cfg.workers), layout)[0]
+    records.sort(key=lambda r: r.command_index)
+    samples = [r for r in records if r.kind == KIND_SAMPLE]
     collisions = [r for r in records if r.kind == KIND_COLLISION]
     n = len(samples)
     if n == 0:
@@ -218,14 +279,14 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
         arrays["gt_body"] = np.stack([r.gt_body for r in samples])
         arrays["gt_ee"] = np.stack([r.gt_ee for r in samples])
         arrays["ee_position_world_m"] = np.stack([r.ee_position_world_m for r in samples])
-    n_commands = samples[-1].command_index + 1
+    n_commands = len(records)
     manifest = {
         "camera": header["camera"],
         "scene": header["scene"],
         "collection": {
             "config": cfg.identity(),
             "n_commands": int(n_commands),
-            "n_collisions": int(sum(r.command_index < n_commands for r in collisions)),
+            "n_collisions": len(collisions),
             "grid_size": int(np.prod([len(v) for v in BabbleSchedule(robot.limits_deg, cfg.step_deg).values])),
         },
         "splits_seed": cfg.seed + 1,
@@ -253,20 +314,94 @@ def collect_in_sim(
     scene=None,
     progress: bool = True,
 ) -> Dataset:
-    """:func:`collect` on a fresh :class:`~ffksm_lite.sim.SimBackend` of ``robot`` in ``scene``."""
+    """Collect in the simulator; with ``config.workers`` > 1, in that many processes at once.
+
+    Each worker babbles its own share of the schedule's blocks in its own pybullet world and
+    record log; the dataset merges them in command order. The result depends on the number of
+    workers (it is part of the dataset's identity), not on how many cores ran them.
+    """
     from .sim import SceneConfig, SimBackend
 
-    with SimBackend(robot, scene or SceneConfig()) as sim:
-        return collect(sim, robot, out_dir, config, sim.camera.to_dict(), sim.scene.to_dict(), progress=progress)
+    cfg = config or CollectConfig()
+    scene = scene or SceneConfig()
+    out = Path(out_dir)
+    if cfg.workers == 1:
+        with SimBackend(robot, scene) as sim:
+            return collect(sim, robot, out, cfg, sim.camera.to_dict(), sim.scene.to_dict(), progress=progress)
+    with SimBackend(robot, scene) as sim:
+        header = _header(cfg, robot, sim.camera.to_dict(), sim.scene.to_dict())
+        done = _finished_or_check(out, header)
+        if done is not None:
+            return done
+        first = sim.capture()
+    layout = RecordLayout(first.rgb.shape[0], first.rgb.shape[1], first.ground_truth is not None)
+    atomic_write_json(out / "collection" / "collect.json", header | {"layout": layout.to_dict()})
+    _run_sim_workers(robot, scene, out, cfg, layout, progress)
+    return _finalize(out, robot, cfg, header, layout)
 
 
-def book_dataset(robot_name: str, n_samples: int, root: str | Path, seed: int = 0, progress: bool = True) -> Dataset:
+def _sim_worker(robot, scene, out, cfg, layout, worker, quota, queue) -> None:
+    """Entry point of one collection process: reports progress and errors through ``queue``."""
+    from .sim import SimBackend
+
+    try:
+        schedule = BabbleSchedule(robot.limits_deg, cfg.step_deg, cfg.seed, cfg.block_size)
+        with SimBackend(robot, scene) as sim:
+            n = babble_worker(sim, robot, _log_path(out, worker, cfg.workers), layout, cfg, schedule, worker, quota,
+                              on_sample=lambda n: queue.put(("progress", worker, n)))
+        queue.put(("done", worker, n))
+    except BaseException as exc:  # the parent reports it; the log keeps what was collected
+        queue.put(("error", worker, f"{type(exc).__name__}: {exc}"))
+
+
+def _run_sim_workers(robot, scene, out, cfg, layout, progress) -> None:
+    import multiprocessing as mp
+    import queue as queue_mod
+
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    quotas = _quotas(cfg.n_samples, cfg.workers)
+    procs = [ctx.Process(target=_sim_worker, args=(robot, scene, out, cfg, layout, w, quotas[w], q), daemon=True)
+             for w in range(cfg.workers)]
+    counts, finished, errors = [0] * cfg.workers, set(), []
+    try:
+        for p in procs:
+            p.start()
+        with tqdm(total=cfg.n_samples, desc=f"collect {robot.name} ({cfg.workers} workers)", unit="sample", disable=not progress) as bar:
+            while len(finished) < cfg.workers:
+                try:
+                    kind, w, payload = q.get(timeout=1.0)
+                except queue_mod.Empty:
+                    dead = [w for w, p in enumerate(procs) if not p.is_alive() and w not in finished]
+                    if dead and q.empty():
+                        errors += [f"worker {w} exited with code {procs[w].exitcode}" for w in dead]
+                        finished.update(dead)
+                    continue
+                if kind == "progress":
+                    counts[w] = payload
+                    bar.update(sum(counts) - bar.n)
+                else:
+                    finished.add(w)
+                    if kind == "error":
+                        errors.append(f"worker {w}: {payload}")
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+            p.join()
+    if errors:
+        raise RuntimeError(f"{out}: collection failed ({'; '.join(errors)}); what was collected is kept, run again to resume")
+
+
+def book_dataset(robot_name: str, n_samples: int, root: str | Path, seed: int = 0, progress: bool = True, workers: int = 2) -> Dataset:
     """The simulated dataset of a book arm that the notebooks share, under ``root``.
 
-    Its folder name says what it holds (``arm2_n3000_s0``); the first notebook that needs it
-    collects it, later ones load it (and an interrupted collection resumes).
+    Its folder name says what it holds (``arm2_n3000_s0_w2``); the first notebook that needs it
+    collects it, later ones load it (and an interrupted collection resumes). Two simulator
+    processes babble in parallel by default.
     """
     from .robots import load_robot
 
-    out = Path(root) / f"{robot_name}_n{n_samples}_s{seed}"
-    return collect_in_sim(load_robot(robot_name), out, CollectConfig(n_samples=n_samples, seed=seed), progress=progress)
+    out = Path(root) / f"{robot_name}_n{n_samples}_s{seed}_w{workers}"
+    cfg = CollectConfig(n_samples=n_samples, seed=seed, workers=workers)
+    return collect_in_sim(load_robot(robot_name), out, cfg, progress=progress)

@@ -93,6 +93,19 @@ class Dataset:
     def image_shape(self) -> tuple[int, int]:
         return self.rgb.shape[1], self.rgb.shape[2]
 
+    def ee_projection_gap_px(self, min_pixels: int = 5) -> np.ndarray:
+        """Per frame with a visible end effector, the distance (pixels) from the projected FK
+        end-effector position to the nearest pixel of its exact mask: a check that the recorded
+        angles and the images agree (0 when the projection lands on the mask)."""
+        if self.gt_ee is None or self.ee_position_world_m is None:
+            raise ValueError(f"{self.path}: no ground truth in this dataset")
+        u, v, _ = self.camera.project(self.ee_position_world_m)
+        gaps = []
+        for k in np.flatnonzero(self.gt_ee.sum(axis=(1, 2)) >= min_pixels):
+            r, c = np.nonzero(self.gt_ee[k])
+            gaps.append(np.hypot(r - v[k], c - u[k]).min())
+        return np.array(gaps)
+
     def indices(self, split: str) -> np.ndarray:
         """Sample indices of 'train', 'val' or 'test'."""
         if split not in SPLITS:

@@ -187,11 +187,7 @@ with SimBackend(arm2) as sim:
 print("silhouette IoU of re-rendered samples:", np.round(agree, 3))
 assert min(agree) > 0.95
 
-u, v, _ = ds.camera.project(ds.ee_position_world_m)
-gap_px = []  # from the projected FK end effector to the nearest pixel of its exact mask
-for k in np.flatnonzero(ds.gt_ee.sum(axis=(1, 2)) > 4):
-    r, c = np.nonzero(ds.gt_ee[k])
-    gap_px.append(np.hypot(r - v[k], c - u[k]).min())
+gap_px = ds.ee_projection_gap_px()  # projected FK end effector to the nearest pixel of its exact mask
 print(f"FK end effector to its mask: median {np.median(gap_px):.2f} px, max {np.max(gap_px):.2f} px over {len(gap_px)} frames")
 assert np.median(gap_px) < 1.0 and np.max(gap_px) < 3.0  # the end-effector cube is about 5 px wide
 

@@ -185,3 +185,42 @@ def test_atomic_write_leaves_the_old_file_when_interrupted(tmp_path):
         atomic_write_with(target, write)
     assert target.read_bytes() == b"old"
     assert list(tmp_path.iterdir()) == [target]
+
+
+def test_parallel_workers_are_deterministic(tmp_path, arm2):
+    cfg = CollectConfig(n_samples=40, seed=2, workers=2)
+    a = collect_in_sim(arm2, tmp_path / "a", cfg, progress=False)
+    b = collect_in_sim(arm2, tmp_path / "b", cfg, progress=False)
+    np.testing.assert_array_equal(a.angles_cmd_deg, b.angles_cmd_deg)
+    np.testing.assert_allclose(a.angles_deg, b.angles_deg, atol=1e-9)
+    assert len(a) == 40 and np.all(np.diff(a.command_index) > 0)
+    blocks = set(a.command_index // cfg.block_size)
+    assert blocks == {0, 1}  # worker 0 took block 0, worker 1 block 1
+
+
+def test_a_killed_parallel_collection_resumes(tmp_path, arm2):
+    """Kill the whole process group mid-collection (a crash), then resume to the same commands."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cfg = CollectConfig(n_samples=300, seed=4, workers=2)
+    reference = collect_in_sim(arm2, tmp_path / "ref", cfg, progress=False)
+    out = tmp_path / "crashed"
+    code = (
+        "from ffksm_lite.collect import CollectConfig, collect_in_sim\n"
+        "from ffksm_lite.robots import load_robot\n"
+        "if __name__ == '__main__':\n"
+        f"    collect_in_sim(load_robot('arm2'), {str(out)!r}, CollectConfig(n_samples=300, seed=4, workers=2), progress=False)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+    logs = [out / "collection" / f"samples_w{w}.rec" for w in (0, 1)]
+    deadline = time.time() + 60
+    while time.time() < deadline and not all(p.exists() and p.stat().st_size > 20 * 30000 for p in logs):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "manifest.json").exists(), "the collection finished before it could be interrupted"
+    _same(collect_in_sim(arm2, out, cfg, progress=False), reference)

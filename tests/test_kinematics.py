@@ -53,11 +53,11 @@ def test_exported_urdf_loads_with_the_same_kinematics(tmp_path, rng):
         np.testing.assert_allclose(sim.link_world_pose("end_effector"), from_file.link_poses(np.radians([10, 20, 30, 40]))["end_effector"], atol=1e-6)
 
 
-def test_ee_position_projects_into_the_rendered_end_effector(small_dataset):
-    ds = small_dataset
-    u, v, _ = ds.camera.project(ds.ee_position_world_m)
-    inside = [ds.gt_ee[i, int(round(v[i])), int(round(u[i]))] for i in range(len(ds)) if ds.gt_ee[i].sum() > 4]
-    assert len(inside) > 20 and np.mean(inside) > 0.9
+def test_ee_position_projects_onto_the_rendered_end_effector(small_dataset):
+    """FK end effector, projected by the camera model, lands on pybullet's end-effector pixels."""
+    gaps = small_dataset.ee_projection_gap_px()
+    assert len(gaps) > 30
+    assert np.median(gaps) < 1.0 and gaps.max() < 3.0  # the cube is about 5 px wide; its centre can be hidden
 
 
 def test_fk_refuses_bad_angles(arm2):
