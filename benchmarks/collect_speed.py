@@ -8,7 +8,7 @@ Measures, in one run and on the same machine:
 The paper's authors' own pybullet collection loop, run headless on this 2-core machine, kept 50 to
 75 images per second (figure from the issue that asked for this benchmark); the aim is 4x that.
 
-    ./dev run python benchmarks/collect_speed.py [--samples 2000] [--robot arm2]
+    ./dev run python benchmarks/collect_speed.py [--samples 6000] [--robot arm2]
 
 Prints a summary and writes benchmarks/results/collect_speed.json.
 """
@@ -16,8 +16,6 @@ Prints a summary and writes benchmarks/results/collect_speed.json.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -27,22 +25,11 @@ import numpy as np
 from ffksm_lite.babble import BabbleSchedule, move_with_feedback, retreat
 from ffksm_lite.collect import CollectConfig, collect_in_sim
 from ffksm_lite.io import atomic_write_json
+from ffksm_lite.machine import machine_info
 from ffksm_lite.robots import load_robot
 from ffksm_lite.sim import SimBackend
 
 AUTHORS_IMAGES_PER_S = (50, 75)
-
-
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
 
 
 def loop_only(robot, n_commands: int, poll_s: float) -> dict:
@@ -63,7 +50,7 @@ def loop_only(robot, n_commands: int, poll_s: float) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--samples", type=int, default=2000)
+    ap.add_argument("--samples", type=int, default=6000)
     ap.add_argument("--robot", default="arm2")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "collect_speed.json")
     args = ap.parse_args()
@@ -81,7 +68,7 @@ def main() -> None:
     result = {
         "benchmark": "collect_speed",
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "machine": machine(),
+        "machine": machine_info(),
         "robot": args.robot,
         "image": [100, 100],
         "end_to_end": list(end_to_end.values()),

@@ -18,7 +18,7 @@ from tqdm.auto import tqdm
 
 from .io import atomic_write_json
 
-__all__ = ["NotebookFailed", "notebooks_dir", "list_notebooks", "execute_notebook", "run_book"]
+__all__ = ["NotebookFailed", "notebooks_dir", "list_notebooks", "execute_notebook", "run_book", "save_metrics"]
 
 log = logging.getLogger(__name__)
 
@@ -106,10 +106,20 @@ def _describe_failure(output: Path, exc) -> str:
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
 
+def save_metrics(run_dir: str | Path, chapter: str, metrics: dict) -> Path:
+    """Write a chapter's measured figures to ``run_dir/metrics/<chapter>.json`` (with the machine)."""
+    from .machine import machine_info
+
+    record = {"chapter": chapter, "machine": machine_info(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+              "metrics": metrics}
+    return atomic_write_json(Path(run_dir) / "metrics" / f"{chapter}.json", record)
+
+
 def run_book(profile: str, out: Path, only: list[str] | None = None) -> dict:
     """Execute every notebook at ``profile`` into ``out``; stops at the first failure."""
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    logging.getLogger("papermill").setLevel(logging.WARNING)  # its per-cell INFO lines drown the progress bar
     runs, failure = [], None
     for nb in tqdm(list_notebooks(only), desc=f"book ({profile})", unit="notebook"):
         try:

@@ -100,12 +100,6 @@ def median_background(frames: np.ndarray, max_frames: int = 500) -> np.ndarray:
     return (np.median(_even_subset(frames, max_frames), axis=0) / 255.0).astype(np.float32)
 
 
-def _ee_distance_sq_lut(color_rgb) -> list[np.ndarray]:
-    """Per channel, (v - 255 c)^2 for v = 0..255: squared distances in 8-bit units by table look-up."""
-    v = np.arange(256, dtype=np.float64)
-    return [(v - 255.0 * c) ** 2 for c in color_rgb]
-
-
 def painted(frames: np.ndarray, config: "SegmentConfig") -> np.ndarray:
     """Pixels showing robot paint (N, H, W) bool: black (every channel below the body threshold)
     or end-effector blue (closer than the end-effector threshold to its colour)."""
@@ -156,11 +150,26 @@ def segment_body(frames: np.ndarray, background: np.ndarray, threshold: float = 
 
 
 def segment_ee(frames: np.ndarray, threshold: float = 0.4, color_rgb=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """End-effector masks (N, H, W) bool: RGB distance to ``color_rgb`` below ``threshold``."""
+    """End-effector masks (N, H, W) bool: RGB distance to ``color_rgb`` below ``threshold``.
+
+    Exact on 8-bit values; a per-channel box test (every channel within the threshold of the
+    colour) finds the few candidate pixels before the distance is computed.
+    """
     u8 = to_uint8(frames)
-    lut = _ee_distance_sq_lut(color_rgb)
-    d2 = lut[0][u8[..., 0]] + lut[1][u8[..., 1]] + lut[2][u8[..., 2]]
-    return d2 < (255.0 * threshold) ** 2
+    t = 255.0 * threshold
+    target = 255.0 * np.asarray(color_rgb, dtype=np.float64)
+    cand = np.ones(u8.shape[:-1], dtype=bool)
+    for c in range(3):
+        lo, hi = int(np.floor(target[c] - t)), int(np.ceil(target[c] + t))
+        if lo >= 0:
+            cand &= u8[..., c] >= lo
+        if hi <= 255:
+            cand &= u8[..., c] <= hi
+    idx = np.nonzero(cand)
+    d2 = ((u8[idx].astype(np.float64) - target) ** 2).sum(axis=-1)
+    out = np.zeros(u8.shape[:-1], dtype=bool)
+    out[idx] = d2 < t * t
+    return out
 
 
 def segment_frames(frames: np.ndarray, config: SegmentConfig | None = None, background: np.ndarray | None = None):

@@ -44,7 +44,8 @@ import numpy as np
 
 from ffksm_lite import viz
 from ffksm_lite.babble import BabbleSchedule, move_with_feedback
-from ffksm_lite.collect import CollectConfig, book_dataset
+from ffksm_lite.collect import book_dataset
+from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.robots import ARM_NAMES, ArmDimensions, load_robot
 from ffksm_lite.segment import mask_iou
@@ -196,3 +197,8 @@ assert not any(tuple(c) in sample_set for c in ds.collisions_cmd_deg)
 n_test, n_val, n_train = m["splits"]["test"], m["splits"]["val"], m["splits"]["train"]
 assert abs(n_test - len(ds) / 6) <= 1 and abs(n_val / (n_val + n_train) - 0.2) < 0.01
 print("all checks passed")
+save_metrics(run, "01_data_collection", {
+    "profile": profile, "robot": "arm2", "samples": len(ds), "commands": m["collection"]["n_commands"],
+    "collisions": m["collection"]["n_collisions"], "splits": m["splits"],
+    "max_reading_error_deg": float(err), "ee_gap_px_median": float(np.median(gap_px)), "ee_gap_px_max": float(np.max(gap_px)),
+})

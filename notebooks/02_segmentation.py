@@ -44,6 +44,7 @@ import numpy as np
 
 from ffksm_lite import viz
 from ffksm_lite.collect import book_dataset
+from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.segment import SegmentConfig, mask_iou, segment_frames
 
@@ -149,3 +150,4 @@ for name in ("arm2", "arm3", "arm1"):
 for name in ("arm2", "arm3"):
     assert table[(name, "median_unpainted")]["end-effector IoU"] >= 0.90, (name, table[(name, "median_unpainted")])
 print("segmentation claims hold")
+save_metrics(run, "02_segmentation", {"profile": profile, "frames_per_robot": P.iou_frames, "iou": rows})
