@@ -58,3 +58,10 @@ def test_notebook_runs_and_its_claims_hold(py, run_dir):
         execute_notebook(py, run_dir / f"{py.stem}.ipynb", {"profile": "ci", "run_dir": str(run_dir)}, cwd=run_dir)
     except NotebookFailed as exc:
         pytest.fail(str(exc), pytrace=False)
+
+
+def test_the_book_toc_lists_every_notebook_in_order():
+    import yaml
+
+    toc = yaml.safe_load((NB_DIR.parent / "book" / "toc.yml").read_text())
+    assert [c["file"] for c in toc["chapters"]] == [p.stem for p in NOTEBOOKS]

@@ -1,0 +1,9 @@
+# Chapter order of ffksm-book: the paper's order. Each entry is a notebook in notebooks/ (without
+# suffix). tests/test_notebooks.py checks that this list and notebooks/ agree; the HTML book
+# (issue 6) is built from it.
+title: "Teaching Robots to Build Simulations of Themselves: an executable reproduction"
+chapters:
+  - file: 01_data_collection
+    title: "1. Data collection"
+  - file: 02_segmentation
+    title: "2. Segmentation"
