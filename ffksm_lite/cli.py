@@ -1,6 +1,7 @@
 """Command line: ``python -m ffksm_lite <verb> ...`` for everything a researcher runs at scale.
 
 Verbs: ``collect`` (babble in the simulator into a dataset), ``segment`` (re-segment a dataset),
+``train`` and ``evaluate`` (the self-model),
 ``export-urdf`` (write a book arm's URDF for another simulator) and ``reproduce`` (execute the
 book's notebooks at a profile). ``--help`` on each lists every option. Errors about inputs
 (a URDF that does not fit, a damaged dataset, a bad option) print one line and exit with 2.
@@ -75,6 +76,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ee-threshold", type=float, default=sg.ee_threshold, help=f"default {sg.ee_threshold:g}")
     p.add_argument("--ee-color", type=float, nargs=3, default=sg.ee_color_rgb, metavar=("R", "G", "B"), help="end-effector colour in [0, 1] (default 0 0 1)")
 
+    from .train import TrainConfig
+
+    tc = TrainConfig()
+    p = sub.add_parser("train", help="train a self-model (FFKSM) on a dataset's silhouettes",
+                       description="Trains on the dataset's train split; RUN folder gets checkpoint.pt, config.json, metrics.json. "
+                       "Running the same command again resumes an interrupted run.")
+    p.add_argument("--dataset", type=Path, required=True, help="a finished, segmented dataset folder")
+    p.add_argument("--out", type=Path, required=True, help="the run folder")
+    p.add_argument("--steps", type=int, default=tc.steps, help=f"optimiser steps (default {tc.steps})")
+    p.add_argument("--images-per-batch", type=int, default=tc.images_per_batch, help=f"images per step (default {tc.images_per_batch})")
+    p.add_argument("--rays-per-image", type=int, default=tc.rays_per_image, help=f"rays per image per step (default {tc.rays_per_image})")
+    p.add_argument("--samples-per-ray", type=int, default=tc.samples_per_ray, help=f"samples per ray in training (default {tc.samples_per_ray}; evaluation uses 64)")
+    p.add_argument("--lr", type=float, default=tc.lr, help=f"peak learning rate of Adam (default {tc.lr:g})")
+    p.add_argument("--target", choices=("body", "ee"), default="body", help="whole-body masks or end-effector masks (default body)")
+    p.add_argument("--renderer", choices=("om", "vr", "vr_at"), default="om", help="OM (the paper's), VR or VR+AT (default om)")
+    p.add_argument("--init-from", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
+    p.add_argument("--seed", type=int, default=tc.seed, help=f"seed (default {tc.seed})")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("evaluate", help="test MSE of a self-model and of the RS / NN baselines",
+                       description="Renders the test split at 64 samples per ray; writes per-image means and SDs as JSON.")
+    p.add_argument("--checkpoint", type=Path, required=True, help="checkpoint.pt or its run folder")
+    p.add_argument("--dataset", type=Path, required=True, help="dataset whose test split is scored")
+    p.add_argument("--train-dataset", type=Path, default=None, help="dataset whose train split the baselines draw from (default --dataset)")
+    p.add_argument("--target", choices=("body", "ee"), default="body", help="score against body or end-effector masks")
+    p.add_argument("--images", type=int, default=None, help="score only the first N test images")
+    p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
+
     p = sub.add_parser("export-urdf", help="write one of the book's arms as a URDF file",
                        description="Writes the URDF the package generates for a book arm, for use in other simulators.")
     p.add_argument("--robot", choices=("arm1", "arm2", "arm3"), required=True, help="which arm")
@@ -122,6 +151,34 @@ def _cmd_segment(args) -> int:
     return 0
 
 
+def _cmd_train(args) -> int:
+    from .dataset import load_dataset
+    from .train import TrainConfig, train
+
+    cfg = TrainConfig(steps=args.steps, images_per_batch=args.images_per_batch, rays_per_image=args.rays_per_image,
+                      samples_per_ray=args.samples_per_ray, lr=args.lr, target=args.target, renderer=args.renderer, seed=args.seed)
+    log.info("train %s -> %s: %s", args.dataset, args.out, json.dumps(cfg.to_dict()))
+    train(load_dataset(args.dataset), args.out, cfg, init_from=args.init_from, progress=not args.no_progress)
+    print(json.dumps(json.loads((args.out / "metrics.json").read_text())["history"][-1:]))
+    return 0
+
+
+def _cmd_evaluate(args) -> int:
+    from .dataset import load_dataset
+    from .evaluate import evaluate_model
+    from .io import atomic_write_json
+    from .train import load_checkpoint
+
+    test = load_dataset(args.dataset)
+    train_ds = load_dataset(args.train_dataset) if args.train_dataset else test
+    ev = evaluate_model(load_checkpoint(args.checkpoint), train_ds, test, args.target, args.images)
+    summary = {"checkpoint": str(args.checkpoint), "dataset": str(args.dataset), "target": args.target, **ev.summary()}
+    if args.out:
+        atomic_write_json(args.out, summary)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 def _cmd_export_urdf(args) -> int:
     from .robots import make_arm
 
@@ -146,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    handlers = {"collect": _cmd_collect, "segment": _cmd_segment, "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce}
+    handlers = {"collect": _cmd_collect, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
+                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce}
     try:
         return handlers[args.verb](args)
     except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ValueError, FileNotFoundError) as exc:

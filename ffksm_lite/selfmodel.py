@@ -1,0 +1,101 @@
+"""A trained FFKSM together with the geometry it lives in: camera rays, J and the joint axes.
+
+:class:`SelfModel` is what the later chapters use: render the silhouette the robot expects to
+see at some joint angles, or ask which world points it occupies. All of it is differentiable
+in the joint angles. ``render_rays`` is the training path (a batch of rays from many images).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .camera import PinholeCamera
+from .model import FFKSM, density_from_raw
+from .rays import RayGrid, sample_along, world_to_virtual_torch
+from .render import RENDERERS
+
+__all__ = ["Geometry", "SelfModel"]
+
+
+@dataclass
+class Geometry:
+    """Where the model's rays come from: the dataset's camera, the robot's J and first two axes."""
+
+    camera: PinholeCamera
+    J_world: np.ndarray
+    yaw_axis_world: np.ndarray
+    pitch_axis_world: np.ndarray
+
+    @classmethod
+    def from_dataset(cls, ds) -> "Geometry":
+        r = ds.manifest["robot"]
+        return cls(ds.camera, np.asarray(r["J_world"]), np.asarray(r["yaw_axis_world"]), np.asarray(r["pitch_axis_world"]))
+
+    def to_dict(self) -> dict:
+        return {"camera": self.camera.to_dict(), "J_world": self.J_world.tolist(),
+                "yaw_axis_world": self.yaw_axis_world.tolist(), "pitch_axis_world": self.pitch_axis_world.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Geometry":
+        return cls(PinholeCamera.from_dict(d["camera"]), np.asarray(d["J_world"]), np.asarray(d["yaw_axis_world"]),
+                   np.asarray(d["pitch_axis_world"]))
+
+
+class SelfModel:
+    """An :class:`~ffksm_lite.model.FFKSM` placed in its camera's world."""
+
+    def __init__(self, model: FFKSM, geometry: Geometry, renderer: str = "om", device: str | torch.device = "cpu"):
+        if renderer not in RENDERERS:
+            raise ValueError(f"unknown renderer {renderer!r}; choose one of {list(RENDERERS)}")
+        self.model = model.to(device)
+        self.geometry = geometry
+        self.renderer = renderer
+        self.device = torch.device(device)
+        self.grid = RayGrid.from_camera(geometry.camera, geometry.J_world, model.config.reach_m)
+        for name in ("origin", "directions", "t_near", "t_far", "hits"):
+            setattr(self.grid, name, getattr(self.grid, name).to(self.device))
+        f32 = dict(dtype=torch.float32, device=self.device)
+        self.J = torch.as_tensor(geometry.J_world, **f32)
+        self.yaw_axis = torch.as_tensor(geometry.yaw_axis_world, **f32)
+        self.pitch_axis = torch.as_tensor(geometry.pitch_axis_world, **f32)
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        return self.grid.height, self.grid.width
+
+    def render_rays(self, angles_rad: torch.Tensor, pixel_index: torch.Tensor, n_samples: int,
+                    generator: torch.Generator | None = None) -> torch.Tensor:
+        """Pixels (B, R) of the rays ``pixel_index`` (B, R) in B images with angles (B, 4)."""
+        B, R = pixel_index.shape
+        X, dt = sample_along(self.grid, pixel_index, n_samples, generator)  # (B, R, M, 3), (B, R)
+        Xv = world_to_virtual_torch(X.reshape(B, R * n_samples, 3), angles_rad, self.J, self.yaw_axis, self.pitch_axis)
+        vis, raw = self.model.points(Xv, self.model.image_bias(angles_rad[:, 2:4]))
+        if vis.dtype in (torch.bfloat16, torch.float16):  # sum along rays in float32 under autocast
+            vis, raw = vis.float(), raw.float()
+        pix = RENDERERS[self.renderer](vis.view(B, R, n_samples), raw.view(B, R, n_samples), dt, self.grid.reference_spacing_m)
+        return torch.where(self.grid.hits[pixel_index], pix, torch.zeros_like(pix))
+
+    def render_images(self, angles_deg, n_samples: int = 64, chunk_rays: int = 4096) -> torch.Tensor:
+        """Whole silhouettes (B, H, W) at joint angles (B, 4) in degrees; rays that miss the ball are 0."""
+        angles = torch.as_tensor(np.radians(np.asarray(angles_deg, dtype=np.float64)), dtype=torch.float32, device=self.device)
+        angles = angles.reshape(-1, 4)
+        hit_idx = torch.nonzero(self.grid.hits).squeeze(1)
+        H, W = self.image_shape
+        out = torch.zeros(len(angles), H * W, device=self.device)
+        per = max(1, chunk_rays)
+        for s in range(0, len(hit_idx), per):
+            idx = hit_idx[s : s + per]
+            out[:, idx] = self.render_rays(angles, idx.expand(len(angles), -1), n_samples)
+        return out.view(-1, H, W)
+
+    def occupancy(self, X_world: torch.Tensor, angles_rad: torch.Tensor) -> torch.Tensor:
+        """Occupancy = visibility * density of world points (B, P, 3) at angles (B, 4); returns (B, P).
+
+        The image loss fixes only this product, so it, not density alone, is the 3D body.
+        """
+        Xv = world_to_virtual_torch(X_world, angles_rad, self.J, self.yaw_axis, self.pitch_axis)
+        vis, raw = self.model.points(Xv, self.model.image_bias(angles_rad[:, 2:4]))
+        return vis * density_from_raw(raw)

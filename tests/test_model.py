@@ -1,0 +1,138 @@
+"""The self-model's pieces against closed forms, numpy references and finite differences."""
+
+import numpy as np
+import pytest
+import torch
+
+from ffksm_lite import transforms as tf
+from ffksm_lite.camera import look_at
+from ffksm_lite.model import FFKSM, ModelConfig, positional_encoding
+from ffksm_lite.rays import RayGrid, sample_along, world_to_virtual_torch
+from ffksm_lite.render import render_om, render_vr, render_vr_at
+from ffksm_lite.selfmodel import Geometry, SelfModel
+
+
+def test_positional_encoding_dimensions_as_in_the_paper():
+    assert positional_encoding(torch.zeros(7, 3), 5).shape == (7, 33)
+    assert positional_encoding(torch.zeros(7, 2), 5).shape == (7, 22)
+    e = positional_encoding(torch.tensor([[0.25]]), 2)
+    np.testing.assert_allclose(e.numpy(), [[0.25, np.sin(np.pi / 4), np.sin(np.pi / 2), np.cos(np.pi / 4), np.cos(np.pi / 2)]], atol=1e-6)
+
+
+def test_model_size_is_within_the_papers_333_kb():
+    m = FFKSM()
+    assert m.size_bytes() <= 333_000
+    assert m.n_parameters() == sum(p.numel() for p in m.parameters())
+
+
+def test_per_image_kinematic_features_equal_the_plain_forward_pass():
+    torch.manual_seed(0)
+    m = FFKSM()
+    X = torch.randn(3, 50, 3) * 0.2
+    a23 = torch.randn(3, 2)
+    vis_fast, raw_fast = m.points(X, m.image_bias(a23))
+    vis, raw = m(X.reshape(-1, 3), a23[:, None, :].expand(3, 50, 2).reshape(-1, 2))
+    torch.testing.assert_close(vis_fast.reshape(-1), vis, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(raw_fast.reshape(-1), raw, atol=1e-5, rtol=1e-5)
+
+
+def test_torch_virtual_frame_equals_the_numpy_reference(rng):
+    yaw_axis, pitch_axis = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+    J = np.array([0.0, 0.0, 0.1])
+    angles = rng.uniform(-1.5, 1.5, (4, 4))
+    X = rng.normal(size=(4, 20, 3)) * 0.3
+    got = world_to_virtual_torch(torch.tensor(X), torch.tensor(angles), torch.tensor(J), torch.tensor(yaw_axis), torch.tensor(pitch_axis))
+    for b in range(4):
+        ref = tf.world_to_virtual(X[b], angles[b, 0], angles[b, 1], J, yaw_axis, pitch_axis)
+        np.testing.assert_allclose(got[b].numpy(), ref, atol=1e-12)
+
+
+def test_renderers_closed_forms():
+    M, dt_ref = 64, 0.01
+    vis = torch.full((2, M), 0.5)
+    raw = torch.full((2, M), 0.7)
+    dt = torch.full((2,), dt_ref)
+    d = 1 - np.exp(-0.7)
+    np.testing.assert_allclose(render_om(vis, raw, dt, dt_ref).numpy(), [M * 0.5 * d] * 2, rtol=1e-6)
+    np.testing.assert_allclose(render_vr(vis, raw, dt, dt_ref).numpy(), [M * d] * 2, rtol=1e-6)
+    # NeRF compositing of a constant density over the whole ray: 1 - exp(-sigma L / dt_ref)
+    np.testing.assert_allclose(render_vr_at(vis, raw, dt, dt_ref).numpy(), [1 - np.exp(-0.7 * M)] * 2, rtol=1e-6)
+    raw_neg = torch.full((1, M), -3.0)
+    assert render_om(vis[:1], raw_neg, dt[:1], dt_ref).item() == 0.0  # ReLU: negative B is empty space
+
+
+def test_om_sum_does_not_depend_on_the_number_of_samples():
+    """A slab of occupancy along a ray: the Riemann sum in dt_ref units is the same for 16 or 64 samples."""
+    L, dt_ref = 0.72, 0.72 / 64
+    for M in (16, 64, 256):
+        t = (torch.arange(M) + 0.5) * (L / M)
+        occ = ((t > 0.3) & (t < 0.36)).float()
+        vis, raw = occ, torch.where(occ > 0, torch.tensor(50.0), torch.tensor(-1.0))
+        pix = render_om(vis[None], raw[None], torch.tensor([L / M]), dt_ref).item()
+        one_sample = (L / M) / dt_ref  # midpoint sums of a slab are exact up to one sample
+        assert abs(pix - 0.06 / dt_ref) <= one_sample
+
+
+def test_ray_grid_chords_through_the_ball():
+    cam = look_at([1.0, 0.0, 0.1], [0.0, 0.0, 0.1], width=40, height=40, sampling="centre", fov_deg=60)
+    g = RayGrid.from_camera(cam, [0.0, 0.0, 0.1], 0.3)
+    centre = 20 * 40 + 20
+    assert g.t_far[centre] - g.t_near[centre] == pytest.approx(0.6, abs=0.01)
+    assert (~g.hits).any() and torch.all(g.t_far[~g.hits] == g.t_near[~g.hits])
+    X, dt = sample_along(g, torch.tensor([[centre]]), 8)
+    dist = (X[0, 0] - torch.tensor([0.0, 0.0, 0.1])).norm(dim=-1)
+    assert torch.all(dist <= 0.3 + 1e-6)
+    X2, _ = sample_along(g, torch.tensor([[centre]]), 8, torch.Generator().manual_seed(0))
+    assert torch.all((X2[0, 0] - torch.tensor([0.0, 0.0, 0.1])).norm(dim=-1) <= 0.3 + 1e-6)
+
+
+def test_rendering_is_differentiable_in_the_joint_angles(small_dataset):
+    """Autograd of a rendered pixel with respect to the angles matches central finite differences."""
+    torch.manual_seed(1)
+    model = FFKSM(ModelConfig(init_density_bias=2.0)).double()  # ReLU(B) alive at the sampled points
+    sm = SelfModel(model, Geometry.from_dataset(small_dataset))
+    sm.grid.directions = sm.grid.directions.double()
+    sm.grid.t_near, sm.grid.t_far, sm.grid.origin = sm.grid.t_near.double(), sm.grid.t_far.double(), sm.grid.origin.double()
+    sm.J, sm.yaw_axis, sm.pitch_axis = sm.J.double(), sm.yaw_axis.double(), sm.pitch_axis.double()
+    pix = torch.tensor([[4950, 3050, 2060]])
+    a = torch.tensor([[0.3, -0.4, 0.5, 0.2]], dtype=torch.float64, requires_grad=True)
+    f = lambda x: sm.render_rays(x, pix, 16).sum()  # noqa: E731
+    f(a).backward()
+    eps = 1e-6
+    fd = []
+    for j in range(4):
+        d = torch.zeros_like(a)
+        d[0, j] = eps
+        fd.append((f(a.detach() + d) - f(a.detach() - d)).item() / (2 * eps))
+    np.testing.assert_allclose(a.grad[0].numpy(), fd, rtol=1e-4, atol=1e-8)
+    assert np.abs(fd).max() > 1e-4  # the check is not vacuous
+
+
+def test_training_runs_checkpoints_and_resumes_to_the_same_weights(tmp_path, small_dataset):
+    from ffksm_lite.train import TrainConfig, load_checkpoint, train
+
+    cfg = TrainConfig(steps=12, images_per_batch=4, rays_per_image=16, samples_per_ray=8, eval_every=6, eval_images=2,
+                      checkpoint_every=4, crop_steps=3, restart_check_step=0, warmup_steps=2, bf16="off")
+    full = train(small_dataset, tmp_path / "full", cfg, progress=False)
+
+    class Crash(Exception):
+        pass
+
+    def crash(step, loss):
+        assert np.isfinite(loss)
+        if step == 10:
+            raise Crash
+
+    with pytest.raises(Crash):
+        train(small_dataset, tmp_path / "resumed", cfg, progress=False, callback=crash)
+    resumed = train(small_dataset, tmp_path / "resumed", cfg, progress=False)  # continues from step 8
+    for a, b in zip(full.model.state_dict().values(), resumed.model.state_dict().values()):
+        torch.testing.assert_close(a, b)
+    loaded = load_checkpoint(tmp_path / "full")
+    torch.testing.assert_close(loaded.model.head_in.weight, full.model.head_in.weight)
+    import json
+
+    metrics = json.loads((tmp_path / "full" / "metrics.json").read_text())
+    assert [h["step"] for h in metrics["history"]] == [6, 12] and metrics["size_bytes"] <= 333_000
+    with pytest.raises(ValueError, match="another configuration"):
+        train(small_dataset, tmp_path / "full", TrainConfig(steps=13), progress=False)
