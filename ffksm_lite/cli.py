@@ -93,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--renderer", choices=("om", "vr", "vr_at"), default="om", help="OM (the paper's), VR or VR+AT (default om)")
     p.add_argument("--init-from", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
     p.add_argument("--seed", type=int, default=tc.seed, help=f"seed (default {tc.seed})")
+    p.add_argument("--eval-every", type=int, default=tc.eval_every, help=f"validation MSE every N steps (default {tc.eval_every})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("evaluate", help="test MSE of a self-model and of the RS / NN baselines",
@@ -156,7 +157,8 @@ def _cmd_train(args) -> int:
     from .train import TrainConfig, train
 
     cfg = TrainConfig(steps=args.steps, images_per_batch=args.images_per_batch, rays_per_image=args.rays_per_image,
-                      samples_per_ray=args.samples_per_ray, lr=args.lr, target=args.target, renderer=args.renderer, seed=args.seed)
+                      samples_per_ray=args.samples_per_ray, lr=args.lr, target=args.target, renderer=args.renderer, seed=args.seed,
+                      eval_every=args.eval_every)
     log.info("train %s -> %s: %s", args.dataset, args.out, json.dumps(cfg.to_dict()))
     train(load_dataset(args.dataset), args.out, cfg, init_from=args.init_from, progress=not args.no_progress)
     print(json.dumps(json.loads((args.out / "metrics.json").read_text())["history"][-1:]))

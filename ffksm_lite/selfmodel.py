@@ -78,17 +78,42 @@ class SelfModel:
         pix = RENDERERS[self.renderer](vis.view(B, R, n_samples), raw.view(B, R, n_samples), dt, self.grid.reference_spacing_m)
         return torch.where(self.grid.hits[pixel_index], pix, torch.zeros_like(pix))
 
-    def render_images(self, angles_deg, n_samples: int = 64, chunk_rays: int = 4096) -> torch.Tensor:
-        """Whole silhouettes (B, H, W) at joint angles (B, 4) in degrees; rays that miss the ball are 0."""
+    def render_images(self, angles_deg, n_samples: int = 64, chunk_rays: int = 4096, fast: bool = True) -> torch.Tensor:
+        """Whole silhouettes (B, H, W) at joint angles (B, 4) in degrees; rays that miss the ball are 0.
+
+        ``fast``: coarse to fine. A coarse pass (every 3rd pixel, 32 samples) finds where the
+        robot can be; only pixels within 3 pixels of a coarse pixel above 0.02 are rendered with
+        all ``n_samples``, the rest are 0. ``fast=False`` renders every pixel (the reference).
+        """
         angles = torch.as_tensor(np.radians(np.asarray(angles_deg, dtype=np.float64)), dtype=torch.float32, device=self.device)
         angles = angles.reshape(-1, 4)
-        hit_idx = torch.nonzero(self.grid.hits).squeeze(1)
         H, W = self.image_shape
         out = torch.zeros(len(angles), H * W, device=self.device)
-        per = max(1, chunk_rays)
-        for s in range(0, len(hit_idx), per):
-            idx = hit_idx[s : s + per]
-            out[:, idx] = self.render_rays(angles, idx.expand(len(angles), -1), n_samples)
+        hits = self.grid.hits
+        if not fast:
+            hit_idx = torch.nonzero(hits).squeeze(1)
+            for s in range(0, len(hit_idx), chunk_rays):
+                idx = hit_idx[s : s + chunk_rays]
+                out[:, idx] = self.render_rays(angles, idx.expand(len(angles), -1), n_samples)
+            return out.view(-1, H, W)
+        stride, coarse_samples, threshold = 3, 32, 0.02
+        rows, cols = torch.meshgrid(torch.arange(1, H, stride), torch.arange(1, W, stride), indexing="ij")
+        coarse_idx = (rows * W + cols).reshape(-1).to(self.device)
+        coarse_idx = coarse_idx[hits[coarse_idx]]
+        coarse = self.render_rays(angles, coarse_idx.expand(len(angles), -1), coarse_samples)  # (B, n_coarse)
+        for b in range(len(angles)):
+            active = torch.zeros(H, W, dtype=torch.bool, device=self.device)
+            on = coarse_idx[coarse[b] > threshold]
+            if len(on) == 0:
+                continue
+            r, c = on // W, on % W
+            for dr in range(-stride, stride + 1):
+                for dc in range(-stride, stride + 1):
+                    active[(r + dr).clamp(0, H - 1), (c + dc).clamp(0, W - 1)] = True
+            idx = torch.nonzero(active.reshape(-1) & hits).squeeze(1)
+            for s in range(0, len(idx), chunk_rays):
+                part = idx[s : s + chunk_rays]
+                out[b, part] = self.render_rays(angles[b : b + 1], part[None], n_samples)[0]
         return out.view(-1, H, W)
 
     def occupancy(self, X_world: torch.Tensor, angles_rad: torch.Tensor) -> torch.Tensor:

@@ -266,7 +266,8 @@ def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, m
                 callback(step, loss.item())
 
             if cfg.restart_check_step and step == cfg.restart_check_step and restarts < cfg.max_restarts:
-                peak = float(sm.render_images(ds.angles_deg[val_idx[:4]], cfg.samples_per_ray).max())
+                with torch.no_grad():
+                    peak = float(sm.render_images(ds.angles_deg[val_idx[:4]], cfg.samples_per_ray).max())
                 if peak < cfg.black_threshold:
                     restarts += 1
                     log.warning("only black predicted at step %d (peak %.3f): restart %d", step, peak, restarts)

@@ -136,3 +136,21 @@ def test_training_runs_checkpoints_and_resumes_to_the_same_weights(tmp_path, sma
     assert [h["step"] for h in metrics["history"]] == [6, 12] and metrics["size_bytes"] <= 333_000
     with pytest.raises(ValueError, match="another configuration"):
         train(small_dataset, tmp_path / "full", TrainConfig(steps=13), progress=False)
+
+
+def test_coarse_to_fine_rendering_equals_rendering_every_pixel(small_dataset):
+    """With a compact body (an analytic ball in X'), the fast path renders the same image."""
+    sm = SelfModel(FFKSM(), Geometry.from_dataset(small_dataset))
+    centre = torch.tensor([0.03, -0.02, 0.15])
+
+    def ball_points(X_virtual, image_bias):
+        inside = ((X_virtual - centre).norm(dim=-1) < 0.04).float()
+        return inside, torch.where(inside > 0, torch.tensor(5.0), torch.tensor(-1.0))
+
+    sm.model.points = ball_points
+    angles = np.array([[10.0, 20.0, 0.0, 0.0], [-40.0, 60.0, 0.0, 0.0]])
+    with torch.no_grad():
+        plain = sm.render_images(angles, fast=False)
+        fast = sm.render_images(angles, fast=True)
+    assert plain.sum() > 20  # the ball is in view
+    torch.testing.assert_close(fast, plain)
