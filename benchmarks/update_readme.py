@@ -43,15 +43,21 @@ def rows(run: Path) -> list[list[str]]:
         out.append(["babbling: commands dropped as collisions", "(not reported)",
                     f"{m['collisions']} of {m['commands']} ({m['collisions'] / m['commands']:.1%})",
                     f"{m['profile']}, {m['samples']} samples", f"{col['machine']['cpu']}, {col['date_utc'][:10]}", "01_data_collection"])
-    ev = _load(ROOT / "benchmarks" / "results" / "selfmodel_arm2_book.json")
-    if ev:
-        scale = f"book data ({ev['train_images']} train images), {ev['steps']} steps in {ev['train_minutes']:.0f} min, {ev['OM']['n']} test images"
-        where = f"{ev['machine']['cpu']}, {ev['date_utc'][:10]}"
+    evaluated = []
+    for name, label in (("selfmodel_arm2_paper.json", "paper protocol"), ("selfmodel_arm2_book.json", "book data")):
+        ev = _load(ROOT / "benchmarks" / "results" / name)
+        if not ev:
+            continue
+        evaluated.append(ev)
+        scale = (f"{label}: {ev['train_images']} train images, {ev['steps']} steps in {ev['train_minutes']:.0f} min, "
+                 f"{ev['OM']['n']} test images")
+        where, src = f"{ev['machine']['cpu']}, {ev['date_utc'][:10]}", f"benchmarks/results/{name}"
         out.append(["test MSE, arm2 whole body: OM", "0.0046 (paper); <= 0.52 x NN (required)",
-                    f"{ev['OM']['mean']:.4f} +- {ev['OM']['sd']:.4f} ({ev['OM_over_NN']:.2f} x NN)", scale, where, "benchmarks/results/selfmodel_arm2_book.json"])
-        for k, paper in (("NN", "0.0102 (authors' model, measured here)"), ("RS", "0.032"), ("black", "0.0227")):
-            out.append([f"test MSE, arm2 whole body: {k}", paper, f"{ev[k]['mean']:.4f} +- {ev[k]['sd']:.4f}", scale, where,
-                        "benchmarks/results/selfmodel_arm2_book.json"])
+                    f"{ev['OM']['mean']:.4f} +- {ev['OM']['sd']:.4f} ({ev['OM_over_NN']:.2f} x NN)", scale, where, src])
+        for k, paper in (("NN", "0.0102 (authors' setup, measured here)"), ("RS", "0.032"), ("black", "0.0227")):
+            out.append([f"test MSE, arm2 whole body: {k}", paper, f"{ev[k]['mean']:.4f} +- {ev[k]['sd']:.4f}", scale, where, src])
+    if evaluated:
+        ev = evaluated[0]
         out.append(["model size", "333 KB", f"{ev['size_bytes'] / 1000:.0f} KB ({ev['n_parameters']} float32 parameters)", "", "", "ffksm_lite.model"])
     bench = _load(ROOT / "benchmarks" / "results" / "collect_speed.json")
     if bench:

@@ -7,3 +7,5 @@ chapters:
     title: "1. Data collection"
   - file: 02_segmentation
     title: "2. Segmentation"
+  - file: 03_self_model
+    title: "3. The self-model"

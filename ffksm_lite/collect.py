@@ -109,12 +109,9 @@ def collect(
         raise ValueError(f"collect() drives one backend; workers={cfg.workers} needs collect_in_sim()")
     out = Path(out_dir)
     header = _header(cfg, robot, camera_dict, scene_dict)
-    done = _finished_or_check(out, header)
+    done, layout = _begin(out, header, backend)
     if done is not None:
         return done
-    first = backend.capture()
-    layout = RecordLayout(first.rgb.shape[0], first.rgb.shape[1], first.ground_truth is not None)
-    atomic_write_json(out / "collection" / "collect.json", header | {"layout": layout.to_dict()})
     schedule = schedule if schedule is not None else BabbleSchedule(robot.limits_deg, cfg.step_deg, cfg.seed, cfg.block_size)
     with tqdm(total=cfg.n_samples, desc=f"collect {robot.name}", unit="sample", disable=not progress) as bar:
 
@@ -207,6 +204,17 @@ def _log_path(out: Path, worker: int, workers: int) -> Path:
 
 def _header(cfg: CollectConfig, robot: RobotModel, camera_dict, scene_dict) -> dict:
     return {"config": cfg.identity(), "robot": robot_manifest(robot), "camera": camera_dict, "scene": scene_dict}
+
+
+def _begin(out: Path, header: dict, backend: RobotBackend) -> tuple[Dataset | None, RecordLayout | None]:
+    """(the finished dataset, None) if ``out`` holds it; else (None, the record layout), ready to babble."""
+    done = _finished_or_check(out, header)
+    if done is not None:
+        return done, None
+    first = backend.capture()
+    layout = RecordLayout(first.rgb.shape[0], first.rgb.shape[1], first.ground_truth is not None)
+    atomic_write_json(out / "collection" / "collect.json", header | {"layout": layout.to_dict()})
+    return None, layout
 
 
 def _finished_or_check(out: Path, header: dict) -> Dataset | None:
@@ -330,12 +338,9 @@ def collect_in_sim(
             return collect(sim, robot, out, cfg, sim.camera.to_dict(), sim.scene.to_dict(), progress=progress)
     with SimBackend(robot, scene) as sim:
         header = _header(cfg, robot, sim.camera.to_dict(), sim.scene.to_dict())
-        done = _finished_or_check(out, header)
-        if done is not None:
-            return done
-        first = sim.capture()
-    layout = RecordLayout(first.rgb.shape[0], first.rgb.shape[1], first.ground_truth is not None)
-    atomic_write_json(out / "collection" / "collect.json", header | {"layout": layout.to_dict()})
+        done, layout = _begin(out, header, sim)
+    if done is not None:
+        return done
     _run_sim_workers(robot, scene, out, cfg, layout, progress)
     return _finalize(out, robot, cfg, header, layout)
 

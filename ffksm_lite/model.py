@@ -81,7 +81,7 @@ class FFKSM(nn.Module):
         widths = (cfg.coord_width + cfg.kin_width, *cfg.head_widths)
         self.head_in = nn.Linear(widths[0], widths[1])
         layers = []
-        for a, b in zip(widths[1:-1], widths[2:]):
+        for a, b in zip(widths[1:-1], widths[2:], strict=True):
             layers += [nn.ReLU(), nn.Linear(a, b)]
         self.head_rest = nn.Sequential(*layers, nn.ReLU(), nn.Linear(widths[-1], 2))
         with torch.no_grad():

@@ -20,15 +20,17 @@ class Profile:
     collect_samples: int  # babbling samples per robot (train + val + test)
     image_size: int  # frames are image_size x image_size
     iou_frames: int  # frames scored against the exact masks in 02_segmentation
+    train_steps: int  # optimiser steps of the self-model trained in 03_self_model
+    eval_images: int  # test images scored in 03_self_model
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
 PROFILES = {
-    "ci": Profile("ci", collect_samples=400, image_size=100, iou_frames=300),
-    "book": Profile("book", collect_samples=3000, image_size=100, iou_frames=500),
-    "paper": Profile("paper", collect_samples=12000, image_size=100, iou_frames=2000),
+    "ci": Profile("ci", collect_samples=400, image_size=100, iou_frames=300, train_steps=300, eval_images=24),
+    "book": Profile("book", collect_samples=3000, image_size=100, iou_frames=500, train_steps=4000, eval_images=200),
+    "paper": Profile("paper", collect_samples=12000, image_size=100, iou_frames=2000, train_steps=20000, eval_images=2000),
 }
 
 

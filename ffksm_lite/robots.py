@@ -282,7 +282,7 @@ def _box_inertia(link: LinkSpec):
     """
     vols = [p.volume_m3() for p in link.parts]
     total = sum(vols)
-    com = [sum(v * p.xyz_m[i] for v, p in zip(vols, link.parts)) / total for i in range(3)]
+    com = [sum(v * p.xyz_m[i] for v, p in zip(vols, link.parts, strict=True)) / total for i in range(3)]
     lo = [min(p.xyz_m[i] - max(p.size_m) / 2 for p in link.parts) for i in range(3)]
     hi = [max(p.xyz_m[i] + max(p.size_m) / 2 for p in link.parts) for i in range(3)]
     sx, sy, sz = (hi[i] - lo[i] for i in range(3))

@@ -41,7 +41,7 @@ def plot_joint_traces(traces: dict, targets: dict, joint_names, tol_deg: float, 
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(traces), figsize=(5.5 * len(traces), 3.2), squeeze=False)
-    for ax, (label, trace) in zip(axes[0], traces.items()):
+    for ax, (label, trace) in zip(axes[0], traces.items(), strict=True):
         t = np.array([p[0] for p in trace])
         q = np.array([p[1] for p in trace])
         for j, name in enumerate(joint_names):

@@ -1,7 +1,6 @@
 """Ground-truth occupancy: closed forms, meshes, and agreement with pybullet's renderings."""
 
 import numpy as np
-import pytest
 import trimesh
 
 from ffksm_lite.body import RobotBody

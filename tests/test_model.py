@@ -126,7 +126,7 @@ def test_training_runs_checkpoints_and_resumes_to_the_same_weights(tmp_path, sma
     with pytest.raises(Crash):
         train(small_dataset, tmp_path / "resumed", cfg, progress=False, callback=crash)
     resumed = train(small_dataset, tmp_path / "resumed", cfg, progress=False)  # continues from step 8
-    for a, b in zip(full.model.state_dict().values(), resumed.model.state_dict().values()):
+    for a, b in zip(full.model.state_dict().values(), resumed.model.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b)
     loaded = load_checkpoint(tmp_path / "full")
     torch.testing.assert_close(loaded.model.head_in.weight, full.model.head_in.weight)

@@ -1,0 +1,183 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 3. The self-model: a body learnt from silhouettes
+#
+# *Paper: Results, Fig. 1C; Methods "Model Architecture", "Resolving Initial Training Challenges";
+# Extended Data Fig. 3.*
+#
+# The Free Form Kinematic Self-Model (FFKSM) answers one question: given a 3D point and the joint
+# angles, is the robot there? It is trained only on the binary silhouettes of chapter 2: each
+# pixel's ray is sampled, the model's answers along it are summed into a predicted pixel, and the
+# sum is compared with the binary image.
+#
+# This chapter builds the pieces (the virtual frame X', the two encoders, the renderer), trains a
+# model on the book's Arm 2 data and compares its silhouettes with the truth and with the paper's
+# two baselines.
+
+# %% tags=["parameters"]
+profile = "book"
+run_dir = "../runs/book"
+
+# %%
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from ffksm_lite import viz
+from ffksm_lite.body import RobotBody
+from ffksm_lite.collect import book_dataset
+from ffksm_lite.evaluate import evaluate_model
+from ffksm_lite.model import FFKSM
+from ffksm_lite.notebooks import save_metrics
+from ffksm_lite.profiles import get_profile
+from ffksm_lite.render import render_om
+from ffksm_lite.train import TrainConfig, train
+from ffksm_lite.transforms import world_to_virtual
+
+P = get_profile(profile)
+run = Path(run_dir)
+ds = book_dataset("arm2", P.collect_samples, run / "datasets")
+robot = ds.robot
+print(f"{len(ds.indices('train'))} training images, {len(ds.indices('test'))} test images")
+
+# %% [markdown]
+# ## One camera, many viewpoints: the virtual frame X'
+#
+# The camera never moves, but the first two joints (yaw A0 and pitch A1) swing the rest of the arm
+# about J. Undoing them maps every query point into the frame those joints would have at zero,
+#
+# $$X' = R_{pitch}(A_1)^\top R_{yaw}(A_0)^\top (X - J),$$
+#
+# so in X' only A2 and A3 change the body, and the fixed camera looks at it from a different
+# direction in every frame. (The paper writes $X' = (R_{pitch}(A_1) R_{yaw}(A_0))^{-1} X$; read
+# literally that applies the yaw first, which is not what a yaw-then-pitch chain does; the order
+# here is checked against pybullet's link poses in `tests/test_transforms.py`.) Below: true body
+# points of three poses that share A2 and A3, in the world and in X'.
+
+# %%
+body = RobotBody(robot)
+rng = np.random.default_rng(0)
+poses = np.array([[0, 0, 40, -30], [60, 45, 40, -30], [-50, -70, 40, -30]], float)
+fig = plt.figure(figsize=(11, 4.5))
+for k, frame in enumerate(("world", "X'")):
+    ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+    for q in poses:
+        pts = body.sample_surface(np.radians(q), 600, rng, links=robot.moving_links)
+        if frame == "X'":
+            pts = world_to_virtual(pts, *np.radians(q[:2]), robot.J_world, robot.yaw_axis_world, robot.pitch_axis_world)
+        ax.scatter(*pts.T, s=2, label=str(q.astype(int)))
+    ax.set_title(f"true body points in the {frame} frame")
+    ax.set_box_aspect((1, 1, 1))
+    ax.legend(fontsize=7)
+fig.tight_layout()
+same_points = [world_to_virtual(body.sample_surface(np.radians(q), 200, np.random.default_rng(1), links=robot.moving_links),
+                                *np.radians(q[:2]), robot.J_world, robot.yaw_axis_world, robot.pitch_axis_world) for q in poses]
+spread_m = np.ptp(same_points, axis=0).max()
+print(f"the same surface points of the three poses differ in X' by at most {spread_m:.1e} m")
+assert spread_m < 1e-9
+
+# %% [markdown]
+# ## The network
+#
+# X' (scaled by the reach, 0.36 m, so that it lies in [-1, 1]) and (A2, A3) in radians are
+# positionally encoded with 5 frequencies (3 -> 33 and 2 -> 22 numbers), encoded to 128 features
+# each, concatenated and mapped to two outputs: a visibility in [0, 1] and a raw density B, with
+# density $= 1 - e^{-\mathrm{ReLU}(B)}$. The kinematic half is the same for every point of one
+# image, so it is computed once per image and folded into the first layer's bias.
+
+# %%
+model = FFKSM()
+print(model)
+print(f"{model.n_parameters()} parameters = {model.size_bytes() / 1000:.0f} KB as float32 (the paper's model: 333 KB)")
+assert model.size_bytes() <= 333_000
+
+# %% [markdown]
+# ## Rendering a pixel
+#
+# A pixel's ray is sampled only where it crosses the ball of radius 0.36 m around J (the robot
+# cannot be elsewhere); the paper's pixel is the sum over the samples of visibility x density.
+# Written as a Riemann sum in units of the paper's spacing (64 samples across the ball), the same
+# pixel comes out whatever the number of samples: training uses 24 stratified samples, evaluation
+# 64. For a ray crossing a 5 cm slab of full occupancy:
+
+# %%
+L, dt_ref = 0.72, 0.72 / 64
+for M in (16, 24, 64, 256):
+    t = (torch.arange(M) + 0.5) * (L / M)
+    occ = ((t > 0.30) & (t < 0.35)).float()
+    pix = render_om(occ[None], torch.where(occ > 0, torch.tensor(30.0), torch.tensor(-1.0))[None], torch.tensor([L / M]), dt_ref)
+    print(f"M = {M:3d} samples: pixel = {pix.item():.2f}")
+
+# %% [markdown]
+# ## Training
+#
+# Each step draws 32 training images and 64 rays from each, 15% of them starting on the
+# silhouette (silhouettes cover only 2 to 4% of a frame, and a model fed uniform rays collapses to
+# an all-black image). The paper's two tricks are on: the first 200 steps draw rays from the
+# central 50x50 crop only, and a model still predicting only black at step 500 is restarted.
+# Checkpoints are written every 500 steps; re-running this cell resumes.
+
+# %%
+cfg = TrainConfig(steps=P.train_steps, eval_every=max(P.train_steps // 8, 50), eval_images=16)
+losses = []
+sm = train(ds, run / "train_arm2", cfg, callback=lambda step, loss: losses.append(loss))
+
+# %%
+history = json.loads((run / "train_arm2" / "metrics.json").read_text())["history"]
+fig, ax = plt.subplots(1, 2, figsize=(11, 3.2))
+if losses:
+    ax[0].plot(np.convolve(losses, np.ones(25) / 25, mode="valid"))
+ax[0].set(xlabel="step", ylabel="training loss (ray MSE, smoothed)", yscale="log")
+ax[1].plot([h["wall_s"] / 60 for h in history], [h["val_mse"] for h in history], "o-")
+ax[1].set(xlabel="wall-clock minutes", ylabel="validation MSE (16 images, 64 samples)", yscale="log")
+fig.tight_layout()
+
+# %% [markdown]
+# ## Predicted and true silhouettes, and the baselines
+#
+# The paper's protocol on held-out test poses: per-pixel MSE against the binary image, for the
+# self-model (OM) and two baselines, Random Selection (a random training image) and Nearest
+# Neighbour (the training image with the nearest joint angles).
+
+# %%
+ev = evaluate_model(sm, ds, ds, n_images=P.eval_images)
+s = ev.summary()
+for k in ("OM", "NN", "RS", "black"):
+    print(f"{k:5s} test MSE {s[k]['mean']:.4f} +- {s[k]['sd']:.4f}  ({s[k]['n']} images)")
+print(f"OM / NN = {s['OM_over_NN']:.2f};  silhouette IoU of OM (threshold 0.5): {s['OM_iou']['mean']:.3f}")
+test_idx = ds.indices("test")[: P.eval_images]
+show = np.arange(min(6, len(test_idx)))
+fig = viz.show_images(
+    [*np.clip(ev.predictions[show], 0, 1), *ds.body_mask[test_idx[show]]],
+    [f"OM {np.round(ds.angles_deg[test_idx[i]]).astype(int)}" for i in show] + ["truth"] * len(show),
+    ncols=len(show), size=2.0, cmap="gray",
+)
+save_metrics(run, "03_self_model", {"profile": profile, "steps": P.train_steps, "train_minutes": history[-1]["wall_s"] / 60,
+                                    "train_images": int(len(ds.indices("train"))), **s})
+
+# %% [markdown]
+# ## The claim
+#
+# The self-model predicts unseen poses better than copying the nearest training pose. (The
+# paper's level is 0.45 x NN; reaching it on a CPU is the target of the training work, measured
+# in `benchmarks/selfmodel_eval.py` and reported in the README.)
+
+# %%
+assert s["OM"]["mean"] < s["black"]["mean"], "the model must not sit at the all-black image"
+assert s["OM"]["mean"] < s["NN"]["mean"], f"OM {s['OM']['mean']:.4f} does not beat NN {s['NN']['mean']:.4f}"
+print("claims hold")
