@@ -54,8 +54,8 @@ def rows(run: Path) -> list[list[str]]:
         where, src = f"{ev['machine']['cpu']}, {ev['date_utc'][:10]}", f"benchmarks/results/{name}"
         out.append(["test MSE, arm2 whole body: OM", "0.0046 (paper); <= 0.52 x NN (required)",
                     f"{ev['OM']['mean']:.4f} +- {ev['OM']['sd']:.4f} ({ev['OM_over_NN']:.2f} x NN)", scale, where, src])
-        for k, paper in (("NN", "0.0102 (authors' setup, measured here)"), ("RS", "0.032"), ("black", "0.0227")):
-            out.append([f"test MSE, arm2 whole body: {k}", paper, f"{ev[k]['mean']:.4f} +- {ev[k]['sd']:.4f}", scale, where, src])
+        for k, ref in (("NN", "0.0102"), ("RS", "0.032"), ("black", "0.0227")):
+            out.append([f"test MSE, arm2 whole body: {k}", f"{ref} (authors' code and robot, measured here)", f"{ev[k]['mean']:.4f} +- {ev[k]['sd']:.4f}", scale, where, src])
     if evaluated:
         ev = evaluated[0]
         out.append(["model size", "333 KB", f"{ev['size_bytes'] / 1000:.0f} KB ({ev['n_parameters']} float32 parameters)", "", "", "ffksm_lite.model"])
