@@ -84,15 +84,6 @@ class PinholeCamera:
         d_world /= np.linalg.norm(d_world, axis=1, keepdims=True)
         return np.broadcast_to(self.position_world, d_world.shape).copy(), d_world
 
-    def resized(self, width: int, height: int) -> "PinholeCamera":
-        """The same camera delivering images of another size (intrinsics scaled)."""
-        sx, sy = width / self.width, height / self.height
-        # Scale about the image's corner (pixel edges), which keeps a sampling offset proportional.
-        return PinholeCamera(
-            width, height, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5,
-            self.T_world_cam, self.near_m, self.far_m, self.fov_deg,
-        )
-
     def pybullet_view_matrix(self) -> list[float]:
         """pybullet's 16-float view matrix (column-major OpenGL world->eye)."""
         T_cam_gl = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL eye: x right, y up, looking along -z
