@@ -27,7 +27,7 @@ from .babble import BabbleSchedule, move_with_feedback, retreat
 from .backend import RobotBackend
 from .dataset import Dataset, assign_splits, load_dataset, robot_manifest, write_dataset, write_segmentation
 from .io import atomic_write_json, read_json
-from .records import KIND_COLLISION, KIND_SAMPLE, Record, RecordLayout, RecordWriter
+from .records import KIND_COLLISION, KIND_SAMPLE, Record, RecordLayout, RecordWriter, scan
 from .segment import SegmentConfig, segment_frames
 from .urdf import RobotModel
 
@@ -264,8 +264,6 @@ def _differences(have: str, want: str) -> str:
 
 
 def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, layout: RecordLayout) -> Dataset:
-    from .records import scan
-
     records = []
     for w in range(cfg.workers):
         records += scan(_log_path(out, w, cfg.workers), layout)[0]
