@@ -79,20 +79,32 @@ def build_parser() -> argparse.ArgumentParser:
     from .train import TrainConfig
 
     tc = TrainConfig()
-    p = sub.add_parser("train", help="train a self-model (FFKSM) on a dataset's silhouettes",
+    p = sub.add_parser("train", help="train a self-model (FFKSM) on a dataset's silhouettes (also under torchrun)",
                        description="Trains on the dataset's train split; RUN folder gets checkpoint.pt, config.json, metrics.json. "
-                       "Running the same command again resumes an interrupted run.")
+                       "Running the same command again resumes an interrupted run. Under torchrun "
+                       "(torchrun --nproc_per_node=N -m ffksm_lite train ...) the processes share each batch "
+                       "through DistributedDataParallel (NCCL on GPUs, gloo on CPUs).")
     p.add_argument("--dataset", type=Path, required=True, help="a finished, segmented dataset folder")
     p.add_argument("--out", type=Path, required=True, help="the run folder")
     p.add_argument("--steps", type=int, default=tc.steps, help=f"optimiser steps (default {tc.steps})")
     p.add_argument("--images-per-batch", type=int, default=tc.images_per_batch, help=f"images per step (default {tc.images_per_batch})")
     p.add_argument("--rays-per-image", type=int, default=tc.rays_per_image, help=f"rays per image per step (default {tc.rays_per_image})")
     p.add_argument("--samples-per-ray", type=int, default=tc.samples_per_ray, help=f"samples per ray in training (default {tc.samples_per_ray}; evaluation uses 64)")
+    p.add_argument("--silhouette-fraction", type=float, default=tc.silhouette_fraction,
+                   help=f"share of each image's rays started on its silhouette (default {tc.silhouette_fraction:g})")
+    p.add_argument("--warmup-steps", type=int, default=tc.warmup_steps, help=f"linear learning-rate warm-up (default {tc.warmup_steps})")
+    p.add_argument("--crop-steps", type=int, default=tc.crop_steps,
+                   help=f"the paper's trick: first N steps on the central crop (default {tc.crop_steps}; 0 disables)")
+    p.add_argument("--restart-check-step", type=int, default=tc.restart_check_step,
+                   help=f"the paper's trick: re-initialise a model predicting only black at this step (default {tc.restart_check_step}; 0 disables)")
     p.add_argument("--lr", type=float, default=tc.lr, help=f"peak learning rate of Adam (default {tc.lr:g})")
     p.add_argument("--target", choices=("body", "ee"), default="body", help="whole-body masks or end-effector masks (default body)")
     p.add_argument("--renderer", choices=("om", "vr", "vr_at"), default="om", help="OM (the paper's), VR or VR+AT (default om)")
     p.add_argument("--init-from", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
     p.add_argument("--seed", type=int, default=tc.seed, help=f"seed (default {tc.seed})")
+    p.add_argument("--bf16", choices=("auto", "on", "off"), default=tc.bf16,
+                   help="bfloat16 matmuls: auto = on CPUs with AMX units, off elsewhere (default auto)")
+    p.add_argument("--device", default=tc.device, help="cpu, cuda, cuda:N or auto (default auto: CUDA when present)")
     p.add_argument("--eval-every", type=int, default=tc.eval_every, help=f"validation MSE every N steps (default {tc.eval_every})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -158,9 +170,18 @@ def _cmd_train(args) -> int:
 
     cfg = TrainConfig(steps=args.steps, images_per_batch=args.images_per_batch, rays_per_image=args.rays_per_image,
                       samples_per_ray=args.samples_per_ray, lr=args.lr, target=args.target, renderer=args.renderer, seed=args.seed,
-                      eval_every=args.eval_every)
+                      eval_every=args.eval_every, silhouette_fraction=args.silhouette_fraction, crop_steps=args.crop_steps,
+                      restart_check_step=args.restart_check_step, warmup_steps=args.warmup_steps, bf16=args.bf16, device=args.device)
     log.info("train %s -> %s: %s", args.dataset, args.out, json.dumps(cfg.to_dict()))
     train(load_dataset(args.dataset), args.out, cfg, init_from=args.init_from, progress=not args.no_progress)
+    import torch.distributed as dist
+
+    if dist.is_initialized():  # under torchrun: wait for every rank, then leave the group
+        dist.barrier()
+        is_main = dist.get_rank() == 0
+        dist.destroy_process_group()
+        if not is_main:
+            return 0
     print(json.dumps(json.loads((args.out / "metrics.json").read_text())["history"][-1:]))
     return 0
 

@@ -5,6 +5,11 @@
 * Nearest Neighbour (NN): the training image whose joint angles are nearest (L2, degrees).
 * All black: the empty image, the level a collapsed model sits at.
 
+And in 3D, which the paper could not measure on a real robot (:func:`evaluate_3d`): the occupied
+points of the volume query against the simulator's true body at the same points, as voxel IoU
+and Chamfer distance in mm; and the end-effector model's estimate against forward kinematics
+(:func:`end_effector_errors_mm`).
+
 Scores are per test image (mean over its pixels); reported as mean and standard deviation.
 ``python -m ffksm_lite evaluate`` writes them as JSON.
 """
@@ -15,10 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .body import RobotBody
 from .dataset import Dataset
+from .query import VolumeConfig, chamfer_mm, end_effector_world, true_occupancy, volume_query, voxel_iou
 from .segment import mask_iou
 
-__all__ = ["nearest_neighbour_images", "baseline_mse", "summarise", "evaluate_model"]
+__all__ = ["nearest_neighbour_images", "baseline_mse", "summarise", "evaluate_model", "Evaluation3D", "evaluate_3d",
+           "choose_occupancy_threshold", "end_effector_errors_mm"]
 
 
 def nearest_neighbour_images(train_angles_deg: np.ndarray, query_angles_deg: np.ndarray, chunk: int = 512) -> np.ndarray:
@@ -81,3 +89,75 @@ def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body"
     pred = np.concatenate(preds)
     per["OM"] = ((pred - test_masks.astype(np.float32)) ** 2).mean(axis=(1, 2))
     return Evaluation(per, mask_iou(pred > 0.5, test_masks), pred)
+
+
+@dataclass
+class Evaluation3D:
+    iou: np.ndarray  # (N,) voxel IoU per pose
+    chamfer_mm: np.ndarray  # (N,)
+    threshold: float
+
+    def summary(self) -> dict:
+        finite = self.chamfer_mm[np.isfinite(self.chamfer_mm)]
+        return {"voxel_iou": {"mean": float(self.iou.mean()), "sd": float(self.iou.std()), "n": int(len(self.iou))},
+                "chamfer_mm": {"median": float(np.median(finite)) if len(finite) else float("inf"),
+                               "mean": float(finite.mean()) if len(finite) else float("inf"),
+                               "n_empty": int((~np.isfinite(self.chamfer_mm)).sum())},
+                "threshold": self.threshold}
+
+
+def evaluate_3d(sm, ds: Dataset, indices: np.ndarray, threshold: float, links: tuple[str, ...] | None = None,
+                config: VolumeConfig | None = None) -> Evaluation3D:
+    """Voxel IoU and Chamfer distance of the predicted body at the poses ``ds.angles_deg[indices]``.
+
+    The true body is the simulator's solid geometry of ``links`` (default: the links the
+    self-model models, those carried by the pitch joint), tested at the same 100x100x64 query
+    points; a point is predicted occupied when visibility * density exceeds ``threshold``.
+    """
+    body = RobotBody(ds.robot)
+    links = links or ds.robot.moving_links
+    cfg = VolumeConfig(**{**(config.__dict__ if config else {}), "threshold": threshold})
+    ious, chamfers = [], []
+    for i in indices:
+        v = volume_query(sm, ds.angles_deg[i], cfg)
+        truth = true_occupancy(body, v.points_world, ds.angles_deg[i], links)
+        ious.append(voxel_iou(v.occupied, truth))
+        chamfers.append(chamfer_mm(v.points_world[v.occupied], v.points_world[truth]))
+    return Evaluation3D(np.array(ious), np.array(chamfers), threshold)
+
+
+def choose_occupancy_threshold(sm, ds: Dataset, indices: np.ndarray, candidates=(0.02, 0.03, 0.05, 0.07, 0.1, 0.14, 0.2, 0.3, 0.5),
+                               links: tuple[str, ...] | None = None) -> tuple[float, dict]:
+    """The occupancy threshold with the best mean voxel IoU on ``indices`` (validation poses, never test ones).
+
+    The product visibility * density sums to about 1 along a ray through the body, so a point's
+    occupancy is about one over the number of samples the body spans on that ray (0.1 to 0.3
+    for this book's arms), not 1; a fixed 0.5 finds nothing. Returns (threshold, {threshold: IoU}).
+    """
+    body = RobotBody(ds.robot)
+    links = links or ds.robot.moving_links
+    scores = {float(t): [] for t in candidates}
+    for i in indices:
+        v = volume_query(sm, ds.angles_deg[i], VolumeConfig(threshold=min(candidates)))
+        truth = true_occupancy(body, v.points_world, ds.angles_deg[i], links)
+        for t in scores:
+            scores[t].append(voxel_iou(v.occupancy > t, truth))
+    mean = {t: float(np.mean(s)) for t, s in scores.items()}
+    return max(mean, key=mean.get), mean
+
+
+def end_effector_errors_mm(sm_ee, ds: Dataset, indices: np.ndarray, threshold: float,
+                           config: VolumeConfig | None = None) -> np.ndarray:
+    """Distance (mm) between the end-effector model's estimate and forward kinematics at each pose.
+
+    The estimate is the occupancy-weighted mean of the points the model calls occupied (the paper's
+    "mean of the occupied query points"); NaN where it calls nothing occupied.
+    """
+    cfg = VolumeConfig(**{**(config.__dict__ if config else {}), "threshold": threshold})
+    robot = ds.robot
+    out = []
+    for i in indices:
+        est = end_effector_world(sm_ee, ds.angles_deg[i], cfg)
+        true = robot.ee_position_world(np.radians(ds.angles_deg[i]))
+        out.append(1000.0 * float(np.linalg.norm(est - true)))
+    return np.array(out)

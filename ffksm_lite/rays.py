@@ -83,17 +83,16 @@ class RayGrid:
         return 2 * self.reach_m / 64
 
 
-def sample_along(grid: RayGrid, pixel_index: torch.Tensor, n_samples: int, generator: torch.Generator | None = None):
-    """Points on the rays of ``pixel_index`` (..., R): stratified if ``generator`` is given, else midpoints.
+def sample_along(grid: RayGrid, pixel_index: torch.Tensor, n_samples: int, jitter: torch.Tensor | None = None):
+    """Points on the rays of ``pixel_index`` (..., R): midpoints, or stratified by ``jitter``.
 
+    ``jitter`` (..., R, n_samples) in [0, 1) places sample k at fraction (k + jitter) of its
+    stratum (training draws it from a seeded generator); ``None`` takes the midpoints (k + 0.5).
     Returns X_world (..., R, n_samples, 3) and the spacing dt (..., R) of each ray's samples.
     """
     t0, t1 = grid.t_near[pixel_index], grid.t_far[pixel_index]
-    k = torch.arange(n_samples, dtype=t0.dtype)
-    if generator is None:
-        u = torch.full((*pixel_index.shape, n_samples), 0.5, dtype=t0.dtype)
-    else:
-        u = torch.rand((*pixel_index.shape, n_samples), generator=generator, dtype=t0.dtype)
+    k = torch.arange(n_samples, dtype=t0.dtype, device=t0.device)
+    u = torch.full((*pixel_index.shape, n_samples), 0.5, dtype=t0.dtype, device=t0.device) if jitter is None else jitter.to(t0)
     dt = (t1 - t0) / n_samples
     t = t0[..., None] + (k + u) * dt[..., None]  # (..., R, M)
     X = grid.origin + t[..., None] * grid.directions[pixel_index][..., None, :]

@@ -67,10 +67,13 @@ class SelfModel:
         return self.grid.height, self.grid.width
 
     def render_rays(self, angles_rad: torch.Tensor, pixel_index: torch.Tensor, n_samples: int,
-                    generator: torch.Generator | None = None) -> torch.Tensor:
-        """Pixels (B, R) of the rays ``pixel_index`` (B, R) in B images with angles (B, 4)."""
+                    jitter: torch.Tensor | None = None) -> torch.Tensor:
+        """Pixels (B, R) of the rays ``pixel_index`` (B, R) in B images with angles (B, 4).
+
+        ``jitter`` (B, R, n_samples): stratified sample positions (see :func:`~ffksm_lite.rays.sample_along`).
+        """
         B, R = pixel_index.shape
-        X, dt = sample_along(self.grid, pixel_index, n_samples, generator)  # (B, R, M, 3), (B, R)
+        X, dt = sample_along(self.grid, pixel_index, n_samples, jitter)  # (B, R, M, 3), (B, R)
         Xv = world_to_virtual_torch(X.reshape(B, R * n_samples, 3), angles_rad, self.J, self.yaw_axis, self.pitch_axis)
         vis, raw = self.model.points(Xv, self.model.image_bias(angles_rad[:, 2:4]))
         if vis.dtype in (torch.bfloat16, torch.float16):  # sum along rays in float32 under autocast
@@ -81,9 +84,9 @@ class SelfModel:
     def render_images(self, angles_deg, n_samples: int = 64, chunk_rays: int = 4096, fast: bool = True) -> torch.Tensor:
         """Whole silhouettes (B, H, W) at joint angles (B, 4) in degrees; rays that miss the ball are 0.
 
-        ``fast``: coarse to fine. A coarse pass (every 3rd pixel, 32 samples) finds where the
-        robot can be; only pixels within 3 pixels of a coarse pixel above 0.02 are rendered with
-        all ``n_samples``, the rest are 0. ``fast=False`` renders every pixel (the reference).
+        ``fast``: coarse to fine (:meth:`active_pixels`): only pixels near where a coarse pass
+        sees the robot are rendered with all ``n_samples``, the rest are 0. ``fast=False``
+        renders every pixel (the reference).
         """
         angles = torch.as_tensor(np.radians(np.asarray(angles_deg, dtype=np.float64)), dtype=torch.float32, device=self.device)
         angles = angles.reshape(-1, 4)
@@ -96,25 +99,36 @@ class SelfModel:
                 idx = hit_idx[s : s + chunk_rays]
                 out[:, idx] = self.render_rays(angles, idx.expand(len(angles), -1), n_samples)
             return out.view(-1, H, W)
-        stride, coarse_samples, threshold = 3, 32, 0.02
-        rows, cols = torch.meshgrid(torch.arange(1, H, stride), torch.arange(1, W, stride), indexing="ij")
-        coarse_idx = (rows * W + cols).reshape(-1).to(self.device)
-        coarse_idx = coarse_idx[hits[coarse_idx]]
-        coarse = self.render_rays(angles, coarse_idx.expand(len(angles), -1), coarse_samples)  # (B, n_coarse)
-        for b in range(len(angles)):
-            active = torch.zeros(H, W, dtype=torch.bool, device=self.device)
-            on = coarse_idx[coarse[b] > threshold]
-            if len(on) == 0:
-                continue
-            r, c = on // W, on % W
-            for dr in range(-stride, stride + 1):
-                for dc in range(-stride, stride + 1):
-                    active[(r + dr).clamp(0, H - 1), (c + dc).clamp(0, W - 1)] = True
-            idx = torch.nonzero(active.reshape(-1) & hits).squeeze(1)
+        for b, idx in enumerate(self.active_pixels(angles)):
             for s in range(0, len(idx), chunk_rays):
                 part = idx[s : s + chunk_rays]
                 out[b, part] = self.render_rays(angles[b : b + 1], part[None], n_samples)[0]
         return out.view(-1, H, W)
+
+    @torch.no_grad()
+    def active_pixels(self, angles_rad: torch.Tensor, stride: int = 3, n_samples: int = 32, threshold: float = 0.02,
+                      dilate_px: int = 3) -> list[torch.Tensor]:
+        """The coarse pass: for each pose (B, 4) in radians, the pixel indices worth rendering in full.
+
+        Every ``stride``-th pixel is rendered with ``n_samples`` samples; the pixels within
+        ``dilate_px`` of one above ``threshold`` (and on a ray that meets the ball) are returned.
+        """
+        H, W = self.image_shape
+        hits = self.grid.hits
+        rows, cols = torch.meshgrid(torch.arange(stride // 2, H, stride), torch.arange(stride // 2, W, stride), indexing="ij")
+        coarse_idx = (rows * W + cols).reshape(-1).to(self.device)
+        coarse_idx = coarse_idx[hits[coarse_idx]]
+        coarse = self.render_rays(angles_rad, coarse_idx.expand(len(angles_rad), -1), n_samples)
+        offsets = torch.arange(-dilate_px, dilate_px + 1, device=self.device)
+        out = []
+        for b in range(len(angles_rad)):
+            on = coarse_idx[coarse[b] > threshold]
+            r = ((on // W)[:, None, None] + offsets[None, :, None]).clamp(0, H - 1)
+            c = ((on % W)[:, None, None] + offsets[None, None, :]).clamp(0, W - 1)
+            active = torch.zeros(H * W, dtype=torch.bool, device=self.device)
+            active[(r * W + c).reshape(-1)] = True
+            out.append(torch.nonzero(active & hits).squeeze(1))
+        return out
 
     def occupancy(self, X_world: torch.Tensor, angles_rad: torch.Tensor) -> torch.Tensor:
         """Occupancy = visibility * density of world points (B, P, 3) at angles (B, 4); returns (B, P).

@@ -82,7 +82,7 @@ def test_ray_grid_chords_through_the_ball():
     X, dt = sample_along(g, torch.tensor([[centre]]), 8)
     dist = (X[0, 0] - torch.tensor([0.0, 0.0, 0.1])).norm(dim=-1)
     assert torch.all(dist <= 0.3 + 1e-6)
-    X2, _ = sample_along(g, torch.tensor([[centre]]), 8, torch.Generator().manual_seed(0))
+    X2, _ = sample_along(g, torch.tensor([[centre]]), 8, torch.rand((1, 1, 8), generator=torch.Generator().manual_seed(0)))
     assert torch.all((X2[0, 0] - torch.tensor([0.0, 0.0, 0.1])).norm(dim=-1) <= 0.3 + 1e-6)
 
 

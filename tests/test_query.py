@@ -1,0 +1,79 @@
+"""The volume query (plain and coarse-to-fine), the end-effector estimate and the 3D metrics."""
+
+import numpy as np
+import pytest
+import torch
+
+from ffksm_lite.model import FFKSM
+from ffksm_lite.query import VolumeConfig, chamfer_mm, end_effector_world, true_occupancy, volume_query, voxel_iou
+from ffksm_lite.selfmodel import Geometry, SelfModel
+
+
+def _ball_model(small_dataset, centre_virtual, radius_m=0.04):
+    """A self-model whose body is an analytic ball in X' (occupancy 0.25 inside, 0 outside)."""
+    sm = SelfModel(FFKSM(), Geometry.from_dataset(small_dataset))
+    centre = torch.tensor(centre_virtual, dtype=torch.float32)
+
+    def ball_points(X_virtual, image_bias):
+        inside = ((X_virtual - centre).norm(dim=-1) < radius_m).float()
+        return 0.25 * inside + 0.0 * image_bias[:, None, :1].sum(-1), torch.where(inside > 0, torch.tensor(30.0), torch.tensor(-1.0))
+
+    sm.model.points = ball_points
+    return sm
+
+
+def test_fast_volume_query_finds_the_same_occupied_points(small_dataset):
+    sm = _ball_model(small_dataset, [0.05, 0.0, 0.18])
+    for angles in ([10.0, 20.0, 0.0, 0.0], [-40.0, 60.0, 30.0, -20.0]):
+        plain = volume_query(sm, angles, VolumeConfig(threshold=0.1), fast=False)
+        fast = volume_query(sm, angles, VolumeConfig(threshold=0.1), fast=True)
+        assert plain.occupied.sum() > 50  # the ball is in view and sampled
+        np.testing.assert_array_equal(fast.occupied, plain.occupied)
+        assert fast.queried_rays.sum() < 0.5 * plain.queried_rays.sum()  # and it skipped most rays
+
+
+def test_end_effector_is_the_centre_of_the_occupied_ball(small_dataset):
+    """The ball sits at X' = c; in the world it is at J + R(A0, A1) c (closed form)."""
+    from ffksm_lite.transforms import rot_axis
+
+    c = np.array([0.05, 0.0, 0.18])
+    sm = _ball_model(small_dataset, c)
+    g = sm.geometry
+    for a0, a1 in ((0.0, 0.0), (30.0, -45.0)):
+        est = end_effector_world(sm, [a0, a1, 10.0, 10.0], VolumeConfig(threshold=0.1))
+        R = rot_axis(g.yaw_axis_world, np.radians(a0)) @ rot_axis(g.pitch_axis_world, np.radians(a1))
+        expected = g.J_world + R @ c
+        assert np.linalg.norm(est - expected) < 0.006  # within the spacing of the query points
+
+
+def test_nan_angles_are_refused(small_dataset):
+    sm = _ball_model(small_dataset, [0.05, 0.0, 0.18])
+    with pytest.raises(ValueError, match="finite"):
+        volume_query(sm, [0.0, np.nan, 0.0, 0.0])
+
+
+def test_true_occupancy_of_the_query_points_matches_the_simulators_mask(small_dataset):
+    """Rays whose query points hit the true moving body are (almost) the pixels of the exact mask."""
+    from ffksm_lite.body import RobotBody
+
+    sm = _ball_model(small_dataset, [0.0, 0.0, 0.0])
+    ds = small_dataset
+    i = int(ds.indices("train")[0])
+    v = volume_query(sm, ds.angles_deg[i], VolumeConfig(n_samples=128), fast=False)
+    truth = true_occupancy(RobotBody(ds.robot), v.points_world, ds.angles_deg[i], ds.robot.moving_links)
+    seen = truth.any(axis=1).reshape(ds.image_shape)
+    inter = (seen & ds.gt_body[i]).sum()
+    assert inter / (seen | ds.gt_body[i]).sum() > 0.85
+
+
+def test_metrics_closed_forms():
+    a = np.zeros((10, 10), bool)
+    b = np.zeros((10, 10), bool)
+    a[:4], b[2:6] = True, True
+    assert voxel_iou(a, b) == pytest.approx(20 / 60)
+    assert voxel_iou(a & False, b & False) == 1.0
+    p = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]])
+    q = np.array([[0.0, 0.0, 0.0]])
+    # p->q: (0 + 10 mm) / 2 = 5 mm; q->p: 0 mm; symmetric mean 2.5 mm
+    assert chamfer_mm(p, q) == pytest.approx(2.5)
+    assert chamfer_mm(p, q[:0]) == float("inf")
