@@ -9,3 +9,7 @@ chapters:
     title: "2. Segmentation"
   - file: 03_self_model
     title: "3. The self-model"
+  - file: 04_rendering_comparison
+    title: "4. OM against NeRF's renderers"
+  - file: 05_morphology_and_evaluation
+    title: "5. Morphology and evaluation"

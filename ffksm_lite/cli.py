@@ -117,6 +117,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--images", type=int, default=None, help="score only the first N test images")
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
 
+    from .shipped import RECIPES
+
+    p = sub.add_parser("ship", help="make one of the trained self-models shipped in data/checkpoints",
+                       description="Runs a recipe end to end: collects its dataset and a fresh test set in the simulator "
+                       "(under --cache), trains (resumable, under --runs), scores it in 2D and 3D and writes "
+                       "model.pt, config.json and metrics.json into data/checkpoints/NAME.")
+    p.add_argument("name", choices=tuple(RECIPES), help="which checkpoint")
+    p.add_argument("--cache", type=Path, default=Path("data/cache"), help="dataset folder (default data/cache)")
+    p.add_argument("--runs", type=Path, default=Path("runs/ship"), help="training runs folder (default runs/ship)")
+    p.add_argument("--out", type=Path, default=None, help="where NAME/ is written (default data/checkpoints)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
     p = sub.add_parser("export-urdf", help="write one of the book's arms as a URDF file",
                        description="Writes the URDF the package generates for a book arm, for use in other simulators.")
     p.add_argument("--robot", choices=("arm1", "arm2", "arm3"), required=True, help="which arm")
@@ -202,6 +214,15 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _cmd_ship(args) -> int:
+    from .shipped import ship
+
+    m = ship(args.name, args.out, args.cache, args.runs, progress=not args.no_progress)
+    print(json.dumps({"name": args.name, "OM": m["mse"]["OM"], "NN": m["mse"]["NN"], "OM_over_NN": m["mse"]["OM_over_NN"],
+                      "3d": m["3d"], "ee_error_mm": m.get("ee_error_mm")}))
+    return 0
+
+
 def _cmd_export_urdf(args) -> int:
     from .robots import make_arm
 
@@ -227,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     handlers = {"collect": _cmd_collect, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
-                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce}
+                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship}
     try:
         return handlers[args.verb](args)
     except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ValueError, FileNotFoundError) as exc:

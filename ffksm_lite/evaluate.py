@@ -22,7 +22,7 @@ import numpy as np
 
 from .body import RobotBody
 from .dataset import Dataset
-from .query import VolumeConfig, chamfer_mm, end_effector_world, true_occupancy, volume_query, voxel_iou
+from .query import EndEffectorConfig, EndEffectorModel, VolumeConfig, chamfer_mm, true_occupancy, volume_query, voxel_iou
 from .segment import mask_iou
 
 __all__ = ["nearest_neighbour_images", "baseline_mse", "summarise", "evaluate_model", "Evaluation3D", "evaluate_3d",
@@ -73,10 +73,14 @@ class Evaluation:
 
 
 def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body", n_images: int | None = None,
-                   n_samples: int = 64, seed: int = 0) -> Evaluation:
-    """OM and the baselines on ``test_ds``'s test split (or all of it if it has none), baselines drawn from ``train_ds``'s train split."""
+                   n_samples: int = 64, seed: int = 0, split: str | None = "test") -> Evaluation:
+    """OM and the baselines on ``test_ds``'s ``split`` (all its frames if None or if it has none that split).
+
+    The baselines draw from ``train_ds``'s train split. A freshly collected test set is scored
+    whole (``split=None``).
+    """
     masks_of = (lambda d: d.body_mask) if target == "body" else (lambda d: d.ee_mask)
-    test_idx = test_ds.indices("test")
+    test_idx = test_ds.indices(split) if split else np.arange(len(test_ds))
     if len(test_idx) == 0:
         test_idx = np.arange(len(test_ds))
     test_idx = test_idx[:n_images] if n_images else test_idx
@@ -146,18 +150,18 @@ def choose_occupancy_threshold(sm, ds: Dataset, indices: np.ndarray, candidates=
     return max(mean, key=mean.get), mean
 
 
-def end_effector_errors_mm(sm_ee, ds: Dataset, indices: np.ndarray, threshold: float,
-                           config: VolumeConfig | None = None) -> np.ndarray:
+def end_effector_errors_mm(sm_ee, ds: Dataset, indices: np.ndarray, threshold: float) -> np.ndarray:
     """Distance (mm) between the end-effector model's estimate and forward kinematics at each pose.
 
-    The estimate is the occupancy-weighted mean of the points the model calls occupied (the paper's
-    "mean of the occupied query points"); NaN where it calls nothing occupied.
+    The estimate is :class:`~ffksm_lite.query.EndEffectorModel`'s, the one IK uses: the
+    occupancy-weighted mean of the points the model calls occupied (the paper's "mean of the
+    occupied query points"); NaN where it calls nothing occupied.
     """
-    cfg = VolumeConfig(**{**(config.__dict__ if config else {}), "threshold": threshold})
+    ee = EndEffectorModel(sm_ee, EndEffectorConfig(threshold=threshold))
     robot = ds.robot
     out = []
     for i in indices:
-        est = end_effector_world(sm_ee, ds.angles_deg[i], cfg)
+        est = ee.world_np(ds.angles_deg[i])
         true = robot.ee_position_world(np.radians(ds.angles_deg[i]))
         out.append(1000.0 * float(np.linalg.norm(est - true)))
     return np.array(out)

@@ -22,15 +22,28 @@ class Profile:
     iou_frames: int  # frames scored against the exact masks in 02_segmentation
     train_steps: int  # optimiser steps of the self-model trained in 03_self_model
     eval_images: int  # test images scored in 03_self_model
+    ablation_steps: int  # steps of each run without the paper's tricks (03_self_model)
+    ablation_seeds: int  # seeds per variant of that comparison
+    compare_steps: int  # steps of each renderer's training in 04_rendering_comparison
+    compare_images: int  # test images scored there
+    fresh_poses: int  # fresh test poses collected and scored in 2D in 05_morphology_and_evaluation
+    poses_3d: int  # poses scored in 3D (voxel IoU, Chamfer) there
+    ee_poses: int  # poses scored for the end-effector error there
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
 PROFILES = {
-    "ci": Profile("ci", collect_samples=400, image_size=100, iou_frames=300, train_steps=300, eval_images=24),
-    "book": Profile("book", collect_samples=3000, image_size=100, iou_frames=500, train_steps=4000, eval_images=200),
-    "paper": Profile("paper", collect_samples=12000, image_size=100, iou_frames=2000, train_steps=20000, eval_images=2000),
+    "ci": Profile("ci", collect_samples=400, image_size=100, iou_frames=300, train_steps=300, eval_images=24,
+                  ablation_steps=120, ablation_seeds=1, compare_steps=200, compare_images=16,
+                  fresh_poses=40, poses_3d=4, ee_poses=20),
+    "book": Profile("book", collect_samples=3000, image_size=100, iou_frames=500, train_steps=4000, eval_images=200,
+                    ablation_steps=600, ablation_seeds=3, compare_steps=2000, compare_images=100,
+                    fresh_poses=300, poses_3d=50, ee_poses=200),
+    "paper": Profile("paper", collect_samples=12000, image_size=100, iou_frames=2000, train_steps=20000, eval_images=2000,
+                     ablation_steps=600, ablation_seeds=5, compare_steps=20000, compare_images=2000,
+                     fresh_poses=2000, poses_3d=200, ee_poses=1000),
 }
 
 

@@ -16,7 +16,13 @@ Two ways to answer the same question:
   ``benchmarks/volume_query.py`` times both.
 
 The end effector of an end-effector model (paper, Methods "Utilizing FFKSM for Joint Angle
-Optimization") is the mean of its occupied points; here each point weighs its occupancy.
+Optimization") is the mean of its occupied points; here each point weighs its occupancy above
+the threshold, so that the estimate moves continuously with the angles.
+:class:`EndEffectorModel` computes it on a grid of points fixed in the virtual frame X', where
+only A2 and A3 move the body: the coordinate features of those points are computed once, so
+one estimate costs only the predictive module's last layers, and it is differentiable in all
+four angles (A0 and A1 exactly, by rotating the X' estimate into the world; A2 and A3 through
+the network), which is what gradient IK needs.
 """
 
 from __future__ import annotations
@@ -28,10 +34,10 @@ import torch
 
 from .body import RobotBody
 from .model import density_from_raw
-from .rays import sample_along, world_to_virtual_torch
+from .rays import first_two_joints_rotation, sample_along, world_to_virtual_torch
 from .selfmodel import SelfModel
 
-__all__ = ["VolumeConfig", "Volume", "volume_query", "end_effector_world", "true_occupancy",
+__all__ = ["VolumeConfig", "Volume", "EndEffectorConfig", "EndEffectorModel", "volume_query", "end_effector_world", "true_occupancy",
            "voxel_iou", "chamfer_mm"]
 
 
@@ -72,11 +78,11 @@ class Volume:
         return self.points_world[self.occupied]
 
     def weighted_mean(self) -> np.ndarray:
-        """Occupancy-weighted mean of the occupied points (3,), NaN if none."""
+        """Mean of the occupied points (3,), each weighted by its occupancy above the threshold; NaN if none."""
         occ = self.occupied
         if not occ.any():
             return np.full(3, np.nan)
-        w = self.occupancy[occ]
+        w = self.occupancy[occ] - self.threshold
         return (self.points_world[occ] * w[:, None]).sum(0) / w.sum()
 
 
@@ -124,8 +130,95 @@ def volume_query(sm: SelfModel, angles_deg, config: VolumeConfig | None = None, 
 
 
 def end_effector_world(sm: SelfModel, angles_deg, config: VolumeConfig | None = None) -> np.ndarray:
-    """Where an end-effector self-model puts the end effector at one pose: (3,) world metres (NaN if nowhere)."""
+    """The end effector as the mean of the volume query's occupied points: (3,) world metres (NaN if nowhere)."""
     return volume_query(sm, angles_deg, config).weighted_mean()
+
+
+@dataclass(frozen=True)
+class EndEffectorConfig:
+    threshold: float  # occupancy above which a point counts (the one shipped with the model)
+    coarse_spacing_m: float = 0.015
+    fine_spacing_m: float = 0.004
+    fine_half_width_m: float = 0.036  # the fine cube around the coarse estimate
+    recentre_m: float = 0.008  # rebuild the fine cube when the estimate moves this far from its centre
+
+
+def _cube(centre: torch.Tensor, half_width: float, spacing: float) -> torch.Tensor:
+    n = int(round(2 * half_width / spacing)) + 1
+    a = torch.linspace(-half_width, half_width, n, device=centre.device)
+    g = torch.stack(torch.meshgrid(a, a, a, indexing="ij"), -1).reshape(-1, 3)
+    return g + centre
+
+
+class EndEffectorModel:
+    """Where an end-effector self-model believes the end effector is, differentiably (see the module docstring)."""
+
+    def __init__(self, sm: SelfModel, config: EndEffectorConfig):
+        self.sm, self.cfg = sm, config
+        reach = sm.model.config.reach_m
+        coarse = _cube(torch.zeros(3, device=sm.device), reach, config.coarse_spacing_m)
+        self.coarse = coarse[coarse.norm(dim=-1) <= reach]
+        with torch.no_grad():
+            self.coarse_features = self._features(self.coarse)
+        self.fine = None
+        self.fine_centre = None
+        self.fine_features = None
+
+    def _features(self, X_virtual: torch.Tensor) -> torch.Tensor:
+        """The coordinate half of the predictive module's first layer, W_c c(X'), for points (P, 3)."""
+        m = self.sm.model
+        from .model import positional_encoding
+
+        c = m.coord_encoder(positional_encoding(X_virtual / m.config.reach_m, m.config.n_frequencies))
+        return c @ m.head_in.weight[:, : m.config.coord_width].T
+
+    def _occupancy(self, features: torch.Tensor, a23_rad: torch.Tensor) -> torch.Tensor:
+        m = self.sm.model
+        out = m.head_rest(features + m.image_bias(a23_rad.reshape(1, 2)))
+        return torch.sigmoid(out[:, 0]) * density_from_raw(out[:, 1])
+
+    def _weighted_mean(self, X: torch.Tensor, occ: torch.Tensor) -> torch.Tensor:
+        # weights fall to zero at the threshold, so a point crossing it does not jump the mean
+        # and the gradient is that of the whole estimator (a hard mask's gradient missed 4/5 of it)
+        w = torch.relu(occ - self.cfg.threshold)
+        total = w.sum()
+        if total <= 0:
+            return torch.full((3,), float("nan"), device=X.device)
+        return (w[:, None] * X).sum(0) / total
+
+    @torch.no_grad()
+    def _locate(self, a23_rad: torch.Tensor) -> None:
+        centre = self._weighted_mean(self.coarse, self._occupancy(self.coarse_features, a23_rad))
+        if not torch.isfinite(centre).all():
+            self.fine = self.fine_centre = self.fine_features = None
+            return
+        self.fine_centre = centre
+        self.fine = _cube(centre, self.cfg.fine_half_width_m, self.cfg.fine_spacing_m)
+        self.fine_features = self._features(self.fine)
+
+    def virtual(self, a23_rad: torch.Tensor) -> torch.Tensor:
+        """The end effector in X' (3,) for angles (A2, A3) in radians; NaN if nothing is occupied."""
+        if self.fine is None:
+            self._locate(a23_rad.detach())
+        if self.fine is None:
+            return torch.full((3,), float("nan"), device=self.sm.device)
+        est = self._weighted_mean(self.fine, self._occupancy(self.fine_features, a23_rad))
+        if not torch.isfinite(est).all() or (est.detach() - self.fine_centre).norm() > self.cfg.recentre_m:
+            self._locate(a23_rad.detach())
+            if self.fine is None:
+                return torch.full((3,), float("nan"), device=self.sm.device)
+            est = self._weighted_mean(self.fine, self._occupancy(self.fine_features, a23_rad))
+        return est
+
+    def world(self, angles_rad: torch.Tensor) -> torch.Tensor:
+        """The end effector in the world (3,) for four angles (4,) in radians: J + R(A0, A1) e'(A2, A3)."""
+        R = first_two_joints_rotation(angles_rad.reshape(1, 4), self.sm.yaw_axis, self.sm.pitch_axis)[0]
+        return self.sm.J + R @ self.virtual(angles_rad[2:4])
+
+    @torch.no_grad()
+    def world_np(self, angles_deg) -> np.ndarray:
+        """:meth:`world` for angles in degrees, as numpy (3,) metres."""
+        return self.world(_angles_rad(angles_deg, self.sm.device)[0]).cpu().numpy().astype(np.float64)
 
 
 def true_occupancy(body: RobotBody, points_world: np.ndarray, angles_deg, links: tuple[str, ...]) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["show_images", "mask_comparison", "plot_joint_traces"]
+__all__ = ["show_images", "mask_comparison", "plot_joint_traces", "morphology_3d"]
 
 
 def show_images(images, titles=None, ncols: int = 6, size: float = 2.0, cmap=None, suptitle: str | None = None):
@@ -52,3 +52,17 @@ def plot_joint_traces(traces: dict, targets: dict, joint_names, tol_deg: float, 
         ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+def morphology_3d(ax, predicted_m: np.ndarray, true_m: np.ndarray, title: str = "", max_points: int = 4000, seed: int = 0):
+    """Paper Fig. 2B style on a 3D axis: predicted occupied points (green) over the true body (black)."""
+    rng = np.random.default_rng(seed)
+    for pts, colour, size, alpha in ((true_m, "k", 1.0, 0.25), (predicted_m, "tab:green", 2.0, 0.6)):
+        if len(pts) > max_points:
+            pts = pts[rng.choice(len(pts), max_points, replace=False)]
+        if len(pts):
+            ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=size, c=colour, alpha=alpha, depthshade=False)
+    ax.set(xlim=(-0.3, 0.3), ylim=(-0.3, 0.3), zlim=(0.0, 0.5), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+    ax.set_box_aspect((1, 1, 0.83))
+    ax.set_title(title, fontsize=8)
+    return ax

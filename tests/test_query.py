@@ -77,3 +77,43 @@ def test_metrics_closed_forms():
     # p->q: (0 + 10 mm) / 2 = 5 mm; q->p: 0 mm; symmetric mean 2.5 mm
     assert chamfer_mm(p, q) == pytest.approx(2.5)
     assert chamfer_mm(p, q[:0]) == float("inf")
+
+
+def test_end_effector_model_uses_the_models_own_occupancy_and_is_differentiable(small_dataset):
+    """Its cached-feature occupancy equals SelfModel.occupancy; its gradient matches finite differences."""
+    from ffksm_lite.model import ModelConfig
+    from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
+
+    torch.manual_seed(2)
+    sm = SelfModel(FFKSM(ModelConfig(init_density_bias=1.0)), Geometry.from_dataset(small_dataset))
+    ee = EndEffectorModel(sm, EndEffectorConfig(threshold=0.3))
+    X_virtual = ee.coarse[::50]
+    a23 = torch.tensor([0.3, -0.5])
+    with torch.no_grad():
+        cached = ee._occupancy(ee._features(X_virtual), a23)
+        plain = sm.occupancy((sm.J + X_virtual)[None], torch.tensor([[0.0, 0.0, 0.3, -0.5]]))[0]  # A0 = A1 = 0: X = J + X'
+    torch.testing.assert_close(cached, plain, atol=1e-5, rtol=1e-4)
+
+    # a compact blob whose centre c(A2, A3) is known: the estimate is J + R(A0, A1) c, and its gradient is right
+    def centre(a23):
+        return torch.stack([0.1 * torch.cos(a23[0]), 0.1 * torch.sin(a23[0]), 0.15 + 0.05 * a23[1]])
+
+    ee._features = lambda X: X
+    ee._occupancy = lambda X, a23: torch.exp(-((X - centre(a23)) ** 2).sum(-1) / 0.02**2)
+    ee.coarse_features, ee.fine = ee.coarse, None
+    a = torch.tensor([0.2, -0.3, 0.4, 0.1], requires_grad=True)
+    e = ee.world(a)
+    from ffksm_lite.rays import first_two_joints_rotation
+
+    with torch.no_grad():
+        expected = sm.J + first_two_joints_rotation(a[None], sm.yaw_axis, sm.pitch_axis)[0] @ centre(a[2:])
+    assert (e.detach() - expected).norm() < 1e-3
+    e.sum().backward()
+    fd = []
+    for j in range(4):
+        d = torch.zeros(4)
+        d[j] = 1e-3
+        with torch.no_grad():
+            fd.append(((ee.world(a + d) - ee.world(a - d)).sum() / 2e-3).item())
+    np.testing.assert_allclose(a.grad.numpy(), fd, rtol=0.02, atol=1e-4)
+    assert np.abs(fd).max() > 0.01

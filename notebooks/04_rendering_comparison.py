@@ -1,0 +1,125 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 4. Why not NeRF's renderer? OM against VR and VR+AT
+#
+# *Paper: Methods "Comparative Study with NeRF Rendering", Extended Data Fig. 2.*
+#
+# The self-model renders a pixel as the plain sum of visibility x density along its ray (OM). The
+# paper compares it with two renderers taken from NeRF, both using the density output alone:
+#
+# * **VR**, volume rendering without transmittance: pixel $= \sum_k \sigma_k$;
+# * **VR+AT**, NeRF's compositing with accumulated transmittance:
+#   $\alpha_k = 1 - e^{-\mathrm{ReLU}(B_k)\,\delta}$, $T_k = \prod_{j<k}(1-\alpha_j)$,
+#   pixel $= \sum_k T_k \alpha_k$.
+#
+# The paper reports that both produce only black images. Here the three are trained with the same
+# budget, data, seed and tricks, and scored on the same test poses.
+
+# %% tags=["parameters"]
+profile = "book"
+run_dir = "../runs/book"
+
+# %%
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ffksm_lite import viz
+from ffksm_lite.collect import book_dataset
+from ffksm_lite.evaluate import evaluate_model
+from ffksm_lite.notebooks import save_metrics
+from ffksm_lite.profiles import get_profile
+from ffksm_lite.render import RENDERERS
+from ffksm_lite.train import TrainConfig, train
+
+P = get_profile(profile)
+run = Path(run_dir)
+ds = book_dataset("arm2", P.collect_samples, run / "datasets")
+print(f"{len(ds.indices('train'))} training images; {P.compare_steps} steps per renderer")
+for name, fn in RENDERERS.items():
+    print(f"--- {name}: {fn.__doc__.splitlines()[0]}")
+
+# %% [markdown]
+# ## Same budget, same seed
+#
+# Only the renderer differs. The restart trick applies to all three (a model still black at the
+# check is re-initialised, at most three times); the number of restarts is part of the result.
+
+# %%
+results, predictions = {}, {}
+for name in RENDERERS:
+    cfg = TrainConfig(steps=P.compare_steps, renderer=name, eval_every=max(P.compare_steps // 4, 50))
+    folder = run / "renderers" / name
+    sm = train(ds, folder, cfg)
+    metrics = json.loads((folder / "metrics.json").read_text())
+    ev = evaluate_model(sm, ds, ds, n_images=P.compare_images)
+    s = ev.summary()
+    results[name] = {"mse": s["OM"], "iou": s["OM_iou"], "restarts": metrics["restarts"], "history": metrics["history"],
+                     "peak_pixel": float(ev.predictions.max()), "train_minutes": metrics["history"][-1]["train_s"] / 60}
+    predictions[name] = ev.predictions
+baselines = {k: s[k] for k in ("NN", "RS", "black")}
+
+# %%
+for name, r in results.items():
+    print(f"{name:6s} test MSE {r['mse']['mean']:.4f} +- {r['mse']['sd']:.4f}   IoU {r['iou']['mean']:.3f}   "
+          f"brightest pixel {r['peak_pixel']:.2f}   restarts {r['restarts']}   {r['train_minutes']:.1f} min")
+for k, v in baselines.items():
+    print(f"{k:6s} test MSE {v['mean']:.4f}")
+
+# %%
+test_idx = ds.indices("test")[: P.compare_images]
+show = np.arange(min(5, len(test_idx)))
+images, titles = [], []
+for name in RENDERERS:
+    images += list(np.clip(predictions[name][show], 0, 1))
+    titles += [name.upper().replace("_", "+")] * len(show)
+images += list(ds.body_mask[test_idx[show]])
+titles += ["truth"] * len(show)
+fig = viz.show_images(images, titles, ncols=len(show), size=1.9, cmap="gray")
+
+# %%
+fig, ax = plt.subplots(figsize=(6, 3.2))
+names = list(results) + list(baselines)
+means = [results[n]["mse"]["mean"] for n in results] + [baselines[k]["mean"] for k in baselines]
+sds = [results[n]["mse"]["sd"] for n in results] + [baselines[k]["sd"] for k in baselines]
+ax.bar([n.upper().replace("_", "+") for n in names], means, yerr=sds, capsize=4, color=["C2", "C0", "C1", "grey", "grey", "k"])
+ax.set(ylabel="test MSE per pixel", title=f"same budget: {P.compare_steps} steps ({profile} profile)")
+fig.tight_layout()
+save_metrics(run, "04_rendering_comparison", {"profile": profile, "steps": P.compare_steps, "test_images": int(len(test_idx)),
+                                              "renderers": {k: {kk: vv for kk, vv in v.items() if kk != "history"} for k, v in results.items()},
+                                              "baselines": baselines})
+
+# %% [markdown]
+# ## What this shows
+#
+# A renderer "learnt nothing" if its brightest predicted pixel stays below the black threshold
+# (0.05): its test MSE is then the all-black image's. The cell below says, from the numbers above,
+# which renderers learnt something at this budget. Why they can differ: VR sums density alone, so
+# a ray's pixel grows with the length of body it crosses and the model must thin its density out
+# along long chords; VR+AT saturates at 1 and passes gradient only to samples in front of the
+# first dense one. OM's visibility output lets the model decide, per point, how much of the
+# body's density each ray counts. The claim asserted is the one that must hold for the book:
+# OM learns the body and is at least as good as the better of the two NeRF renderers.
+
+# %%
+black = baselines["black"]["mean"]
+for name, r in results.items():
+    learnt = r["peak_pixel"] >= 0.05
+    print(f"{name}: {'learnt something' if learnt else 'only black'} (MSE {r['mse']['mean']:.4f} vs black {black:.4f})")
+assert results["om"]["mse"]["mean"] < black, "OM must learn the body"
+assert results["om"]["mse"]["mean"] <= min(results["vr"]["mse"]["mean"], results["vr_at"]["mse"]["mean"]), "OM is beaten by a NeRF renderer"
+print("claims hold")
