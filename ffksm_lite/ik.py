@@ -1,0 +1,162 @@
+"""Gradient IK through the end-effector self-model, and the paper's spiral (Methods "Generation of
+Spiral Trajectory", "Utilizing FFKSM for Joint Angle Optimization"; Extended Data Fig. 4).
+
+The self-model is the only kinematics used: the end effector is
+:class:`~ffksm_lite.query.EndEffectorModel`'s estimate (the mean of the end-effector model's
+occupied points), differentiable in the four joint angles. For one target, Adam (lr 0.04, on the
+angles in radians) lowers the squared distance until it is below ``loss_threshold_m2`` (the
+paper's 1e-5) or 1000 iterations pass; the angles are clipped to the joint limits after every step.
+Along a trajectory each target starts from the previous solution (warm start), which also picks,
+among the configurations that reach a point, the one nearest the previous configuration; the
+first target tries a few starts and keeps the converged one nearest the start configuration.
+
+The spiral, in the paper's robot frame (1000 points, t from 0 to 4 pi; the paper's third
+equation says y but means z):
+
+    x = 0.01 t + 0.02,   y = 0.008 t sin t,   z = 0.008 t cos t + 0.08      (metres)
+
+Its x starts 2 cm from the paper's robot's origin, which the book's arms cannot reach (their end
+effector stays 0.137 to 0.319 m from J). :data:`SPIRAL_OFFSET_M` moves it into the book's Arm 2
+workspace, in front of the arm; ``tests/test_ik.py`` checks that the true kinematics reaches
+every point of the placed spiral within the joint limits.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from .query import EndEffectorModel
+
+__all__ = ["spiral_paper_frame", "SPIRAL_OFFSET_M", "spiral_world", "IKConfig", "IKResult", "solve_ik", "solve_trajectory",
+           "execute_trajectory"]
+
+log = logging.getLogger(__name__)
+
+# Where the paper's spiral goes in the book's world: 8 cm further out in x and 14 cm up. Its near
+# end (0.10 m, 0, 0.22 m) is 0.156 m from J, its far points 0.316 m (the reach is 0.137 to
+# 0.319 m); true-kinematics IK reaches it all with A2 and A3 at most 84 deg (6 deg inside the
+# limits). Offsets (0.10, 0, 0.12) and (0.05, 0, 0.14) needed A3 or A2 within 2 deg of a limit;
+# (0.06, 0, 0.16) left points unreachable.
+SPIRAL_OFFSET_M = (0.08, 0.0, 0.14)
+
+
+def spiral_paper_frame(n_points: int = 1000) -> np.ndarray:
+    """The paper's spiral (n, 3) in metres, in the paper's robot frame."""
+    t = np.linspace(0.0, 4.0 * np.pi, n_points)
+    return np.stack([0.01 * t + 0.02, 0.008 * t * np.sin(t), 0.008 * t * np.cos(t) + 0.08], axis=1)
+
+
+def spiral_world(n_points: int = 1000, offset_m=SPIRAL_OFFSET_M) -> np.ndarray:
+    """The spiral placed in the book's world frame (n, 3) metres."""
+    return spiral_paper_frame(n_points) + np.asarray(offset_m, dtype=float)
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    lr: float = 0.04
+    loss_threshold_m2: float = 1e-5  # squared distance to the target, m^2 (3.2 mm)
+    max_iterations: int = 1000
+    limits_deg: tuple[float, float] = (-90.0, 90.0)
+    first_starts: int = 8  # starts tried for the first target of a trajectory
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class IKResult:
+    angles_deg: np.ndarray  # (4,)
+    loss_m2: float
+    iterations: int
+    converged: bool
+    predicted_world: np.ndarray  # (3,) where the self-model puts the end effector at the solution
+
+
+def solve_ik(ee: EndEffectorModel, target_world, start_deg, config: IKConfig | None = None) -> IKResult:
+    """Joint angles whose self-model end effector reaches ``target_world`` (3,), from ``start_deg`` (4,)."""
+    cfg = config or IKConfig()
+    target = torch.as_tensor(np.asarray(target_world, dtype=np.float64), dtype=torch.float32, device=ee.sm.device)
+    start = np.asarray(start_deg, dtype=np.float64)
+    if start.shape != (4,) or not np.all(np.isfinite(start)) or not np.all(np.isfinite(target_world)):
+        raise ValueError(f"IK needs 4 finite start angles and a finite 3D target, got {start.tolist()} and {np.asarray(target_world).tolist()}")
+    lo, hi = np.radians(cfg.limits_deg)
+    a = torch.tensor(np.radians(np.clip(start, *cfg.limits_deg)), dtype=torch.float32, device=ee.sm.device, requires_grad=True)
+    opt = torch.optim.Adam([a], lr=cfg.lr)
+    loss_v, it, best = float("inf"), 0, (float("inf"), a.detach().clone())
+    for it in range(cfg.max_iterations + 1):
+        e = ee.world(a)
+        loss = ((e - target) ** 2).sum()
+        loss_v = float(loss.detach())
+        if not np.isfinite(loss_v):  # the model sees no end effector here: step back to the best point
+            with torch.no_grad():
+                a.copy_(best[1])
+            break
+        if loss_v < best[0]:
+            best = (loss_v, a.detach().clone())
+        if loss_v < cfg.loss_threshold_m2 or it == cfg.max_iterations:
+            break
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        with torch.no_grad():
+            a.clamp_(lo, hi)
+    loss_v, sol = best
+    with torch.no_grad():
+        pred = ee.world(sol).cpu().numpy().astype(np.float64)
+    return IKResult(np.degrees(sol.cpu().numpy().astype(np.float64)), loss_v, it, loss_v < cfg.loss_threshold_m2, pred)
+
+
+def solve_trajectory(ee: EndEffectorModel, targets_world: np.ndarray, start_deg, config: IKConfig | None = None,
+                     progress: bool = True) -> dict:
+    """IK for every target (N, 3) in order, each warm-started from the previous solution.
+
+    Returns a dict of arrays: ``angles_deg`` (N, 4), ``predicted_world`` (N, 3), ``loss_m2``,
+    ``iterations``, ``converged`` (N,), and ``seconds`` (the whole solve).
+    """
+    cfg = config or IKConfig()
+    targets = np.asarray(targets_world, dtype=np.float64)
+    start = np.asarray(start_deg, dtype=np.float64)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(cfg.seed)
+    starts = [start] + [rng.uniform(*cfg.limits_deg, 4) for _ in range(cfg.first_starts - 1)]
+    tries = [solve_ik(ee, targets[0], s, cfg) for s in starts]
+    ok = [r for r in tries if r.converged] or sorted(tries, key=lambda r: r.loss_m2)[:1]
+    first = min(ok, key=lambda r: float(np.linalg.norm(r.angles_deg - start)))
+    results = [first]
+    for target in tqdm(targets[1:], desc="IK", unit="point", disable=not progress):
+        results.append(solve_ik(ee, target, results[-1].angles_deg, cfg))
+    return {
+        "angles_deg": np.stack([r.angles_deg for r in results]),
+        "predicted_world": np.stack([r.predicted_world for r in results]),
+        "loss_m2": np.array([r.loss_m2 for r in results]),
+        "iterations": np.array([r.iterations for r in results]),
+        "converged": np.array([r.converged for r in results]),
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def execute_trajectory(backend, robot, angles_deg: np.ndarray, tol_deg: float = 0.1, timeout_s: float = 1.0,
+                       poll_s: float = 1.0 / 240.0, progress: bool = True) -> dict:
+    """Drive ``backend`` through the joint trajectory (N, 4); the true end effector at each waypoint.
+
+    Each waypoint is commanded and held until every joint is within ``tol_deg`` (or ``timeout_s``
+    passes: a waypoint not reached, e.g. blocked); then the joints are read and the end effector
+    is computed from them by forward kinematics. Returns ``measured_deg`` (N, 4),
+    ``true_world`` (N, 3) and ``reached`` (N,).
+    """
+    from .babble import move_with_feedback
+
+    measured, true, reached = [], [], []
+    for q in tqdm(np.asarray(angles_deg, dtype=np.float64), desc="execute", unit="waypoint", disable=not progress):
+        res = move_with_feedback(backend, q, tol_deg, timeout_s, poll_s)
+        measured.append(res.angles_deg)
+        true.append(robot.ee_position_world(np.radians(res.angles_deg)))
+        reached.append(res.reached)
+    return {"measured_deg": np.array(measured), "true_world": np.array(true), "reached": np.array(reached)}
