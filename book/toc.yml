@@ -13,3 +13,5 @@ chapters:
     title: "4. OM against NeRF's renderers"
   - file: 05_morphology_and_evaluation
     title: "5. Morphology and evaluation"
+  - file: 06_ik_spiral
+    title: "6. IK along the spiral"

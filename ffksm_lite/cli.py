@@ -129,6 +129,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="where NAME/ is written (default data/checkpoints)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
+    p = sub.add_parser("ik", help="follow the paper's spiral by gradient IK through an end-effector self-model",
+                       description="Solves IK for every spiral point through a shipped end-effector model (warm starts), "
+                       "executes the joint trajectory on the simulated arm and reports the true end-effector error in mm.")
+    p.add_argument("--model", default="arm2_ee", choices=tuple(n for n, r in RECIPES.items() if r.target == "ee"),
+                   help="shipped end-effector model (default arm2_ee)")
+    p.add_argument("--points", type=int, default=1000, help="points along the spiral (default 1000, the paper's)")
+    p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
     p = sub.add_parser("export-urdf", help="write one of the book's arms as a URDF file",
                        description="Writes the URDF the package generates for a book arm, for use in other simulators.")
     p.add_argument("--robot", choices=("arm1", "arm2", "arm3"), required=True, help="which arm")
@@ -223,6 +232,18 @@ def _cmd_ship(args) -> int:
     return 0
 
 
+def _cmd_ik(args) -> int:
+    from .ik import spiral_experiment
+    from .io import atomic_write_json
+    from .machine import machine_info
+
+    summary = {**spiral_experiment(args.model, args.points, progress=not args.no_progress)["summary"], "machine": machine_info()}
+    if args.out:
+        atomic_write_json(args.out, summary)
+    print(json.dumps(summary))
+    return 0
+
+
 def _cmd_export_urdf(args) -> int:
     from .robots import make_arm
 
@@ -248,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     handlers = {"collect": _cmd_collect, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
-                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship}
+                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik}
     try:
         return handlers[args.verb](args)
     except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ValueError, FileNotFoundError) as exc:

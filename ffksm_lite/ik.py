@@ -160,3 +160,37 @@ def execute_trajectory(backend, robot, angles_deg: np.ndarray, tol_deg: float = 
         true.append(robot.ee_position_world(np.radians(res.angles_deg)))
         reached.append(res.reached)
     return {"measured_deg": np.array(measured), "true_world": np.array(true), "reached": np.array(reached)}
+
+
+def spiral_experiment(model: str = "arm2_ee", n_points: int = 1000, config: IKConfig | None = None,
+                      start_deg=(0.0, 30.0, 45.0, 45.0), progress: bool = True) -> dict:
+    """The book's spiral experiment: IK through a shipped end-effector model, executed on the true arm.
+
+    Returns the targets, the solution, the self-model's belief and the true path, the true
+    error in mm (median, 90th percentile, max) and the solve time.
+    """
+    from .query import EndEffectorConfig
+    from .robots import load_robot
+    from .shipped import load_shipped
+    from .sim import SimBackend
+
+    sm, meta = load_shipped(model)
+    ee = EndEffectorModel(sm, EndEffectorConfig(threshold=meta["occupancy_threshold"]["chosen"]))
+    targets = spiral_world(n_points)
+    sol = solve_trajectory(ee, targets, np.asarray(start_deg, float), config, progress)
+    robot = load_robot(meta["recipe"]["robot"])
+    with SimBackend(robot) as sim:
+        sim.set_joints_deg(sol["angles_deg"][0])
+        run = execute_trajectory(sim, robot, sol["angles_deg"], progress=progress)
+    err_true = 1000 * np.linalg.norm(run["true_world"] - targets, axis=1)
+    err_belief = 1000 * np.linalg.norm(sol["predicted_world"] - targets, axis=1)
+    model_vs_truth = 1000 * np.linalg.norm(sol["predicted_world"] - run["true_world"], axis=1)
+    summary = {
+        "model": model, "points": n_points, "offset_m": list(SPIRAL_OFFSET_M), "ik": (config or IKConfig()).to_dict(),
+        "solve_seconds": sol["seconds"], "converged_fraction": float(sol["converged"].mean()),
+        "iterations_mean": float(sol["iterations"].mean()), "waypoints_reached_fraction": float(run["reached"].mean()),
+        "true_error_mm": {"median": float(np.median(err_true)), "p90": float(np.percentile(err_true, 90)), "max": float(err_true.max())},
+        "belief_error_mm": {"median": float(np.median(err_belief)), "p90": float(np.percentile(err_belief, 90))},
+        "belief_vs_truth_mm": {"median": float(np.median(model_vs_truth)), "p90": float(np.percentile(model_vs_truth, 90))},
+    }
+    return {"summary": summary, "targets": targets, "solution": sol, "execution": run, "true_error_mm": err_true}

@@ -29,6 +29,7 @@ class Profile:
     fresh_poses: int  # fresh test poses collected and scored in 2D in 05_morphology_and_evaluation
     poses_3d: int  # poses scored in 3D (voxel IoU, Chamfer) there
     ee_poses: int  # poses scored for the end-effector error there
+    spiral_points: int  # points of the spiral solved and executed in 06_ik_spiral
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -37,13 +38,13 @@ class Profile:
 PROFILES = {
     "ci": Profile("ci", collect_samples=400, image_size=100, iou_frames=300, train_steps=300, eval_images=24,
                   ablation_steps=120, ablation_seeds=1, compare_steps=200, compare_images=16,
-                  fresh_poses=40, poses_3d=4, ee_poses=20),
+                  fresh_poses=40, poses_3d=4, ee_poses=20, spiral_points=200),
     "book": Profile("book", collect_samples=3000, image_size=100, iou_frames=500, train_steps=4000, eval_images=200,
                     ablation_steps=600, ablation_seeds=3, compare_steps=2000, compare_images=100,
-                    fresh_poses=300, poses_3d=50, ee_poses=200),
+                    fresh_poses=300, poses_3d=50, ee_poses=200, spiral_points=1000),
     "paper": Profile("paper", collect_samples=12000, image_size=100, iou_frames=2000, train_steps=20000, eval_images=2000,
                      ablation_steps=600, ablation_seeds=5, compare_steps=20000, compare_images=2000,
-                     fresh_poses=2000, poses_3d=200, ee_poses=1000),
+                     fresh_poses=2000, poses_3d=200, ee_poses=1000, spiral_points=1000),
 }
 
 

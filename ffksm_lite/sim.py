@@ -235,8 +235,16 @@ class SimBackend:
             self.client.resetJointState(self.robot_id, self._joint_index[name], float(np.radians(q[k])))
         self.command_joints_deg(q)
 
+    def add_box(self, center_m, size_m, rgba=(0.85, 0.35, 0.2, 1.0)) -> int:
+        """A static box obstacle (a planning scene's); returns its pybullet body id."""
+        c = self.client
+        half = [float(v) / 2 for v in size_m]
+        col = c.createCollisionShape(self._pb.GEOM_BOX, halfExtents=half)
+        vis = c.createVisualShape(self._pb.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba))
+        return c.createMultiBody(0, col, vis, basePosition=[float(v) for v in center_m])
+
     def in_collision(self, margin_m: float = 0.0) -> bool:
-        """Whether the robot touches the ground (other than its base) or itself, at this instant."""
+        """Whether the robot touches the ground (other than its base), an obstacle or itself, at this instant."""
         c = self.client
         c.performCollisionDetection()
         for pt in c.getContactPoints(bodyA=self.robot_id):

@@ -1,0 +1,112 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 6. Following a spiral with the self-model as the only kinematics
+#
+# *Paper: Results "Motion Planning" (Fig. 3a); Methods "Generation of Spiral Trajectory",
+# "Utilizing FFKSM for Joint Angle Optimization"; Extended Data Fig. 4.*
+#
+# The robot has no kinematic equations, only its end-effector self-model (chapter 5): where it
+# believes its end effector is, for any joint angles, differentiably. Inverse kinematics is then
+# gradient descent on the angles: Adam (lr 0.04) lowers the squared distance between the believed
+# end effector and the target until it is below 1e-5 m^2, or 1000 iterations pass. Along the
+# spiral each point starts from the previous solution.
+#
+# What the paper could not do on hardware, the simulator can: execute the solved joint trajectory
+# on the true arm and measure, by forward kinematics, how far the real end effector is from the
+# spiral.
+
+# %% tags=["parameters"]
+profile = "book"
+run_dir = "../runs/book"
+
+# %%
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ffksm_lite.ik import SPIRAL_OFFSET_M, spiral_experiment, spiral_paper_frame
+from ffksm_lite.notebooks import save_metrics
+from ffksm_lite.profiles import get_profile
+
+P = get_profile(profile)
+run = Path(run_dir)
+
+# %% [markdown]
+# ## The spiral (Extended Data Fig. 4)
+#
+# 1000 points, t from 0 to 4 pi: x = 0.01 t + 0.02, y = 0.008 t sin t, z = 0.008 t cos t + 0.08
+# (the paper prints the third as y; it means z). It is given in the paper robot's frame, and its
+# near end is closer to the base than the book's arm can reach, so the book moves it by a fixed
+# offset into Arm 2's workspace (checked against the true kinematics in `tests/test_ik.py`).
+
+# %%
+spiral = spiral_paper_frame(1000)
+fig = plt.figure(figsize=(4.5, 4))
+ax = fig.add_subplot(projection="3d")
+ax.plot(*spiral.T, lw=1)
+ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title="the paper's spiral (its robot's frame)")
+print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
+
+# %% [markdown]
+# ## Solve, then execute on the true arm
+
+# %%
+n_points = P.spiral_points
+result = spiral_experiment("arm2_ee", n_points)
+s = result["summary"]
+print(f"{n_points} points solved in {s['solve_seconds']:.1f} s ({s['iterations_mean']:.1f} iterations per point, "
+      f"{100 * s['converged_fraction']:.0f}% below the loss threshold)")
+print(f"true end-effector error: median {s['true_error_mm']['median']:.1f} mm, 90th percentile {s['true_error_mm']['p90']:.1f} mm, "
+      f"max {s['true_error_mm']['max']:.1f} mm")
+print(f"what the self-model believed: median {s['belief_error_mm']['median']:.1f} mm from the target; "
+      f"belief vs truth median {s['belief_vs_truth_mm']['median']:.1f} mm")
+
+# %%
+targets, belief, true = result["targets"], result["solution"]["predicted_world"], result["execution"]["true_world"]
+fig = plt.figure(figsize=(12, 4))
+ax = fig.add_subplot(1, 2, 1, projection="3d")
+ax.plot(*targets.T, "k-", lw=1, label="target")
+ax.plot(*belief.T, "g--", lw=1, label="self-model's belief")
+ax.plot(*true.T, "r-", lw=1, label="true path (FK)")
+ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+ax.legend(fontsize=7)
+ax = fig.add_subplot(1, 2, 2)
+q = result["execution"]["measured_deg"]
+for j in range(4):
+    ax.plot(q[:, j], label=f"A{j}")
+ax.set(xlabel="spiral point", ylabel="joint angle (deg)", title="executed joint trajectory")
+ax.legend(fontsize=7)
+fig.tight_layout()
+
+# %%
+fig, ax = plt.subplots(figsize=(6, 2.8))
+ax.plot(result["true_error_mm"])
+ax.set(xlabel="spiral point", ylabel="true error (mm)", yscale="log")
+fig.tight_layout()
+save_metrics(run, "06_ik_spiral", {"profile": profile, **s})
+
+# %% [markdown]
+# ## The claim
+#
+# The true end effector follows the spiral: median error under 20 mm at any profile (the authors'
+# own stored end-effector comparisons show 14 to 21 mm; the book's target is 5 mm median and
+# 10 mm 90th percentile, reported in the README with the measured figures), and every waypoint was
+# reached by the simulated motors.
+
+# %%
+assert s["waypoints_reached_fraction"] == 1.0, "a waypoint was not reached on the true arm"
+assert s["true_error_mm"]["median"] < 20.0, f"median true error {s['true_error_mm']['median']:.1f} mm"
+print("claims hold")
