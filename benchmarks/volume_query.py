@@ -60,7 +60,7 @@ def main() -> None:
         occupied.append(int(ref.sum()))
         for name, (cfg, fast) in variants.items():
             volume_query(sm, pose, cfg, fast=fast)  # warm-up
-            seconds[name] += _time(lambda cfg=cfg, fast=fast: volume_query(sm, pose, cfg, fast=fast), 2)
+            seconds[name] += _time(lambda cfg=cfg, fast=fast, pose=pose: volume_query(sm, pose, cfg, fast=fast), 2)
             mismatch[name] += int((volume_query(sm, pose, cfg, fast=fast).occupied != ref).sum())
     result = {
         "benchmark": "volume_query", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "machine": machine_info(),

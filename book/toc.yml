@@ -15,3 +15,7 @@ chapters:
     title: "5. Morphology and evaluation"
   - file: 06_ik_spiral
     title: "6. IK along the spiral"
+  - file: 07_rrt_planning
+    title: "7. RRT planning"
+  - file: 08_damage_recovery
+    title: "8. Damage detection and recovery"

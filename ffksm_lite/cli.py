@@ -138,6 +138,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
+    p = sub.add_parser("plan", help="RRT planning around obstacles with the shipped Arm 2 self-models, verified in pybullet",
+                       description="Random start/goal problems in a scene of boxes: the whole-body model tests collision, "
+                       "the end-effector model gives goal configurations; every plan is replayed on the true robot.")
+    p.add_argument("--scene", type=Path, default=Path("data/scenes/rrt_scene.json"), help="scene JSON (default the book's)")
+    p.add_argument("--problems", type=int, default=20, help="random problems (default 20)")
+    p.add_argument("--margin-m", type=float, default=0.02, help="safety margin around obstacles (default 0.02 m)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the problems and the planner (default 0)")
+    p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    p = sub.add_parser("damage", help="bend Arm 2's second link: detect it, fine-tune the self-models, plan again",
+                       description="Detection (divergence of predicted vs observed silhouettes, threshold from undamaged frames, "
+                       "ROC AUC), recovery by fine-tuning the shipped models on N post-damage samples, and the spiral on the damaged arm "
+                       "before and after.")
+    p.add_argument("--work", type=Path, default=Path("runs/damage"), help="folder for datasets and fine-tuning runs (default runs/damage)")
+    p.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000], help="post-damage sample counts (default the paper's)")
+    p.add_argument("--steps", type=int, default=5000, help="fine-tuning steps per size (default 5000)")
+    p.add_argument("--damaged-samples", type=int, default=16000, help="babbling samples of the damaged arm (default 16000)")
+    p.add_argument("--stream-frames", type=int, default=500, help="frames before and after the damage (default 500)")
+    p.add_argument("--spiral-points", type=int, default=1000, help="spiral points (default 1000)")
+    p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
     p = sub.add_parser("export-urdf", help="write one of the book's arms as a URDF file",
                        description="Writes the URDF the package generates for a book arm, for use in other simulators.")
     p.add_argument("--robot", choices=("arm1", "arm2", "arm3"), required=True, help="which arm")
@@ -244,6 +267,36 @@ def _cmd_ik(args) -> int:
     return 0
 
 
+def _cmd_plan(args) -> int:
+    from .io import atomic_write_json
+    from .machine import machine_info
+    from .plan import planning_experiment
+
+    res = planning_experiment(args.scene, args.problems, args.margin_m, args.seed, progress=not args.no_progress)
+    out = {**res["summary"], "rows": res["rows"], "machine": machine_info()}
+    if args.out:
+        atomic_write_json(args.out, out)
+    print(json.dumps(res["summary"]))
+    return 0
+
+
+def _cmd_damage(args) -> int:
+    from .damage import damage_experiment
+    from .io import atomic_write_json
+    from .machine import machine_info
+
+    res = damage_experiment(args.work, tuple(args.sizes), args.steps, args.damaged_samples, args.stream_frames, args.spiral_points,
+                            progress=not args.no_progress)
+    out = {k: v for k, v in res.items() if k != "spiral_paths"}
+    out["recovery"] = {str(n): r for n, r in res["recovery"].items()}
+    out["machine"] = machine_info()
+    if args.out:
+        atomic_write_json(args.out, out)
+    print(json.dumps({"detection": res["detection"], "recovery": {str(n): r["test_mse"] for n, r in res["recovery"].items()},
+                      "undamaged_mse": res["undamaged_mse"]}))
+    return 0
+
+
 def _cmd_export_urdf(args) -> int:
     from .robots import make_arm
 
@@ -269,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     handlers = {"collect": _cmd_collect, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
-                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik}
+                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik, "plan": _cmd_plan, "damage": _cmd_damage}
     try:
         return handlers[args.verb](args)
     except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ValueError, FileNotFoundError) as exc:

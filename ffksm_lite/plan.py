@@ -239,3 +239,79 @@ def verify_on_robot(sim, path_deg: np.ndarray, step_deg: float = 0.5, margin_m: 
         if sim.in_collision(margin_m):
             return False, f"contact at {np.round(q, 1).tolist()} deg"
     return True, "no contact"
+
+
+def planning_experiment(scene_path: str | Path, n_problems: int = 20, margin_m: float = 0.02, seed: int = 0,
+                        config: PlannerConfig | None = None, n_check_configs: int = 500, progress: bool = True) -> dict:
+    """The book's planning experiment on Arm 2 with the shipped models; every plan verified in pybullet.
+
+    Problems: a start configuration free on the true robot and a goal end-effector position taken
+    from another free configuration (true kinematics), both drawn with ``seed``. Also measures how
+    often the self-model's collision test disagrees with the truth on random configurations.
+    """
+    from tqdm.auto import tqdm
+
+    from .query import EndEffectorConfig
+    from .robots import load_robot
+    from .shipped import load_shipped
+    from .sim import SimBackend
+
+    cfg = config or PlannerConfig()
+    scene = load_scene(scene_path)
+    body, body_meta = load_shipped("arm2_body")
+    ee_sm, ee_meta = load_shipped("arm2_ee")
+    checker = CollisionChecker(body, scene, body_meta["occupancy_threshold"]["chosen"], margin_m)
+    ee = EndEffectorModel(ee_sm, EndEffectorConfig(threshold=ee_meta["occupancy_threshold"]["chosen"]))
+    robot = load_robot("arm2")
+    rng = np.random.default_rng(seed)
+    with SimBackend(robot) as sim:
+        for b in scene.boxes:
+            sim.add_box(b.center_m, b.size_m)
+
+        def truly_free(q):
+            sim.set_joints_deg(q)
+            return not sim.in_collision()
+
+        # the self-model's collision test against the truth, on random configurations
+        qs = rng.uniform(*cfg.limits_deg, (n_check_configs, 4))
+        t = time.perf_counter()
+        believed = checker.collides(qs)
+        check_rate = n_check_configs / (time.perf_counter() - t)
+        truth = np.array([not truly_free(q) for q in qs])
+        agreement = {"configs": n_check_configs, "checks_per_s": check_rate,
+                     "false_alarms": int((believed & ~truth).sum()), "misses": int((~believed & truth).sum()),
+                     "true_collisions": int(truth.sum()), "free": int((~truth).sum())}
+        agreement["false_alarm_rate"] = agreement["false_alarms"] / max(1, agreement["free"])
+        agreement["miss_rate"] = agreement["misses"] / max(1, agreement["true_collisions"])
+
+        problems = []
+        while len(problems) < n_problems:
+            a, b = rng.uniform(*cfg.limits_deg, (2, 4))
+            if truly_free(a) and truly_free(b):
+                problems.append((a, robot.ee_position_world(np.radians(b))))
+        rows = []
+        for k, (start, goal) in enumerate(tqdm(problems, desc="plan", unit="problem", disable=not progress)):
+            p = plan_rrt(checker, ee, start, goal, PlannerConfig(**{**cfg.to_dict(), "seed": seed + k}))
+            row = {"problem": k, "planned": p.success, "reason": p.reason, "seconds": p.seconds, "nodes": p.nodes, "checks": p.checks}
+            if p.success:
+                free, why = verify_on_robot(sim, p.path_deg)
+                sim.set_joints_deg(p.path_deg[-1])
+                end = robot.ee_position_world(np.radians(p.path_deg[-1]))
+                row.update({"verified": free, "verification": why, "path_length_deg": path_length_deg(p.path_deg),
+                            "true_goal_error_mm": 1000 * float(np.linalg.norm(end - goal))})
+            else:
+                row.update({"verified": False, "verification": "not planned"})
+            row["success"] = bool(row["planned"] and row["verified"])
+            rows.append(row)
+    planned = [r for r in rows if r["planned"]]
+    ok = [r for r in rows if r["success"]]
+    summary = {
+        "scene": str(scene_path), "problems": n_problems, "margin_m": margin_m, "planner": cfg.to_dict(), "seed": seed,
+        "success_rate": len(ok) / n_problems, "planned": len(planned),
+        "planned_but_collided_on_robot": sum(1 for r in planned if not r["verified"]),
+        "seconds_median": float(np.median([r["seconds"] for r in rows])), "seconds_max": float(max(r["seconds"] for r in rows)),
+        "path_length_deg_median": float(np.median([r["path_length_deg"] for r in ok])) if ok else None,
+        "true_goal_error_mm_median": float(np.median([r["true_goal_error_mm"] for r in ok])) if ok else None,
+        "collision_test": agreement,
+    }
+    return {"summary": summary, "rows": rows}

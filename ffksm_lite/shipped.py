@@ -144,9 +144,10 @@ def ship(name: str, out_root: str | Path | None = None, cache: str | Path = "dat
     metrics["3d"] = evaluate_3d(sm, test, all_test[: r.poses_3d], threshold, links).summary()
     if r.target == "ee":
         err = end_effector_errors_mm(sm, test, all_test[: r.ee_poses], threshold)
-        ok = err[np.isfinite(err)]
-        metrics["ee_error_mm"] = {"median": float(np.median(ok)), "p90": float(np.percentile(ok, 90)), "mean": float(ok.mean()),
-                                  "n": int(len(err)), "n_nothing_occupied": int((~np.isfinite(err)).sum())}
+        ok = err[np.isfinite(err)]  # NaN: the model saw no end effector at that pose
+        stats = {"median": float(np.median(ok)), "p90": float(np.percentile(ok, 90)), "mean": float(ok.mean())} if len(ok) else \
+            {"median": None, "p90": None, "mean": None}
+        metrics["ee_error_mm"] = {**stats, "n": int(len(err)), "n_nothing_occupied": int(len(err) - len(ok))}
     metrics["eval_minutes"] = (time.perf_counter() - t0) / 60
     metrics["machine"] = machine_info()
     metrics["date_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())

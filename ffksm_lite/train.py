@@ -225,7 +225,8 @@ def _save(run_dir: Path, sm: SelfModel, opt, step: int, restarts: int, history: 
 
 
 def load_checkpoint(path: str | Path, device: str = "cpu") -> SelfModel:
-    """A :class:`SelfModel` from a checkpoint written by :func:`train` (a file or its run folder)."""
+    """A :class:`SelfModel` from a checkpoint written by :func:`train` (a file or its run folder),
+    or from a shipped ``model.pt`` (:mod:`ffksm_lite.shipped`)."""
     path = Path(path)
     if path.is_dir():
         path = path / "checkpoint.pt"
@@ -237,16 +238,18 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> SelfModel:
         raise ValueError(f"{path}: not a readable checkpoint ({exc})") from exc
     model = FFKSM(ModelConfig.from_dict(state["model_config"]))
     model.load_state_dict(state["model"])
-    return SelfModel(model, Geometry.from_dict(state["geometry"]), state["train_config"]["renderer"], device)
+    renderer = state["renderer"] if "renderer" in state else state["train_config"]["renderer"]
+    return SelfModel(model, Geometry.from_dict(state["geometry"]), renderer, device)
 
 
 def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, model_config: ModelConfig | None = None,
-          init_from: str | Path | None = None, progress: bool = True, callback=None) -> SelfModel:
+          init_from: str | Path | None = None, progress: bool = True, callback=None, train_images: int | None = None) -> SelfModel:
     """Train (or resume training) a self-model on ``ds``'s train split; returns it.
 
     ``init_from``: a checkpoint to start from (fine-tuning, e.g. the end-effector model from the
     whole-body one, or recovery after damage). ``callback(step, loss)`` runs after every step
     (a notebook can plot with it; an exception from it stops training, the last checkpoint kept).
+    ``train_images``: use only the first N images of the train split (e.g. few post-damage samples).
     """
     cfg = config or TrainConfig()
     run_dir = Path(run_dir)
@@ -256,6 +259,8 @@ def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, m
     use_bf16 = device.type == "cpu" and (cfg.bf16 == "on" or (cfg.bf16 == "auto" and cpu_has_amx()))
     meta = {"dataset": str(ds.path), "dataset_sha256": ds.manifest["files"]["arrays.npz"], "train_config": cfg.to_dict(),
             "model_config": (model_config or ModelConfig()).to_dict(), "init_from": str(init_from) if init_from else None}
+    if train_images is not None:
+        meta["train_images"] = int(train_images)
     if (run_dir / "config.json").exists():
         old = read_json(run_dir / "config.json")
         if {k: old.get(k) for k in meta} != meta:
@@ -265,6 +270,10 @@ def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, m
 
     masks = _targets(ds, cfg.target)
     train_idx, val_idx = ds.indices("train"), ds.indices("val")
+    if train_images is not None:
+        if not 0 < train_images <= len(train_idx):
+            raise ValueError(f"train_images={train_images}: the train split of {ds.path} has {len(train_idx)} images")
+        train_idx = train_idx[:train_images]
     if len(train_idx) == 0:
         raise ValueError(f"{ds.path}: empty train split")
     val_idx = val_idx[: cfg.eval_images] if len(val_idx) else train_idx[: cfg.eval_images]

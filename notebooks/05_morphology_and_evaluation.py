@@ -35,7 +35,6 @@ profile = "book"
 run_dir = "../runs/book"
 
 # %%
-import json
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -55,7 +54,7 @@ from ffksm_lite.train import evaluate_mse
 P = get_profile(profile)
 run = Path(run_dir)
 models = {name: load_shipped(name) for name in ("arm1_body", "arm2_body", "arm2_ee")}
-for name, (sm, m) in models.items():
+for name, (_, m) in models.items():
     r = m["recipe"]
     print(f"{name}: {r['robot']} {r['target']}, {r['steps']} steps in {m['train_minutes']:.1f} min "
           f"on {m['machine'].get('cpu', '?')}, {m['n_parameters']} parameters ({m['size_bytes'] / 1000:.0f} KB)")

@@ -35,7 +35,6 @@ run_dir = "../runs/book"
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-import numpy as np
 
 from ffksm_lite.ik import SPIRAL_OFFSET_M, spiral_experiment, spiral_paper_frame
 from ffksm_lite.notebooks import save_metrics

@@ -9,7 +9,7 @@ import pytest
 from ffksm_lite.cli import main
 
 
-@pytest.mark.parametrize("verb", ["collect", "segment", "train", "evaluate", "ship", "ik", "export-urdf", "reproduce"])
+@pytest.mark.parametrize("verb", ["collect", "segment", "train", "evaluate", "ship", "ik", "plan", "damage", "export-urdf", "reproduce"])
 def test_help_explains_every_option(verb, capsys):
     from ffksm_lite.cli import build_parser
 

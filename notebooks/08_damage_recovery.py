@@ -1,0 +1,132 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 8. Noticing damage, and learning the new body
+#
+# *Paper: Results "Abnormality Detection and Damage Recovery", Fig. 4.*
+#
+# Mid-run, Arm 2's second link is bent by 30 degrees (the book's `arm3`). The robot keeps
+# comparing what its self-model predicts it should see with what the camera sees; when the
+# divergence jumps above what undamaged frames ever show, it has noticed. It then fine-tunes its
+# self-model on a few post-damage samples, and plans with the new body.
+
+# %% tags=["parameters"]
+profile = "book"
+run_dir = "../runs/book"
+
+# %%
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ffksm_lite import viz
+from ffksm_lite.body import RobotBody
+from ffksm_lite.damage import damage_experiment
+from ffksm_lite.notebooks import save_metrics
+from ffksm_lite.profiles import get_profile
+from ffksm_lite.query import VolumeConfig, true_occupancy, volume_query
+from ffksm_lite.robots import load_robot
+from ffksm_lite.shipped import load_shipped
+from ffksm_lite.train import load_checkpoint
+
+P = get_profile(profile)
+run = Path(run_dir)
+res = damage_experiment(run / "damage", sizes=P.damage_sizes, steps=P.damage_steps, damaged_samples=P.damage_samples,
+                        stream_frames=P.damage_stream, spiral_points=P.spiral_points)
+
+# %% [markdown]
+# ## Detection
+#
+# The threshold is the 99.5% quantile of the divergence on undamaged frames that are not part of
+# the stream.
+
+# %%
+d = res["detection"]
+stream = np.array(res["stream_divergence"])
+fig, ax = plt.subplots(figsize=(8, 3))
+ax.plot(stream, ".-", lw=0.8)
+ax.axvline(d["damage_frame"] - 0.5, color="k", ls="--", label="link bent")
+ax.axhline(d["threshold"], color="r", lw=0.8, label="threshold")
+ax.set(xlabel="frame", ylabel="divergence (per-pixel MSE)", yscale="log")
+ax.legend()
+fig.tight_layout()
+print(f"detected {d['delay_frames']} frames after the damage; {d['false_alarms_before']} false alarms before it; ROC AUC {d['auc']:.3f}")
+
+# %% [markdown]
+# ## Recovery (Fig. 4B): divergence on held-out damaged frames while fine-tuning
+
+# %%
+fig, ax = plt.subplots(figsize=(7, 3.2))
+for n, r in res["recovery"].items():
+    ax.plot([h["step"] for h in r["curve"]], [h["val_mse"] for h in r["curve"]], "o-", label=f"{n} samples")
+ax.axhline(res["undamaged_mse"], color="k", ls=":", label="undamaged model on undamaged arm")
+ax.axhline(res["pre_damage_model_on_damaged_mse"], color="r", ls=":", label="before fine-tuning")
+ax.set(xlabel="fine-tuning step", ylabel="divergence", yscale="log")
+ax.legend(fontsize=7)
+fig.tight_layout()
+for n, r in res["recovery"].items():
+    print(f"{n:6d} samples: test MSE on the damaged arm {r['test_mse']:.4f} = {r['ratio_to_undamaged']:.2f} x the undamaged level "
+          f"({res['undamaged_mse']:.4f}); before fine-tuning {res['pre_damage_model_on_damaged_mse']:.4f}")
+
+# %% [markdown]
+# ## Fig. 4C: the believed body over the damaged one, before and after
+
+# %%
+arm3 = load_robot("arm3")
+before_sm, meta = load_shipped("arm2_body")
+largest = max(res["recovery"])
+after_sm = load_checkpoint(res["body_recovered_dirs"][largest])
+pose = np.array([20.0, 30.0, 40.0, -30.0])
+threshold = meta["occupancy_threshold"]["chosen"]
+fig = plt.figure(figsize=(9, 4))
+for k, (label, sm) in enumerate((("before", before_sm), (f"after ({largest} samples)", after_sm))):
+    v = volume_query(sm, pose, VolumeConfig(threshold=threshold))
+    truth = true_occupancy(RobotBody(arm3), v.points_world, pose, arm3.moving_links)
+    viz.morphology_3d(fig.add_subplot(1, 2, k + 1, projection="3d"), v.occupied_points(), v.points_world[truth], label)
+fig.tight_layout()
+
+# %% [markdown]
+# ## Planning again: the spiral on the damaged arm
+
+# %%
+sp = res["spiral_on_damaged_arm"]
+paths = res["spiral_paths"]
+fig = plt.figure(figsize=(5, 4))
+ax = fig.add_subplot(projection="3d")
+ax.plot(*paths["targets"].T, "k-", lw=1, label="target")
+ax.plot(*paths["before"].T, "r-", lw=1, label="old end-effector model")
+ax.plot(*paths["after"].T, "g-", lw=1, label=f"fine-tuned ({res['ee_finetune_samples']} samples)")
+ax.legend(fontsize=7)
+for k in ("before", "after"):
+    print(f"spiral on the damaged arm, {k} recovery: true error median {sp[k]['true_error_mm']['median']:.1f} mm, "
+          f"90th percentile {sp[k]['true_error_mm']['p90']:.1f} mm")
+summary = {k: v for k, v in res.items() if k not in ("spiral_paths", "stream_divergence")}
+summary["recovery"] = {str(n): {kk: vv for kk, vv in r.items() if kk != "curve"} for n, r in res["recovery"].items()}
+save_metrics(run, "08_damage_recovery", {"profile": profile, **summary})
+
+# %% [markdown]
+# ## The claims
+#
+# The damage is detected (within the stream, at most a few frames late) and separates damaged
+# from undamaged frames (ROC AUC above 0.9 at any profile; the target is 0.99); fine-tuning on the
+# largest sample count lowers the divergence below the pre-damage model's; the recovered
+# end-effector model follows the spiral on the damaged arm better than the old one.
+
+# %%
+assert d["detected_frame"] is not None, "the damage was never detected"
+assert d["auc"] > 0.9, f"ROC AUC {d['auc']:.3f}"
+assert res["recovery"][largest]["test_mse"] < res["pre_damage_model_on_damaged_mse"], "fine-tuning did not lower the divergence"
+assert sp["after"]["true_error_mm"]["median"] < sp["before"]["true_error_mm"]["median"], "recovery did not improve the spiral"
+print("claims hold")
