@@ -43,28 +43,96 @@ def rows(run: Path) -> list[list[str]]:
         out.append(["babbling: commands dropped as collisions", "(not reported)",
                     f"{m['collisions']} of {m['commands']} ({m['collisions'] / m['commands']:.1%})",
                     f"{m['profile']}, {m['samples']} samples", f"{col['machine']['cpu']}, {col['date_utc'][:10]}", "01_data_collection"])
-    evaluated = []
-    for name, label in (("selfmodel_arm2_paper.json", "paper protocol"), ("selfmodel_arm2_book.json", "book data")):
-        ev = _load(ROOT / "benchmarks" / "results" / name)
-        if not ev:
-            continue
-        evaluated.append(ev)
-        scale = (f"{label}: {ev['train_images']} train images, {ev['steps']} steps in {ev['train_minutes']:.0f} min, "
-                 f"{ev['OM']['n']} test images")
-        where, src = f"{ev['machine']['cpu']}, {ev['date_utc'][:10]}", f"benchmarks/results/{name}"
-        out.append(["test MSE, arm2 whole body: OM", "0.0046 (paper); <= 0.52 x NN (required)",
-                    f"{ev['OM']['mean']:.4f} +- {ev['OM']['sd']:.4f} ({ev['OM_over_NN']:.2f} x NN)", scale, where, src])
-        for k, ref in (("NN", "0.0102"), ("RS", "0.032"), ("black", "0.0227")):
-            out.append([f"test MSE, arm2 whole body: {k}", f"{ref} (authors' code and robot, measured here)", f"{ev[k]['mean']:.4f} +- {ev[k]['sd']:.4f}", scale, where, src])
-    if evaluated:
-        ev = evaluated[0]
-        out.append(["model size", "333 KB", f"{ev['size_bytes'] / 1000:.0f} KB ({ev['n_parameters']} float32 parameters)", "", "", "ffksm_lite.model"])
+    out += shipped_rows()
+    vq = _load(ROOT / "benchmarks" / "results" / "volume_query.json")
+    if vq:
+        where = f"{vq['machine']['cpu']} ({vq['machine']['cores']} cores, {vq['torch_threads']} threads), {vq['date_utc'][:10]}"
+        sec = vq["seconds_median"]
+        out.append(["100x100x64 volume query", "0.3 s (paper, RTX 3090); <= 0.1 s on 2 CPU cores (target)",
+                    f"{sec['fast_bf16']:.3f} s coarse-to-fine bf16, {sec['fast_fp32']:.3f} s fp32; plain {sec['plain_fp32']:.2f} s",
+                    f"{vq['poses']} random poses, {vq['model']}", where, "benchmarks/volume_query.py"])
+        out.append(["fast query = plain query (occupied points)", "identical (required)",
+                    f"{vq['occupied_mismatch_points_total']['fast_fp32']} of {vq['poses'] * vq['occupied_points_mean']:.0f} occupied points differ (fp32)",
+                    f"{vq['poses']} poses", where, "benchmarks/volume_query.py"])
+    out += chapter_rows(run)
     bench = _load(ROOT / "benchmarks" / "results" / "collect_speed.json")
     if bench:
         where = f"{bench['machine']['cpu']} ({bench['machine']['cores']} cores), {bench['date_utc'][:10]}"
         for e in bench["end_to_end"]:
             out.append([f"collect speed at 100x100, {e['workers']} worker(s)", "authors' loop: 50-75 images/s here; aim 4x",
                         f"{e['samples_per_s']:.0f} samples/s", f"{e['samples']} samples", where, "benchmarks/collect_speed.py"])
+    return out
+
+
+def shipped_rows() -> list[list[str]]:
+    """Rows from the shipped checkpoints' metrics.json (written by `python -m ffksm_lite ship NAME`)."""
+    out = []
+    for name in ("arm2_body", "arm1_body", "arm2_ee"):
+        m = _load(ROOT / "data" / "checkpoints" / name / "metrics.json")
+        if not m:
+            continue
+        r, mse = m["recipe"], m["mse"]
+        where, src = f"{m['machine']['cpu']}, {m['date_utc'][:10]}", f"data/checkpoints/{name}/metrics.json"
+        scale = (f"{r['train_samples']} samples ({int(round(r['train_samples'] * 5 / 6 * 0.8))} train), {r['steps']} steps in "
+                 f"{m['train_minutes']:.0f} min training, {mse['OM']['n']} fresh test poses")
+        if r["target"] == "body":
+            paper = "0.0046 (paper); <= 0.52 x NN (required); <= 0.0046 and <= 0.45 x NN (target)" if name == "arm2_body" else "(Fig. 5)"
+            out.append([f"test MSE, {r['robot']} whole body: OM", paper,
+                        f"{mse['OM']['mean']:.4f} +- {mse['OM']['sd']:.4f} ({mse['OM_over_NN']:.2f} x NN)", scale, where, src])
+            for k, ref in (("NN", "0.0102"), ("RS", "0.032"), ("black", "0.0227")):
+                ref = f"{ref} (authors' code and robot, measured here)" if name == "arm2_body" else "(Fig. 5)"
+                out.append([f"test MSE, {r['robot']} whole body: {k}", ref, f"{mse[k]['mean']:.4f} +- {mse[k]['sd']:.4f}", scale, where, src])
+            out.append([f"silhouette IoU, {r['robot']} whole body", "(not reported)", f"{mse['OM_iou']['mean']:.3f}", scale, where, src])
+        else:
+            out.append([f"test MSE, {r['robot']} end effector: OM (NN)", "(not reported)",
+                        f"{mse['OM']['mean']:.5f} ({mse['NN']['mean']:.5f})", scale, where, src])
+        d3 = m["3d"]
+        out.append([f"3D voxel IoU, {name}", ">= 0.7 (target)" if r["target"] == "body" else "(not reported)",
+                    f"{d3['voxel_iou']['mean']:.3f} +- {d3['voxel_iou']['sd']:.3f}; Chamfer median {d3['chamfer_mm']['median']:.1f} mm",
+                    f"{d3['voxel_iou']['n']} fresh poses, threshold {d3['threshold']:g} (chosen on validation)", where, src])
+        if "ee_error_mm" in m and m["ee_error_mm"]["median"] is not None:
+            e = m["ee_error_mm"]
+            out.append(["end-effector error vs forward kinematics", "median <= 10 mm (target)",
+                        f"median {e['median']:.1f} mm, p90 {e['p90']:.1f} mm", f"{e['n']} fresh poses", where, src])
+        if name == "arm2_body":
+            out.append(["model size", "333 KB", f"{m['size_bytes'] / 1000:.0f} KB ({m['n_parameters']} float32 parameters)", "", "",
+                        "ffksm_lite.model"])
+    return out
+
+
+def chapter_rows(run: Path) -> list[list[str]]:
+    """Rows from chapters 6-8's metrics (IK spiral, planning, damage)."""
+    out = []
+    ik = _load(run / "metrics" / "06_ik_spiral.json")
+    if ik:
+        m, where = ik["metrics"], f"{ik['machine']['cpu']}, {ik['date_utc'][:10]}"
+        e = m["true_error_mm"]
+        out.append(["spiral: true end-effector error", "median <= 5 mm, p90 <= 10 mm (target)",
+                    f"median {e['median']:.1f} mm, p90 {e['p90']:.1f} mm, max {e['max']:.1f} mm", f"{m['profile']}, {m['points']} points",
+                    where, "06_ik_spiral"])
+        out.append(["spiral: IK solve time", "< 2 min for 1000 points (target)", f"{m['solve_seconds']:.0f} s",
+                    f"{m['profile']}, {m['points']} points", where, "06_ik_spiral"])
+    pl = _load(run / "metrics" / "07_rrt_planning.json")
+    if pl:
+        m, where = pl["metrics"], f"{pl['machine']['cpu']}, {pl['date_utc'][:10]}"
+        c = m["collision_test"]
+        scale = f"{m['profile']}, {m['problems']} problems, margin {m['margin_m']:g} m"
+        out.append(["RRT: planned paths that collide on the true robot", "0 (required)", f"{m['planned_but_collided_on_robot']}", scale, where, "07_rrt_planning"])
+        out.append(["RRT: success rate (verified in pybullet)", "(Fig. 3b shows one plan)", f"{m['success_rate']:.0%}", scale, where, "07_rrt_planning"])
+        out.append(["RRT: planning time", "< 30 s per problem (target)", f"median {m['seconds_median']:.1f} s, max {m['seconds_max']:.1f} s",
+                    scale, where, "07_rrt_planning"])
+        out.append(["self-model collision test", "(not reported)",
+                    f"{c['checks_per_s']:.0f} configurations/s; false alarms {c['false_alarm_rate']:.1%}, misses {c['miss_rate']:.1%}",
+                    f"{c['configs']} random configurations", where, "07_rrt_planning"])
+    dm = _load(run / "metrics" / "08_damage_recovery.json")
+    if dm:
+        m, where = dm["metrics"], f"{dm['machine']['cpu']}, {dm['date_utc'][:10]}"
+        d = m["detection"]
+        out.append(["damage detection ROC AUC", ">= 0.99 (target)", f"{d['auc']:.3f} (delay {d['delay_frames']} frames, "
+                    f"{d['false_alarms_before']} false alarms before)", m["profile"], where, "08_damage_recovery"])
+        for n, r in m["recovery"].items():
+            out.append([f"recovered MSE on the damaged arm, {n} samples", "<= 1.5 x undamaged with 100 samples (target)",
+                        f"{r['test_mse']:.4f} = {r['ratio_to_undamaged']:.2f} x undamaged", m["profile"], where, "08_damage_recovery"])
     return out
 
 

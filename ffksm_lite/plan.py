@@ -74,8 +74,11 @@ class CollisionChecker:
     """The whole-body self-model's collision test, batched over configurations."""
 
     def __init__(self, sm, scene: Scene, threshold: float, margin_m: float = 0.02, spacing_m: float = 0.01,
-                 ground_z_m: float = 0.0, bf16: bool = False):
-        self.sm, self.threshold, self.margin_m, self.bf16 = sm, threshold, margin_m, bf16
+                 ground_z_m: float = 0.0, bf16: bool | None = None):
+        from .train import cpu_has_amx
+
+        self.sm, self.threshold, self.margin_m = sm, threshold, margin_m
+        self.bf16 = cpu_has_amx() if bf16 is None else bf16  # None: bfloat16 where the CPU has AMX units
         J = np.asarray(sm.geometry.J_world)
         reach = sm.model.config.reach_m
         boxes = list(scene.boxes) + [Box((J[0], J[1], ground_z_m - 0.01), (2 * reach, 2 * reach, 0.02))]
@@ -120,7 +123,7 @@ class PlannerConfig:
     edge_step_deg: float = 2.0  # edges are checked every this many degrees (largest joint)
     goal_bias: float = 0.2
     goal_tolerance_m: float = 0.01  # end-effector distance (self-model) that counts as reaching the goal
-    goal_starts: int = 8  # IK starts for goal configurations
+    goal_starts: int = 6  # IK starts for goal configurations
     shortcut_tries: int = 100
     limits_deg: tuple[float, float] = (-90.0, 90.0)
     time_limit_s: float = 30.0
