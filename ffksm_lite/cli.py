@@ -141,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="RRT planning around obstacles with the shipped Arm 2 self-models, verified in pybullet",
                        description="Random start/goal problems in a scene of boxes: the whole-body model tests collision, "
                        "the end-effector model gives goal configurations; every plan is replayed on the true robot.")
-    p.add_argument("--scene", type=Path, default=Path("data/scenes/rrt_scene.json"), help="scene JSON (default the book's)")
+    p.add_argument("--scene", type=Path, default=None, help="scene JSON (default the book's, data/scenes/rrt_scene.json)")
     p.add_argument("--problems", type=int, default=20, help="random problems (default 20)")
     p.add_argument("--margin-m", type=float, default=0.02, help="safety margin around obstacles (default 0.02 m)")
     p.add_argument("--seed", type=int, default=0, help="seed of the problems and the planner (default 0)")
@@ -272,7 +272,10 @@ def _cmd_plan(args) -> int:
     from .machine import machine_info
     from .plan import planning_experiment
 
-    res = planning_experiment(args.scene, args.problems, args.margin_m, args.seed, progress=not args.no_progress)
+    from .shipped import data_dir
+
+    scene = args.scene or data_dir() / "scenes" / "rrt_scene.json"
+    res = planning_experiment(scene, args.problems, args.margin_m, args.seed, progress=not args.no_progress)
     out = {**res["summary"], "rows": res["rows"], "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, out)

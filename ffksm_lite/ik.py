@@ -8,7 +8,7 @@ angles in radians) lowers the squared distance until it is below ``loss_threshol
 paper's 1e-5) or 1000 iterations pass; the angles are clipped to the joint limits after every step.
 Along a trajectory each target starts from the previous solution (warm start), which also picks,
 among the configurations that reach a point, the one nearest the previous configuration; the
-first target tries a few starts and keeps the converged one nearest the start configuration.
+first target starts from the given start configuration, and from random ones only if that fails.
 
 The spiral, in the paper's robot frame (1000 points, t from 0 to 4 pi; the paper's third
 equation says y but means z):
@@ -63,7 +63,7 @@ class IKConfig:
     loss_threshold_m2: float = 1e-5  # squared distance to the target, m^2 (3.2 mm)
     max_iterations: int = 1000
     limits_deg: tuple[float, float] = (-90.0, 90.0)
-    first_starts: int = 8  # starts tried for the first target of a trajectory
+    first_starts: int = 4  # at most this many starts for the first target of a trajectory
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -125,11 +125,10 @@ def solve_trajectory(ee: EndEffectorModel, targets_world: np.ndarray, start_deg,
     start = np.asarray(start_deg, dtype=np.float64)
     t0 = time.perf_counter()
     rng = np.random.default_rng(cfg.seed)
-    starts = [start] + [rng.uniform(*cfg.limits_deg, 4) for _ in range(cfg.first_starts - 1)]
-    tries = [solve_ik(ee, targets[0], s, cfg) for s in starts]
-    ok = [r for r in tries if r.converged] or sorted(tries, key=lambda r: r.loss_m2)[:1]
-    first = min(ok, key=lambda r: float(np.linalg.norm(r.angles_deg - start)))
-    results = [first]
+    tries = [solve_ik(ee, targets[0], start, cfg)]
+    while not tries[-1].converged and len(tries) < cfg.first_starts:  # random starts only if the given one fails
+        tries.append(solve_ik(ee, targets[0], rng.uniform(*cfg.limits_deg, 4), cfg))
+    results = [min(tries, key=lambda r: r.loss_m2)]
     for target in tqdm(targets[1:], desc="IK", unit="point", disable=not progress):
         results.append(solve_ik(ee, target, results[-1].angles_deg, cfg))
     return {

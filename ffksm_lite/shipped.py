@@ -25,7 +25,7 @@ import torch
 
 from .io import atomic_write_json, atomic_write_with, read_json
 
-__all__ = ["Recipe", "RECIPES", "ship", "load_shipped", "shipped_dir", "export_model"]
+__all__ = ["Recipe", "RECIPES", "ship", "load_shipped", "shipped_dir", "data_dir", "export_model"]
 
 log = logging.getLogger(__name__)
 
@@ -69,9 +69,14 @@ RECIPES = {
 }
 
 
+def data_dir() -> Path:
+    """``data/`` of this repository (shipped checkpoints, scenes, the spiral)."""
+    return Path(__file__).resolve().parents[1] / "data"
+
+
 def shipped_dir() -> Path:
     """``data/checkpoints`` of this repository."""
-    return Path(__file__).resolve().parents[1] / "data" / "checkpoints"
+    return data_dir() / "checkpoints"
 
 
 def _dataset(robot: str, n: int, seed: int, cache: Path, progress: bool):

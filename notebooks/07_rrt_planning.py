@@ -35,10 +35,11 @@ import matplotlib.pyplot as plt
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.plan import PlannerConfig, load_scene, planning_experiment
 from ffksm_lite.profiles import get_profile
+from ffksm_lite.shipped import data_dir
 
 P = get_profile(profile)
 run = Path(run_dir)
-scene_path = Path("../data/scenes/rrt_scene.json")
+scene_path = data_dir() / "scenes" / "rrt_scene.json"
 scene = load_scene(scene_path)
 print(scene.description)
 for b in scene.boxes:
