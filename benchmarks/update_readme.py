@@ -4,7 +4,7 @@ Reads the chapters' metrics of a run folder (``runs/book/metrics/*.json`` by def
 the notebooks) and the benchmarks' results (``benchmarks/results/*.json``), and rewrites the
 block between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md.
 
-    ./dev run python benchmarks/update_readme.py [--run runs/book]
+    ./dev run python benchmarks/update_readme.py [--run runs/book runs/ci]
 """
 
 from __future__ import annotations
@@ -23,8 +23,35 @@ def _load(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def rows(run: Path) -> list[list[str]]:
+class _Chapters:
+    """Run folders searched in order: a chapter's metrics come from the first folder that has them."""
+
+    def __init__(self, runs: list[Path]):
+        self.runs = runs
+
+    def __truediv__(self, name: str) -> "_Chapters":
+        return _Lookup(self.runs, [name])
+
+
+class _Lookup(_Chapters):
+    def __init__(self, runs, parts):
+        super().__init__(runs)
+        self.parts = parts
+
+    def __truediv__(self, name: str) -> "_Lookup":
+        return _Lookup(self.runs, [*self.parts, name])
+
+    def exists(self) -> bool:
+        return any(r.joinpath(*self.parts).exists() for r in self.runs)
+
+    def read_text(self) -> str:
+        return next(r.joinpath(*self.parts) for r in self.runs if r.joinpath(*self.parts).exists()).read_text()
+
+
+def rows(run: Path | list[Path]) -> list[list[str]]:
+    runs = run if isinstance(run, list) else [run]
     out = []
+    run = _Chapters(runs)
     seg = _load(run / "metrics" / "02_segmentation.json")
     if seg:
         m, where = seg["metrics"], f"{seg['machine']['cpu']}, {seg['date_utc'][:10]}"
@@ -136,7 +163,7 @@ def chapter_rows(run: Path) -> list[list[str]]:
     return out
 
 
-def table(run: Path) -> str:
+def table(run) -> str:
     lines = ["| claim | paper / target | this book | scale | machine, date | source |", "|---|---|---|---|---|---|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows(run)]
     if len(lines) == 2:
@@ -146,7 +173,8 @@ def table(run: Path) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--run", type=Path, default=ROOT / "runs" / "book")
+    ap.add_argument("--run", type=Path, nargs="+", default=[ROOT / "runs" / "book"],
+                    help="run folders; each chapter's metrics come from the first that has them")
     args = ap.parse_args()
     readme = ROOT / "README.md"
     text = readme.read_text()

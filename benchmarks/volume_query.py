@@ -38,7 +38,7 @@ def _time(fn, repeats: int) -> list[float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="arm2_body", help="a shipped checkpoint")
-    ap.add_argument("--poses", type=int, default=20)
+    ap.add_argument("--poses", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "volume_query.json")
     args = ap.parse_args()
