@@ -164,14 +164,13 @@ def _edge_free(checker: CollisionChecker, a: np.ndarray, b: np.ndarray, step_deg
 
 
 def _goal_configurations(ee: EndEffectorModel, checker: CollisionChecker, goal_world, start_deg, cfg: PlannerConfig, rng):
+    """Goal configurations by IK from the start, then from random starts; stops at the first free one."""
     starts = [np.asarray(start_deg, float)] + [rng.uniform(*cfg.limits_deg, 4) for _ in range(cfg.goal_starts - 1)]
-    found = []
     for s in starts:
         r = solve_ik(ee, goal_world, s, IKConfig(limits_deg=cfg.limits_deg, max_iterations=300))
         if np.sqrt(r.loss_m2) <= cfg.goal_tolerance_m and not checker.collides(r.angles_deg[None])[0]:
-            found.append(r.angles_deg)
-    found.sort(key=lambda q: float(np.linalg.norm(q - start_deg)))
-    return found
+            return [r.angles_deg]
+    return []
 
 
 def plan_rrt(checker: CollisionChecker, ee: EndEffectorModel, start_deg, goal_world, config: PlannerConfig | None = None) -> Plan:
