@@ -62,7 +62,7 @@ for name, fn in RENDERERS.items():
 # %%
 results, predictions = {}, {}
 for name in RENDERERS:
-    cfg = TrainConfig(steps=P.compare_steps, renderer=name, eval_every=max(P.compare_steps // 4, 50))
+    cfg = TrainConfig(steps=P.compare_steps, renderer=name, eval_every=max(P.compare_steps // 4, 50), eval_images=8)
     folder = run / "renderers" / name
     sm = train(ds, folder, cfg)
     metrics = json.loads((folder / "metrics.json").read_text())

@@ -77,11 +77,13 @@ fig.tight_layout()
 # ## The same models on poses collected now
 #
 # A fresh babbling run (its own seed) for each arm; the shipped models have never seen these
-# poses. Their MSE here should agree with the recorded one within its sampling error.
+# poses. Their MSE here should agree with the recorded one within its sampling error. (Whole
+# babbling blocks of 100, one simulator process so that no block is split: a block is a uniform sample of the action space, but it is visited in
+# snake order, so a part of a block covers only part of the space.)
 
 # %%
-fresh = {robot: collect_in_sim(load_robot(robot), run / "datasets" / f"{robot}_fresh_n{P.fresh_poses}_s13",
-                               CollectConfig(n_samples=P.fresh_poses, seed=13, workers=2))
+fresh = {robot: collect_in_sim(load_robot(robot), run / "datasets" / f"{robot}_fresh_n{P.fresh_poses}_s13_w1",
+                               CollectConfig(n_samples=P.fresh_poses, seed=13, workers=1))
          for robot in ("arm1", "arm2")}
 fresh_2d = {}
 for name, (sm, m) in models.items():

@@ -18,7 +18,9 @@ from ffksm_lite.robots import load_robot
 from ffksm_lite.shipped import RECIPES, load_shipped, shipped_dir
 from ffksm_lite.train import evaluate_mse
 
-FRESH_POSES = 40
+# one whole babbling block: a block is a uniform sample of the action space, but it is visited in
+# snake order, so its first 40 poses cover only part of the space (their MSE was 25% below the mean)
+FRESH_POSES = 100
 FRESH_SEED = 11
 
 
