@@ -110,7 +110,9 @@ def solve_ik(ee: EndEffectorModel, target_world, start_deg, config: IKConfig | N
     loss_v, sol = best
     with torch.no_grad():
         pred = ee.world(sol).cpu().numpy().astype(np.float64)
-    return IKResult(np.degrees(sol.cpu().numpy().astype(np.float64)), loss_v, it, loss_v < cfg.loss_threshold_m2, pred)
+    # clip again in degrees: float32 radians at a limit can come back a hair outside it
+    angles = np.clip(np.degrees(sol.cpu().numpy().astype(np.float64)), *cfg.limits_deg)
+    return IKResult(angles, loss_v, it, loss_v < cfg.loss_threshold_m2, pred)
 
 
 def solve_trajectory(ee: EndEffectorModel, targets_world: np.ndarray, start_deg, config: IKConfig | None = None,
