@@ -13,9 +13,3 @@ chapters:
     title: "4. OM against NeRF's renderers"
   - file: 05_morphology_and_evaluation
     title: "5. Morphology and evaluation"
-  - file: 06_ik_spiral
-    title: "6. IK along the spiral"
-  - file: 07_rrt_planning
-    title: "7. RRT planning"
-  - file: 08_damage_recovery
-    title: "8. Damage detection and recovery"

@@ -237,7 +237,7 @@ def verify_on_robot(sim, path_deg: np.ndarray, step_deg: float = 0.5, margin_m: 
     (:meth:`~ffksm_lite.sim.SimBackend.add_box`). Returns (free, what happened).
     """
     for q in _densify(np.asarray(path_deg, dtype=np.float64), step_deg):
-        sim.set_joints_deg(q)
+        sim.set_joints_deg(np.clip(q, sim.limits_deg[:, 0], sim.limits_deg[:, 1]))
         if sim.in_collision(margin_m):
             return False, f"contact at {np.round(q, 1).tolist()} deg"
     return True, "no contact"
