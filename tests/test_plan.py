@@ -14,11 +14,11 @@ from ffksm_lite.selfmodel import Geometry, SelfModel
 BALL_VIRTUAL = torch.tensor([0.0, 0.0, 0.25])  # a 4 cm ball 25 cm above J, in X'
 
 
-def _ball_body(small_dataset):
+def _ball_body(small_dataset, centre=BALL_VIRTUAL):
     sm = SelfModel(FFKSM(), Geometry.from_dataset(small_dataset))
 
     def points(X_virtual, image_bias):
-        inside = ((X_virtual - BALL_VIRTUAL).norm(dim=-1) < 0.04).float()
+        inside = ((X_virtual - centre).norm(dim=-1) < 0.04).float()
         return inside, torch.where(inside > 0, torch.tensor(30.0), torch.tensor(-1.0))
 
     sm.model.points = points
@@ -46,10 +46,11 @@ def test_collision_test_on_a_known_body(small_dataset):
 
 
 def test_rrt_plans_around_an_obstacle_and_reaches_the_goal(small_dataset):
-    sm = _ball_body(small_dataset)
+    centre = torch.tensor([0.12, 0.0, 0.2])  # off the yaw axis, so that yawing moves the ball around
+    sm = _ball_body(small_dataset, centre)
     J = np.asarray(sm.geometry.J_world)
-    # the ball sweeps a sphere of radius 0.25 about J; block the straight pitch path from A1 = -40 to +40
-    box = Box(tuple(J + [0.0, 0.0, 0.25]), (0.06, 0.06, 0.06))
+    # block the straight pitch path from A1 = -40 to +40 at A0 = 0; yawing goes around the box
+    box = Box(tuple(J + centre.numpy()), (0.06, 0.06, 0.06))
     checker = CollisionChecker(sm, Scene((box,)), threshold=0.5, margin_m=0.01, bf16=False)
     ee = EndEffectorModel(sm, EndEffectorConfig(threshold=0.3))
 
