@@ -94,12 +94,14 @@ class FFKSM(nn.Module):
         W_k = self.head_in.weight[:, self.config.coord_width :]
         return k @ W_k.T + self.head_in.bias
 
+    def coordinate_features(self, X_virtual: torch.Tensor) -> torch.Tensor:
+        """The coordinate half of the predictive module's first layer, W_c c(X'): (..., 3) -> (..., head width)."""
+        c = self.coord_encoder(positional_encoding(X_virtual / self.config.reach_m, self.config.n_frequencies))
+        return c @ self.head_in.weight[:, : self.config.coord_width].T
+
     def points(self, X_virtual: torch.Tensor, image_bias: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Visibility (B, P) in [0, 1] and raw density (B, P) for points X' (B, P, 3) of B images."""
-        c = self.coord_encoder(positional_encoding(X_virtual / self.config.reach_m, self.config.n_frequencies))
-        W_c = self.head_in.weight[:, : self.config.coord_width]
-        h = c @ W_c.T + image_bias[:, None, :]
-        out = self.head_rest(h)
+        out = self.head_rest(self.coordinate_features(X_virtual) + image_bias[:, None, :])
         return torch.sigmoid(out[..., 0]), out[..., 1]
 
     # --- the plain forward pass (the paper's, per point) -----------------------------------

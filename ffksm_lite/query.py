@@ -165,12 +165,8 @@ class EndEffectorModel:
         self.fine_features = None
 
     def _features(self, X_virtual: torch.Tensor) -> torch.Tensor:
-        """The coordinate half of the predictive module's first layer, W_c c(X'), for points (P, 3)."""
-        m = self.sm.model
-        from .model import positional_encoding
-
-        c = m.coord_encoder(positional_encoding(X_virtual / m.config.reach_m, m.config.n_frequencies))
-        return c @ m.head_in.weight[:, : m.config.coord_width].T
+        """W_c c(X') for points (P, 3): what is cached per grid point."""
+        return self.sm.model.coordinate_features(X_virtual)
 
     def _occupancy(self, features: torch.Tensor, a23_rad: torch.Tensor) -> torch.Tensor:
         m = self.sm.model
