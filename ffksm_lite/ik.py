@@ -8,7 +8,24 @@ angles in radians) lowers the squared distance until it is below ``loss_threshol
 paper's 1e-5) or 1000 iterations pass; the angles are clipped to the joint limits after every step.
 Along a trajectory each target starts from the previous solution (warm start), which also picks,
 among the configurations that reach a point, the one nearest the previous configuration; the
-first target starts from the given start configuration, and from random ones only if that fails.
+first target starts from the given start configuration, and from map starts (below) only if that fails.
+
+Two additions to the paper's rule, both for speed and both switchable off in :class:`IKConfig`:
+
+- *Patience.* A solve also stops when its best loss has not fallen by 1% over the last 100
+  iterations. Unconverged solves are the ones that run the full 1000 iterations (about 10 s
+  each on 2 CPU cores); at ci scale 11 of 200 spiral points took 90% of the solve time that way.
+- *Retries from the self-model's own map.* Where the warm start does not converge (it sits in a
+  local minimum of the learnt field: at the far end of the book's spiral the warm start kept the
+  elbow bent at 36 deg and stalled 14 mm short, while the true arm reaches it with the elbow at
+  -5 deg), up to ``retry_starts`` more starts are tried; of those that converge, the one nearest
+  the previous configuration is kept (the paper's rule for several solutions), else the lowest
+  loss. The starts come from :func:`map_starts`: the FFKSM puts the end effector at
+  J + R(A0, A1) e'(A2, A3), so a coarse table of e' over (A2, A3) (computed once from the model)
+  and a grid of (A0, A1) give, for any target, the configurations the model itself places
+  nearest to it. Random starts did much worse: from 12 uniform random starts, gradient IK
+  reached a planning goal within 10 mm from none (the best 24 mm) while the model puts the end
+  effector 0.8 mm from the goal at the true configuration.
 
 The spiral, in the paper's robot frame (1000 points, t from 0 to 4 pi; the paper's third
 equation says y but means z):
@@ -33,7 +50,7 @@ from tqdm.auto import tqdm
 
 from .query import EndEffectorModel
 
-__all__ = ["spiral_paper_frame", "SPIRAL_OFFSET_M", "spiral_world", "IKConfig", "IKResult", "solve_ik", "solve_trajectory",
+__all__ = ["spiral_paper_frame", "SPIRAL_OFFSET_M", "spiral_world", "IKConfig", "IKResult", "solve_ik", "map_starts", "solve_trajectory",
            "execute_trajectory", "spiral_experiment", "run_spiral"]
 
 log = logging.getLogger(__name__)
@@ -64,7 +81,9 @@ class IKConfig:
     max_iterations: int = 1000
     limits_deg: tuple[float, float] = (-90.0, 90.0)
     first_starts: int = 4  # at most this many starts for the first target of a trajectory
-    seed: int = 0
+    retry_starts: int = 4  # map starts for a later target whose warm start did not converge (0: none)
+    patience: int | None = 100  # stop when the best loss fell < 1% in this many iterations (None: the paper's rule)
+    map_step_deg: float = 10.0  # grid of the start map (map_starts)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -90,6 +109,7 @@ def solve_ik(ee: EndEffectorModel, target_world, start_deg, config: IKConfig | N
     a = torch.tensor(np.radians(np.clip(start, *cfg.limits_deg)), dtype=torch.float32, device=ee.sm.device, requires_grad=True)
     opt = torch.optim.Adam([a], lr=cfg.lr)
     loss_v, it, best = float("inf"), 0, (float("inf"), a.detach().clone())
+    best_at_check, last_check = float("inf"), 0
     for it in range(cfg.max_iterations + 1):
         e = ee.world(a)
         loss = ((e - target) ** 2).sum()
@@ -102,6 +122,10 @@ def solve_ik(ee: EndEffectorModel, target_world, start_deg, config: IKConfig | N
             best = (loss_v, a.detach().clone())
         if loss_v < cfg.loss_threshold_m2 or it == cfg.max_iterations:
             break
+        if cfg.patience is not None and it - last_check >= cfg.patience:
+            if best[0] > 0.99 * best_at_check:
+                break
+            best_at_check, last_check = best[0], it
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -115,30 +139,74 @@ def solve_ik(ee: EndEffectorModel, target_world, start_deg, config: IKConfig | N
     return IKResult(angles, loss_v, it, loss_v < cfg.loss_threshold_m2, pred)
 
 
+def map_starts(ee: EndEffectorModel, target_world, n: int, config: IKConfig | None = None, min_separation_deg: float = 30.0) -> np.ndarray:
+    """Up to ``n`` configurations (n, 4) degrees whose end effector the model puts nearest to the target.
+
+    Every (A0, A1) and (A2, A3) of a ``map_step_deg`` grid in the limits is scored by
+    ||J + R(A0, A1) e'(A2, A3) - target|| with e' from :meth:`EndEffectorModel.virtual_table`;
+    the best are returned in order, each at least ``min_separation_deg`` (largest joint) from
+    those before it, so that the starts lie in different basins.
+    """
+    from .rays import first_two_joints_rotation
+
+    cfg = config or IKConfig()
+    a23, e_virtual = ee.virtual_table(cfg.map_step_deg, cfg.limits_deg)
+    a = np.arange(cfg.limits_deg[0], cfg.limits_deg[1] + 1e-9, cfg.map_step_deg)
+    a01 = np.stack(np.meshgrid(a, a, indexing="ij"), -1).reshape(-1, 2)
+    q01 = torch.as_tensor(np.radians(np.concatenate([a01, np.zeros_like(a01)], 1)), dtype=torch.float32, device=ee.sm.device)
+    R = first_two_joints_rotation(q01, ee.sm.yaw_axis, ee.sm.pitch_axis).cpu().numpy().astype(np.float64)  # (K, 3, 3)
+    world = np.asarray(ee.sm.J.cpu(), dtype=np.float64) + np.einsum("kij,mj->kmi", R, e_virtual)  # (K, M, 3)
+    dist = np.linalg.norm(world - np.asarray(target_world, dtype=np.float64), axis=-1).ravel()
+    chosen: list[np.ndarray] = []
+    for flat in np.argsort(dist):
+        k, m = divmod(int(flat), len(a23))
+        q = np.concatenate([a01[k], a23[m]])
+        if all(np.abs(q - c).max() >= min_separation_deg for c in chosen):
+            chosen.append(q)
+            if len(chosen) == n:
+                break
+    return np.array(chosen).reshape(-1, 4)
+
+
 def solve_trajectory(ee: EndEffectorModel, targets_world: np.ndarray, start_deg, config: IKConfig | None = None,
                      progress: bool = True) -> dict:
     """IK for every target (N, 3) in order, each warm-started from the previous solution.
 
     Returns a dict of arrays: ``angles_deg`` (N, 4), ``predicted_world`` (N, 3), ``loss_m2``,
-    ``iterations``, ``converged`` (N,), and ``seconds`` (the whole solve).
+    ``iterations``, ``converged`` (N,), ``retried`` (how many targets needed random restarts) and
+    ``seconds`` (the whole solve).
     """
     cfg = config or IKConfig()
     targets = np.asarray(targets_world, dtype=np.float64)
     start = np.asarray(start_deg, dtype=np.float64)
     t0 = time.perf_counter()
-    rng = np.random.default_rng(cfg.seed)
     tries = [solve_ik(ee, targets[0], start, cfg)]
-    while not tries[-1].converged and len(tries) < cfg.first_starts:  # random starts only if the given one fails
-        tries.append(solve_ik(ee, targets[0], rng.uniform(*cfg.limits_deg, 4), cfg))
+    if not tries[0].converged:  # map starts only if the given one fails
+        for s in map_starts(ee, targets[0], cfg.first_starts - 1, cfg):
+            tries.append(solve_ik(ee, targets[0], s, cfg))
+            if tries[-1].converged:
+                break
     results = [min(tries, key=lambda r: r.loss_m2)]
+    retried = 0
     for target in tqdm(targets[1:], desc="IK", unit="point", disable=not progress):
-        results.append(solve_ik(ee, target, results[-1].angles_deg, cfg))
+        previous = results[-1].angles_deg
+        res = solve_ik(ee, target, previous, cfg)
+        if not res.converged and cfg.retry_starts > 0:
+            retried += 1
+            tries = [res] + [solve_ik(ee, target, s, cfg) for s in map_starts(ee, target, cfg.retry_starts, cfg)]
+            reached = [r for r in tries if r.converged]
+            if reached:
+                res = min(reached, key=lambda r: float(np.abs(r.angles_deg - previous).max()))
+            else:
+                res = min(tries, key=lambda r: r.loss_m2)
+        results.append(res)
     return {
         "angles_deg": np.stack([r.angles_deg for r in results]),
         "predicted_world": np.stack([r.predicted_world for r in results]),
         "loss_m2": np.array([r.loss_m2 for r in results]),
         "iterations": np.array([r.iterations for r in results]),
         "converged": np.array([r.converged for r in results]),
+        "retried": retried,
         "seconds": time.perf_counter() - t0,
     }
 
@@ -196,7 +264,7 @@ def run_spiral(ee: EndEffectorModel, robot, n_points: int = 1000, config: IKConf
     summary = {
         "robot": robot.name, "points": n_points, "offset_m": list(SPIRAL_OFFSET_M), "ik": (config or IKConfig()).to_dict(),
         "solve_seconds": sol["seconds"], "converged_fraction": float(sol["converged"].mean()),
-        "iterations_mean": float(sol["iterations"].mean()), "waypoints_reached_fraction": float(run["reached"].mean()),
+        "iterations_mean": float(sol["iterations"].mean()), "retried_points": int(sol["retried"]), "waypoints_reached_fraction": float(run["reached"].mean()),
         "true_error_mm": {"median": float(np.median(err_true)), "p90": float(np.percentile(err_true, 90)), "max": float(err_true.max())},
         "belief_error_mm": {"median": float(np.median(err_belief)), "p90": float(np.percentile(err_belief, 90))},
         "belief_vs_truth_mm": {"median": float(np.median(model_vs_truth)), "p90": float(np.percentile(model_vs_truth, 90))},

@@ -3,10 +3,11 @@
 * The whole-body model decides collision: a configuration collides when any query point inside
   an obstacle, grown by ``margin_m`` on every side, is occupied (visibility * density above the
   model's threshold). The query points are a grid of spacing ``spacing_m`` inside the grown boxes
-  (only where the robot can be, within its reach of J); the ground is an obstacle too.
+  (only where the robot can be, within its reach of J); the ground is an obstacle too (the layer
+  from the ground up to the margin).
 * The end-effector model gives the heuristic: the goal is an end-effector position; gradient IK
   through that model (:mod:`ffksm_lite.ik`) turns it into goal configurations, tried from
-  several starts, and the first that the whole-body model calls free becomes RRT's goal, with
+  the start and from the model's map starts (:func:`~ffksm_lite.ik.map_starts`), and the first that the whole-body model calls free becomes RRT's goal, with
   goal-biased sampling.
 * RRT in joint space (degrees) with a seeded generator, edges checked every ``edge_step_deg``,
   then random shortcutting and densification.
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .ik import IKConfig, solve_ik
+from .ik import IKConfig, map_starts, solve_ik
 from .query import EndEffectorModel
 from .rays import world_to_virtual_torch
 from .model import density_from_raw
@@ -71,49 +72,79 @@ def load_scene(path: str | Path) -> Scene:
 
 
 class CollisionChecker:
-    """The whole-body self-model's collision test, batched over configurations."""
+    """The whole-body self-model's collision test, batched over configurations.
+
+    Coarse to fine (:meth:`collides`): every second grid point along each axis first (1/8 of the
+    points); a configuration with a coarse point above the threshold collides, one whose coarse
+    maximum stays below ``coarse_floor`` x threshold is free, and only the rest are tested on the
+    remaining points. ``coarse_floor=None`` tests every point (:meth:`max_occupancy`, the
+    reference); ``benchmarks/collision_check.py`` measures the speed-up and the disagreements.
+    """
 
     def __init__(self, sm, scene: Scene, threshold: float, margin_m: float = 0.02, spacing_m: float = 0.01,
-                 ground_z_m: float = 0.0, bf16: bool | None = None):
+                 ground_z_m: float = 0.0, bf16: bool | None = None, coarse_floor: float | None = 0.25):
         from .train import cpu_has_amx
 
         self.sm, self.threshold, self.margin_m = sm, threshold, margin_m
         self.bf16 = cpu_has_amx() if bf16 is None else bf16  # None: bfloat16 where the CPU has AMX units
         J = np.asarray(sm.geometry.J_world)
         reach = sm.model.config.reach_m
-        boxes = list(scene.boxes) + [Box((J[0], J[1], ground_z_m - 0.01), (2 * reach, 2 * reach, 0.02))]
-        pts = []
-        for b in boxes:
-            lo = np.asarray(b.center_m) - np.asarray(b.size_m) / 2 - margin_m
-            hi = np.asarray(b.center_m) + np.asarray(b.size_m) / 2 + margin_m
+        # the obstacles grown by the margin, and the layer from the ground up to the margin: the
+        # moving links hang from J above the ground, so a link that reaches below the ground
+        # crosses that layer first (a slab grown below the ground too had 2.3x the points, which
+        # were 80% of all points and of the test's time)
+        grown = [(np.asarray(b.center_m) - np.asarray(b.size_m) / 2 - margin_m, np.asarray(b.center_m) + np.asarray(b.size_m) / 2 + margin_m)
+                 for b in scene.boxes]
+        grown.append((np.array([J[0] - reach, J[1] - reach, ground_z_m]), np.array([J[0] + reach, J[1] + reach, ground_z_m + margin_m])))
+        pts, coarse = [], []
+        for lo, hi in grown:
             axes = [np.arange(lo[k], hi[k] + 1e-9, spacing_m) for k in range(3)]
             g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-            pts.append(g[np.linalg.norm(g - J, axis=1) <= reach])
+            idx = np.stack(np.meshgrid(*[np.arange(len(a)) for a in axes], indexing="ij"), -1).reshape(-1, 3)
+            keep = np.linalg.norm(g - J, axis=1) <= reach
+            pts.append(g[keep])
+            coarse.append(np.all(idx[keep] % 2 == 0, axis=1))
         self.points_world = torch.as_tensor(np.concatenate(pts), dtype=torch.float32, device=sm.device)
+        is_coarse = torch.as_tensor(np.concatenate(coarse), device=sm.device)
+        self.coarse_points = self.points_world[is_coarse]
+        self.fine_points = self.points_world[~is_coarse]
+        self.coarse_floor = coarse_floor
         self.checks = 0
 
     @torch.no_grad()
-    def max_occupancy(self, angles_deg: np.ndarray, chunk: int = 64) -> np.ndarray:
-        """Highest occupancy inside the grown obstacles for configurations (B, 4) in degrees; (B,)."""
+    def max_occupancy(self, angles_deg: np.ndarray, chunk: int = 64, points: torch.Tensor | None = None) -> np.ndarray:
+        """Highest occupancy inside the grown obstacles for configurations (B, 4) in degrees; (B,).
+
+        Over every grid point, or over ``points`` (P, 3) world metres if given.
+        """
         q = np.atleast_2d(np.asarray(angles_deg, dtype=np.float64))
+        pts = self.points_world if points is None else points
         out = np.zeros(len(q))
-        if len(self.points_world) == 0:
+        if len(pts) == 0 or len(q) == 0:
             return out
         m = self.sm.model
         for s in range(0, len(q), chunk):
             a = torch.as_tensor(np.radians(q[s : s + chunk]), dtype=torch.float32, device=self.sm.device)
-            X = self.points_world.expand(len(a), -1, -1)
+            X = pts.expand(len(a), -1, -1)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16 and self.sm.device.type == "cpu"):
                 Xv = world_to_virtual_torch(X, a, self.sm.J, self.sm.yaw_axis, self.sm.pitch_axis)
                 vis, raw = m.points(Xv, m.image_bias(a[:, 2:4]))
             occ = vis.float() * density_from_raw(raw.float())
             out[s : s + chunk] = occ.max(dim=1).values.cpu().numpy()
-        self.checks += len(q)
         return out
 
     def collides(self, angles_deg: np.ndarray) -> np.ndarray:
         """(B,) bool: the self-model believes these configurations touch an obstacle or the ground."""
-        return self.max_occupancy(angles_deg) > self.threshold
+        q = np.atleast_2d(np.asarray(angles_deg, dtype=np.float64))
+        self.checks += len(q)
+        if self.coarse_floor is None:
+            return self.max_occupancy(q) > self.threshold
+        coarse = self.max_occupancy(q, points=self.coarse_points)
+        hit = coarse > self.threshold
+        unsure = ~hit & (coarse > self.coarse_floor * self.threshold)
+        if unsure.any():
+            hit[unsure] = self.max_occupancy(q[unsure], points=self.fine_points) > self.threshold
+        return hit
 
 
 @dataclass(frozen=True)
@@ -123,7 +154,8 @@ class PlannerConfig:
     edge_step_deg: float = 2.0  # edges are checked every this many degrees (largest joint)
     goal_bias: float = 0.2
     goal_tolerance_m: float = 0.01  # end-effector distance (self-model) that counts as reaching the goal
-    goal_starts: int = 6  # IK starts for goal configurations
+    goal_starts: int = 12  # IK starts for goal configurations (the start, then random ones)
+    goal_ik_iterations: int = 400  # per start (with the IK's patience stop)
     shortcut_tries: int = 100
     limits_deg: tuple[float, float] = (-90.0, 90.0)
     time_limit_s: float = 30.0
@@ -163,11 +195,12 @@ def _edge_free(checker: CollisionChecker, a: np.ndarray, b: np.ndarray, step_deg
     return not checker.collides(pts).any()
 
 
-def _goal_configurations(ee: EndEffectorModel, checker: CollisionChecker, goal_world, start_deg, cfg: PlannerConfig, rng):
-    """Goal configurations by IK from the start, then from random starts; stops at the first free one."""
-    starts = [np.asarray(start_deg, float)] + [rng.uniform(*cfg.limits_deg, 4) for _ in range(cfg.goal_starts - 1)]
+def _goal_configurations(ee: EndEffectorModel, checker: CollisionChecker, goal_world, start_deg, cfg: PlannerConfig):
+    """Goal configurations by IK from the start, then from the model's map starts; stops at the first free one."""
+    ik = IKConfig(limits_deg=cfg.limits_deg, max_iterations=cfg.goal_ik_iterations)
+    starts = [np.asarray(start_deg, float), *map_starts(ee, goal_world, cfg.goal_starts - 1, ik)]
     for s in starts:
-        r = solve_ik(ee, goal_world, s, IKConfig(limits_deg=cfg.limits_deg, max_iterations=300))
+        r = solve_ik(ee, goal_world, s, ik)
         if np.sqrt(r.loss_m2) <= cfg.goal_tolerance_m and not checker.collides(r.angles_deg[None])[0]:
             return [r.angles_deg]
     return []
@@ -187,7 +220,7 @@ def plan_rrt(checker: CollisionChecker, ee: EndEffectorModel, start_deg, goal_wo
 
     if checker.collides(start[None])[0]:
         return done(False, "the self-model believes the start configuration collides", start[None], None, 0)
-    goals = _goal_configurations(ee, checker, goal_world, start, cfg, rng)
+    goals = _goal_configurations(ee, checker, goal_world, start, cfg)
     if not goals:
         return done(False, "no collision-free configuration reaches the goal (end-effector IK)", start[None], None, 0)
     goal = goals[0]
@@ -247,8 +280,10 @@ def planning_experiment(scene_path: str | Path, n_problems: int = 20, margin_m: 
                         config: PlannerConfig | None = None, n_check_configs: int = 500, progress: bool = True) -> dict:
     """The book's planning experiment on Arm 2 with the shipped models; every plan verified in pybullet.
 
-    Problems: a start configuration free on the true robot and a goal end-effector position taken
-    from another free configuration (true kinematics), both drawn with ``seed``. Also measures how
+    Problems: a start configuration and a goal end-effector position taken from another
+    configuration (true kinematics), both drawn with ``seed`` among the configurations that are
+    free on the true robot *with the margin* (no link within ``margin_m`` of an obstacle or the
+    ground): a planner that keeps that margin cannot start or end inside it. Also measures how
     often the self-model's collision test disagrees with the truth on random configurations.
     """
     from tqdm.auto import tqdm
@@ -270,9 +305,9 @@ def planning_experiment(scene_path: str | Path, n_problems: int = 20, margin_m: 
         for b in scene.boxes:
             sim.add_box(b.center_m, b.size_m)
 
-        def truly_free(q):
+        def truly_free(q, margin=0.0):
             sim.set_joints_deg(q)
-            return not sim.in_collision()
+            return not sim.in_collision(margin)
 
         # the self-model's collision test against the truth, on random configurations
         qs = rng.uniform(*cfg.limits_deg, (n_check_configs, 4))
@@ -289,7 +324,7 @@ def planning_experiment(scene_path: str | Path, n_problems: int = 20, margin_m: 
         problems = []
         while len(problems) < n_problems:
             a, b = rng.uniform(*cfg.limits_deg, (2, 4))
-            if truly_free(a) and truly_free(b):
+            if truly_free(a, margin_m) and truly_free(b, margin_m):
                 problems.append((a, robot.ee_position_world(np.radians(b))))
         rows = []
         for k, (start, goal) in enumerate(tqdm(problems, desc="plan", unit="problem", disable=not progress)):

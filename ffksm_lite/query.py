@@ -163,6 +163,7 @@ class EndEffectorModel:
         self.fine = None
         self.fine_centre = None
         self.fine_features = None
+        self._table: tuple[np.ndarray, np.ndarray] | None = None
 
     def _features(self, X_virtual: torch.Tensor) -> torch.Tensor:
         """W_c c(X') for points (P, 3): what is cached per grid point."""
@@ -205,6 +206,23 @@ class EndEffectorModel:
                 return torch.full((3,), float("nan"), device=self.sm.device)
             est = self._weighted_mean(self.fine, self._occupancy(self.fine_features, a23_rad))
         return est
+
+    @torch.no_grad()
+    def virtual_table(self, step_deg: float = 10.0, limits_deg: tuple[float, float] = (-90.0, 90.0)) -> tuple[np.ndarray, np.ndarray]:
+        """The end effector in X' on a grid of (A2, A3): angles (M, 2) degrees and positions (M, 3) metres.
+
+        From the coarse grid only (spacing ``coarse_spacing_m``): a map for choosing IK starts,
+        not an IK answer. Grid cells where nothing is occupied are left out. Cached.
+        """
+        if self._table is None:
+            a = np.arange(limits_deg[0], limits_deg[1] + 1e-9, step_deg)
+            a23 = np.stack(np.meshgrid(a, a, indexing="ij"), -1).reshape(-1, 2)
+            pos = np.full((len(a23), 3), np.nan)
+            for k, q in enumerate(torch.as_tensor(np.radians(a23), dtype=torch.float32, device=self.sm.device)):
+                pos[k] = self._weighted_mean(self.coarse, self._occupancy(self.coarse_features, q)).cpu().numpy()
+            ok = np.all(np.isfinite(pos), axis=1)
+            self._table = (a23[ok], pos[ok])
+        return self._table
 
     def world(self, angles_rad: torch.Tensor) -> torch.Tensor:
         """The end effector in the world (3,) for four angles (4,) in radians: J + R(A0, A1) e'(A2, A3)."""

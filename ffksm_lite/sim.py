@@ -131,6 +131,7 @@ class SimBackend:
         ground_col = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[2.0, 2.0, 0.01])
         ground_vis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[2.0, 2.0, 0.01], rgbaColor=list(self.scene.ground_rgba))
         self.ground_id = c.createMultiBody(0, ground_col, ground_vis, basePosition=[0, 0, -0.01])
+        self.obstacle_ids: list[int] = []
         self.robot_id = self._load_robot(c)
         self._joint_index, self._link_index = self._index_joints(c)
         self._joint_ids = [self._joint_index[n] for n in self.joint_names]
@@ -241,18 +242,30 @@ class SimBackend:
         half = [float(v) / 2 for v in size_m]
         col = c.createCollisionShape(self._pb.GEOM_BOX, halfExtents=half)
         vis = c.createVisualShape(self._pb.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba))
-        return c.createMultiBody(0, col, vis, basePosition=[float(v) for v in center_m])
+        body = c.createMultiBody(0, col, vis, basePosition=[float(v) for v in center_m])
+        self.obstacle_ids.append(body)
+        return body
 
     def in_collision(self, margin_m: float = 0.0) -> bool:
-        """Whether the robot touches the ground (other than its base), an obstacle or itself, at this instant."""
+        """Whether the robot touches the ground (other than its base), an obstacle or itself, at this instant.
+
+        With ``margin_m`` > 0, also whether any link but the base is closer than that to the ground
+        or to an obstacle (pybullet's closest points; self-contact is always tested at zero, since
+        neighbouring links touch at their joints).
+        """
         c = self.client
         c.performCollisionDetection()
         for pt in c.getContactPoints(bodyA=self.robot_id):
             other, link_a, dist = pt[2], pt[3], pt[8]
             if other == self.ground_id and link_a == -1:
                 continue  # the base stands on the ground
-            if dist <= margin_m:
+            if dist <= 0.0:
                 return True
+        if margin_m > 0:
+            for other in [self.ground_id, *self.obstacle_ids]:
+                for pt in c.getClosestPoints(self.robot_id, other, margin_m):
+                    if pt[3] != -1 or other != self.ground_id:
+                        return True
         return False
 
     def link_world_pose(self, link_name: str) -> np.ndarray:

@@ -1,0 +1,60 @@
+"""Benchmark: the planner's self-model collision test, every grid point against coarse to fine.
+
+    ./dev run python benchmarks/collision_check.py           # the book's scene, shipped arm2 body model
+
+Draws ``--configs`` random configurations in the joint limits, times the collision test on them
+in one batch with every grid point (the reference) and coarse to fine (the planner's), in
+float32 and in bfloat16 (on CPUs with AMX; elsewhere both rows run float32), and counts the
+configurations where a variant disagrees with the float32 reference. The issue asks for a test
+fast enough for RRT. Writes benchmarks/results/collision_check.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ffksm_lite.io import atomic_write_json
+from ffksm_lite.machine import machine_info
+from ffksm_lite.plan import CollisionChecker, load_scene
+from ffksm_lite.shipped import data_dir, load_shipped
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scene", type=Path, default=data_dir() / "scenes" / "rrt_scene.json")
+    ap.add_argument("--configs", type=int, default=500)
+    ap.add_argument("--margin-m", type=float, default=0.02)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "collision_check.json")
+    args = ap.parse_args()
+    sm, meta = load_shipped("arm2_body")
+    scene = load_scene(args.scene)
+    threshold = meta["occupancy_threshold"]["chosen"]
+    q = np.random.default_rng(args.seed).uniform(-90, 90, (args.configs, 4))
+    rows, reference = {}, None
+    for name, floor, bf16 in [("every_point_fp32", None, False), ("coarse_to_fine_fp32", 0.25, False),
+                              ("every_point_bf16", None, None), ("coarse_to_fine_bf16", 0.25, None)]:
+        checker = CollisionChecker(sm, scene, threshold, args.margin_m, bf16=bf16, coarse_floor=floor)
+        checker.collides(q[:8])  # warm-up
+        t = time.perf_counter()
+        hit = checker.collides(q)
+        seconds = time.perf_counter() - t
+        reference = hit if reference is None else reference
+        rows[name] = {"configs_per_s": args.configs / seconds, "collides": int(hit.sum()), "bf16": checker.bf16,
+                      "disagree_with_reference": int((hit != reference).sum()),
+                      "missed_vs_reference": int((~hit & reference).sum()), "points": len(checker.points_world)}
+        print(f"{name:22s} {rows[name]['configs_per_s']:7.1f} configurations/s, {rows[name]['collides']} collide, "
+              f"{rows[name]['disagree_with_reference']} disagree with every_point_fp32")
+    result = {"benchmark": "collision_check", "scene": str(args.scene), "configs": args.configs, "margin_m": args.margin_m,
+              "threshold": threshold, "seed": args.seed, "machine": machine_info(), "variants": rows}
+    atomic_write_json(args.out, result)
+    print(json.dumps({k: round(v["configs_per_s"], 1) for k, v in rows.items()}))
+
+
+if __name__ == "__main__":
+    main()
