@@ -13,3 +13,9 @@ chapters:
     title: "4. OM against NeRF's renderers"
   - file: 05_morphology_and_evaluation
     title: "5. Morphology and evaluation"
+  - file: 06_ik_spiral
+    title: "6. Following a spiral by gradient IK"
+  - file: 07_rrt_planning
+    title: "7. Collision-free planning with RRT"
+  - file: 08_damage_recovery
+    title: "8. Damage: detection and recovery"

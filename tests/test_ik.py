@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from scipy.optimize import least_squares
 
-from ffksm_lite.ik import IKConfig, solve_ik, solve_trajectory, spiral_paper_frame, spiral_world
+from ffksm_lite.ik import IKConfig, map_starts, solve_ik, solve_trajectory, spiral_paper_frame, spiral_world
 from ffksm_lite.model import FFKSM
 from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel import Geometry, SelfModel
@@ -69,3 +69,27 @@ def test_trajectory_warm_starts_and_stays_near_the_previous_solution(small_datas
     assert steps < 10.0  # no jumps to another branch between neighbouring targets
     cold = [solve_ik(ee, t, [0.0, 0.0, 0.0, 0.0]).iterations for t in targets[1:4]]
     assert out["iterations"][1:4].mean() < np.mean(cold)  # the warm start saves work
+
+
+def test_map_starts_put_the_model_end_effector_near_the_target_in_separate_basins(small_dataset):
+    ee = _blob_field(small_dataset)
+    target = ee.world_np([25.0, -30.0, 40.0, 20.0])
+    cfg = IKConfig(map_step_deg=15.0)
+    starts = map_starts(ee, target, 5, cfg, min_separation_deg=30.0)
+    assert starts.shape == (5, 4) and np.all(np.abs(starts) <= 90.0)
+    dist = [np.linalg.norm(ee.world_np(q) - target) for q in starts]
+    assert dist[0] < 0.03  # a 15 deg grid lands within a few cm of any reachable target
+    assert dist[0] <= min(dist) + 0.01  # best first, up to the coarse table's own error
+    sep = [np.abs(a - b).max() for i, a in enumerate(starts) for b in starts[:i]]
+    assert min(sep) >= 30.0
+    res = solve_ik(ee, target, starts[0], IKConfig())
+    assert res.converged
+
+
+def test_patience_stops_a_solve_that_cannot_improve(small_dataset):
+    ee = _blob_field(small_dataset)
+    unreachable = ee.sm.J.numpy() + np.array([0.0, 0.0, 1.0])  # a metre above J: beyond any blob centre
+    slow = solve_ik(ee, unreachable, [0.0, 0.0, 0.0, 0.0], IKConfig(max_iterations=1000, patience=None))
+    quick = solve_ik(ee, unreachable, [0.0, 0.0, 0.0, 0.0], IKConfig(max_iterations=1000, patience=100))
+    assert not quick.converged and slow.iterations == 1000 and quick.iterations < 1000
+    assert quick.loss_m2 <= 1.02 * slow.loss_m2  # stopping early gave up (almost) nothing

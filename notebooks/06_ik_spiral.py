@@ -21,7 +21,11 @@
 # believes its end effector is, for any joint angles, differentiably. Inverse kinematics is then
 # gradient descent on the angles: Adam (lr 0.04) lowers the squared distance between the believed
 # end effector and the target until it is below 1e-5 m^2, or 1000 iterations pass. Along the
-# spiral each point starts from the previous solution.
+# spiral each point starts from the previous solution. Where that warm start stalls in a local
+# minimum, the solver restarts from the configurations the model itself maps nearest to the
+# target (`ffksm_lite.ik.map_starts`: the self-model puts the end effector at J + R(A0, A1) e'(A2, A3),
+# and a coarse table of e' is cheap), and keeps the converged one nearest the previous
+# configuration.
 #
 # What the paper could not do on hardware, the simulator can: execute the solved joint trajectory
 # on the true arm and measure, by forward kinematics, how far the real end effector is from the
@@ -67,7 +71,7 @@ n_points = P.spiral_points
 result = spiral_experiment("arm2_ee", n_points)
 s = result["summary"]
 print(f"{n_points} points solved in {s['solve_seconds']:.1f} s ({s['iterations_mean']:.1f} iterations per point, "
-      f"{100 * s['converged_fraction']:.0f}% below the loss threshold)")
+      f"{100 * s['converged_fraction']:.0f}% below the loss threshold, {s['retried_points']} retried from map starts)")
 print(f"true end-effector error: median {s['true_error_mm']['median']:.1f} mm, 90th percentile {s['true_error_mm']['p90']:.1f} mm, "
       f"max {s['true_error_mm']['max']:.1f} mm")
 print(f"what the self-model believed: median {s['belief_error_mm']['median']:.1f} mm from the target; "
@@ -100,12 +104,13 @@ save_metrics(run, "06_ik_spiral", {"profile": profile, **s})
 # %% [markdown]
 # ## The claim
 #
-# The true end effector follows the spiral: median error under 20 mm at any profile (the authors'
-# own stored end-effector comparisons show 14 to 21 mm; the book's target is 5 mm median and
-# 10 mm 90th percentile, reported in the README with the measured figures), and every waypoint was
-# reached by the simulated motors.
+# The true end effector follows the spiral: median true error under 10 mm at any profile (the
+# end-effector model's own median error, chapter 5, is 7 mm, so IK through it cannot do much
+# better; the authors' stored end-effector comparisons show 14 to 21 mm). The book's targets, 5 mm
+# median and 10 mm 90th percentile, are reported with the measured figures in the README's
+# results table. Every waypoint was reached by the simulated motors.
 
 # %%
 assert s["waypoints_reached_fraction"] == 1.0, "a waypoint was not reached on the true arm"
-assert s["true_error_mm"]["median"] < 20.0, f"median true error {s['true_error_mm']['median']:.1f} mm"
+assert s["true_error_mm"]["median"] < 10.0, f"median true error {s['true_error_mm']['median']:.1f} mm"
 print("claims hold")

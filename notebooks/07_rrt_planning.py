@@ -49,8 +49,9 @@ for b in scene.boxes:
 # ## The experiment
 #
 # Random problems in the book's scene: a start configuration that is free on the true robot and a
-# goal end-effector position that some other free configuration reaches. Safety margin 2 cm,
-# chosen before measuring; the collision test is also scored against pybullet on random
+# goal end-effector position that some other free configuration reaches, both free with the
+# safety margin (a planner that keeps 2 cm from everything cannot start or end closer). Safety
+# margin 2 cm, chosen before measuring; the collision test is also scored against pybullet on random
 # configurations (false alarms: free configurations the self-model calls colliding; misses: the
 # reverse, the dangerous kind).
 
