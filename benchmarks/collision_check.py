@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from ffksm_lite.io import atomic_write_json
 from ffksm_lite.machine import machine_info
@@ -50,7 +51,8 @@ def main() -> None:
                       "missed_vs_reference": int((~hit & reference).sum()), "points": len(checker.points_world)}
         print(f"{name:22s} {rows[name]['configs_per_s']:7.1f} configurations/s, {rows[name]['collides']} collide, "
               f"{rows[name]['disagree_with_reference']} disagree with every_point_fp32")
-    result = {"benchmark": "collision_check", "scene": str(args.scene), "configs": args.configs, "margin_m": args.margin_m,
+    result = {"benchmark": "collision_check", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+              "torch_threads": torch.get_num_threads(), "scene": str(args.scene), "configs": args.configs, "margin_m": args.margin_m,
               "threshold": threshold, "seed": args.seed, "machine": machine_info(), "variants": rows}
     atomic_write_json(args.out, result)
     print(json.dumps({k: round(v["configs_per_s"], 1) for k, v in rows.items()}))

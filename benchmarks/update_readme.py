@@ -81,6 +81,16 @@ def rows(run: Path | list[Path]) -> list[list[str]]:
         out.append(["fast query = plain query (occupied points)", "identical (required)",
                     f"{vq['occupied_mismatch_points_total']['fast_fp32']} of {vq['poses'] * vq['occupied_points_mean']:.0f} occupied points differ (fp32)",
                     f"{vq['poses']} poses", where, "benchmarks/volume_query.py"])
+    cc = _load(ROOT / "benchmarks" / "results" / "collision_check.json")
+    if cc:
+        where = f"{cc['machine']['cpu']} ({cc['machine']['cores']} cores, {cc['torch_threads']} threads), {cc['date_utc'][:10]}"
+        v = cc["variants"]
+        out.append(["self-model collision test (RRT)", "fast enough for RRT; < 30 s per problem (target)",
+                    f"{v['coarse_to_fine_bf16']['configs_per_s']:.0f} configurations/s coarse-to-fine bf16, "
+                    f"{v['coarse_to_fine_fp32']['configs_per_s']:.0f} fp32; every point {v['every_point_fp32']['configs_per_s']:.0f} fp32; "
+                    f"{v['coarse_to_fine_bf16']['disagree_with_reference']} and {v['coarse_to_fine_fp32']['disagree_with_reference']} "
+                    "disagree with every point fp32",
+                    f"{cc['configs']} random configurations, book scene", where, "benchmarks/collision_check.py"])
     out += chapter_rows(run)
     bench = _load(ROOT / "benchmarks" / "results" / "collect_speed.json")
     if bench:
@@ -160,6 +170,11 @@ def chapter_rows(run: Path) -> list[list[str]]:
         for n, r in m["recovery"].items():
             out.append([f"recovered MSE on the damaged arm, {n} samples", "<= 1.5 x undamaged with 100 samples (target)",
                         f"{r['test_mse']:.4f} = {r['ratio_to_undamaged']:.2f} x undamaged", m["profile"], where, "08_damage_recovery"])
+        sp = m["spiral_on_damaged_arm"]
+        out.append(["spiral on the damaged arm: true error before / after recovery", "(Fig. 4: recovery re-enables planning)",
+                    f"median {sp['before']['true_error_mm']['median']:.1f} / {sp['after']['true_error_mm']['median']:.1f} mm, "
+                    f"p90 {sp['before']['true_error_mm']['p90']:.1f} / {sp['after']['true_error_mm']['p90']:.1f} mm",
+                    f"{m['profile']}, end-effector model fine-tuned on {m['ee_finetune_samples']} samples", where, "08_damage_recovery"])
     return out
 
 

@@ -2,8 +2,9 @@
 
 Verbs: ``collect`` (babble in the simulator into a dataset), ``segment`` (re-segment a dataset),
 ``train`` and ``evaluate`` (the self-model),
-``export-urdf`` (write a book arm's URDF for another simulator) and ``reproduce`` (execute the
-book's notebooks at a profile). ``--help`` on each lists every option. Errors about inputs
+``ship``, ``ik``, ``plan``, ``damage`` (the experiments of chapters 5 to 8), ``servo`` (bring-up
+tools for a real LX bus-servo rig or the emulator), ``export-urdf`` (write a book arm's URDF for
+another simulator) and ``reproduce`` (execute the book's notebooks at a profile). ``--help`` on each lists every option. Errors about inputs
 (a URDF that does not fit, a damaged dataset, a bad option) print one line and exit with 2.
 """
 
@@ -31,6 +32,7 @@ def _add_robot_args(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from .collect import CollectConfig
+    from .lx_cli import add_servo_parser
     from .segment import SegmentConfig
     from .sim import SceneConfig
 
@@ -172,6 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", choices=("ci", "book", "paper"), default="book", help="scale of every notebook (default book)")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<profile>)")
     p.add_argument("--only", nargs="*", default=None, help="run only notebooks whose name starts with one of these (e.g. 01 02)")
+
+    add_servo_parser(sub)
     return parser
 
 
@@ -308,6 +312,12 @@ def _cmd_export_urdf(args) -> int:
     return 0
 
 
+def _cmd_servo(args) -> int:
+    from .lx_cli import run_servo
+
+    return run_servo(args)
+
+
 def _cmd_reproduce(args) -> int:
     from .notebooks import run_book
 
@@ -319,16 +329,17 @@ def _cmd_reproduce(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     from .dataset import DatasetNotFinishedError
+    from .lx_bus import ServoBusError
     from .records import CorruptFileError
     from .urdf import RobotDescriptionError
 
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     handlers = {"collect": _cmd_collect, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
-                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik, "plan": _cmd_plan, "damage": _cmd_damage}
+                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik, "plan": _cmd_plan, "damage": _cmd_damage, "servo": _cmd_servo}
     try:
         return handlers[args.verb](args)
-    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ValueError, FileNotFoundError) as exc:
+    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ServoBusError, ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -2,11 +2,16 @@
 
 Damage is Arm 2's second link bent by 30 degrees (the book's ``arm3``), swapped in mid-run.
 
-* Detection: each frame's divergence is the per-pixel MSE between the silhouette the self-model
-  predicts for the measured joint angles and the silhouette the camera segments. The threshold is
-  a high quantile of the divergence on undamaged validation frames (never the frames scored);
-  damage is declared at the first frame above it. Reported: the detection delay (frames after the
-  swap), the false alarms before it, and the ROC AUC separating damaged from undamaged frames.
+* Detection: each frame is scored by how far the silhouette the self-model predicts for the
+  measured joint angles is from the silhouette the camera segments. Two scores are candidates
+  (:func:`frame_scores`): the per-pixel MSE (the paper's divergence) and the fraction of pixels
+  where the prediction thresholded at 0.5 disagrees with the mask (blind to the soft edges that
+  every prediction has, which vary with the pose). The score used is the one that separates
+  better on a *selection set* that the stream never contains (undamaged validation frames
+  against damaged training frames); the stream's AUC is reported for both. The threshold is a
+  high quantile of the chosen score on the undamaged validation frames; damage is declared at the
+  first frame above it. Reported: the detection delay (frames after the swap), the false alarms
+  before it, and the ROC AUC separating damaged from undamaged frames of the stream.
 * Recovery: the pre-damage model fine-tuned on N post-damage samples (``train`` with ``init_from``),
   its divergence on held-out damaged frames tracked during fine-tuning.
 """
@@ -20,7 +25,7 @@ import numpy as np
 
 from .train import evaluate_mse
 
-__all__ = ["divergence", "DetectionResult", "detect", "roc_auc", "damage_experiment", "load_json_history"]
+__all__ = ["divergence", "frame_scores", "DetectionResult", "detect", "roc_auc", "damage_experiment", "load_json_history"]
 
 log = logging.getLogger(__name__)
 
@@ -28,6 +33,23 @@ log = logging.getLogger(__name__)
 def divergence(sm, angles_deg: np.ndarray, masks: np.ndarray) -> np.ndarray:
     """Per-frame divergence (N,): per-pixel MSE of the predicted silhouette against the observed one."""
     return evaluate_mse(sm, np.asarray(angles_deg, float), np.asarray(masks))
+
+
+def frame_scores(sm, angles_deg: np.ndarray, masks: np.ndarray, batch: int = 8) -> dict[str, np.ndarray]:
+    """Per-frame scores (N,) of the prediction against the masks: ``mse`` and ``pixels_wrong``
+    (the share of pixels where prediction > 0.5 and the mask disagree)."""
+    import torch
+
+    angles, masks = np.asarray(angles_deg, float), np.asarray(masks)
+    mse, wrong = [], []
+    for s in range(0, len(angles), batch):
+        with torch.no_grad():
+            pred = sm.render_images(angles[s : s + batch]).cpu().numpy()
+        m = masks[s : s + batch].astype(np.float32)
+        mse.append(((pred - m) ** 2).mean(axis=(1, 2)))
+        wrong.append(((pred > 0.5) != (m > 0.5)).mean(axis=(1, 2)))
+    empty = np.zeros(0)
+    return {"mse": np.concatenate(mse) if mse else empty, "pixels_wrong": np.concatenate(wrong) if wrong else empty}
 
 
 def roc_auc(scores_negative: np.ndarray, scores_positive: np.ndarray) -> float:
@@ -106,11 +128,18 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     if len(d_test) < stream_frames or max(sizes) > len(damaged.indices("train")):
         raise ValueError(f"{damaged.path}: too few frames for stream_frames={stream_frames} and sizes={sizes}")
 
-    # detection: undamaged validation frames set the threshold; the stream is undamaged then damaged frames
-    val_div = divergence(body, undamaged.angles_deg[:stream_frames], undamaged.body_mask[:stream_frames])
-    before = divergence(body, undamaged.angles_deg[stream_frames:], undamaged.body_mask[stream_frames:])
-    after = divergence(body, damaged.angles_deg[d_test[:stream_frames]], damaged.body_mask[d_test[:stream_frames]])
-    detection = detect(np.concatenate([before, after]), len(before), val_div)
+    # detection: the score is chosen and the threshold set on frames outside the stream (undamaged
+    # validation frames, damaged training frames); the stream is undamaged then damaged test frames
+    d_select = damaged.indices("train")[-stream_frames:]  # the fine-tuning sets are the first N
+    val_s = frame_scores(body, undamaged.angles_deg[:stream_frames], undamaged.body_mask[:stream_frames])
+    sel_s = frame_scores(body, damaged.angles_deg[d_select], damaged.body_mask[d_select])
+    before_s = frame_scores(body, undamaged.angles_deg[stream_frames:], undamaged.body_mask[stream_frames:])
+    after_s = frame_scores(body, damaged.angles_deg[d_test[:stream_frames]], damaged.body_mask[d_test[:stream_frames]])
+    selection_auc = {k: roc_auc(val_s[k], sel_s[k]) for k in val_s}
+    score = max(selection_auc, key=selection_auc.get)
+    stream_auc = {k: roc_auc(before_s[k], after_s[k]) for k in before_s}
+    before, after = before_s["mse"], after_s["mse"]
+    detection = detect(np.concatenate([before_s[score], after_s[score]]), len(before), val_s[score])
 
     # recovery: fine-tune on N damaged samples; test on the damaged test split
     scored = d_test[stream_frames:] if len(d_test) > 2 * stream_frames else d_test
@@ -136,7 +165,9 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     spiral_before = run_spiral(EndEffectorModel(ee_sm, EndEffectorConfig(threshold_ee)), arm3, spiral_points, progress=progress)
     spiral_after = run_spiral(EndEffectorModel(ee_after, EndEffectorConfig(threshold_ee)), arm3, spiral_points, progress=progress)
     return {
-        "detection": detection.to_dict(), "stream_divergence": np.concatenate([before, after]).tolist(),
+        "detection": {**detection.to_dict(), "score": score, "selection_auc": selection_auc, "stream_auc_by_score": stream_auc},
+        "stream_divergence": np.concatenate([before, after]).tolist(),
+        "stream_score": np.concatenate([before_s[score], after_s[score]]).tolist(),
         "validation_divergence_quantile": 0.995, "undamaged_mse": undamaged_mse, "pre_damage_model_on_damaged_mse": pre_mse,
         "recovery": recovery, "ee_finetune_samples": n_ee,
         "spiral_on_damaged_arm": {"before": spiral_before["summary"], "after": spiral_after["summary"]},

@@ -183,6 +183,11 @@ class SimBackend:
                 maxVelocity=self._max_vel[k],
             )
 
+    def release_joint(self, k: int) -> None:
+        """Joint ``k`` goes limp (no motor torque) until the next command: a servo with its torque off."""
+        c = self.client
+        c.setJointMotorControl2(self.robot_id, self._joint_ids[k], self._pb.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
+
     def read_joints_deg(self) -> np.ndarray:
         states = self._pb.getJointStates(self.robot_id, self._joint_ids, physicsClientId=self._cid)
         return np.degrees([s[0] for s in states])

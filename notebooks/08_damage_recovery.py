@@ -49,19 +49,24 @@ res = damage_experiment(run / "damage", sizes=P.damage_sizes, steps=P.damage_ste
 # %% [markdown]
 # ## Detection
 #
-# The threshold is the 99.5% quantile of the divergence on undamaged frames that are not part of
-# the stream.
+# Two ways to score a frame: the per-pixel MSE of the predicted silhouette (the paper's
+# divergence), and the share of pixels where the prediction, thresholded at 0.5, disagrees with
+# the camera's mask (blind to the soft edges every prediction has). The detector uses whichever
+# separates undamaged from damaged frames better on a selection set that the stream never
+# contains; its threshold is the 99.5% quantile of that score on undamaged validation frames.
 
 # %%
 d = res["detection"]
-stream = np.array(res["stream_divergence"])
+stream = np.array(res["stream_score"])
 fig, ax = plt.subplots(figsize=(8, 3))
 ax.plot(stream, ".-", lw=0.8)
 ax.axvline(d["damage_frame"] - 0.5, color="k", ls="--", label="link bent")
 ax.axhline(d["threshold"], color="r", lw=0.8, label="threshold")
-ax.set(xlabel="frame", ylabel="divergence (per-pixel MSE)", yscale="log")
+ax.set(xlabel="frame", ylabel=f"score ({d['score']})", yscale="log")
 ax.legend()
 fig.tight_layout()
+print("selection-set AUC: " + ", ".join(f"{k} {v:.3f}" for k, v in d["selection_auc"].items()) + f"; chosen: {d['score']}")
+print("stream AUC: " + ", ".join(f"{k} {v:.3f}" for k, v in d["stream_auc_by_score"].items()))
 print(f"detected {d['delay_frames']} frames after the damage; {d['false_alarms_before']} false alarms before it; ROC AUC {d['auc']:.3f}")
 
 # %% [markdown]
@@ -112,7 +117,7 @@ ax.legend(fontsize=7)
 for k in ("before", "after"):
     print(f"spiral on the damaged arm, {k} recovery: true error median {sp[k]['true_error_mm']['median']:.1f} mm, "
           f"90th percentile {sp[k]['true_error_mm']['p90']:.1f} mm")
-summary = {k: v for k, v in res.items() if k not in ("spiral_paths", "stream_divergence")}
+summary = {k: v for k, v in res.items() if k not in ("spiral_paths", "stream_divergence", "stream_score")}
 summary["recovery"] = {str(n): {kk: vv for kk, vv in r.items() if kk != "curve"} for n, r in res["recovery"].items()}
 save_metrics(run, "08_damage_recovery", {"profile": profile, **summary})
 

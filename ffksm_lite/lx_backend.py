@@ -1,0 +1,127 @@
+"""The real arm behind :class:`~ffksm_lite.backend.RobotBackend`: LX bus servos and a camera.
+
+The babbling and feedback loop (:mod:`ffksm_lite.babble`) drives this class exactly as it drives
+the simulator. Angles go through the rig's calibration (:mod:`ffksm_lite.lx_calibration`), which
+refuses anything outside the joint limits before a byte is sent. Safety: used as a context
+manager, the servos' torque is released and the port closed on exit, on an exception and on
+Ctrl-C; a servo that stops answering raises :class:`~ffksm_lite.lx_bus.ServoBusError` (after the
+bus's bounded retries), which stops a collection with what it has already written kept.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .backend import Capture, check_joint_command
+from .lx_bus import BusConfig, LXBus, ServoBusError
+from .lx_calibration import RigCalibration
+
+__all__ = ["ServoArmConfig", "ServoArmBackend", "EmulatorCamera"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ServoArmConfig:
+    speed_deg_s: float = 180.0  # move time = largest joint change / this (the servo ramps over it)
+    bus: BusConfig = field(default_factory=BusConfig)
+
+
+class ServoArmBackend:
+    """Four calibrated LX servos on one bus, and an optional camera (anything with ``grab() -> rgb``)."""
+
+    def __init__(self, port: str, calibration: RigCalibration, camera=None, config: ServoArmConfig | None = None):
+        if len(calibration.joints) != 4:
+            raise ValueError(f"the arm needs 4 calibrated joints, the calibration has {len(calibration.joints)}")
+        self.port_name, self.calibration, self.camera = port, calibration, camera
+        self.config = config or ServoArmConfig()
+        self.joint_names = tuple(j.joint for j in calibration.joints)
+        self.limits_deg = calibration.limits_deg
+        self.bus: LXBus | None = None
+        self._last_command_deg: np.ndarray | None = None
+
+    def connect(self) -> None:
+        if self.bus is not None:
+            return
+        self.bus = LXBus(self.port_name, self.config.bus)
+        try:
+            for j in self.calibration.joints:
+                self.bus.read_id(j.servo_id)  # every servo answers before anything moves
+            self._last_command_deg = self.read_joints_deg()
+        except BaseException:
+            self.bus.close()
+            self.bus = None
+            raise
+
+    def disconnect(self) -> None:
+        """Torque off on every servo (best effort), then close the port."""
+        if self.bus is None:
+            return
+        try:
+            for j in self.calibration.joints:
+                try:
+                    self.bus.set_torque(j.servo_id, False)
+                except (ServoBusError, OSError) as exc:  # keep releasing the others
+                    log.warning("could not release servo %d: %s", j.servo_id, exc)
+        finally:
+            self.bus.close()
+            self.bus = None
+
+    def __enter__(self) -> "ServoArmBackend":
+        self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.disconnect()
+
+    def _bus(self) -> LXBus:
+        if self.bus is None:
+            raise RuntimeError("ServoArmBackend is not connected; call connect() or use it in a with-block")
+        return self.bus
+
+    def command_joints_deg(self, q_deg) -> None:
+        q = check_joint_command(q_deg, self.limits_deg, self.joint_names)
+        ticks = [j.to_ticks(a) for j, a in zip(self.calibration.joints, q, strict=True)]
+        prev = self._last_command_deg if self._last_command_deg is not None else q
+        time_ms = int(min(30000, round(1000 * float(np.abs(q - prev).max()) / self.config.speed_deg_s)))
+        bus = self._bus()
+        for j, t in zip(self.calibration.joints, ticks, strict=True):
+            bus.move(j.servo_id, t, time_ms)
+        self._last_command_deg = q
+
+    def read_joints_deg(self) -> np.ndarray:
+        bus = self._bus()
+        return np.array([j.to_deg(bus.read_position(j.servo_id)) for j in self.calibration.joints])
+
+    def capture(self) -> Capture:
+        if self.camera is None:
+            raise RuntimeError("this ServoArmBackend has no camera")
+        rgb = self.camera.grab()
+        return Capture(rgb, self.read_joints_deg(), self.now_s())
+
+    def now_s(self) -> float:
+        return time.monotonic()
+
+    def wait_s(self, dt_s: float) -> None:
+        time.sleep(max(0.0, dt_s))
+
+
+class EmulatorCamera:
+    """The emulated rig's camera: renders the emulator's arm (``port.emulator``) with sensor noise."""
+
+    def __init__(self, backend: ServoArmBackend, noise_sd: float = 3.0, seed: int = 0):
+        self.backend, self.noise_sd = backend, noise_sd
+        self._rng = np.random.default_rng(seed)
+
+    def grab(self) -> np.ndarray:
+        emulator = getattr(self.backend._bus().port, "emulator", None)
+        if emulator is None:
+            raise RuntimeError(f"{self.backend.port_name}: EmulatorCamera needs an emulated:// port")
+        emulator.advance()
+        rgb = emulator.sim.render()[0].astype(np.float32)
+        rgb += self._rng.normal(0.0, self.noise_sd, rgb.shape)
+        return np.clip(np.round(rgb), 0, 255).astype(np.uint8)

@@ -1,0 +1,129 @@
+"""``python -m ffksm_lite servo ...``: bring-up tools for a rig's LX servo bus (and the emulator).
+
+    servo scan      --port P                     which ids answer
+    servo read      --port P [--id N ...]        position, voltage, temperature, torque of each
+    servo move      --port P --id N (--ticks T | --deg D --calibration F) [--time-ms 1000] [--hold]
+    servo set-id    --port P --id N --new-id M
+    servo calibrate --port P --out rig.json [--id 1 2 3 4] [--sign 1 -1 -1 -1] [--yes]
+
+``--port`` is a device (``/dev/ttyUSB0``) or a pyserial URL (``emulated://arm2`` for the book's
+emulator). Every verb releases the torque of the servos it touched and closes the port when it
+ends, also on an error or Ctrl-C; ``move --hold`` keeps the moved servo's torque on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+__all__ = ["add_servo_parser", "run_servo"]
+
+
+def add_servo_parser(sub) -> None:
+    p = sub.add_parser("servo", help="bring-up tools for an LX bus-servo rig (scan, read, move, set-id, calibrate)",
+                       description=__doc__.split("\n\n")[0])
+    verbs = p.add_subparsers(dest="servo_verb", required=True, metavar="SERVO_VERB")
+
+    def common(q):
+        q.add_argument("--port", required=True, help="serial device or pyserial URL (emulated://arm2 for the emulator)")
+        q.add_argument("--timeout-ms", type=float, default=50.0, help="wait for a reply this long (default 50 ms)")
+        q.add_argument("--retries", type=int, default=3, help="retries after a lost or bad reply (default 3)")
+
+    q = verbs.add_parser("scan", help="list the servo ids that answer")
+    common(q)
+    q.add_argument("--max-id", type=int, default=253, help="scan ids 0..this (default 253)")
+    q = verbs.add_parser("read", help="position, voltage, temperature and torque of servos")
+    common(q)
+    q.add_argument("--id", type=int, nargs="+", default=[1, 2, 3, 4], help="servo ids (default 1 2 3 4)")
+    q.add_argument("--calibration", type=Path, default=None, help="a calibration file: also print joint angles")
+    q = verbs.add_parser("move", help="move one servo, in ticks or (with a calibration) in degrees")
+    common(q)
+    q.add_argument("--id", type=int, required=True)
+    g = q.add_mutually_exclusive_group(required=True)
+    g.add_argument("--ticks", type=int, help="target position 0..1000")
+    g.add_argument("--deg", type=float, help="target joint angle (needs --calibration; its limits are enforced)")
+    q.add_argument("--calibration", type=Path, default=None)
+    q.add_argument("--time-ms", type=int, default=1000, help="duration of the move (default 1000 ms)")
+    q.add_argument("--hold", action="store_true", help="keep the torque on afterwards")
+    q = verbs.add_parser("set-id", help="give a servo a new id")
+    common(q)
+    q.add_argument("--id", type=int, required=True)
+    q.add_argument("--new-id", type=int, required=True)
+    q = verbs.add_parser("calibrate", help="record each joint's zero (ticks), sign and limits into a calibration file")
+    common(q)
+    q.add_argument("--out", type=Path, required=True, help="calibration file to write")
+    q.add_argument("--id", type=int, nargs=4, default=[1, 2, 3, 4], help="servo ids of joints 0..3 (default 1 2 3 4)")
+    q.add_argument("--sign", type=int, nargs=4, default=[1, -1, -1, -1], help="+1/-1 per joint (default: the paper's, 1 -1 -1 -1)")
+    q.add_argument("--joint-names", nargs=4, default=None, help="joint names (default: the book arm's)")
+    q.add_argument("--limits-deg", type=float, nargs=2, default=[-90.0, 90.0])
+    q.add_argument("--yes", action="store_true", help="do not wait for Enter (the arm already stands at zero)")
+
+
+def _bus(args):
+    from .lx_bus import BusConfig, LXBus
+
+    return LXBus(args.port, BusConfig(timeout_s=args.timeout_ms / 1000.0, retries=args.retries))
+
+
+def _release(bus, ids) -> None:
+    from .lx_bus import ServoBusError
+
+    for i in ids:
+        try:
+            bus.set_torque(i, False)
+        except (ServoBusError, OSError):
+            pass
+
+
+def run_servo(args: argparse.Namespace) -> int:
+    from .lx_calibration import JointCalibration, RigCalibration, load_calibration
+
+    with _bus(args) as bus:
+        if args.servo_verb == "scan":
+            ids = bus.scan(range(0, args.max_id + 1))
+            print(" ".join(map(str, ids)) if ids else "no servo answered")
+            return 0 if ids else 1
+        if args.servo_verb == "read":
+            cal = {j.servo_id: j for j in load_calibration(args.calibration).joints} if args.calibration else {}
+            for i in args.id:
+                pos = bus.read_position(i)
+                angle = f"  {cal[i].joint} {cal[i].to_deg(pos):+.1f} deg" if i in cal else ""
+                print(f"servo {i}: {pos} ticks{angle}  {bus.read_voltage_v(i):.2f} V  {bus.read_temperature_c(i)} C  "
+                      f"torque {'on' if bus.torque_on(i) else 'off'}")
+            return 0
+        if args.servo_verb == "move":
+            ticks = args.ticks
+            if args.deg is not None:
+                if args.calibration is None:
+                    raise ValueError("--deg needs --calibration (ticks <-> degrees and the joint limits)")
+                joint = {j.servo_id: j for j in load_calibration(args.calibration).joints}.get(args.id)
+                if joint is None:
+                    raise ValueError(f"{args.calibration}: no joint uses servo {args.id}")
+                ticks = joint.to_ticks(args.deg)
+            try:
+                bus.move(args.id, ticks, args.time_ms)
+                time.sleep(args.time_ms / 1000.0 + 0.3)
+                print(f"servo {args.id}: commanded {ticks} ticks, at {bus.read_position(args.id)} ticks")
+            finally:
+                if not args.hold:
+                    _release(bus, [args.id])
+            return 0
+        if args.servo_verb == "set-id":
+            bus.write_id(args.id, args.new_id)
+            print(f"servo {args.id} is now servo {bus.read_id(args.new_id)}")
+            return 0
+        if args.servo_verb == "calibrate":
+            from .robots import load_robot
+
+            names = args.joint_names or list(load_robot("arm2").joint_names)
+            _release(bus, args.id)
+            if not args.yes:
+                input("torque is off: pose every joint at its zero by hand, then press Enter ")
+            centers = [bus.read_position(i) for i in args.id]
+            lo, hi = args.limits_deg
+            cal = RigCalibration(tuple(JointCalibration(n, i, float(c), s, min_deg=lo, max_deg=hi)
+                                       for n, i, c, s in zip(names, args.id, centers, args.sign, strict=True)))
+            print(f"{cal.save(args.out)}: zero at {centers} ticks, signs {args.sign}")
+            return 0
+    raise ValueError(f"unknown servo verb {args.servo_verb}")
