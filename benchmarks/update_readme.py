@@ -138,8 +138,28 @@ def shipped_rows() -> list[list[str]]:
 
 
 def chapter_rows(run: Path) -> list[list[str]]:
-    """Rows from chapters 6-8's metrics (IK spiral, planning, damage)."""
+    """Rows from chapters 3, 4 and 6-8's metrics (training, renderers, IK spiral, planning, damage)."""
     out = []
+    tr = _load(run / "metrics" / "03_self_model.json")
+    if tr:
+        m, where = tr["metrics"], f"{tr['machine']['cpu']}, {tr['date_utc'][:10]}"
+        out.append(["chapter 3 training run, arm2: test MSE OM (NN)", "(a laptop-scale run of the paper's model)",
+                    f"{m['OM']['mean']:.4f} ({m['NN']['mean']:.4f}) = {m['OM_over_NN']:.2f} x NN, silhouette IoU {m['OM_iou']['mean']:.2f}",
+                    f"{m['profile']}, {m['train_images']} train images, {m['steps']} steps in {m['train_minutes']:.1f} min, {m['OM']['n']} test images",
+                    where, "03_self_model"])
+        ab = m.get("tricks_ablation", [])
+        if ab:
+            out.append(["runs that collapse to all black without the restart trick", "(paper: restart when only black)",
+                        f"{sum(r['collapsed'] for r in ab)} of {len(ab)} (crop start on and off)",
+                        f"{m['profile']}, short runs, seeds {sorted({r['seed'] for r in ab})}", where, "03_self_model"])
+    rc = _load(run / "metrics" / "04_rendering_comparison.json")
+    if rc:
+        m, where = rc["metrics"], f"{rc['machine']['cpu']}, {rc['date_utc'][:10]}"
+        r = m["renderers"]
+        out.append(["renderers, same budget and seed: test MSE OM / VR / VR+AT", "VR and VR+AT: only black images (paper)",
+                    f"{r['om']['mse']['mean']:.4f} / {r['vr']['mse']['mean']:.4f} / {r['vr_at']['mse']['mean']:.4f} "
+                    f"(black {m['baselines']['black']['mean']:.4f}): all three learn; not the paper's result",
+                    f"{m['profile']}, {m['steps']} steps, {m['test_images']} test images", where, "04_rendering_comparison"])
     ik = _load(run / "metrics" / "06_ik_spiral.json")
     if ik:
         m, where = ik["metrics"], f"{ik['machine']['cpu']}, {ik['date_utc'][:10]}"
@@ -165,8 +185,9 @@ def chapter_rows(run: Path) -> list[list[str]]:
     if dm:
         m, where = dm["metrics"], f"{dm['machine']['cpu']}, {dm['date_utc'][:10]}"
         d = m["detection"]
-        out.append(["damage detection ROC AUC", ">= 0.99 (target)", f"{d['auc']:.3f} (delay {d['delay_frames']} frames, "
-                    f"{d['false_alarms_before']} false alarms before)", m["profile"], where, "08_damage_recovery"])
+        other = ", ".join(f"{k} {v:.3f}" for k, v in d.get("stream_auc_by_score", {}).items() if k != d.get("score"))
+        out.append(["damage detection ROC AUC", ">= 0.99 (target)", f"{d['auc']:.3f} with score {d.get('score', 'mse')} (delay {d['delay_frames']} frames, "
+                    f"{d['false_alarms_before']} false alarms before)" + (f"; {other}" if other else ""), m["profile"], where, "08_damage_recovery"])
         for n, r in m["recovery"].items():
             out.append([f"recovered MSE on the damaged arm, {n} samples", "<= 1.5 x undamaged with 100 samples (target)",
                         f"{r['test_mse']:.4f} = {r['ratio_to_undamaged']:.2f} x undamaged", m["profile"], where, "08_damage_recovery"])

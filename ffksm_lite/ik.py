@@ -23,9 +23,10 @@ Two additions to the paper's rule, both for speed and both switchable off in :cl
   loss. The starts come from :func:`map_starts`: the FFKSM puts the end effector at
   J + R(A0, A1) e'(A2, A3), so a coarse table of e' over (A2, A3) (computed once from the model)
   and a grid of (A0, A1) give, for any target, the configurations the model itself places
-  nearest to it. Random starts did much worse: from 12 uniform random starts, gradient IK
-  reached a planning goal within 10 mm from none (the best 24 mm) while the model puts the end
-  effector 0.8 mm from the goal at the true configuration.
+  nearest to it. Random starts did much worse: for one of two planning goals examined, none of
+  12 starts (the given one and 11 uniform random ones) came within 10 mm (the best 24 mm), though
+  the model puts the end effector 0.8 mm from that goal at the true configuration; the first map
+  start converged (1.7 mm) in 15 iterations.
 
 The spiral, in the paper's robot frame (1000 points, t from 0 to 4 pi; the paper's third
 equation says y but means z):
@@ -173,7 +174,7 @@ def solve_trajectory(ee: EndEffectorModel, targets_world: np.ndarray, start_deg,
     """IK for every target (N, 3) in order, each warm-started from the previous solution.
 
     Returns a dict of arrays: ``angles_deg`` (N, 4), ``predicted_world`` (N, 3), ``loss_m2``,
-    ``iterations``, ``converged`` (N,), ``retried`` (how many targets needed random restarts) and
+    ``iterations``, ``converged`` (N,), ``retried`` (how many targets were retried from map starts) and
     ``seconds`` (the whole solve).
     """
     cfg = config or IKConfig()

@@ -27,8 +27,11 @@ log = logging.getLogger(__name__)
 class ServoBusError(RuntimeError):
     """A servo did not answer, or answered wrongly, after the allowed retries."""
 
-    def __init__(self, servo_id: int, command: int, why: str):
+    def __init__(self, servo_id: int | None, command: int | None, why: str):
         self.servo_id, self.command = servo_id, command
+        if servo_id is None:  # the port itself
+            super().__init__(why)
+            return
         name = Command(command).name if command in Command._value2member_map_ else str(command)
         super().__init__(f"servo {servo_id}, command {name} ({command}): {why}")
 
@@ -49,7 +52,7 @@ def open_port(port: str, config: BusConfig):
     try:
         return serial.serial_for_url(port, baudrate=config.baudrate, timeout=config.timeout_s)
     except (serial.SerialException, ValueError) as exc:
-        raise ServoBusError(BROADCAST_ID, 0, f"cannot open port {port!r}: {exc}") from exc
+        raise ServoBusError(None, None, f"cannot open port {port!r}: {exc}") from exc
 
 
 class LXBus:

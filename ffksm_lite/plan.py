@@ -7,10 +7,11 @@
   from the ground up to the margin).
 * The end-effector model gives the heuristic: the goal is an end-effector position; gradient IK
   through that model (:mod:`ffksm_lite.ik`) turns it into goal configurations, tried from
-  the start and from the model's map starts (:func:`~ffksm_lite.ik.map_starts`), and the first that the whole-body model calls free becomes RRT's goal, with
+  the start and from the model's map starts (:func:`~ffksm_lite.ik.map_starts`), and the first
+  that the whole-body model calls free becomes RRT's goal, with
   goal-biased sampling.
 * RRT in joint space (degrees) with a seeded generator, edges checked every ``edge_step_deg``,
-  then random shortcutting and densification.
+  then random shortcutting, corner-cutting smoothing and densification.
 
 :func:`verify_on_robot` replays the plan on the true robot in pybullet, densely, and checks contact
 with the obstacles, the ground and itself; a plan that fails there is a failure, with the reason.
@@ -154,9 +155,10 @@ class PlannerConfig:
     edge_step_deg: float = 2.0  # edges are checked every this many degrees (largest joint)
     goal_bias: float = 0.2
     goal_tolerance_m: float = 0.01  # end-effector distance (self-model) that counts as reaching the goal
-    goal_starts: int = 12  # IK starts for goal configurations (the start, then random ones)
+    goal_starts: int = 12  # IK starts for goal configurations (the start, then map starts)
     goal_ik_iterations: int = 400  # per start (with the IK's patience stop)
     shortcut_tries: int = 100
+    smooth_passes: int = 2  # corner-cutting passes after shortcutting (0: none)
     limits_deg: tuple[float, float] = (-90.0, 90.0)
     time_limit_s: float = 30.0
     seed: int = 0
@@ -260,7 +262,20 @@ def plan_rrt(checker: CollisionChecker, ee: EndEffectorModel, start_deg, goal_wo
         i, j = sorted(rng.choice(len(path), 2, replace=False))
         if j - i > 1 and _edge_free(checker, path[i], path[j], cfg.edge_step_deg):
             path = np.concatenate([path[: i + 1], path[j:]])
+    path = _smooth(checker, path, cfg)
     return done(True, "planned", _densify(path, cfg.edge_step_deg), goal, len(nodes))
+
+
+def _smooth(checker: CollisionChecker, path: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
+    """Corner cutting: each inner waypoint moves halfway toward the midpoint of its neighbours
+    where both new edges are free; ``smooth_passes`` passes over the path."""
+    path = path.copy()
+    for _ in range(cfg.smooth_passes):
+        for i in range(1, len(path) - 1):
+            moved = path[i] + 0.5 * (0.5 * (path[i - 1] + path[i + 1]) - path[i])
+            if _edge_free(checker, path[i - 1], moved, cfg.edge_step_deg) and _edge_free(checker, moved, path[i + 1], cfg.edge_step_deg):
+                path[i] = moved
+    return path
 
 
 def verify_on_robot(sim, path_deg: np.ndarray, step_deg: float = 0.5, margin_m: float = 0.0) -> tuple[bool, str]:

@@ -25,7 +25,8 @@
 #   pixel $= \sum_k T_k \alpha_k$.
 #
 # The paper reports that both produce only black images. Here the three are trained with the same
-# budget, data, seed and tricks, and scored on the same test poses.
+# budget, data, seed and tricks, and scored on the same test poses (the end of the chapter says
+# what the book finds: not the paper's result).
 
 # %% tags=["parameters"]
 profile = "book"
@@ -112,14 +113,22 @@ save_metrics(run, "04_rendering_comparison", {"profile": profile, "steps": P.com
 # a ray's pixel grows with the length of body it crosses and the model must thin its density out
 # along long chords; VR+AT saturates at 1 and passes gradient only to samples in front of the
 # first dense one. OM's visibility output lets the model decide, per point, how much of the
-# body's density each ray counts. The claim asserted is the one that must hold for the book:
-# OM learns the body and is at least as good as the better of the two NeRF renderers.
+# body's density each ray counts.
+#
+# **What the book finds.** The paper reports that VR and VR+AT give only black images. Under the
+# book's training (rays batched across images, silhouette rays, the restart trick) that does not
+# reproduce: at book scale (2000 steps, one seed, the first run of this chapter at that scale) all
+# three renderers learnt the body, and VR+AT reached the lowest test MSE (0.0046 against OM's
+# 0.0063 and VR's 0.0060); at ci scale the order can differ. The ranking is therefore reported
+# (above, in the metrics and in the README), not asserted. What is asserted is what the book's
+# self-model needs: OM learns the body.
 
 # %%
 black = baselines["black"]["mean"]
 for name, r in results.items():
     learnt = r["peak_pixel"] >= 0.05
     print(f"{name}: {'learnt something' if learnt else 'only black'} (MSE {r['mse']['mean']:.4f} vs black {black:.4f})")
+ranking = sorted(results, key=lambda n: results[n]["mse"]["mean"])
+print("lowest test MSE first: " + ", ".join(f"{n} {results[n]['mse']['mean']:.4f}" for n in ranking))
 assert results["om"]["mse"]["mean"] < black, "OM must learn the body"
-assert results["om"]["mse"]["mean"] <= min(results["vr"]["mse"]["mean"], results["vr_at"]["mse"]["mean"]), "OM is beaten by a NeRF renderer"
 print("claims hold")

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from ffksm_lite.model import FFKSM
-from ffksm_lite.plan import Box, CollisionChecker, PlannerConfig, Scene, load_scene, plan_rrt, verify_on_robot
+from ffksm_lite.plan import Box, CollisionChecker, PlannerConfig, Scene, load_scene, path_length_deg, plan_rrt, verify_on_robot
 from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel import Geometry, SelfModel
 
@@ -67,6 +67,8 @@ def test_rrt_plans_around_an_obstacle_and_reaches_the_goal(small_dataset):
     assert not checker.collides(plan.path_deg).any()
     np.testing.assert_allclose(plan.path_deg[0], start)
     assert np.linalg.norm(ee.world_np(plan.path_deg[-1]) - goal) < 0.011
+    rough = plan_rrt(checker, ee, start, goal, PlannerConfig(seed=1, time_limit_s=60, smooth_passes=0))
+    assert path_length_deg(plan.path_deg) <= path_length_deg(rough.path_deg) + 1e-9  # corner cutting never lengthens
 
 
 def test_verification_finds_contact_with_an_obstacle(arm2):
