@@ -137,12 +137,17 @@ def shipped_rows() -> list[list[str]]:
     return out
 
 
+def _chapter(run, name: str) -> tuple[dict | None, str | None]:
+    """A chapter's metrics and its "machine, date" cell, or (None, None) if the run has none."""
+    c = _load(run / "metrics" / f"{name}.json")
+    return (c["metrics"], f"{c['machine']['cpu']}, {c['date_utc'][:10]}") if c else (None, None)
+
+
 def chapter_rows(run: Path) -> list[list[str]]:
     """Rows from chapters 3, 4 and 6-8's metrics (training, renderers, IK spiral, planning, damage)."""
     out = []
-    tr = _load(run / "metrics" / "03_self_model.json")
-    if tr:
-        m, where = tr["metrics"], f"{tr['machine']['cpu']}, {tr['date_utc'][:10]}"
+    m, where = _chapter(run, "03_self_model")
+    if m:
         out.append(["chapter 3 training run, arm2: test MSE OM (NN)", "(a laptop-scale run of the paper's model)",
                     f"{m['OM']['mean']:.4f} ({m['NN']['mean']:.4f}) = {m['OM_over_NN']:.2f} x NN, silhouette IoU {m['OM_iou']['mean']:.2f}",
                     f"{m['profile']}, {m['train_images']} train images, {m['steps']} steps in {m['train_minutes']:.1f} min, {m['OM']['n']} test images",
@@ -152,26 +157,23 @@ def chapter_rows(run: Path) -> list[list[str]]:
             out.append(["runs that collapse to all black without the restart trick", "(paper: restart when only black)",
                         f"{sum(r['collapsed'] for r in ab)} of {len(ab)} (crop start on and off)",
                         f"{m['profile']}, short runs, seeds {sorted({r['seed'] for r in ab})}", where, "03_self_model"])
-    rc = _load(run / "metrics" / "04_rendering_comparison.json")
-    if rc:
-        m, where = rc["metrics"], f"{rc['machine']['cpu']}, {rc['date_utc'][:10]}"
+    m, where = _chapter(run, "04_rendering_comparison")
+    if m:
         r = m["renderers"]
         out.append(["renderers, same budget and seed: test MSE OM / VR / VR+AT", "VR and VR+AT: only black images (paper)",
                     f"{r['om']['mse']['mean']:.4f} / {r['vr']['mse']['mean']:.4f} / {r['vr_at']['mse']['mean']:.4f} "
                     f"(black {m['baselines']['black']['mean']:.4f}): all three learn; not the paper's result",
                     f"{m['profile']}, {m['steps']} steps, {m['test_images']} test images", where, "04_rendering_comparison"])
-    ik = _load(run / "metrics" / "06_ik_spiral.json")
-    if ik:
-        m, where = ik["metrics"], f"{ik['machine']['cpu']}, {ik['date_utc'][:10]}"
+    m, where = _chapter(run, "06_ik_spiral")
+    if m:
         e = m["true_error_mm"]
         out.append(["spiral: true end-effector error", "median <= 5 mm, p90 <= 10 mm (target)",
                     f"median {e['median']:.1f} mm, p90 {e['p90']:.1f} mm, max {e['max']:.1f} mm", f"{m['profile']}, {m['points']} points",
                     where, "06_ik_spiral"])
         out.append(["spiral: IK solve time", "< 2 min for 1000 points (target)", f"{m['solve_seconds']:.0f} s",
                     f"{m['profile']}, {m['points']} points", where, "06_ik_spiral"])
-    pl = _load(run / "metrics" / "07_rrt_planning.json")
-    if pl:
-        m, where = pl["metrics"], f"{pl['machine']['cpu']}, {pl['date_utc'][:10]}"
+    m, where = _chapter(run, "07_rrt_planning")
+    if m:
         c = m["collision_test"]
         scale = f"{m['profile']}, {m['problems']} problems, margin {m['margin_m']:g} m"
         out.append(["RRT: planned paths that collide on the true robot", "0 (required)", f"{m['planned_but_collided_on_robot']}", scale, where, "07_rrt_planning"])
@@ -181,9 +183,8 @@ def chapter_rows(run: Path) -> list[list[str]]:
         out.append(["self-model collision test", "(not reported)",
                     f"{c['checks_per_s']:.0f} configurations/s; false alarms {c['false_alarm_rate']:.1%}, misses {c['miss_rate']:.1%}",
                     f"{c['configs']} random configurations", where, "07_rrt_planning"])
-    dm = _load(run / "metrics" / "08_damage_recovery.json")
-    if dm:
-        m, where = dm["metrics"], f"{dm['machine']['cpu']}, {dm['date_utc'][:10]}"
+    m, where = _chapter(run, "08_damage_recovery")
+    if m:
         d = m["detection"]
         other = ", ".join(f"{k} {v:.3f}" for k, v in d.get("stream_auc_by_score", {}).items() if k != d.get("score"))
         out.append(["damage detection ROC AUC", ">= 0.99 (target)", f"{d['auc']:.3f} with score {d.get('score', 'mse')} (delay {d['delay_frames']} frames, "

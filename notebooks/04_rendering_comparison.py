@@ -117,11 +117,11 @@ save_metrics(run, "04_rendering_comparison", {"profile": profile, "steps": P.com
 #
 # **What the book finds.** The paper reports that VR and VR+AT give only black images. Under the
 # book's training (rays batched across images, silhouette rays, the restart trick) that does not
-# reproduce: at book scale (2000 steps, one seed, the first run of this chapter at that scale) all
-# three renderers learnt the body, and VR+AT reached the lowest test MSE (0.0046 against OM's
-# 0.0063 and VR's 0.0060); at ci scale the order can differ. The ranking is therefore reported
-# (above, in the metrics and in the README), not asserted. What is asserted is what the book's
-# self-model needs: OM learns the body.
+# reproduce: in the first run of this chapter at book scale (2000 steps, one seed) all three
+# renderers learnt the body and VR+AT reached the lowest test MSE (the README's table has the
+# figures); at ci scale the order can differ. The ranking is therefore printed below and
+# reported, not asserted. What is asserted is what the book's self-model needs: OM learns the
+# body.
 
 # %%
 black = baselines["black"]["mean"]
