@@ -24,3 +24,20 @@ def test_detection_delay_and_false_alarms():
     assert r.false_alarms_before == 1 and r.detected_frame == 6 and r.delay_frames == 2
     with pytest.raises(ValueError, match="inside the stream"):
         detect(stream, 0, val)
+
+
+def test_frame_scores_mse_and_pixels_wrong_against_hand_values():
+    import torch
+
+    from ffksm_lite.damage import frame_scores
+
+    pred = np.array([[[0.6, 0.4], [0.0, 1.0]], [[0.5, 0.5], [0.9, 0.1]]], dtype=np.float32)
+    masks = np.array([[[1, 0], [0, 1]], [[1, 1], [1, 0]]], dtype=bool)
+
+    class Fixed:  # renders the frames in order, whatever the angles
+        def render_images(self, angles_deg):
+            return torch.from_numpy(pred[: len(angles_deg)])
+
+    s = frame_scores(Fixed(), np.zeros((2, 4)), masks, batch=2)
+    np.testing.assert_allclose(s["mse"], [(0.16 + 0.16 + 0 + 0) / 4, (0.25 + 0.25 + 0.01 + 0.01) / 4], rtol=1e-6)
+    np.testing.assert_allclose(s["pixels_wrong"], [0.0, 0.5])  # 0.5 is not above 0.5: two pixels called empty
