@@ -20,7 +20,7 @@ from .backend import Capture, check_joint_command
 from .lx_bus import BusConfig, LXBus, ServoBusError
 from .lx_calibration import RigCalibration
 
-__all__ = ["ServoArmConfig", "ServoArmBackend", "EmulatorCamera"]
+__all__ = ["ServoArmConfig", "ServoArmBackend"]
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +32,7 @@ class ServoArmConfig:
 
 
 class ServoArmBackend:
-    """Four calibrated LX servos on one bus, and an optional camera (anything with ``grab() -> rgb``)."""
+    """Four calibrated LX servos on one bus, and an optional camera (:mod:`ffksm_lite.cameras`)."""
 
     def __init__(self, port: str, calibration: RigCalibration, camera=None, config: ServoArmConfig | None = None):
         if len(calibration.joints) != 4:
@@ -109,19 +109,3 @@ class ServoArmBackend:
     def wait_s(self, dt_s: float) -> None:
         time.sleep(max(0.0, dt_s))
 
-
-class EmulatorCamera:
-    """The emulated rig's camera: renders the emulator's arm (``port.emulator``) with sensor noise."""
-
-    def __init__(self, backend: ServoArmBackend, noise_sd: float = 3.0, seed: int = 0):
-        self.backend, self.noise_sd = backend, noise_sd
-        self._rng = np.random.default_rng(seed)
-
-    def grab(self) -> np.ndarray:
-        emulator = getattr(self.backend._bus().port, "emulator", None)
-        if emulator is None:
-            raise RuntimeError(f"{self.backend.port_name}: EmulatorCamera needs an emulated:// port")
-        emulator.advance()
-        rgb = emulator.sim.render()[0].astype(np.float32)
-        rgb += self._rng.normal(0.0, self.noise_sd, rgb.shape)
-        return np.clip(np.round(rgb), 0, 255).astype(np.uint8)

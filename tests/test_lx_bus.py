@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from ffksm_lite.babble import move_with_feedback
-from ffksm_lite.lx_backend import EmulatorCamera, ServoArmBackend
+from ffksm_lite.cameras import EmulatorCamera
+from ffksm_lite.lx_backend import ServoArmBackend
 from ffksm_lite.lx_bus import BusConfig, LXBus, ServoBusError
 from ffksm_lite.lx_calibration import JointCalibration, RigCalibration, load_calibration, paper_calibration
 from ffksm_lite.lx_emulator import Mounting
