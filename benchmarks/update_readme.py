@@ -164,6 +164,15 @@ def chapter_rows(run: Path) -> list[list[str]]:
                     f"{r['om']['mse']['mean']:.4f} / {r['vr']['mse']['mean']:.4f} / {r['vr_at']['mse']['mean']:.4f} "
                     f"(black {m['baselines']['black']['mean']:.4f}): all three learn; not the paper's result",
                     f"{m['profile']}, {m['steps']} steps, {m['test_images']} test images", where, "04_rendering_comparison"])
+    m, where = _chapter(run, "05_morphology_and_evaluation")
+    if m:
+        f = m["fresh_2d"]
+        out.append(["shipped models re-scored on fresh poses: test MSE (recorded)", "(agree with the shipped metrics)",
+                    "; ".join(f"{k} {v['mse']:.4f} ({v['recorded']:.4f})" for k, v in f.items()),
+                    f"{m['profile']}, {next(iter(f.values()))['n']} fresh poses each", where, "05_morphology_and_evaluation"])
+        ee = m["end_effector"]
+        out.append(["end-effector error on fresh poses", "median <= 10 mm (target)", f"median {ee['median_mm']:.1f} mm, p90 {ee['p90_mm']:.1f} mm",
+                    f"{m['profile']}, {ee['n']} fresh poses", where, "05_morphology_and_evaluation"])
     m, where = _chapter(run, "06_ik_spiral")
     if m:
         e = m["true_error_mm"]
