@@ -121,25 +121,35 @@ class ImageFolderCamera:
 
 
 class EmulatorCamera:
-    """The emulated rig's camera: renders the emulator's arm (``backend.bus.port.emulator``) with
-    Gaussian sensor noise; ``fail`` is the probability that a try returns no frame (a fault)."""
+    """The emulated rig's camera: renders the emulator's arm (``backend.bus.port.emulator``) in its room.
 
-    def __init__(self, backend, noise_sd: float = 3.0, fail: float = 0.0, retries: int = 2, seed: int = 0,
+    Sensor noise (Gaussian, SD in grey levels), the room's brightness drift and the no-frame fault
+    probability come from the emulator's configuration (the ``noise``, ``lighting`` and ``nofr``
+    options of its URL) unless given here.
+    """
+
+    def __init__(self, backend, noise_sd: float | None = None, fail: float | None = None, retries: int = 2, seed: int = 0,
                  transform: FrameTransform | None = None):
         self.backend, self.noise_sd, self.fail, self.retries = backend, noise_sd, fail, retries
         self.transform = transform or FrameTransform()
         self._rng = np.random.default_rng(seed)
 
-    def grab(self) -> np.ndarray:
-        bus = self.backend.bus
-        emulator = getattr(getattr(bus, "port", None), "emulator", None)
+    def emulator(self):
+        emulator = getattr(getattr(self.backend.bus, "port", None), "emulator", None)
         if emulator is None:
             raise CameraError(f"{self.backend.port_name}: EmulatorCamera needs a connected emulated:// port")
+        return emulator
+
+    def grab(self) -> np.ndarray:
+        emulator = self.emulator()
+        cfg = emulator.config
+        noise_sd = cfg.noise if self.noise_sd is None else self.noise_sd
+        fail = cfg.nofr if self.fail is None else self.fail
         for _ in range(self.retries + 1):
-            if self._rng.random() >= self.fail:
+            if self._rng.random() >= fail:
                 emulator.advance()
-                rgb = emulator.sim.render()[0].astype(np.float32)
-                rgb += self._rng.normal(0.0, self.noise_sd, rgb.shape)
+                rgb = emulator.sim.render()[0].astype(np.float32) * emulator.brightness()
+                rgb += self._rng.normal(0.0, noise_sd, rgb.shape)
                 return self.transform.apply(np.clip(np.round(rgb), 0, 255).astype(np.uint8))
         raise CameraError(f"emulated camera: no frame after {self.retries + 1} tries")
 

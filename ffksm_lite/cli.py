@@ -1,6 +1,7 @@
 """Command line: ``python -m ffksm_lite <verb> ...`` for everything a researcher runs at scale.
 
-Verbs: ``collect`` (babble in the simulator into a dataset), ``segment`` (re-segment a dataset),
+Verbs: ``collect`` (babble into a dataset, in the simulator or on a rig), ``record`` and ``ingest``
+(film a rig while it babbles; a video + joint log into a dataset), ``segment`` (re-segment a dataset),
 ``train`` and ``evaluate`` (the self-model),
 ``ship``, ``ik``, ``plan``, ``damage`` (the experiments of chapters 5 to 8), ``servo`` (bring-up
 tools for a real LX bus-servo rig or the emulator), ``export-urdf`` (write a book arm's URDF for
@@ -30,6 +31,29 @@ def _add_robot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ee-link", default=None, help="the end-effector link of --urdf (default: its deepest link)")
 
 
+def _add_rig_args(p: argparse.ArgumentParser, required: bool) -> None:
+    p.add_argument("--port", required=required, default=None, help="the rig's serial device or pyserial URL (emulated://arm2?... for the emulator)")
+    p.add_argument("--camera", default="emulated", help="camera: a device index, a device path, or 'emulated' (default)")
+    p.add_argument("--calibration", type=Path, required=required, default=None, help="the rig's calibration file (servo calibrate)")
+    p.add_argument("--camera-model", type=Path, default=None,
+                   help="camera model JSON (intrinsics, T_world_cam) of the transformed frames; an emulated port has its own")
+    p.add_argument("--crop", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"), help="crop of the raw frames")
+    p.add_argument("--rotate-deg", type=int, default=0, help="rotation after the crop (multiple of 90)")
+    p.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"), help="resize after the rotation")
+
+
+def _rig_setup(args):
+    from .cameras import FrameTransform
+    from .lx_calibration import load_calibration
+    from .rig import RigSetup, load_camera_model
+
+    if args.port is None or args.calibration is None:
+        raise ValueError("a real rig needs --port and --calibration")
+    return RigSetup(args.port, load_calibration(args.calibration), args.camera,
+                    load_camera_model(args.camera_model) if args.camera_model else None,
+                    FrameTransform(tuple(args.crop) if args.crop else None, args.rotate_deg, tuple(args.size) if args.size else None))
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .collect import CollectConfig
     from .lx_cli import add_servo_parser
@@ -44,9 +68,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "collect",
-        help="babble in the simulator and write a dataset",
-        description="Motor babbling with the paper's feedback rule in the pybullet world; writes a dataset folder "
-        "(manifest, robot.urdf, arrays.npz, segmentation.npz). Re-running on an interrupted folder resumes it.",
+        help="babble in the simulator (or on a rig: --backend real) and write a dataset",
+        description="Motor babbling with the paper's feedback rule in the pybullet world, or with --backend real on an LX "
+        "bus-servo rig (--port, --camera, --calibration; the emulator with --port emulated://arm2); writes a dataset folder "
+        "(manifest, robot.urdf, arrays.npz, segmentation.npz). Samples are appended as they come: re-running on an "
+        "interrupted folder resumes it.",
     )
     _add_robot_args(p)
     p.add_argument("--out", type=Path, required=True, help="dataset folder to create or resume")
@@ -63,7 +89,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=cc.seed, help=f"seed of the schedule and the splits (default {cc.seed})")
     p.add_argument("--workers", type=int, default=2,
                    help="simulator processes babbling in parallel (default 2); part of the dataset's identity, so keep it to resume")
+    p.add_argument("--backend", choices=("sim", "real"), default="sim",
+                   help="sim: pybullet (default); real: an LX bus-servo rig (or the emulator) through --port, --camera, --calibration")
+    _add_rig_args(p, required=False)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("record", help="film a rig while it babbles: video.avi, frames.csv, joints.csv (for ingest)",
+                       description="Babbles through the first --commands of the babbling grid with the feedback rule while "
+                       "filming continuously; writes a lossless video, each frame's time and the joint readings. On an "
+                       "emulated port also camera.json (the emulator's camera model).")
+    _add_robot_args(p)
+    _add_rig_args(p, required=True)
+    p.add_argument("--out", type=Path, required=True, help="folder for the three files")
+    p.add_argument("--commands", type=int, default=100, help="babbling commands (default 100)")
+    p.add_argument("--fps", type=float, default=15.0, help="frames per second (default 15)")
+    p.add_argument("--hold-s", type=float, default=0.4, help="hold each reached pose this long (default 0.4 s)")
+    p.add_argument("--seed", type=int, default=cc.seed, help=f"seed of the babbling schedule (default {cc.seed})")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("ingest", help="a video of the babbling arm + its joint log -> a segmented dataset",
+                       description="Aligns frames to joint readings (frames.csv times, or --start-s + i / fps), drops frames "
+                       "taken while moving or far from a reading, keeps one frame per still pose, segments with the median "
+                       "background and writes a dataset.")
+    _add_robot_args(p)
+    p.add_argument("--video", type=Path, required=True, help="the video file")
+    p.add_argument("--joints", type=Path, required=True, help="joint log CSV: time_s,a0_deg,a1_deg,a2_deg,a3_deg")
+    p.add_argument("--frame-times", type=Path, default=None, help="frames.csv (frame,time_s) on the joint log's clock")
+    p.add_argument("--fps", type=float, default=None, help="without --frame-times: frame rate (default: the file's)")
+    p.add_argument("--start-s", type=float, default=0.0, help="without --frame-times: time of the first frame on the log's clock")
+    p.add_argument("--camera-model", type=Path, required=True, help="camera model JSON of the transformed frames")
+    p.add_argument("--crop", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"), help="crop of the raw frames")
+    p.add_argument("--rotate-deg", type=int, default=0, help="rotation after the crop (multiple of 90)")
+    p.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"), help="resize after the rotation")
+    p.add_argument("--tol-deg", type=float, default=0.5, help="still: no joint moves more than this around the frame (default 0.5)")
+    p.add_argument("--per-still", type=int, default=1, help="frames kept per still pose (default 1)")
+    p.add_argument("--out", type=Path, required=True, help="dataset folder to write")
 
     p = sub.add_parser(
         "segment",
@@ -185,6 +245,15 @@ def _cmd_collect(args) -> int:
     from .sim import SceneConfig
 
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
+    if args.backend == "real":
+        from .rig import collect_on_rig
+
+        cfg = CollectConfig(n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
+                            seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction)
+        ds = collect_on_rig(_rig_setup(args), robot, args.out, cfg, progress=not args.no_progress)
+        m = ds.manifest
+        print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}))
+        return 0
     scene = SceneConfig(width=args.width, height=args.height, fov_deg=args.fov_deg, camera_distance_m=args.distance_m)
     cfg = CollectConfig(
         n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
@@ -194,6 +263,43 @@ def _cmd_collect(args) -> int:
     ds = collect_in_sim(robot, args.out, cfg, scene, progress=not args.no_progress)
     m = ds.manifest
     print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}))
+    return 0
+
+
+def _cmd_record(args) -> int:
+    import numpy as np
+
+    from .babble import BabbleSchedule
+    from .io import atomic_write_json
+    from .rig import camera_model_of, open_rig
+    from .robots import load_robot
+    from .video import record_session
+
+    robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
+    setup = _rig_setup(args)
+    schedule = BabbleSchedule(np.stack([np.maximum(robot.limits_deg[:, 0], setup.calibration.limits_deg[:, 0]),
+                                        np.minimum(robot.limits_deg[:, 1], setup.calibration.limits_deg[:, 1])], axis=1), seed=args.seed)
+    commands = [schedule.command(k) for k in range(min(args.commands, len(schedule)))]
+    with open_rig(setup) as backend:
+        cam = camera_model_of(backend, setup)
+        rec = record_session(backend, commands, args.out, args.fps, args.hold_s, progress=not args.no_progress)
+    atomic_write_json(args.out / "camera.json", cam.to_dict())
+    print(json.dumps({"video": str(rec.video), "frames": rec.frames, "commands": rec.commands, "camera_model": str(args.out / "camera.json")}))
+    return 0
+
+
+def _cmd_ingest(args) -> int:
+    from .cameras import FrameTransform
+    from .rig import load_camera_model
+    from .robots import load_robot
+    from .video import IngestConfig, ingest_video
+
+    robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
+    transform = FrameTransform(tuple(args.crop) if args.crop else None, args.rotate_deg, tuple(args.size) if args.size else None)
+    ds = ingest_video(args.video, args.joints, load_camera_model(args.camera_model), robot, args.out,
+                      IngestConfig(tol_deg=args.tol_deg, per_still=args.per_still), args.frame_times, args.fps, args.start_s, transform)
+    print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": ds.manifest["splits"],
+                      "frames": ds.manifest["collection"]["ingest_stats"]}))
     return 0
 
 
@@ -328,6 +434,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .cameras import CameraError
     from .dataset import DatasetNotFinishedError
     from .lx_bus import ServoBusError
     from .records import CorruptFileError
@@ -335,11 +442,15 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    handlers = {"collect": _cmd_collect, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
+    handlers = {"collect": _cmd_collect, "record": _cmd_record, "ingest": _cmd_ingest, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
                 "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik, "plan": _cmd_plan, "damage": _cmd_damage, "servo": _cmd_servo}
     try:
         return handlers[args.verb](args)
-    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ServoBusError, ValueError, FileNotFoundError) as exc:
+    except (ServoBusError, CameraError) as exc:
+        hint = "; what was collected so far is kept, run the same command again to resume" if args.verb == "collect" else ""
+        print(f"error: {exc}{hint}", file=sys.stderr)
+        return 2
+    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

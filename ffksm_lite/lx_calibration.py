@@ -1,10 +1,14 @@
 """Per-joint calibration of a bus-servo arm: ticks <-> degrees, and the limits enforced before sending.
 
-For joint k: ``angle_deg = sign * (ticks - center_ticks) / ticks_per_deg``. The paper's arm maps
-500 +- 380 ticks to +-90 degrees (``ticks_per_deg`` = 380 / 90 = 4.22, i.e. 0.237 degrees a
-tick, the servo's 240 degrees over 1000 ticks) and flips the sign of three joints. A rig's file
+For joint k: ``angle_deg = sign * (ticks - center_ticks) / ticks_per_deg``. The LX servos turn
+240 degrees over 1000 ticks (``ticks_per_deg`` = 1000 / 240 = 4.17, the default here). The paper's
+arm maps 500 +- 380 ticks to +-90 degrees, i.e. 4.22 ticks a degree, 1.3% more than the servo's
+own scale: at +-90 degrees that nominal mapping is 1.2 degrees off a servo that follows its
+datasheet, more than the 0.5 degree capture tolerance, so it is kept only as
+:func:`paper_calibration` (measured against the emulator, whose servos follow the datasheet:
+with it, most commands near the limits are never "reached" and count as collisions). A rig's file
 (JSON, written atomically) holds, per joint, the servo id, the centre (the ticks read with the
-joint at zero, ``servo calibrate`` records them), the sign and the joint limits in degrees.
+joint at zero, ``servo calibrate`` records them), the sign, the scale and the joint limits in degrees.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .io import atomic_write_json, read_json
+from .lx_protocol import TICKS_PER_DEG
 
 __all__ = ["JointCalibration", "RigCalibration", "load_calibration", "paper_calibration"]
 
@@ -24,7 +29,7 @@ class JointCalibration:
     servo_id: int
     center_ticks: float = 500.0
     sign: int = 1
-    ticks_per_deg: float = 380.0 / 90.0
+    ticks_per_deg: float = TICKS_PER_DEG  # the servo's 1000 ticks over 240 degrees
     min_deg: float = -90.0
     max_deg: float = 90.0
 
@@ -95,4 +100,5 @@ def load_calibration(path: str | Path) -> RigCalibration:
 
 def paper_calibration(joint_names, servo_ids=(1, 2, 3, 4), signs=(1, -1, -1, -1)) -> RigCalibration:
     """The paper's nominal mapping (500 +- 380 ticks = +-90 deg, three joints flipped), before any rig calibration."""
-    return RigCalibration(tuple(JointCalibration(n, i, sign=s) for n, i, s in zip(joint_names, servo_ids, signs, strict=True)))
+    return RigCalibration(tuple(JointCalibration(n, i, sign=s, ticks_per_deg=380.0 / 90.0)
+                                for n, i, s in zip(joint_names, servo_ids, signs, strict=True)))

@@ -57,6 +57,8 @@ def add_servo_parser(sub) -> None:
     q.add_argument("--sign", type=int, nargs=4, default=[1, -1, -1, -1], help="+1/-1 per joint (default: the paper's, 1 -1 -1 -1)")
     q.add_argument("--joint-names", nargs=4, default=None, help="joint names (default: the book arm's)")
     q.add_argument("--limits-deg", type=float, nargs=2, default=[-90.0, 90.0])
+    q.add_argument("--ticks-per-deg", type=float, default=1000.0 / 240.0,
+                   help="servo scale (default the LX datasheet's 1000 ticks over 240 deg; the paper's nominal 500+-380 = +-90 deg is 4.222)")
     q.add_argument("--yes", action="store_true", help="do not wait for Enter (the arm already stands at zero)")
 
 
@@ -122,7 +124,7 @@ def run_servo(args: argparse.Namespace) -> int:
                 input("torque is off: pose every joint at its zero by hand, then press Enter ")
             centers = [bus.read_position(i) for i in args.id]
             lo, hi = args.limits_deg
-            cal = RigCalibration(tuple(JointCalibration(n, i, float(c), s, min_deg=lo, max_deg=hi)
+            cal = RigCalibration(tuple(JointCalibration(n, i, float(c), s, args.ticks_per_deg, min_deg=lo, max_deg=hi)
                                        for n, i, c, s in zip(names, args.id, centers, args.sign, strict=True)))
             print(f"{cal.save(args.out)}: zero at {centers} ticks, signs {args.sign}")
             return 0

@@ -11,7 +11,12 @@ physics up to "now" whenever bytes arrive.
 
 Fault injection (URL options, seeded): ``drop`` (probability that a reply is lost), ``corrupt``
 (probability that a reply's checksum is wrong), ``dead`` (ids that never answer nor obey), ``echo``
-(the adapter echoes every transmitted byte).
+(the adapter echoes every transmitted byte), ``kill`` ("ID:N": servo ID stops answering after the
+bus has received N packets, a servo that dies mid-run). The room around the arm (for the emulated camera,
+:class:`ffksm_lite.cameras.EmulatorCamera`): ``clutter`` (static boxes behind the arm, out of its
+reach, that a median background must remove), ``lighting`` (relative amplitude of a slow
+brightness drift), ``noise`` (sensor noise SD in grey levels) and ``nofr`` (probability that a
+camera try returns no frame).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 
 from .lx_protocol import BROADCAST_ID, TICKS_PER_DEG, Command, PacketReader, encode, pack_u16, u16
 
-__all__ = ["Mounting", "EmulatorConfig", "EmulatedServoBus"]
+__all__ = ["Mounting", "EmulatorConfig", "EmulatedServoBus", "CLUTTER"]
 
 
 @dataclass(frozen=True)
@@ -42,10 +47,32 @@ class EmulatorConfig:
     drop: float = 0.0
     corrupt: float = 0.0
     dead: tuple[int, ...] = ()
+    kill: tuple[int, int] | None = None  # (servo id, packets received before it goes silent)
     echo: bool = False
     seed: int = 0
     temperature_c: int = 34
     voltage_mv: int = 7400
+    clutter: bool = False
+    lighting: float = 0.0  # brightness = 1 + lighting * sin(2 pi t / lighting_period_s)
+    lighting_period_s: float = 40.0
+    noise: float = 3.0  # camera sensor noise SD, grey levels
+    nofr: float = 0.0  # probability that one camera try gives no frame
+
+    def __post_init__(self):
+        for name in ("drop", "corrupt", "nofr"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} is a probability in [0, 1], got {getattr(self, name)}")
+        if self.speed <= 0 or self.noise < 0 or not 0 <= self.lighting < 1 or self.lighting_period_s <= 0:
+            raise ValueError(f"need speed > 0, noise >= 0, 0 <= lighting < 1, lighting_period_s > 0: {self}")
+
+
+# Static boxes (centre relative to J on the ground plane: behind the arm, seen by the camera on +x;
+# size in m; colour) out of the book arms' reach: things on a real bench that the median removes.
+CLUTTER = (
+    ((-0.65, 0.28), (0.12, 0.10, 0.22), (0.80, 0.42, 0.20, 1.0)),
+    ((-0.70, -0.30), (0.16, 0.14, 0.12), (0.30, 0.62, 0.32, 1.0)),
+    ((-0.80, 0.02), (0.30, 0.06, 0.05), (0.62, 0.55, 0.45, 1.0)),
+)
 
 
 @dataclass
@@ -71,10 +98,16 @@ class EmulatedServoBus:
         self.robot = load_robot(cfg.robot)
         self.sim = SimBackend(self.robot)
         self.sim.connect()
+        if cfg.clutter:
+            J = self.robot.J_world
+            for (dx, dy), size, rgba in CLUTTER:
+                self.sim.add_box((J[0] + dx, J[1] + dy, size[2] / 2), size, rgba)
         self._clock = clock
         self._t0 = clock()
         self._rng = np.random.default_rng(cfg.seed)
         self._reader = PacketReader()
+        self.packets_received = 0
+        self.dead = set(cfg.dead)  # grows when the ``kill`` fault fires
         q = self.sim.read_joints_deg()
         # powered up holding the pose the arm stands in (a rig's servos keep their last command)
         self.servos = {k + 1: _Servo(k + 1, k, loaded=True, ramp_from_deg=float(q[k]), ramp_to_deg=float(q[k])) for k in range(4)}
@@ -86,6 +119,11 @@ class EmulatedServoBus:
     # --- time and physics --------------------------------------------------------------------
     def emulated_s(self) -> float:
         return (self._clock() - self._t0) * self.config.speed
+
+    def brightness(self) -> float:
+        """The room's light now, relative to the scene's (1.0 without a ``lighting`` drift)."""
+        c = self.config
+        return 1.0 + c.lighting * float(np.sin(2 * np.pi * self.emulated_s() / c.lighting_period_s))
 
     def advance(self) -> None:
         """Step the physics up to now, with the servos' ramped set points."""
@@ -129,8 +167,11 @@ class EmulatedServoBus:
         out = bytearray(data if self.config.echo else b"")
         self.advance()
         for p in self._reader.feed(data):
+            self.packets_received += 1
+            if self.config.kill is not None and self.packets_received > self.config.kill[1]:
+                self.dead.add(self.config.kill[0])
             targets = list(self.servos.values()) if p.servo_id == BROADCAST_ID else [self.servos[p.servo_id]] if p.servo_id in self.servos else []
-            targets = [s for s in targets if s.servo_id not in self.config.dead]
+            targets = [s for s in targets if s.servo_id not in self.dead]
             replies = [r for s in targets if (r := self._execute(s, p.command, p.params)) is not None]
             if not replies:
                 continue

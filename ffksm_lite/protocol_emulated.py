@@ -3,8 +3,9 @@
 :func:`ffksm_lite.lx_bus.open_port` registers this module with pyserial, so the driver opens the
 emulator exactly as it opens ``/dev/ttyUSB0``. Options (all optional): ``speed`` (emulated
 seconds per second), ``drop`` and ``corrupt`` (reply fault probabilities), ``dead`` (comma-separated
-servo ids that never answer), ``echo`` (1: echo transmitted bytes, as one-wire adapters do),
-``seed``. Example: ``emulated://arm2?drop=0.2&echo=1&seed=3``. The emulator itself is
+servo ids that never answer), ``kill`` (``ID:N``: servo ID goes silent after N packets), ``echo`` (1: echo transmitted bytes, as one-wire adapters do),
+``seed``, and the emulated camera's room: ``clutter`` (1: static boxes behind the arm), ``lighting``
+(brightness drift amplitude), ``noise`` (sensor noise SD), ``nofr`` (no-frame probability). Example: ``emulated://arm2?drop=0.2&echo=1&seed=3``. The emulator itself is
 :class:`ffksm_lite.lx_emulator.EmulatedServoBus`, reachable as ``port.emulator``.
 """
 
@@ -27,19 +28,25 @@ def parse_url(url: str) -> EmulatorConfig:
     try:
         for key, values in urllib.parse.parse_qs(parts.query, keep_blank_values=True, strict_parsing=bool(parts.query)).items():
             v = values[-1]
-            if key in ("speed", "drop", "corrupt"):
+            if key in ("speed", "drop", "corrupt", "lighting", "noise", "nofr"):
                 kw[key] = float(v)
             elif key == "dead":
                 kw[key] = tuple(int(x) for x in v.split(",") if x)
-            elif key == "echo":
+            elif key in ("echo", "clutter"):
                 kw[key] = v not in ("0", "false", "")
+            elif key == "kill":
+                sid, n = v.split(":")
+                kw[key] = (int(sid), int(n))
             elif key == "seed":
                 kw[key] = int(v)
             else:
                 raise ValueError(f"unknown option {key!r}")
     except ValueError as exc:
-        raise SerialException(f"{url!r}: {exc} (options: speed, drop, corrupt, dead, echo, seed)") from exc
-    return EmulatorConfig(**kw)
+        raise SerialException(f"{url!r}: {exc} (options: speed, drop, corrupt, dead, kill, echo, seed, clutter, lighting, noise, nofr)") from exc
+    try:
+        return EmulatorConfig(**kw)
+    except ValueError as exc:
+        raise SerialException(f"{url!r}: {exc}") from exc
 
 
 class Serial(SerialBase):

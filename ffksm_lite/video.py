@@ -1,0 +1,354 @@
+"""Brief raw video to a dataset: a video of the babbling arm plus a joint log become samples.
+
+A rig owner may not run the book's collection loop at all: film the arm while it babbles (any
+camera software), log its joints with timestamps, and ingest both. The inputs:
+
+* the video (anything OpenCV reads; lossless FFV1 in an .avi is what :func:`record_session`
+  writes) and, per frame, its time on the joint log's clock: a ``frames.csv`` (``frame,time_s``)
+  or, without one, ``start_s + i / fps`` (``fps`` from the file unless given);
+* the joint log, a CSV with header ``time_s,a0_deg,a1_deg,a2_deg,a3_deg`` (times increasing, in
+  seconds; angles in degrees as the servos report them);
+* the camera model (intrinsics and ``T_world_cam`` of the frames after the rig's crop / rotate /
+  resize) and the robot model, as for :mod:`ffksm_lite.rig`.
+
+:func:`ingest_video` aligns each frame with the log, drops frames taken while the arm moved (any
+joint moving more than ``tol_deg``, the paper's capture tolerance, within ``window_s`` of the
+frame) or too far from any reading, groups the remaining frames into still periods (one pose
+each) and keeps ``per_still`` frames of each, evenly spread (default 1, the middle: one sample
+per reached pose, as the babbling loop takes). The frames' angles are the log interpolated at the
+frame's time. Background (median), segmentation and splits follow the foundation's rules, and
+the dataset is written like a collected one.
+
+:func:`record_session` is the recording side for a :class:`~ffksm_lite.lx_backend.ServoArmBackend`
+(the emulator included): it babbles with the feedback rule while filming continuously, and
+writes the three files above.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import logging
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .camera import PinholeCamera
+from .cameras import CameraError, FrameTransform
+from .dataset import Dataset, assign_splits, load_dataset, write_dataset, write_segmentation
+from .io import atomic_write_text
+from .segment import SegmentConfig, segment_frames
+from .urdf import RobotModel
+
+__all__ = ["JOINT_LOG_HEADER", "JointLog", "read_joint_log", "joint_log_text", "read_frame_times", "IngestConfig",
+           "still_frames", "ingest_video", "record_session", "RecordedSession"]
+
+log = logging.getLogger(__name__)
+
+JOINT_LOG_HEADER = ("time_s", "a0_deg", "a1_deg", "a2_deg", "a3_deg")
+
+
+@dataclass(frozen=True)
+class JointLog:
+    time_s: np.ndarray  # (N,), strictly increasing
+    angles_deg: np.ndarray  # (N, 4)
+
+    def at(self, t_s: np.ndarray) -> np.ndarray:
+        """Angles (M, 4) linearly interpolated at times ``t_s`` (M,)."""
+        return np.stack([np.interp(t_s, self.time_s, self.angles_deg[:, k]) for k in range(4)], axis=1)
+
+
+def read_joint_log(path: str | Path) -> JointLog:
+    """Read a joint log CSV; ValueError naming the file and line of anything malformed."""
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read the joint log ({exc})") from exc
+    if not rows or tuple(c.strip() for c in rows[0]) != JOINT_LOG_HEADER:
+        raise ValueError(f"{path}:1: a joint log starts with the header {','.join(JOINT_LOG_HEADER)}")
+    values = []
+    for line, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        try:
+            v = [float(c) for c in row]
+        except ValueError:
+            raise ValueError(f"{path}:{line}: not numbers: {','.join(row)}") from None
+        if len(v) != 5 or not np.all(np.isfinite(v)):
+            raise ValueError(f"{path}:{line}: expected 5 finite values (time and 4 angles), got {','.join(row)}")
+        if values and v[0] <= values[-1][0]:
+            raise ValueError(f"{path}:{line}: time {v[0]} s does not increase (previous {values[-1][0]} s)")
+        values.append(v)
+    if len(values) < 2:
+        raise ValueError(f"{path}: a joint log needs at least two readings, it has {len(values)}")
+    a = np.array(values)
+    return JointLog(a[:, 0], a[:, 1:])
+
+
+def joint_log_text(time_s, angles_deg) -> str:
+    lines = [",".join(JOINT_LOG_HEADER)]
+    lines += [f"{t:.6f}," + ",".join(f"{x:.4f}" for x in q) for t, q in zip(time_s, np.asarray(angles_deg).reshape(-1, 4), strict=True)]
+    return "\n".join(lines) + "\n"
+
+
+def read_frame_times(path: str | Path) -> np.ndarray:
+    """``frame,time_s`` rows (frames 0, 1, 2, ... in order); ValueError naming the line otherwise."""
+    path = Path(path)
+    try:
+        rows = list(csv.reader(open(path, newline="", encoding="utf-8")))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read the frame times ({exc})") from exc
+    if not rows or [c.strip() for c in rows[0]] != ["frame", "time_s"]:
+        raise ValueError(f"{path}:1: frame times start with the header frame,time_s")
+    times = []
+    for line, row in enumerate(rows[1:], start=2):
+        try:
+            i, t = int(row[0]), float(row[1])
+        except (ValueError, IndexError):
+            raise ValueError(f"{path}:{line}: expected 'frame,time_s', got {','.join(row)}") from None
+        if i != len(times) or not np.isfinite(t):
+            raise ValueError(f"{path}:{line}: frame {i} out of order or time {t} not finite")
+        times.append(t)
+    return np.array(times)
+
+
+@dataclass(frozen=True)
+class IngestConfig:
+    tol_deg: float = 0.5  # a frame is still when no joint moves more than this within the window
+    window_s: float | None = None  # each side of the frame; None: one frame period
+    max_gap_s: float = 0.1  # frames with no joint reading this close are dropped
+    per_still: int = 1  # frames kept per still period
+    test_fraction: float = 1.0 / 6.0
+    val_fraction: float = 0.2
+    seed: int = 0
+    segmentation: SegmentConfig = field(default_factory=SegmentConfig)
+
+    def __post_init__(self):
+        if self.tol_deg <= 0 or self.max_gap_s <= 0 or self.per_still < 1 or (self.window_s is not None and self.window_s <= 0):
+            raise ValueError(f"need tol_deg, max_gap_s, window_s > 0 and per_still >= 1: {self}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["segmentation"] = self.segmentation.to_dict()
+        return d
+
+
+def still_frames(frame_times_s: np.ndarray, joints: JointLog, cfg: IngestConfig) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Which frames to keep: (frame indices, their still-period ids, counts of what was dropped)."""
+    t = np.asarray(frame_times_s, dtype=float)
+    if len(t) > 1 and np.any(np.diff(t) <= 0):
+        raise ValueError("frame times must increase")
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.1
+    w = cfg.window_s if cfg.window_s is not None else period
+    jt = joints.time_s
+    # distance to the nearest reading
+    pos = np.searchsorted(jt, t)
+    gap = np.minimum(np.abs(t - jt[np.clip(pos - 1, 0, len(jt) - 1)]), np.abs(jt[np.clip(pos, 0, len(jt) - 1)] - t))
+    aligned = (gap <= cfg.max_gap_s) & (t >= jt[0]) & (t <= jt[-1])
+    # motion within [t - w, t + w]: readings inside plus the interpolated ends
+    lo, hi = np.searchsorted(jt, t - w), np.searchsorted(jt, t + w, side="right")
+    ends_lo, ends_hi = joints.at(t - w), joints.at(t + w)
+    motion = np.zeros(len(t))
+    for i in np.flatnonzero(aligned):
+        q = np.vstack([ends_lo[i], joints.angles_deg[lo[i]:hi[i]], ends_hi[i]])
+        motion[i] = (q.max(axis=0) - q.min(axis=0)).max()
+    still = aligned & (motion <= cfg.tol_deg)
+    # still periods: runs of consecutive still frames at one pose
+    q_frames = joints.at(t)
+    period_id = np.full(len(t), -1)
+    current, anchor = -1, None
+    for i in range(len(t)):
+        if not still[i]:
+            anchor = None
+            continue
+        if anchor is None or np.abs(q_frames[i] - q_frames[anchor]).max() > cfg.tol_deg:
+            current += 1
+            anchor = i
+        period_id[i] = current
+    keep = []
+    for p in range(current + 1):
+        members = np.flatnonzero(period_id == p)
+        k = min(cfg.per_still, len(members))
+        keep += list(members[np.round((np.arange(k) + 0.5) * len(members) / k - 0.5).astype(int)])
+    keep = np.array(sorted(keep), dtype=int)
+    stats = {"frames": int(len(t)), "unaligned": int((~aligned).sum()), "moving": int((aligned & ~still).sum()),
+             "still": int(still.sum()), "still_periods": int(current + 1), "kept": int(len(keep)), "window_s": w}
+    return keep, period_id[keep], stats
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _video_frames(path: Path, transform: FrameTransform):
+    """(fps, iterator of transformed RGB frames) of a video file."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise ValueError(f"{path}: OpenCV cannot open this video")
+    fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+
+    def frames():
+        try:
+            while True:
+                ok, bgr = cap.read()
+                if not ok:
+                    return
+                yield transform.apply(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+        finally:
+            cap.release()
+
+    return fps, frames()
+
+
+def ingest_video(
+    video: str | Path,
+    joint_log: str | Path,
+    camera: PinholeCamera,
+    robot: RobotModel,
+    out_dir: str | Path,
+    config: IngestConfig | None = None,
+    frame_times: str | Path | None = None,
+    fps: float | None = None,
+    start_s: float = 0.0,
+    transform: FrameTransform | None = None,
+) -> Dataset:
+    """Turn a video and its joint log into a segmented dataset in ``out_dir``; returns it.
+
+    A finished dataset already in ``out_dir`` made from the same files and settings is returned
+    as it is; one made from other inputs is refused (choose another folder).
+    """
+    cfg = config or IngestConfig()
+    video, joint_log, out = Path(video), Path(joint_log), Path(out_dir)
+    transform = transform or FrameTransform()
+    if not video.exists():
+        raise FileNotFoundError(f"{video}: no such video")
+    joints = read_joint_log(joint_log)
+    source = {"kind": "video", "video": video.name, "video_sha256": _sha256(video), "joint_log": joint_log.name,
+              "joint_log_sha256": _sha256(joint_log), "frame_times_sha256": _sha256(Path(frame_times)) if frame_times else None,
+              "fps": fps, "start_s": start_s, "frame_transform": transform.to_dict(), "ingest": cfg.to_dict()}
+    source = json.loads(json.dumps(source))  # as the manifest will hold it (tuples become lists)
+    if (out / "manifest.json").exists():
+        ds = load_dataset(out)
+        if ds.manifest.get("scene") != source or ds.manifest.get("camera") != camera.to_dict():
+            raise ValueError(f"{out} already holds a dataset made from other inputs or settings; choose another folder")
+        return ds
+    file_fps, frames = _video_frames(video, transform)
+    times = read_frame_times(frame_times) if frame_times else None
+    rate = fps or file_fps
+    if times is None and not rate > 0:
+        raise ValueError(f"{video}: the file gives no frame rate; pass fps or a frame-times file")
+    rgb_by_index, n_frames = {}, 0
+    keep_set = None
+    if times is not None:
+        keep, _, stats = still_frames(times, joints, cfg)
+        keep_set = set(keep.tolist())
+    for i, frame in enumerate(frames):  # one pass; with frame times only the kept frames stay in memory
+        n_frames += 1
+        if (frame.shape[1], frame.shape[0]) != (camera.width, camera.height):
+            raise ValueError(f"{video}: frame {i} is {frame.shape[1]}x{frame.shape[0]} after the transform, "
+                             f"the camera model is {camera.width}x{camera.height}")
+        if keep_set is None or i in keep_set:
+            rgb_by_index[i] = frame
+    if times is None:
+        times = start_s + np.arange(n_frames) / rate
+        keep, _, stats = still_frames(times, joints, cfg)
+    elif n_frames != len(times):
+        raise ValueError(f"{video}: {n_frames} frames, but {frame_times} times {len(times)}")
+    if len(keep) == 0:
+        raise ValueError(f"{video}: no still frame aligned with {joint_log} ({stats}); check the clocks (start_s, fps)")
+    log.info("%s: %s", video.name, stats)
+    n = len(keep)
+    angles = joints.at(times[keep])
+    arrays = {
+        "angles_deg": angles,
+        "angles_cmd_deg": angles.copy(),  # a video has no commands: the reached angles stand in
+        "rgb": np.stack([rgb_by_index[i] for i in keep]),
+        "command_index": keep.astype(np.int64),  # the frame number in the video
+        "collisions_cmd_deg": np.zeros((0, 4)),
+        "split": assign_splits(n, cfg.test_fraction, cfg.val_fraction, cfg.seed + 1),
+    }
+    manifest = {"camera": camera.to_dict(), "scene": source,
+                "collection": {"config": {"source": "video"}, "n_commands": stats["still_periods"], "n_collisions": 0,
+                               "grid_size": None, "ingest_stats": stats},
+                "splits_seed": cfg.seed + 1}
+    write_dataset(out, manifest, robot, arrays)
+    background, body, ee = segment_frames(arrays["rgb"], cfg.segmentation)
+    write_segmentation(out, background, body, ee, cfg.segmentation.to_dict())
+    return load_dataset(out)
+
+
+@dataclass(frozen=True)
+class RecordedSession:
+    video: Path
+    frame_times: Path
+    joint_log: Path
+    frames: int
+    commands: int
+
+
+def record_session(backend, commands_deg, out_dir: str | Path, fps: float = 15.0, hold_s: float = 0.4, timeout_s: float = 1.0,
+                   tol_deg: float = 0.5, progress: bool = True) -> RecordedSession:
+    """Babble through ``commands_deg`` (K, 4) while filming at ``fps``; write video.avi, frames.csv, joints.csv.
+
+    Each command is held ``hold_s`` after every joint is within ``tol_deg`` of it, or given up after
+    ``timeout_s`` (a collision; the next command follows). Every frame is written with its time
+    and the joint reading taken with it (the backend's clock from the first frame). The video is
+    lossless (FFV1); the files are written under temporary names and renamed when complete.
+    """
+    import cv2
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    commands = np.asarray(commands_deg, dtype=float).reshape(-1, 4)
+    tmp_video = out / "video.part.avi"
+    writer, times, angles = None, [], []
+    t0 = backend.now_s()
+    period = 1.0 / fps
+
+    def shoot() -> np.ndarray:
+        nonlocal writer
+        cap = backend.capture()
+        if writer is None:
+            h, w = cap.rgb.shape[:2]
+            writer = cv2.VideoWriter(str(tmp_video), cv2.VideoWriter_fourcc(*"FFV1"), fps, (w, h))
+            if not writer.isOpened():
+                raise CameraError(f"{tmp_video}: OpenCV cannot write FFV1 video here")
+        writer.write(cv2.cvtColor(cap.rgb, cv2.COLOR_RGB2BGR))
+        times.append(cap.time_s - t0)
+        angles.append(cap.angles_deg)
+        wait = t0 + len(times) * period - backend.now_s()
+        if wait > 0:
+            backend.wait_s(wait)
+        return cap.angles_deg
+
+    try:
+        for cmd in tqdm(commands, desc="record", unit="command", disable=not progress):
+            backend.command_joints_deg(cmd)
+            start, reached_at = backend.now_s(), None
+            while True:
+                q = shoot()
+                now = backend.now_s()
+                if reached_at is None and np.abs(q - cmd).max() <= tol_deg:
+                    reached_at = now
+                if (reached_at is not None and now - reached_at >= hold_s) or (reached_at is None and now - start >= timeout_s):
+                    break
+    finally:
+        if writer is not None:
+            writer.release()
+    if not times:
+        raise ValueError("no command given: nothing recorded")
+    tmp_video.replace(out / "video.avi")
+    atomic_write_text(out / "frames.csv", "frame,time_s\n" + "".join(f"{i},{t:.6f}\n" for i, t in enumerate(times)))
+    atomic_write_text(out / "joints.csv", joint_log_text(times, np.array(angles)))
+    return RecordedSession(out / "video.avi", out / "frames.csv", out / "joints.csv", len(times), len(commands))

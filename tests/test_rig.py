@@ -1,0 +1,140 @@
+"""The real-rig path against the emulator: collection with the feedback loop, faults, video ingestion."""
+
+import numpy as np
+import pytest
+
+from ffksm_lite.cameras import CameraError, EmulatorCamera
+from ffksm_lite.collect import CollectConfig, collect
+from ffksm_lite.lx_backend import ServoArmBackend
+from ffksm_lite.lx_bus import ServoBusError
+from ffksm_lite.lx_calibration import load_calibration
+from ffksm_lite.records import KIND_SAMPLE, RecordLayout, scan
+from ffksm_lite.rig import RigSetup, collect_on_rig, open_rig, simulator_truth
+from ffksm_lite.robots import load_robot
+from ffksm_lite.segment import mask_iou
+from ffksm_lite.video import IngestConfig, JointLog, ingest_video, read_joint_log, record_session, still_frames
+
+ROOM = "emulated://arm2?speed=4&clutter=1&lighting=0.05"
+
+
+@pytest.fixture(scope="module")
+def calibration(tmp_path_factory):
+    """The rig's calibration, made the way a rig owner makes it (``servo calibrate`` at the zero pose)."""
+    from ffksm_lite.cli import main
+
+    path = tmp_path_factory.mktemp("rig") / "rig.json"
+    assert main(["servo", "calibrate", "--port", "emulated://arm2", "--out", str(path), "--yes"]) == 0
+    return load_calibration(path)
+
+
+def _logged(out):
+    import json
+
+    head = json.loads((out / "collection" / "collect.json").read_text())
+    return scan(out / "collection" / "samples.rec", RecordLayout(**head["layout"]))[0]
+
+
+def test_rig_collection_on_the_emulator_segments_like_the_simulators_truth(tmp_path, calibration):
+    robot = load_robot("arm2")
+    ds = collect_on_rig(RigSetup(ROOM, calibration), robot, tmp_path / "ds", CollectConfig(n_samples=30, seed=3), progress=False)
+    assert len(ds) == 30 and ds.gt_body is None  # a rig has no ground truth ...
+    assert ds.manifest["scene"]["kind"] == "rig" and ds.manifest["camera"]["width"] == 100
+    body, ee = simulator_truth(robot, ds.angles_deg)  # ... the emulator's simulator has
+    assert mask_iou(ds.body_mask, body).mean() >= 0.9  # clutter, lighting drift and noise removed by the median
+    assert mask_iou(ds.ee_mask, ee).mean() >= 0.9
+    np.testing.assert_allclose(ds.angles_deg, ds.angles_cmd_deg, atol=0.5)  # captured within the tolerance
+
+
+def test_a_servo_dying_mid_collection_stops_cleanly_and_the_run_resumes(tmp_path, calibration):
+    robot, out = load_robot("arm2"), tmp_path / "ds"
+    cfg = CollectConfig(n_samples=16, seed=4)
+    with pytest.raises(ServoBusError, match="servo 3"):
+        collect_on_rig(RigSetup("emulated://arm2?speed=4&kill=3:1500", calibration), robot, out, cfg, progress=False)
+    before = [r for r in _logged(out) if r.kind == KIND_SAMPLE]
+    assert 0 < len(before) < 16
+    ds = collect_on_rig(RigSetup("emulated://arm2?speed=4", calibration), robot, out, cfg, progress=False)
+    assert len(ds) == 16
+    np.testing.assert_array_equal(ds.rgb[: len(before)], np.stack([r.rgb for r in before]))  # nothing lost or changed
+    np.testing.assert_array_equal(ds.angles_deg[: len(before)], np.stack([r.reached_deg for r in before]))
+
+
+class _FailingCamera:
+    """The emulated camera, until it stops giving frames after ``frames`` grabs."""
+
+    def __init__(self, backend, frames):
+        self.camera, self.left = EmulatorCamera(backend, fail=0.0), frames
+
+    def grab(self):
+        self.left -= 1
+        if self.left < 0:
+            raise CameraError("test camera: no frame after 3 tries")
+        return self.camera.grab()
+
+
+def test_a_camera_without_frames_stops_collection_with_the_samples_intact(tmp_path, calibration):
+    robot, out = load_robot("arm2"), tmp_path / "ds"
+    cfg = CollectConfig(n_samples=10, seed=5)
+    with ServoArmBackend("emulated://arm2?speed=4", calibration) as arm:
+        arm.camera = _FailingCamera(arm, frames=6)
+        cam = arm.bus.port.emulator.sim.camera.to_dict()
+        with pytest.raises(CameraError, match="no frame"):
+            collect(arm, robot, out, cfg, cam, {"kind": "rig"}, progress=False)
+        bus = arm.bus
+    assert not bus.port.is_open  # the backend closed the port on the way out
+    assert len([r for r in _logged(out) if r.kind == KIND_SAMPLE]) == 5  # the first grab sizes the layout, 5 samples kept
+    with ServoArmBackend("emulated://arm2?speed=4", calibration) as arm:
+        arm.camera = EmulatorCamera(arm)
+        ds = collect(arm, robot, out, cfg, cam, {"kind": "rig"}, progress=False)
+    assert len(ds) == 10
+
+
+def test_still_frames_drops_motion_gaps_and_keeps_one_frame_per_pose():
+    t_log = np.arange(0.0, 3.0, 0.05)
+    q = np.zeros((len(t_log), 4))
+    q[t_log >= 1.0, 1] = np.clip((t_log[t_log >= 1.0] - 1.0) * 30.0, 0, 9.0)  # moves 9 deg over 1.0..1.3 s
+    joints = JointLog(t_log, q)
+    frames = np.arange(0.0, 3.4, 0.1)  # the last 4 (3.0 s on) come after the log ends (2.95 s)
+    keep, period, stats = still_frames(frames, joints, IngestConfig(per_still=1))
+    assert stats["still_periods"] == 2 and len(keep) == 2 and list(period) == [0, 1]
+    assert stats["unaligned"] == 4 and stats["moving"] >= 3
+    assert 0.3 < frames[keep[0]] < 0.7 and 1.8 < frames[keep[1]] < 2.6  # the middle of each still period
+    keep3, _, _ = still_frames(frames, joints, IngestConfig(per_still=3))
+    assert len(keep3) == 6
+
+
+def test_joint_logs_with_errors_name_the_file_and_line(tmp_path):
+    p = tmp_path / "joints.csv"
+    p.write_text("time_s,a0_deg,a1_deg,a2_deg,a3_deg\n0.0,1,2,3,4\n0.1,1,2,x,4\n")
+    with pytest.raises(ValueError, match=r"joints.csv:3: not numbers"):
+        read_joint_log(p)
+    p.write_text("time_s,a0_deg,a1_deg,a2_deg,a3_deg\n0.2,1,2,3,4\n0.1,1,2,3,4\n")
+    with pytest.raises(ValueError, match=r"joints.csv:3: time 0.1 s does not increase"):
+        read_joint_log(p)
+    p.write_text("t,a,b,c,d\n")
+    with pytest.raises(ValueError, match=r"joints.csv:1: a joint log starts with the header"):
+        read_joint_log(p)
+
+
+def test_a_recorded_video_and_joint_log_become_a_dataset_that_matches_the_truth(tmp_path, calibration):
+    from ffksm_lite.babble import BabbleSchedule
+    from ffksm_lite.camera import PinholeCamera
+
+    robot = load_robot("arm2")
+    schedule = BabbleSchedule(robot.limits_deg, 9.0, seed=6)
+    setup = RigSetup(ROOM, calibration)
+    with open_rig(setup) as arm:
+        camera = arm.camera.emulator().sim.camera
+        rec = record_session(arm, [schedule.command(k) for k in range(12)], tmp_path / "rec", fps=15, progress=False)
+    assert rec.frames > 12 * 4
+    ds = ingest_video(rec.video, rec.joint_log, camera, robot, tmp_path / "ds", frame_times=rec.frame_times)
+    stats = ds.manifest["collection"]["ingest_stats"]
+    assert len(ds) == stats["still_periods"] >= 10 and stats["moving"] > 0
+    body, ee = simulator_truth(robot, ds.angles_deg)
+    assert mask_iou(ds.body_mask, body).mean() >= 0.9
+    again = ingest_video(rec.video, rec.joint_log, camera, robot, tmp_path / "ds", frame_times=rec.frame_times)
+    np.testing.assert_array_equal(again.angles_deg, ds.angles_deg)
+    with pytest.raises(ValueError, match="made from other inputs"):
+        ingest_video(rec.video, rec.joint_log, camera, robot, tmp_path / "ds", fps=15)
+    small = PinholeCamera(**{**camera.__dict__, "width": 50, "height": 50})
+    with pytest.raises(ValueError, match="frame 0 is 100x100 after the transform, the camera model is 50x50"):
+        ingest_video(rec.video, rec.joint_log, small, robot, tmp_path / "ds_small", fps=15)
