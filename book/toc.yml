@@ -19,3 +19,5 @@ chapters:
     title: "7. Collision-free planning with RRT"
   - file: 08_damage_recovery
     title: "8. Damage: detection and recovery"
+  - file: 09_real_robot
+    title: "9. The real robot"

@@ -20,7 +20,7 @@ from pathlib import Path
 from .io import atomic_write_json, read_json
 from .lx_protocol import TICKS_PER_DEG
 
-__all__ = ["JointCalibration", "RigCalibration", "load_calibration", "paper_calibration"]
+__all__ = ["JointCalibration", "RigCalibration", "load_calibration", "paper_calibration", "calibrate_at_zero"]
 
 
 @dataclass(frozen=True)
@@ -102,3 +102,16 @@ def paper_calibration(joint_names, servo_ids=(1, 2, 3, 4), signs=(1, -1, -1, -1)
     """The paper's nominal mapping (500 +- 380 ticks = +-90 deg, three joints flipped), before any rig calibration."""
     return RigCalibration(tuple(JointCalibration(n, i, sign=s, ticks_per_deg=380.0 / 90.0)
                                 for n, i, s in zip(joint_names, servo_ids, signs, strict=True)))
+
+
+def calibrate_at_zero(bus, joint_names, servo_ids=(1, 2, 3, 4), signs=(1, -1, -1, -1), limits_deg=(-90.0, 90.0),
+                      ticks_per_deg: float = TICKS_PER_DEG) -> RigCalibration:
+    """Read each servo's position with the arm standing at its zero pose: that is its centre.
+
+    ``bus`` is an open :class:`~ffksm_lite.lx_bus.LXBus`; the caller poses the arm first (``servo
+    calibrate`` releases the torque and waits for Enter). Signs and limits are the rig's choice.
+    """
+    lo, hi = limits_deg
+    centers = [bus.read_position(i) for i in servo_ids]
+    return RigCalibration(tuple(JointCalibration(n, i, float(c), s, ticks_per_deg, min_deg=lo, max_deg=hi)
+                                for n, i, c, s in zip(joint_names, servo_ids, centers, signs, strict=True)))

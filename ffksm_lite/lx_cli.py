@@ -79,7 +79,7 @@ def _release(bus, ids) -> None:
 
 
 def run_servo(args: argparse.Namespace) -> int:
-    from .lx_calibration import JointCalibration, RigCalibration, load_calibration
+    from .lx_calibration import calibrate_at_zero, load_calibration
 
     with _bus(args) as bus:
         if args.servo_verb == "scan":
@@ -122,10 +122,8 @@ def run_servo(args: argparse.Namespace) -> int:
             _release(bus, args.id)
             if not args.yes:
                 input("torque is off: pose every joint at its zero by hand, then press Enter ")
-            centers = [bus.read_position(i) for i in args.id]
-            lo, hi = args.limits_deg
-            cal = RigCalibration(tuple(JointCalibration(n, i, float(c), s, args.ticks_per_deg, min_deg=lo, max_deg=hi)
-                                       for n, i, c, s in zip(names, args.id, centers, args.sign, strict=True)))
+            cal = calibrate_at_zero(bus, names, args.id, args.sign, args.limits_deg, args.ticks_per_deg)
+            centers = [int(j.center_ticks) for j in cal.joints]
             print(f"{cal.save(args.out)}: zero at {centers} ticks, signs {args.sign}")
             return 0
     raise ValueError(f"unknown servo verb {args.servo_verb}")

@@ -36,6 +36,9 @@ class Profile:
     damage_steps: int  # fine-tuning steps for each size
     damage_samples: int  # babbling samples of the damaged arm (train/val/test)
     damage_stream: int  # frames before and after the damage in the detection stream
+    rig_samples: int  # samples babbled on the (emulated) rig in 09_real_robot
+    rig_video_commands: int  # babbling commands filmed for the video-ingestion path there
+    rig_train_steps: int  # steps of the self-model trained on the rig's dataset there
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -45,15 +48,18 @@ PROFILES = {
     "ci": Profile("ci", collect_samples=400, image_size=100, iou_frames=300, train_steps=300, eval_images=24,
                   ablation_steps=120, ablation_seeds=1, compare_steps=200, compare_images=16,
                   fresh_poses=100, poses_3d=4, ee_poses=20, spiral_points=200, plan_problems=4, plan_check_configs=200,
-                  damage_sizes=(10, 50), damage_steps=150, damage_samples=200, damage_stream=30),
+                  damage_sizes=(10, 50), damage_steps=150, damage_samples=200, damage_stream=30,
+                  rig_samples=150, rig_video_commands=30, rig_train_steps=500),
     "book": Profile("book", collect_samples=3000, image_size=100, iou_frames=500, train_steps=4000, eval_images=200,
                     ablation_steps=600, ablation_seeds=3, compare_steps=2000, compare_images=100,
                     fresh_poses=300, poses_3d=50, ee_poses=200, spiral_points=1000, plan_problems=20, plan_check_configs=1000,
-                    damage_sizes=(10, 100, 1000), damage_steps=1500, damage_samples=3000, damage_stream=100),
+                    damage_sizes=(10, 100, 1000), damage_steps=1500, damage_samples=3000, damage_stream=100,
+                    rig_samples=600, rig_video_commands=120, rig_train_steps=3000),
     "paper": Profile("paper", collect_samples=12000, image_size=100, iou_frames=2000, train_steps=20000, eval_images=2000,
                      ablation_steps=600, ablation_seeds=5, compare_steps=20000, compare_images=2000,
                      fresh_poses=2000, poses_3d=200, ee_poses=1000, spiral_points=1000, plan_problems=100, plan_check_configs=5000,
-                     damage_sizes=(10, 100, 1000, 10000), damage_steps=5000, damage_samples=16000, damage_stream=500),
+                     damage_sizes=(10, 100, 1000, 10000), damage_steps=5000, damage_samples=16000, damage_stream=500,
+                     rig_samples=12000, rig_video_commands=1000, rig_train_steps=20000),
 }
 
 

@@ -1,0 +1,237 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 9. The real robot: bus servos, a camera, and the same code path without hardware
+#
+# *Paper: Methods "Robot Arm Design" and "Data Collection"; the authors' robot code.*
+#
+# The paper's arms are four LewanSoul/Hiwonder LX bus servos on one half-duplex serial line,
+# driven from a Jetson Nano, watched by a RealSense camera used as a plain RGB camera. Everything
+# in chapters 1 to 8 ran in pybullet; this chapter runs the *rig* code path: the servo protocol
+# (`ffksm_lite.lx_protocol`), the driver over pyserial (`lx_bus`), the calibration (`lx_calibration`),
+# the arm behind the same backend interface the simulator implements (`lx_backend`), the cameras
+# (`cameras`), the feedback babbling of chapter 1 unchanged (`rig.collect_on_rig`), and the video
+# path (`video`): film the arm while it babbles, log its joints, and turn both into a dataset.
+#
+# Without hardware (the default, `port = None`) the bus is the book's emulator
+# (`emulated://arm2?...`), reached through pyserial exactly like `/dev/ttyUSB0`: it answers the
+# real protocol bytes, its servos move at a finite speed and stall when the simulated arm
+# collides, its horns are mounted a few ticks off centre with three joints flipped (so the rig
+# must be calibrated), and its camera sees a room with clutter, a slow lighting drift and sensor
+# noise. Give `port` (and your `calibration_file`, `camera`, `camera_model_file`) to run the same
+# cells on a real rig; the cells that compare with the simulator's truth are skipped there.
+
+# %% tags=["parameters"]
+profile = "book"
+run_dir = "../runs/book"
+port = None  # e.g. "/dev/ttyUSB0"; None: the emulator
+calibration_file = None  # a real rig's file from `python -m ffksm_lite servo calibrate`
+camera = "emulated"  # a real rig: a device index ("0") or path
+camera_model_file = None  # a real rig: intrinsics and T_world_cam of its frames (JSON)
+
+# %%
+import logging
+import time
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ffksm_lite.babble import BabbleSchedule
+from ffksm_lite.collect import CollectConfig
+from ffksm_lite.evaluate import evaluate_model
+from ffksm_lite.lx_bus import LXBus
+from ffksm_lite.lx_calibration import calibrate_at_zero, load_calibration
+from ffksm_lite.lx_protocol import Command, PacketReader, encode, pack_u16
+from ffksm_lite.notebooks import save_metrics
+from ffksm_lite.profiles import get_profile
+from ffksm_lite.rig import RigSetup, collect_on_rig, load_camera_model, open_rig, simulator_truth
+from ffksm_lite.robots import load_robot
+from ffksm_lite.segment import mask_iou
+from ffksm_lite.train import TrainConfig, train
+from ffksm_lite.video import IngestConfig, ingest_video, record_session
+from ffksm_lite.viz import show_images
+
+logging.getLogger("ffksm_lite").setLevel(logging.WARNING)
+P = get_profile(profile)
+run = Path(run_dir)
+work = run / "rig"
+work.mkdir(parents=True, exist_ok=True)
+emulated = port is None
+bus_url = "emulated://arm2?speed=4&clutter=1&lighting=0.05&noise=3" if emulated else port
+robot = load_robot("arm2")
+print("bus:", bus_url, "(emulated servos run 4x faster than the wall clock)" if emulated else "")
+
+# %% [markdown]
+# ## The protocol, byte by byte
+#
+# A packet is `0x55 0x55`, the servo id (254 = all), the length (3 + parameter bytes), the
+# command, the parameters (16-bit values little-endian) and a checksum: the bitwise NOT of the low
+# byte of the sum of id, length, command and parameters. Positions are 0..1000 ticks over 240
+# degrees. The manual's example, "servo 1 to 500 ticks in 1000 ms":
+
+# %%
+move = encode(1, Command.MOVE_TIME_WRITE, pack_u16(500) + pack_u16(1000))
+print(" ".join(f"{b:02X}" for b in move))
+assert move == bytes.fromhex("55 55 01 07 01 F4 01 E8 03 16")
+
+# %% [markdown]
+# ## The rig: which servos answer, and their calibration
+#
+# `servo scan` asks every id for its id; `servo calibrate` records, with the arm posed at its zero
+# by hand (torque off), each servo's position as its centre. The scale is the servo's datasheet,
+# 1000 ticks over 240 degrees. (The paper maps 500 +- 380 ticks to +-90 degrees, 1.3% more ticks
+# per degree: on a servo that follows its datasheet that is 1.2 degrees off at the limits, more
+# than the 0.5 degree capture tolerance, and the babbling would count most commands near the
+# limits as collisions; measured on the emulator.)
+
+# %%
+with LXBus(bus_url) as bus:
+    ids = bus.scan(range(0, 8))
+    print("servos answering:", ids)
+    if calibration_file is None:
+        assert emulated, "a real rig needs its calibration_file (servo calibrate poses the arm by hand)"
+        calibration = calibrate_at_zero(bus, robot.joint_names)  # the emulated arm powers up at its zero pose
+        calibration.save(work / "rig_calibration.json")
+    else:
+        calibration = load_calibration(calibration_file)
+    for j in calibration.joints:
+        print(f"  {j.joint}: servo {j.servo_id}, zero at {j.center_ticks:.0f} ticks, sign {j.sign:+d}, "
+              f"limits [{j.min_deg:g}, {j.max_deg:g}] deg, {bus.read_voltage_v(j.servo_id):.2f} V, {bus.read_temperature_c(j.servo_id)} C")
+    if emulated:
+        packets = bus.port.emulator.log[-4:]
+for direction, data in packets if emulated else []:
+    for p in PacketReader().feed(data):
+        print(f"{'host -> bus' if direction == 'rx' else 'bus -> host'}: {' '.join(f'{b:02X}' for b in data)}  "
+              f"= servo {p.servo_id}, {Command(p.command).name}, params {p.params.hex(' ') or '-'}")
+
+# %% [markdown]
+# ## Babbling on the rig
+#
+# The loop of chapter 1, unchanged: command a point of the 9 degree grid, read the joints until
+# every one is within 0.5 degree (capture the frame) or 1 s has passed (a collision: drop the
+# command, go back). Each sample is appended to the record log as it comes and fsync'ed, so a
+# pulled cable or a crash loses at most the sample in flight; a servo that stops answering stops
+# the run with one error naming it, the torque is released and the port closed, and running the
+# same cell again resumes.
+
+# %%
+setup = RigSetup(bus_url, calibration, camera, load_camera_model(camera_model_file) if camera_model_file else None)
+t0 = time.perf_counter()
+rig_ds = collect_on_rig(setup, robot, work / f"rig_n{P.rig_samples}", CollectConfig(n_samples=P.rig_samples, seed=11))
+collect_s = time.perf_counter() - t0
+c = rig_ds.manifest["collection"]
+print(f"{len(rig_ds)} samples, {c['n_collisions']} of {c['n_commands']} commands dropped as collisions, "
+      f"{collect_s:.0f} s ({len(rig_ds) / collect_s:.1f} samples/s on this bus)")
+
+# %%
+idx = np.arange(6)
+show_images(list(rig_ds.rgb[idx]) + list(rig_ds.body_mask[idx]), ncols=6,
+            suptitle="frames from the rig's camera (clutter, lighting drift, noise) and their segmentation")
+metrics = {"profile": profile, "emulated": emulated, "rig_samples": len(rig_ds), "rig_collisions": c["n_collisions"],
+           "rig_commands": c["n_commands"], "collect_samples_per_s": len(rig_ds) / collect_s}
+if emulated:
+    true_body, true_ee = simulator_truth(robot, rig_ds.angles_deg)
+    metrics["rig_segmentation_iou"] = {"body": float(mask_iou(rig_ds.body_mask, true_body).mean()),
+                                       "ee": float(mask_iou(rig_ds.ee_mask, true_ee).mean())}
+    print("segmentation against the simulator's truth: body IoU {body:.3f}, end effector {ee:.3f}".format(**metrics["rig_segmentation_iou"]))
+
+# %% [markdown]
+# ## Brief raw video: film the babbling, then ingest
+#
+# The other way in: the arm babbles while a camera films it continuously and the joints are
+# logged with timestamps (here recorded from the emulated camera: a lossless video, `frames.csv`
+# with each frame's time, `joints.csv`). Ingestion aligns every frame with the joint log, drops
+# frames taken while the arm moved and frames with no reading near them, keeps one frame per still
+# pose, takes the median background and segments as in chapter 2.
+
+# %%
+schedule = BabbleSchedule(robot.limits_deg, 9.0, seed=12)
+commands = [schedule.command(k) for k in range(P.rig_video_commands)]
+video_dir = work / f"video_c{P.rig_video_commands}"
+with open_rig(setup) as arm:
+    camera_model = setup.camera_model or arm.camera.emulator().sim.camera
+    if not (video_dir / "video.avi").exists():
+        record_session(arm, commands, video_dir, fps=15)
+video_ds = ingest_video(video_dir / "video.avi", video_dir / "joints.csv", camera_model, robot, work / f"video_ds_c{P.rig_video_commands}",
+                        IngestConfig(seed=12), frame_times=video_dir / "frames.csv")
+st = video_ds.manifest["collection"]["ingest_stats"]
+print(f"{st['frames']} frames: {st['moving']} while moving, {st['unaligned']} unaligned, {st['still']} still in "
+      f"{st['still_periods']} poses -> {len(video_ds)} samples")
+metrics["video"] = st
+
+# %%
+import csv
+
+rows = list(csv.reader(open(video_dir / "joints.csv")))[1:]
+t = np.array([float(r[0]) for r in rows])
+q = np.array([[float(x) for x in r[1:]] for r in rows])
+fig, ax = plt.subplots(figsize=(9, 2.8))
+for j in range(4):
+    ax.plot(t, q[:, j], lw=1, label=f"A{j}")
+frame_t = np.array([float(r[1]) for r in list(csv.reader(open(video_dir / "frames.csv")))[1:]])
+ax.plot(frame_t[video_ds.command_index], video_ds.angles_deg[:, 1], "k|", ms=12, label="kept frames (A1)")
+ax.set(xlabel="time (s)", ylabel="joint angle (deg)", xlim=(0, min(t[-1], 20)), title="joint log and the frames kept")
+ax.legend(fontsize=7, ncol=5)
+fig.tight_layout()
+if emulated:
+    vb, _ = simulator_truth(robot, video_ds.angles_deg)
+    metrics["video_segmentation_iou"] = float(mask_iou(video_ds.body_mask, vb).mean())
+    print(f"video frames' segmentation against the simulator's truth: body IoU {metrics['video_segmentation_iou']:.3f}")
+
+# %% [markdown]
+# ## The rig's dataset feeds the self-model
+#
+# A self-model trained on the babbling samples of the rig (chapter 3's training, shorter), scored
+# on the poses of the video, which it never saw: per-pixel MSE against their segmented
+# silhouettes, with the baselines drawn from the rig's training images; on the emulator also
+# against the simulator's exact silhouettes.
+
+# %%
+t0 = time.perf_counter()
+sm = train(rig_ds, work / f"train_rig_s{P.rig_train_steps}", TrainConfig(steps=P.rig_train_steps, eval_every=max(P.rig_train_steps // 4, 50)))
+train_s = time.perf_counter() - t0
+ev = evaluate_model(sm, rig_ds, video_ds, split=None)
+s = ev.summary()
+print(f"trained {P.rig_train_steps} steps on {len(rig_ds.indices('train'))} rig images in {train_s / 60:.1f} min")
+print(f"on the {len(video_ds)} video poses: OM {s['OM']['mean']:.4f}, NN {s['NN']['mean']:.4f}, RS {s['RS']['mean']:.4f}, "
+      f"black {s['black']['mean']:.4f}; silhouette IoU {s['OM_iou']['mean']:.2f}")
+metrics["self_model"] = {"steps": P.rig_train_steps, "train_images": int(len(rig_ds.indices("train"))), "train_minutes": train_s / 60, **s}
+if emulated:
+    metrics["self_model"]["iou_vs_truth"] = float(mask_iou(ev.predictions > 0.5, vb).mean())
+    print(f"rendered silhouettes against the simulator's truth: IoU {metrics['self_model']['iou_vs_truth']:.2f}")
+
+# %%
+k = np.arange(min(6, len(video_ds)))
+show_images(list(video_ds.body_mask[k]) + list(ev.predictions[k]), ncols=6,
+            suptitle="video poses: segmented silhouette (top), the rig-trained self-model's rendering (bottom)")
+save_metrics(run, "09_real_robot", metrics)
+
+# %% [markdown]
+# ## The claims
+#
+# The rig path works end to end: the feedback babbling filled the dataset, the video path turned a
+# film into samples, and the self-model learned from the rig's frames what the arm looks like at
+# poses it never saw (better than the nearest training image). On the emulator, the segmentation
+# of the rig's frames agrees with the simulator's exact silhouettes (clutter, a lighting drift and
+# sensor noise notwithstanding) and so do the self-model's renderings.
+
+# %%
+assert len(rig_ds) == P.rig_samples and len(video_ds) >= 0.8 * P.rig_video_commands
+sm_s = metrics["self_model"]
+assert sm_s["OM"]["mean"] < sm_s["NN"]["mean"], f"OM {sm_s['OM']['mean']:.4f} does not beat NN {sm_s['NN']['mean']:.4f}"
+if emulated:
+    assert metrics["rig_segmentation_iou"]["body"] >= 0.9 and metrics["video_segmentation_iou"] >= 0.9
+    assert sm_s["iou_vs_truth"] >= 0.5, f"rendered silhouettes reach IoU {sm_s['iou_vs_truth']:.2f} against the truth"
+print("claims hold")
