@@ -4,7 +4,7 @@ Verbs: ``collect`` (babble into a dataset, in the simulator or on a rig), ``reco
 (film a rig while it babbles; a video + joint log into a dataset), ``segment`` (re-segment a dataset),
 ``train`` and ``evaluate`` (the self-model),
 ``ship``, ``ik``, ``plan``, ``damage`` (the experiments of chapters 5 to 8), ``servo`` (bring-up
-tools for a real LX bus-servo rig or the emulator), ``export-urdf`` (write a book arm's URDF for
+tools for a real LX bus-servo rig or the emulator), ``book`` (build the HTML book from a run), ``export-urdf`` (write a book arm's URDF for
 another simulator) and ``reproduce`` (execute the book's notebooks at a profile). ``--help`` on each lists every option. Errors about inputs
 (a URDF that does not fit, a damaged dataset, a bad option) print one line and exit with 2.
 """
@@ -230,10 +230,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="execute the book's notebooks at a profile",
                        description="Runs every notebook in notebooks/ in order with papermill into a run folder "
-                       "(executed .ipynb with figures, datasets); stops at the first failing notebook and shows its failing cell.")
+                       "(executed .ipynb with figures, datasets, metrics, summary.json); notebooks whose source, code and "
+                       "inputs are unchanged since their last successful run there are skipped (content hashes in "
+                       "state.json); stops at the first failing notebook and shows its failing cell.")
     p.add_argument("--profile", choices=("ci", "book", "paper"), default="book", help="scale of every notebook (default book)")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<profile>)")
     p.add_argument("--only", nargs="*", default=None, help="run only notebooks whose name starts with one of these (e.g. 01 02)")
+    p.add_argument("--force", action="store_true", help="re-run notebooks whose inputs and code are unchanged (skipped otherwise)")
+    p.add_argument("--no-html", action="store_true", help="do not build the HTML book (book/_build/html) after a successful run")
+
+    p = sub.add_parser("book", help="build the HTML book from a run folder's executed notebooks (offline)",
+                       description="Writes book/_build/html: the introduction, one page per chapter (book/toc.yml order) "
+                       "with its figures, and the results table of the run. Nothing is downloaded.")
+    p.add_argument("--run", type=Path, default=None, help="run folder (default: the one under runs/ with the newest summary.json)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default book/_build/html)")
 
     add_servo_parser(sub)
     return parser
@@ -418,6 +428,17 @@ def _cmd_export_urdf(args) -> int:
     return 0
 
 
+def _cmd_book(args) -> int:
+    from .htmlbook import build_html_book, latest_run
+
+    run = args.run or latest_run()
+    build = build_html_book(run, args.out)
+    print(f"{build.out_dir}: {len(build.pages)} pages, {len(build.figures)} figures from {run}"
+          + (f"; not executed in that run: {', '.join(build.missing)}" if build.missing else ""))
+    print(f"open {build.out_dir / 'index.html'}")
+    return 0
+
+
 def _cmd_servo(args) -> int:
     from .lx_cli import run_servo
 
@@ -428,14 +449,24 @@ def _cmd_reproduce(args) -> int:
     from .notebooks import run_book
 
     out = args.out or Path("runs") / args.profile
-    summary = run_book(args.profile, out, only=args.only)
-    print(json.dumps(summary, indent=2))
+    summary = run_book(args.profile, out, only=args.only, force=args.force)
+    for n in summary["notebooks"]:
+        print(f"{n['notebook']}: {'ran' if n.get('ran_now') else 'unchanged, skipped'}, {n['seconds']:.0f} s, claims held")
+    if summary["failure"]:
+        print(f"FAILED {summary['failure']['notebook']}:\n{summary['failure']['error']}", file=sys.stderr)
+    print(f"summary: {out / 'summary.json'}")
+    if summary["ok"] and not args.no_html:
+        from .htmlbook import build_html_book
+
+        build = build_html_book(out)
+        print(f"HTML book: {build.out_dir / 'index.html'}" + (f" (not executed: {', '.join(build.missing)})" if build.missing else ""))
     return 0 if summary["ok"] else 1
 
 
 def main(argv: list[str] | None = None) -> int:
     from .cameras import CameraError
     from .dataset import DatasetNotFinishedError
+    from .htmlbook import BookBuildError
     from .lx_bus import ServoBusError
     from .records import CorruptFileError
     from .urdf import RobotDescriptionError
@@ -443,14 +474,15 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     handlers = {"collect": _cmd_collect, "record": _cmd_record, "ingest": _cmd_ingest, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
-                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik, "plan": _cmd_plan, "damage": _cmd_damage, "servo": _cmd_servo}
+                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik, "plan": _cmd_plan, "damage": _cmd_damage, "servo": _cmd_servo,
+                "book": _cmd_book}
     try:
         return handlers[args.verb](args)
     except (ServoBusError, CameraError) as exc:
         hint = "; what was collected so far is kept, run the same command again to resume" if args.verb == "collect" else ""
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
-    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, ValueError, FileNotFoundError) as exc:
+    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, BookBuildError, ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -7,6 +7,7 @@ injects both, so every notebook of a run reads and writes inside one run folder.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import re
@@ -16,9 +17,10 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from .io import atomic_write_json
+from .io import atomic_write_json, read_json
 
-__all__ = ["NotebookFailed", "notebooks_dir", "list_notebooks", "execute_notebook", "run_book", "save_metrics"]
+__all__ = ["NotebookFailed", "notebooks_dir", "list_notebooks", "execute_notebook", "run_book", "save_metrics", "code_fingerprint",
+           "notebook_key"]
 
 log = logging.getLogger(__name__)
 
@@ -115,21 +117,83 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict) -> Path:
     return atomic_write_json(Path(run_dir) / "metrics" / f"{chapter}.json", record)
 
 
-def run_book(profile: str, out: Path, only: list[str] | None = None) -> dict:
-    """Execute every notebook at ``profile`` into ``out``; stops at the first failure."""
+def code_fingerprint(root: Path | None = None) -> str:
+    """SHA-256 over what every notebook's result depends on besides its own source: the package's
+    code, the pinned environment and the shipped data (checkpoints, scenes)."""
+    root = Path(root) if root else Path(__file__).resolve().parents[1]
+    files = sorted((root / "ffksm_lite").rglob("*.py")) + [root / "environment.txt"]
+    files += sorted(p for p in (root / "data" / "checkpoints").rglob("*") if p.is_file())
+    files += sorted((root / "data" / "scenes").glob("*.json"))
+    h = hashlib.sha256()
+    for f in files:
+        if f.exists():
+            h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def notebook_key(source: Path, profile: str, code_sha: str, previous_key: str) -> str:
+    """A notebook's content hash: its source, the profile, the code and the notebook before it
+    (whose outputs, datasets and checkpoints in the run folder, it may read)."""
+    h = hashlib.sha256()
+    for part in (Path(source).read_bytes(), profile.encode(), code_sha.encode(), previous_key.encode()):
+        h.update(part + b"\0")
+    return h.hexdigest()
+
+
+def run_book(profile: str, out: Path, only: list[str] | None = None, force: bool = False) -> dict:
+    """Execute the notebooks at ``profile`` into ``out``, in order; stops at the first failure.
+
+    A notebook whose content hash (:func:`notebook_key`: its source, the profile, the package
+    code and shipped data, and the hash of the notebook before it) matches the one recorded in
+    ``out/state.json`` after its last successful run is skipped, unless ``force``. ``only`` runs
+    the notebooks whose names start with one of its entries (the others keep their records).
+    ``out/summary.json`` covers every notebook the run folder holds, run now or before: how long
+    each took, whether its claims held (every notebook ends by asserting them) and the results
+    table's rows that come from it.
+    """
+    from .machine import machine_info
+    from .results import HEADER, rows
+
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     logging.getLogger("papermill").setLevel(logging.WARNING)  # its per-cell INFO lines drown the progress bar
-    runs, failure = [], None
-    for nb in tqdm(list_notebooks(only), desc=f"book ({profile})", unit="notebook"):
+    state_path = out / "state.json"
+    state = read_json(state_path) if state_path.exists() else {}
+    if state.get("profile") not in (None, profile):
+        raise ValueError(f"{out} holds a run at profile {state['profile']!r}; use another folder for {profile!r}")
+    records = state.get("notebooks", {})
+    for rec in records.values():
+        rec["ran_now"] = False  # until this invocation runs it
+    code_sha = code_fingerprint()
+    selected = {p.stem for p in list_notebooks(only)}
+    failure, previous = None, ""
+    for nb in tqdm(list_notebooks(), desc=f"book ({profile})", unit="notebook"):
+        key = notebook_key(nb, profile, code_sha, previous)
+        previous = key
+        if nb.stem not in selected:
+            continue
+        rec = records.get(nb.stem)
+        if not force and rec and rec.get("key") == key and (out / f"{nb.stem}.ipynb").exists():
+            log.info("%s unchanged since its run of %s: skipped", nb.stem, rec.get("finished_utc"))
+            continue
+        records.pop(nb.stem, None)
+        atomic_write_json(state_path, {"profile": profile, "notebooks": records})
         try:
             r = execute_notebook(nb, out / f"{nb.stem}.ipynb", {"profile": profile, "run_dir": str(out)}, cwd=out)
-            runs.append({"notebook": r.name, "seconds": round(r.seconds, 1), "output": r.output})
-            log.info("%s done in %.1f s", nb.stem, r.seconds)
         except NotebookFailed as exc:
             failure = {"notebook": nb.stem, "error": str(exc)}
             log.error("%s failed:\n%s", nb.stem, exc)
             break
-    summary = {"profile": profile, "run_dir": str(out), "ok": failure is None, "notebooks": runs, "failure": failure}
+        records[nb.stem] = {"key": key, "seconds": round(r.seconds, 1), "output": r.output, "ran_now": True,
+                            "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        atomic_write_json(state_path, {"profile": profile, "notebooks": records})
+        log.info("%s done in %.1f s", nb.stem, r.seconds)
+    table = rows(out)
+    src = HEADER.index("source")
+    notebooks = [{"notebook": stem, "claims_held": True, **{k: v for k, v in rec.items() if k != "key"},
+                  "results": [dict(zip(HEADER, row, strict=True)) for row in table if row[src] == stem]}
+                 for stem, rec in sorted(records.items())]
+    summary = {"profile": profile, "run_dir": str(out), "ok": failure is None, "machine": machine_info(),
+               "seconds_total": round(sum(n["seconds"] for n in notebooks), 1), "notebooks": notebooks, "failure": failure}
     atomic_write_json(out / "summary.json", summary)
     return summary

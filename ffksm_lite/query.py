@@ -68,6 +68,14 @@ class Volume:
     points_world: np.ndarray
     queried_rays: np.ndarray  # (H*W,) bool
     threshold: float
+    ray_scale: np.ndarray | None = None  # (H*W,) the OM renderer's dt / dt_ref of each ray
+
+    def rendered(self) -> np.ndarray:
+        """The OM silhouette (H*W,) these samples give: sum of occupancy * dt / dt_ref along each ray,
+        what :meth:`~ffksm_lite.selfmodel.SelfModel.render_images` computes at the same samples."""
+        if self.ray_scale is None:
+            raise ValueError("this volume was made without its rays' spacing")
+        return self.occupancy.sum(axis=1) * self.ray_scale
 
     @property
     def occupied(self) -> np.ndarray:
@@ -121,12 +129,14 @@ def volume_query(sm: SelfModel, angles_deg, config: VolumeConfig | None = None, 
             pix = torch.nonzero(sm.grid.hits).squeeze(1)
         occ, X = _occupancy_of_rays(sm, a, pix, cfg.n_samples, cfg.chunk_points)
     all_pix = torch.arange(H * W, device=sm.device)
-    points = sample_along(sm.grid, all_pix, cfg.n_samples)[0].cpu().numpy()
+    points, dt = sample_along(sm.grid, all_pix, cfg.n_samples)
+    points = points.cpu().numpy()
+    ray_scale = (dt / sm.grid.reference_spacing_m).float().cpu().numpy()
     occupancy = np.zeros((H * W, cfg.n_samples), dtype=np.float32)
     occupancy[pix.cpu().numpy()] = occ.float().cpu().numpy()
     queried = np.zeros(H * W, dtype=bool)
     queried[pix.cpu().numpy()] = True
-    return Volume(occupancy, points, queried, cfg.threshold)
+    return Volume(occupancy, points, queried, cfg.threshold, ray_scale)
 
 
 def end_effector_world(sm: SelfModel, angles_deg, config: VolumeConfig | None = None) -> np.ndarray:

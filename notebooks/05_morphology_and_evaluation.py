@@ -181,3 +181,26 @@ for name, e in metrics_3d.items():
     assert e["fresh"]["voxel_iou"]["mean"] > 0.5, f"{name}: voxel IoU {e['fresh']['voxel_iou']['mean']:.3f}"
 assert ee["median_mm"] < 20.0, f"end-effector median error {ee['median_mm']:.1f} mm"
 print("claims hold")
+
+# %% [markdown]
+# ## Drag the joints: the self-model against the true body
+#
+# The notebook counterpart of the authors' pybullet demo with sliders: choose the four joint
+# angles and see the true silhouette, the shipped Arm 2 model's rendering and its predicted body in
+# 3D over the true one. In JupyterLab the sliders redraw the view as you drag (each update's time
+# is in the title: the fast volume query is what makes it fast enough); executed headless, as in
+# the HTML book, the static view of the starting pose above the sliders is what shows.
+
+# %%
+from IPython.display import display
+
+from ffksm_lite.viewer import PoseViewer
+
+viewer = PoseViewer("arm2_body")
+start = (0.0, 20.0, -30.0, 30.0)
+first = viewer.frame(start)
+print("one update: " + ", ".join(f"{k} {1000 * v:.0f} ms" for k, v in first.seconds.items()))
+viewer.figure(first)  # the starting pose, as a static figure (what the HTML book shows)
+
+# %%
+display(viewer.widget(start))  # in JupyterLab: drag the sliders

@@ -41,6 +41,7 @@ camera = "emulated"  # a real rig: a device index ("0") or path
 camera_model_file = None  # a real rig: intrinsics and T_world_cam of its frames (JSON)
 
 # %%
+import json
 import logging
 import time
 from pathlib import Path
@@ -200,14 +201,19 @@ if emulated:
 
 # %%
 t0 = time.perf_counter()
-sm = train(rig_ds, work / f"train_rig_s{P.rig_train_steps}", TrainConfig(steps=P.rig_train_steps, eval_every=max(P.rig_train_steps // 4, 50)))
+# A short run checks for the all-black collapse (the paper's restart trick) at step 100 rather than
+# halfway: a collapsed model is flat black by then, while one that learns is already well below the
+# black image's MSE at step 75 (measured on this chapter's ci run, where two of three starts collapsed).
+rig_cfg = TrainConfig(steps=P.rig_train_steps, eval_every=max(P.rig_train_steps // 4, 50), restart_check_step=100)
+sm = train(rig_ds, work / f"train_rig_s{P.rig_train_steps}", rig_cfg)
 train_s = time.perf_counter() - t0
 ev = evaluate_model(sm, rig_ds, video_ds, split=None)
 s = ev.summary()
-print(f"trained {P.rig_train_steps} steps on {len(rig_ds.indices('train'))} rig images in {train_s / 60:.1f} min")
+restarts = json.loads((work / f"train_rig_s{P.rig_train_steps}" / "metrics.json").read_text())["restarts"]
+print(f"trained {P.rig_train_steps} steps on {len(rig_ds.indices('train'))} rig images in {train_s / 60:.1f} min ({restarts} restarts)")
 print(f"on the {len(video_ds)} video poses: OM {s['OM']['mean']:.4f}, NN {s['NN']['mean']:.4f}, RS {s['RS']['mean']:.4f}, "
       f"black {s['black']['mean']:.4f}; silhouette IoU {s['OM_iou']['mean']:.2f}")
-metrics["self_model"] = {"steps": P.rig_train_steps, "train_images": int(len(rig_ds.indices("train"))), "train_minutes": train_s / 60, **s}
+metrics["self_model"] = {"steps": P.rig_train_steps, "restarts": restarts, "train_images": int(len(rig_ds.indices("train"))), "train_minutes": train_s / 60, **s}
 if emulated:
     metrics["self_model"]["iou_vs_truth"] = float(mask_iou(ev.predictions > 0.5, vb).mean())
     print(f"rendered silhouettes against the simulator's truth: IoU {metrics['self_model']['iou_vs_truth']:.2f}")

@@ -65,3 +65,26 @@ def test_the_book_toc_lists_every_notebook_in_order():
 
     toc = yaml.safe_load((NB_DIR.parent / "book" / "toc.yml").read_text())
     assert [c["file"] for c in toc["chapters"]] == [p.stem for p in NOTEBOOKS]
+
+
+@pytest.mark.notebooks
+def test_the_html_book_builds_from_the_ci_run(run_dir, tmp_path):
+    """After every chapter ran at ci: each chapter has its page, every figure a page shows exists,
+    and nothing is fetched from the network when the book is read."""
+    import re
+
+    from ffksm_lite.htmlbook import build_html_book, load_toc
+
+    build = build_html_book(run_dir, tmp_path / "html")
+    assert not build.missing, f"chapters the ci run did not execute: {build.missing}"
+    chapters = [c["file"] for c in load_toc()["chapters"]]
+    assert chapters == [p.stem for p in NOTEBOOKS]
+    for stem in ["index", *chapters, "results"]:
+        page = tmp_path / "html" / f"{stem}.html"
+        assert page.exists(), stem
+        text = page.read_text(encoding="utf-8")
+        assert not re.search(r"<(script|link|img)[^>]+(src|href)=\"https?://", text), f"{stem}.html loads something from the network"
+        for src in re.findall(r"<img[^>]+src=\"([^\"]+)\"", text):
+            assert src.startswith("data:") or (tmp_path / "html" / src).exists(), f"{stem}.html shows a missing figure {src}"
+    assert len(build.figures) >= len(chapters)  # every chapter plots
+    assert "met?" in (tmp_path / "html" / "results.html").read_text(encoding="utf-8")

@@ -138,3 +138,14 @@ def test_a_recorded_video_and_joint_log_become_a_dataset_that_matches_the_truth(
     small = PinholeCamera(**{**camera.__dict__, "width": 50, "height": 50})
     with pytest.raises(ValueError, match="frame 0 is 100x100 after the transform, the camera model is 50x50"):
         ingest_video(rec.video, rec.joint_log, small, robot, tmp_path / "ds_small", fps=15)
+
+
+def test_collection_rides_through_dropped_and_corrupted_replies(tmp_path, calibration):
+    robot = load_robot("arm2")
+    with ServoArmBackend("emulated://arm2?speed=4&drop=0.05&corrupt=0.05&seed=2", calibration) as arm:
+        arm.camera = EmulatorCamera(arm)
+        cam = arm.bus.port.emulator.sim.camera.to_dict()
+        ds = collect(arm, robot, tmp_path / "ds", CollectConfig(n_samples=8, seed=7), cam, {"kind": "rig"}, progress=False)
+        stats = dict(arm.bus.stats)
+    assert len(ds) == 8 and stats["retries"] > 0 and stats["bad_packets"] > 0  # bounded retries absorbed every fault
+    np.testing.assert_allclose(ds.angles_deg, ds.angles_cmd_deg, atol=0.5)

@@ -1,0 +1,221 @@
+"""The HTML book, built offline from a run folder's executed notebooks.
+
+``python -m ffksm_lite book`` (after ``reproduce``) writes ``book/_build/html``: an introduction
+(``book/intro.md``), one page per chapter in ``book/toc.yml``'s order (nbconvert's lab template,
+the figures extracted into ``_images/`` beside the pages), and a results page (the table of
+:mod:`ffksm_lite.results`, for that run). Nothing is fetched at build or reading time: the
+template's CDN scripts (require.js, MathJax, mermaid, the widget embedder) are left out, so
+equations show as their TeX source and widgets as their static fallback.
+
+A chapter whose executed notebook holds an error output is refused (the book shows only runs
+whose claims held); a chapter the run has not executed gets a page saying so.
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .io import atomic_write_text
+
+__all__ = ["BookBuildError", "BookBuild", "load_toc", "build_html_book", "latest_run"]
+
+log = logging.getLogger(__name__)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class BookBuildError(RuntimeError):
+    """The book cannot be built from this run (an error output in a chapter, no toc, ...)."""
+
+
+@dataclass
+class BookBuild:
+    out_dir: Path
+    pages: list[Path] = field(default_factory=list)
+    figures: list[Path] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)  # chapters the run has not executed
+
+
+def load_toc(root: Path = ROOT) -> dict:
+    import yaml
+
+    path = root / "book" / "toc.yml"
+    try:
+        toc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise BookBuildError(f"{path}: cannot read the table of contents ({exc})") from exc
+    if not isinstance(toc, dict) or not isinstance(toc.get("chapters"), list) or not all("file" in c for c in toc["chapters"]):
+        raise BookBuildError(f"{path}: needs a title and a list of chapters, each with a file")
+    return toc
+
+
+def latest_run(root: Path = ROOT) -> Path:
+    """The run folder under ``runs/`` whose ``summary.json`` is newest."""
+    summaries = sorted((root / "runs").glob("*/summary.json"), key=lambda p: p.stat().st_mtime)
+    if not summaries:
+        raise BookBuildError(f"no run folder with a summary.json under {root / 'runs'}: run `./dev book` first")
+    return summaries[-1].parent
+
+
+_EXTERNAL_SCRIPT = re.compile(r"<script[^>]*\bsrc=\"https?://[^\"]*\"[^>]*>\s*</script>", re.S)
+_MODULE_SCRIPT = re.compile(r"<script type=\"module\">.*?</script>", re.S)
+_WIDGET_LOADER = re.compile(r"<script>\s*\(function\(\) \{\s*function addWidgetsRenderer\(\).*?</script>", re.S)
+_MATHJAX_CONFIG = re.compile(r"<!-- Load mathjax -->.*?<!-- End of mathjax configuration -->", re.S)
+_BODY = re.compile(r"<body[^>]*>")
+
+_CSS = """
+.ffksm-nav { position: sticky; top: 0; z-index: 10; background: #1f2933; color: #e4e7eb; padding: 0.5em 1em;
+  font: 14px/1.4 system-ui, sans-serif; display: flex; flex-wrap: wrap; gap: 0.2em 1em; }
+.ffksm-nav a { color: #e4e7eb; text-decoration: none; } .ffksm-nav a.current { font-weight: bold; text-decoration: underline; }
+.ffksm-pager { font: 15px system-ui, sans-serif; display: flex; justify-content: space-between; max-width: 1100px;
+  margin: 2em auto; padding: 0 1em; }
+.ffksm-page { max-width: 1100px; margin: 1.5em auto; padding: 0 1em; font: 16px/1.55 system-ui, sans-serif; }
+.ffksm-page table { border-collapse: collapse; font-size: 13px; } .ffksm-page td, .ffksm-page th { border: 1px solid #cbd2d9; padding: 3px 6px; vertical-align: top; }
+.ffksm-page th { background: #f0f4f8; } .ffksm-page td:last-child { word-break: break-word; font-size: 12px; }
+"""
+
+
+def _nav(pages: list[tuple[str, str]], current: str) -> str:
+    links = " ".join(f'<a href="{href}"{" class=current" if href == current else ""}>{html.escape(t)}</a>' for href, t in pages)
+    return f'<nav class="ffksm-nav">{links}</nav>'
+
+
+def _pager(pages: list[tuple[str, str]], current: str) -> str:
+    i = [h for h, _ in pages].index(current)
+    prev = f'<a href="{pages[i - 1][0]}">&larr; {html.escape(pages[i - 1][1])}</a>' if i > 0 else "<span></span>"
+    nxt = f'<a href="{pages[i + 1][0]}">{html.escape(pages[i + 1][1])} &rarr;</a>' if i + 1 < len(pages) else "<span></span>"
+    return f'<div class="ffksm-pager">{prev}{nxt}</div>'
+
+
+def _standalone(title: str, body: str, pages, current: str) -> str:
+    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
+            f"<style>{_CSS}</style></head><body>{_nav(pages, current)}<main class=\"ffksm-page\">{body}</main>"
+            f"{_pager(pages, current)}</body></html>\n")
+
+
+def _markdown(text: str) -> str:
+    import mistune
+
+    return mistune.create_markdown(escape=False, plugins=["table"])(text)
+
+
+def _link_sources(table_html: str, stems: list[str]) -> str:
+    """A row whose source is a chapter links to that chapter's page."""
+    for stem in stems:
+        table_html = table_html.replace(f"<td>{stem}</td>", f'<td><a href="{stem}.html">{stem}</a></td>')
+    return table_html
+
+
+def _error_outputs(nb) -> list[str]:
+    return [f"cell {k} raised {o.get('ename')}: {o.get('evalue')}" for k, c in enumerate(nb.cells) if c.cell_type == "code"
+            for o in c.get("outputs", []) if o.get("output_type") == "error"]
+
+
+def _note_parameters(nb) -> None:
+    """papermill's injected cell (absolute paths of the machine that ran it) becomes a one-line note
+    of the profile the chapter ran at; the notebook's own parameters cell stays as a reader sees it."""
+    for k, c in enumerate(nb.cells):
+        if "injected-parameters" in c.metadata.get("tags", []):
+            profile = re.search(r"profile\s*=\s*['\"]([^'\"]+)", c.source)
+            nb.cells[k] = nbformat_markdown(f"*Executed at profile `{profile.group(1) if profile else '?'}`.*")
+
+
+def nbformat_markdown(text: str):
+    import nbformat
+
+    return nbformat.v4.new_markdown_cell(text)
+
+
+def _static_widgets(nb) -> None:
+    """Progress bars and other widgets keep only their static text (their renderer is on a CDN)."""
+    nb.metadata.pop("widgets", None)
+    for c in nb.cells:
+        for o in c.get("outputs", []):
+            data = o.get("data", {})
+            if "application/vnd.jupyter.widget-view+json" in data:
+                data.pop("application/vnd.jupyter.widget-view+json")
+                if not data:
+                    data["text/plain"] = ""
+
+
+def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, dict[str, bytes]]:
+    from nbconvert import HTMLExporter
+    from nbconvert.preprocessors import ExtractOutputPreprocessor
+    from traitlets.config import Config
+
+    cfg = Config()
+    cfg.ExtractOutputPreprocessor.output_filename_template = "{unique_key}_{cell_index}_{index}{extension}"
+    exporter = HTMLExporter(template_name="lab", config=cfg)
+    exporter.register_preprocessor(ExtractOutputPreprocessor(config=cfg), enabled=True)
+    _static_widgets(nb)
+    _note_parameters(nb)
+    body, res = exporter.from_notebook_node(nb, resources={"output_files_dir": f"_images/{stem}", "unique_key": stem,
+                                                           "metadata": {"name": title}})
+    for pattern in (_EXTERNAL_SCRIPT, _MODULE_SCRIPT, _WIDGET_LOADER, _MATHJAX_CONFIG):
+        body = pattern.sub("", body)
+    body = _BODY.sub(lambda m: f"{m.group(0)}<style>{_CSS}</style>{_nav(pages, current)}", body, count=1)
+    body = body.replace("</body>", f"{_pager(pages, current)}</body>", 1)
+    return body, res.get("outputs", {})
+
+
+def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root: Path = ROOT) -> BookBuild:
+    """Build the HTML book from ``run_dir``'s executed notebooks into ``out_dir`` (default book/_build/html)."""
+    import nbformat
+
+    from .results import table
+
+    run_dir = Path(run_dir)
+    out = Path(out_dir) if out_dir else root / "book" / "_build" / "html"
+    if not run_dir.is_dir():
+        raise BookBuildError(f"{run_dir}: no such run folder")
+    toc = load_toc(root)
+    chapters = toc["chapters"]
+    notebooks = {}
+    for c in chapters:
+        p = run_dir / f"{c['file']}.ipynb"
+        if p.exists():
+            nb = nbformat.read(p, as_version=4)
+            errors = _error_outputs(nb)
+            if errors:
+                raise BookBuildError(f"{p}: {'; '.join(errors)}: the book is built only from runs whose cells all succeeded")
+            notebooks[c["file"]] = nb
+    pages = [("index.html", "Introduction")] + [(f"{c['file']}.html", c.get("title", c["file"])) for c in chapters] + [("results.html", "Results")]
+    tmp = out.with_name(out.name + ".part")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    build = BookBuild(out)
+    intro = root / "book" / "intro.md"
+    intro_html = _markdown(intro.read_text(encoding="utf-8")) if intro.exists() else f"<h1>{html.escape(toc.get('title', 'ffksm-book'))}</h1>"
+    intro_html += "<h2>Chapters</h2><ol>" + "".join(f'<li><a href="{h}">{html.escape(t)}</a></li>' for h, t in pages[1:-1]) + "</ol>"
+    intro_html += f"<p>Built from the run folder <code>{html.escape(str(run_dir))}</code>.</p>"
+    atomic_write_text(tmp / "index.html", _standalone(toc.get("title", "ffksm-book"), intro_html, pages, "index.html"))
+    for c in chapters:
+        stem, href = c["file"], f"{c['file']}.html"
+        if stem in notebooks:
+            page, figures = _chapter_html(notebooks[stem], stem, c.get("title", stem), pages, href)
+            for name, data in figures.items():
+                path = tmp / name
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+                build.figures.append(out / name)
+        else:
+            build.missing.append(stem)
+            page = _standalone(c.get("title", stem), f"<h1>{html.escape(c.get('title', stem))}</h1><p>This run ({html.escape(str(run_dir))}) "
+                               "has not executed this chapter: run <code>./dev book</code>.</p>", pages, href)
+        atomic_write_text(tmp / href, page)
+    results = ("<h1>Results: the paper's claims beside this book's figures</h1>"
+               "<p>Every figure below comes from a metrics file of the run (or of the shipped checkpoints and the "
+               "benchmarks); none is typed by hand. <em>met?</em> compares it with the paper's figure or the book's target.</p>"
+               + _link_sources(_markdown(table(run_dir)), [c["file"] for c in chapters]))
+    atomic_write_text(tmp / "results.html", _standalone("Results", results, pages, "results.html"))
+    shutil.rmtree(out, ignore_errors=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp.replace(out)
+    build.pages = [out / h for h, _ in pages]
+    if build.missing:
+        log.warning("the run has not executed %s: their pages say so", ", ".join(build.missing))
+    return build
