@@ -5,7 +5,8 @@
 the figures extracted into ``_images/`` beside the pages), and a results page (the table of
 :mod:`ffksm_lite.results`, for that run). Nothing is fetched at build or reading time: the
 template's CDN scripts (require.js, MathJax, mermaid, the widget embedder) are left out, so
-equations show as their TeX source and widgets as their static fallback.
+equations show as their TeX source; widget outputs (progress bars, the viewer's sliders) are left
+out too (the viewer's static figure stays).
 
 A chapter whose executed notebook holds an error output is refused (the book shows only runs
 whose claims held); a chapter the run has not executed gets a page saying so.
@@ -131,15 +132,12 @@ def nbformat_markdown(text: str):
 
 
 def _static_widgets(nb) -> None:
-    """Progress bars and other widgets keep only their static text (their renderer is on a CDN)."""
+    """Widget outputs (progress bars, the viewer's sliders) are left out: their renderer is on a CDN,
+    and their static text is only the widget's first state (a progress bar at 0%)."""
     nb.metadata.pop("widgets", None)
     for c in nb.cells:
-        for o in c.get("outputs", []):
-            data = o.get("data", {})
-            if "application/vnd.jupyter.widget-view+json" in data:
-                data.pop("application/vnd.jupyter.widget-view+json")
-                if not data:
-                    data["text/plain"] = ""
+        if "outputs" in c:
+            c.outputs = [o for o in c.outputs if "application/vnd.jupyter.widget-view+json" not in o.get("data", {})]
 
 
 def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, dict[str, bytes]]:

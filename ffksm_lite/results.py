@@ -235,7 +235,8 @@ def chapter_rows(run) -> list[list]:
     if m:
         rig = "emulated rig" if m["emulated"] else "real rig"
         seg = m.get("rig_segmentation_iou")
-        out.append([f"babbling on the {rig} (LX bus servos through pyserial)", "(the paper's real robot)",
+        out.append([f"babbling on the {rig} (LX bus servos through pyserial)",
+                    "(the paper's real robot); segmentation body IoU >= 0.95 (chapter 2's target)" if seg else "(the paper's real robot)",
                     f"{m['rig_samples']} samples at {m['collect_samples_per_s']:.1f}/s; {m['rig_collisions']} of {m['rig_commands']} commands "
                     "dropped as collisions" + (f"; segmentation body IoU {seg['body']:.3f}, end effector {seg['ee']:.3f} vs the simulator" if seg else ""),
                     m["profile"], where, "09_real_robot", seg["body"] >= 0.95 if seg else None])

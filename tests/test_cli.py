@@ -9,7 +9,8 @@ import pytest
 from ffksm_lite.cli import main
 
 
-@pytest.mark.parametrize("verb", ["collect", "segment", "train", "evaluate", "ship", "ik", "plan", "damage", "export-urdf", "reproduce"])
+@pytest.mark.parametrize("verb", ["collect", "record", "ingest", "segment", "train", "evaluate", "ship", "ik", "plan", "damage", "export-urdf",
+                                  "reproduce", "book"])
 def test_help_explains_every_option(verb, capsys):
     from ffksm_lite.cli import build_parser
 
