@@ -19,10 +19,20 @@ from tqdm.auto import tqdm
 
 from .io import atomic_write_json, read_json
 
-__all__ = ["NotebookFailed", "notebooks_dir", "list_notebooks", "execute_notebook", "run_book", "save_metrics", "code_fingerprint",
+__all__ = ["headless", "NotebookFailed", "notebooks_dir", "list_notebooks", "execute_notebook", "run_book", "save_metrics", "code_fingerprint",
            "notebook_key"]
 
 log = logging.getLogger(__name__)
+
+
+HEADLESS_ENV = "FFKSM_HEADLESS"
+
+
+def headless() -> bool:
+    """True inside a notebook executed by :func:`execute_notebook` (tests, ``reproduce``): no one is
+    there to use a widget, and nbclient can block on a cell that displays one (jupyter/nbclient#312,
+    seen here once in CI on the viewer's sliders), so notebooks show widgets only when this is False."""
+    return os.environ.get(HEADLESS_ENV) == "1"
 
 
 class NotebookFailed(RuntimeError):
@@ -66,9 +76,11 @@ def execute_notebook(source: Path, output: Path, parameters: dict, cwd: Path | N
     tmp_in = output.with_name(f".{output.stem}.input.ipynb")
     nbformat.write(nb, tmp_in)
     t0 = time.perf_counter()
-    env_backend = os.environ.get("MPLBACKEND")
-    # The kernel inherits this: the inline backend renders figures into the notebook, headless.
+    saved = {k: os.environ.get(k) for k in ("MPLBACKEND", HEADLESS_ENV)}
+    # The kernel inherits these: the inline backend renders figures into the notebook, and the
+    # notebook knows that no one is there to drag a slider (see headless()).
     os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+    os.environ[HEADLESS_ENV] = "1"
     try:
         papermill.execute_notebook(
             str(tmp_in), str(output), parameters=parameters, cwd=str(cwd or source.parent),
@@ -78,10 +90,11 @@ def execute_notebook(source: Path, output: Path, parameters: dict, cwd: Path | N
         raise NotebookFailed(_describe_failure(output, exc)) from None
     finally:
         tmp_in.unlink(missing_ok=True)
-        if env_backend is None:
-            os.environ.pop("MPLBACKEND", None)
-        else:
-            os.environ["MPLBACKEND"] = env_backend
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     return NotebookRun(source.stem, time.perf_counter() - t0, str(output))
 
 

@@ -5,8 +5,8 @@ the true silhouette (pybullet), the self-model's rendered silhouette (64 samples
 predicted occupied points (green) over the true body (black) in 3D, from the fast volume query.
 :class:`PoseViewer` does the work (``frame(q_deg)`` computes one view and times it; ``figure``
 draws it), so it is testable headless; :meth:`PoseViewer.widget` wraps it in ipywidgets
-sliders for JupyterLab. Executed headless (papermill, the HTML book), the sliders do nothing and
-the figure drawn for the starting pose is what the page shows.
+sliders for JupyterLab. Executed headless (:func:`ffksm_lite.notebooks.headless`: the tests,
+``reproduce``, the HTML book) chapter 5 shows only the static figure of the starting pose.
 """
 
 from __future__ import annotations

@@ -188,8 +188,8 @@ print("claims hold")
 # The notebook counterpart of the authors' pybullet demo with sliders: choose the four joint
 # angles and see the true silhouette, the shipped Arm 2 model's rendering and its predicted body in
 # 3D over the true one. In JupyterLab the sliders redraw the view as you drag (each update's time
-# is in the title: the fast volume query is what makes it fast enough); executed headless, as in
-# the HTML book, the static view of the starting pose above the sliders is what shows.
+# is in the title: the fast volume query is what makes it fast enough); executed headless (the
+# tests, `reproduce`, hence the HTML book) only the static view of the starting pose is shown.
 
 # %%
 from IPython.display import display
@@ -203,4 +203,7 @@ print("one update: " + ", ".join(f"{k} {1000 * v:.0f} ms" for k, v in first.seco
 viewer.figure(first)  # the starting pose, as a static figure (what the HTML book shows)
 
 # %%
-display(viewer.widget(start))  # in JupyterLab: drag the sliders
+from ffksm_lite.notebooks import headless
+
+if not headless():  # in JupyterLab: drag the sliders (executed headless, the static figure above stands)
+    display(viewer.widget(start))

@@ -27,7 +27,8 @@ from pathlib import Path
 def book(tmp_path, monkeypatch):
     src = tmp_path / "notebooks"
     src.mkdir()
-    (src / "01_first.py").write_text(HEAD + 'Path(run_dir, "first.txt").write_text(profile)\n')
+    (src / "01_first.py").write_text(HEAD + 'from ffksm_lite.notebooks import headless\nassert headless()\n'
+                                     'Path(run_dir, "first.txt").write_text(profile)\n')
     (src / "02_second.py").write_text(HEAD + 'assert Path(run_dir, "first.txt").read_text() == profile\n')
     monkeypatch.setattr(notebooks, "notebooks_dir", lambda: src)
     return src, tmp_path / "run"

@@ -149,3 +149,11 @@ def test_collection_rides_through_dropped_and_corrupted_replies(tmp_path, calibr
         stats = dict(arm.bus.stats)
     assert len(ds) == 8 and stats["retries"] > 0 and stats["bad_packets"] > 0  # bounded retries absorbed every fault
     np.testing.assert_allclose(ds.angles_deg, ds.angles_cmd_deg, atol=0.5)
+
+
+def test_the_emulators_clutter_stands_out_of_every_arms_reach():
+    from ffksm_lite.lx_emulator import CLUTTER
+
+    for (dx, dy), size, _ in CLUTTER:
+        nearest = np.hypot(max(abs(dx) - size[0] / 2, 0.0), max(abs(dy) - size[1] / 2, 0.0))
+        assert nearest > 0.45  # the arms reach 0.34 m from J (the self-model's ball is 0.36 m)
