@@ -31,27 +31,35 @@ def _add_robot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ee-link", default=None, help="the end-effector link of --urdf (default: its deepest link)")
 
 
+def _add_transform_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--crop", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"), help="crop of the raw frames")
+    p.add_argument("--rotate-deg", type=int, default=0, help="rotation after the crop (multiple of 90)")
+    p.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"), help="resize after the rotation")
+
+
+def _frame_transform(args):
+    from .cameras import FrameTransform
+
+    return FrameTransform(tuple(args.crop) if args.crop else None, args.rotate_deg, tuple(args.size) if args.size else None)
+
+
 def _add_rig_args(p: argparse.ArgumentParser, required: bool) -> None:
     p.add_argument("--port", required=required, default=None, help="the rig's serial device or pyserial URL (emulated://arm2?... for the emulator)")
     p.add_argument("--camera", default="emulated", help="camera: a device index, a device path, or 'emulated' (default)")
     p.add_argument("--calibration", type=Path, required=required, default=None, help="the rig's calibration file (servo calibrate)")
     p.add_argument("--camera-model", type=Path, default=None,
                    help="camera model JSON (intrinsics, T_world_cam) of the transformed frames; an emulated port has its own")
-    p.add_argument("--crop", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"), help="crop of the raw frames")
-    p.add_argument("--rotate-deg", type=int, default=0, help="rotation after the crop (multiple of 90)")
-    p.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"), help="resize after the rotation")
+    _add_transform_args(p)
 
 
 def _rig_setup(args):
-    from .cameras import FrameTransform
     from .lx_calibration import load_calibration
     from .rig import RigSetup, load_camera_model
 
     if args.port is None or args.calibration is None:
         raise ValueError("a real rig needs --port and --calibration")
     return RigSetup(args.port, load_calibration(args.calibration), args.camera,
-                    load_camera_model(args.camera_model) if args.camera_model else None,
-                    FrameTransform(tuple(args.crop) if args.crop else None, args.rotate_deg, tuple(args.size) if args.size else None))
+                    load_camera_model(args.camera_model) if args.camera_model else None, _frame_transform(args))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -118,9 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=None, help="without --frame-times: frame rate (default: the file's)")
     p.add_argument("--start-s", type=float, default=0.0, help="without --frame-times: time of the first frame on the log's clock")
     p.add_argument("--camera-model", type=Path, required=True, help="camera model JSON of the transformed frames")
-    p.add_argument("--crop", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"), help="crop of the raw frames")
-    p.add_argument("--rotate-deg", type=int, default=0, help="rotation after the crop (multiple of 90)")
-    p.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"), help="resize after the rotation")
+    _add_transform_args(p)
     p.add_argument("--tol-deg", type=float, default=0.5, help="still: no joint moves more than this around the frame (default 0.5)")
     p.add_argument("--per-still", type=int, default=1, help="frames kept per still pose (default 1)")
     p.add_argument("--out", type=Path, required=True, help="dataset folder to write")
@@ -277,18 +283,15 @@ def _cmd_collect(args) -> int:
 
 
 def _cmd_record(args) -> int:
-    import numpy as np
-
     from .babble import BabbleSchedule
     from .io import atomic_write_json
-    from .rig import camera_model_of, open_rig
+    from .rig import babbling_limits_deg, camera_model_of, open_rig
     from .robots import load_robot
     from .video import record_session
 
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
     setup = _rig_setup(args)
-    schedule = BabbleSchedule(np.stack([np.maximum(robot.limits_deg[:, 0], setup.calibration.limits_deg[:, 0]),
-                                        np.minimum(robot.limits_deg[:, 1], setup.calibration.limits_deg[:, 1])], axis=1), seed=args.seed)
+    schedule = BabbleSchedule(babbling_limits_deg(robot, setup.calibration), seed=args.seed)
     commands = [schedule.command(k) for k in range(min(args.commands, len(schedule)))]
     with open_rig(setup) as backend:
         cam = camera_model_of(backend, setup)
@@ -299,13 +302,12 @@ def _cmd_record(args) -> int:
 
 
 def _cmd_ingest(args) -> int:
-    from .cameras import FrameTransform
     from .rig import load_camera_model
     from .robots import load_robot
     from .video import IngestConfig, ingest_video
 
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
-    transform = FrameTransform(tuple(args.crop) if args.crop else None, args.rotate_deg, tuple(args.size) if args.size else None)
+    transform = _frame_transform(args)
     ds = ingest_video(args.video, args.joints, load_camera_model(args.camera_model), robot, args.out,
                       IngestConfig(tol_deg=args.tol_deg, per_still=args.per_still), args.frame_times, args.fps, args.start_s, transform)
     print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": ds.manifest["splits"],

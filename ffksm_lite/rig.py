@@ -34,7 +34,7 @@ from .lx_backend import ServoArmBackend, ServoArmConfig
 from .lx_calibration import RigCalibration
 from .urdf import RobotModel
 
-__all__ = ["RigSetup", "open_rig", "camera_model_of", "collect_on_rig", "simulator_truth", "load_camera_model"]
+__all__ = ["RigSetup", "babbling_limits_deg", "open_rig", "camera_model_of", "collect_on_rig", "simulator_truth", "load_camera_model"]
 
 log = logging.getLogger(__name__)
 
@@ -94,6 +94,15 @@ def camera_model_of(backend: ServoArmBackend, setup: RigSetup) -> PinholeCamera:
     return cam
 
 
+def babbling_limits_deg(robot: RobotModel, calibration: RigCalibration) -> np.ndarray:
+    """The robot model's joint limits (4, 2) cut to the calibration's; ValueError if nothing is left."""
+    cal = calibration.limits_deg
+    limits = np.stack([np.maximum(robot.limits_deg[:, 0], cal[:, 0]), np.minimum(robot.limits_deg[:, 1], cal[:, 1])], axis=1)
+    if np.any(limits[:, 0] >= limits[:, 1]):
+        raise ValueError(f"the calibration's joint limits {cal.tolist()} leave no range of the robot's {robot.limits_deg.tolist()}")
+    return limits
+
+
 def collect_on_rig(
     setup: RigSetup,
     robot: RobotModel,
@@ -110,10 +119,7 @@ def collect_on_rig(
     port is not recorded, so a resumed run may use another device name.
     """
     cfg = replace(config or CollectConfig(), fsync_every=1)
-    cal_lim = setup.calibration.limits_deg
-    limits = np.stack([np.maximum(robot.limits_deg[:, 0], cal_lim[:, 0]), np.minimum(robot.limits_deg[:, 1], cal_lim[:, 1])], axis=1)
-    if np.any(limits[:, 0] >= limits[:, 1]):
-        raise ValueError(f"the calibration's joint limits {cal_lim.tolist()} leave no range of the robot's {robot.limits_deg.tolist()}")
+    limits = babbling_limits_deg(robot, setup.calibration)
     if not np.allclose(limits, robot.limits_deg, atol=1e-4):
         log.warning("babbling inside the calibration's limits %s (the robot model allows %s)", limits.tolist(), robot.limits_deg.tolist())
     schedule = BabbleSchedule(limits, cfg.step_deg, cfg.seed, cfg.block_size)

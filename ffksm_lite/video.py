@@ -100,7 +100,8 @@ def read_frame_times(path: str | Path) -> np.ndarray:
     """``frame,time_s`` rows (frames 0, 1, 2, ... in order); ValueError naming the line otherwise."""
     path = Path(path)
     try:
-        rows = list(csv.reader(open(path, newline="", encoding="utf-8")))
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
     except (OSError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: cannot read the frame times ({exc})") from exc
     if not rows or [c.strip() for c in rows[0]] != ["frame", "time_s"]:
