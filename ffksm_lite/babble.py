@@ -8,6 +8,10 @@
   schedule is too, up to its last, partial block (larger blocks mean smaller moves but a more
   lopsided prefix: with blocks of 2,000, the first 400 commands all had A0 < -54 degrees). Command ``k`` is a pure
   function of (seed, k), so an interrupted collection resumes exactly.
+* Fresh test poses come from :class:`UniformSchedule` instead: commands drawn uniformly at random
+  in the continuous joint space, off the 9 degree grid, so that no test pose repeats a training
+  command (a second grid permutation shares about 7% of its commands with the first; the book's
+  evaluation protocol, :mod:`ffksm_lite.evaluate`, measures and refuses such overlap).
 * Feedback: after a command, the joints are read until every one is within 0.5 degree of its
   target (then a frame is captured) or 1 s has passed on the backend's clock (a collision, with
   the ground or with itself: the command is dropped and logged, and the arm goes back to the
@@ -26,7 +30,7 @@ import numpy as np
 
 from .backend import RobotBackend
 
-__all__ = ["grid_values_deg", "BabbleSchedule", "MoveResult", "RobotStuckError", "move_with_feedback", "retreat"]
+__all__ = ["grid_values_deg", "BabbleSchedule", "UniformSchedule", "SCHEDULES", "make_schedule", "MoveResult", "RobotStuckError", "move_with_feedback", "retreat"]
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +83,43 @@ class BabbleSchedule:
             rank = rank * n + d
             prev = d
         return rank
+
+
+class UniformSchedule:
+    """Commands (degrees) drawn uniformly at random within the joint limits: off-grid test poses.
+
+    Command ``k`` is a pure function of (seed, k) (its own generator seeded by both), so a
+    resumed collection gives the same commands; ``size`` bounds the schedule like the grid's size.
+    """
+
+    def __init__(self, limits_deg: np.ndarray, seed: int = 0, size: int = 1_000_000):
+        self.limits_deg = np.asarray(limits_deg, dtype=float)
+        if self.limits_deg.ndim != 2 or self.limits_deg.shape[1] != 2 or np.any(self.limits_deg[:, 1] <= self.limits_deg[:, 0]):
+            raise ValueError(f"limits_deg must be (n_joints, 2) with lower < upper, got {self.limits_deg.tolist()}")
+        self.seed = seed
+        self.size = size
+
+    def __len__(self) -> int:
+        return self.size
+
+    def command(self, k: int) -> np.ndarray:
+        if not 0 <= k < self.size:
+            raise IndexError(f"command index {k} outside the schedule of {self.size} commands")
+        rng = np.random.default_rng([self.seed, k])
+        lo, hi = self.limits_deg.T
+        return lo + (hi - lo) * rng.random(len(lo))
+
+
+SCHEDULES = ("grid", "uniform")
+
+
+def make_schedule(kind: str, limits_deg: np.ndarray, step_deg: float, seed: int, block_size: int):
+    """The babbling grid (``"grid"``, the paper's) or uniform off-grid commands (``"uniform"``, test poses)."""
+    if kind == "grid":
+        return BabbleSchedule(limits_deg, step_deg, seed, block_size)
+    if kind == "uniform":
+        return UniformSchedule(limits_deg, seed)
+    raise ValueError(f"unknown schedule {kind!r}; choose one of {', '.join(SCHEDULES)}")
 
 
 @dataclass(frozen=True)

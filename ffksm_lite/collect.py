@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 from tqdm.auto import tqdm
 
-from .babble import BabbleSchedule, move_with_feedback, retreat
+from .babble import SCHEDULES, BabbleSchedule, make_schedule, move_with_feedback, retreat
 from .backend import RobotBackend
 from .dataset import Dataset, assign_splits, load_dataset, robot_manifest, write_dataset, write_segmentation
 from .io import atomic_write_json, read_json
@@ -46,6 +46,8 @@ class CollectConfig:
 
     Defaults are the paper's: 9 degree grid, capture within 0.5 degree, 1 s to reach a command,
     12,000 samples, of which 1/6 (2,000) are test and 20% of the other 10,000 validation.
+    ``schedule="uniform"`` draws the commands uniformly off the grid instead (fresh test sets,
+    :class:`~ffksm_lite.babble.UniformSchedule`); ``step_deg`` then only bounds ``tol_deg``.
     """
 
     n_samples: int = 12000
@@ -59,6 +61,7 @@ class CollectConfig:
     block_size: int = 100
     fsync_every: int = 64
     workers: int = 1  # simulator processes babbling in parallel (each its own share of the blocks)
+    schedule: str = "grid"  # "grid": the paper's 9 degree babbling; "uniform": off-grid commands (test sets)
     segmentation: SegmentConfig = field(default_factory=SegmentConfig)
 
     def __post_init__(self):
@@ -70,6 +73,12 @@ class CollectConfig:
             raise ValueError("timeout_s and poll_s must be positive")
         if self.workers < 1 or self.block_size < 1:
             raise ValueError("workers and block_size must be >= 1")
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
+
+    def make_schedule(self, limits_deg: np.ndarray):
+        """The command schedule this config babbles over the joint limits ``limits_deg``."""
+        return make_schedule(self.schedule, limits_deg, self.step_deg, self.seed, self.block_size)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -112,7 +121,7 @@ def collect(
     done, layout = _begin(out, header, backend)
     if done is not None:
         return done
-    schedule = schedule if schedule is not None else BabbleSchedule(robot.limits_deg, cfg.step_deg, cfg.seed, cfg.block_size)
+    schedule = schedule if schedule is not None else cfg.make_schedule(robot.limits_deg)
     with tqdm(total=cfg.n_samples, desc=f"collect {robot.name}", unit="sample", disable=not progress) as bar:
 
         def counted(n_done: int) -> None:
@@ -293,7 +302,8 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
             "config": cfg.identity(),
             "n_commands": int(n_commands),
             "n_collisions": len(collisions),
-            "grid_size": int(np.prod([len(v) for v in BabbleSchedule(robot.limits_deg, cfg.step_deg).values])),
+            "grid_size": int(np.prod([len(v) for v in BabbleSchedule(robot.limits_deg, cfg.step_deg).values]))
+            if cfg.schedule == "grid" else None,
         },
         "splits_seed": cfg.seed + 1,
     }
@@ -348,7 +358,7 @@ def _sim_worker(robot, scene, out, cfg, layout, worker, quota, queue) -> None:
     from .sim import SimBackend
 
     try:
-        schedule = BabbleSchedule(robot.limits_deg, cfg.step_deg, cfg.seed, cfg.block_size)
+        schedule = cfg.make_schedule(robot.limits_deg)
         with SimBackend(robot, scene) as sim:
             n = babble_worker(sim, robot, _log_path(out, worker, cfg.workers), layout, cfg, schedule, worker, quota,
                               on_sample=lambda n: queue.put(("progress", worker, n)))

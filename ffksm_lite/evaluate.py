@@ -10,8 +10,17 @@ points of the volume query against the simulator's true body at the same points,
 and Chamfer distance in mm; and the end-effector model's estimate against forward kinematics
 (:func:`end_effector_errors_mm`).
 
-Scores are per test image (mean over its pixels); reported as mean and standard deviation.
-``python -m ffksm_lite evaluate`` writes them as JSON.
+Scores are per test image (mean over its pixels); reported as mean and standard deviation,
+against two truths where the test set has both: the segmented masks the model learns from (the
+paper's only truth) and the simulator's exact masks (how well the model knows its body).
+
+A test pose is only worth scoring if the model never trained on it: :func:`training_overlap`
+measures each test pose's distance to the nearest pose of the training run, and
+:func:`evaluate_model` refuses a test set with any pose within the capture tolerance (0.5 degree)
+of a training pose (:class:`OverlappingTestSetError`). Fresh test sets are collected off the babbling
+grid (``CollectConfig(schedule="uniform")``), so they cannot overlap by construction; the paper's
+own protocol (a random split of one babbling run) cannot either, since the grid visits each
+command once. ``python -m ffksm_lite evaluate`` writes the scores and the overlap as JSON.
 """
 
 from __future__ import annotations
@@ -25,8 +34,15 @@ from .dataset import Dataset
 from .query import EndEffectorConfig, EndEffectorModel, VolumeConfig, chamfer_mm, true_occupancy, volume_query, voxel_iou
 from .segment import mask_iou
 
-__all__ = ["nearest_neighbour_images", "baseline_mse", "summarise", "evaluate_model", "Evaluation3D", "evaluate_3d",
-           "choose_occupancy_threshold", "end_effector_errors_mm"]
+__all__ = ["nearest_neighbour_images", "nearest_neighbour_rendered", "nearest_pose_distance_deg", "training_overlap", "OverlappingTestSetError", "baseline_mse",
+           "summarise", "evaluate_model", "Evaluation", "Evaluation3D", "evaluate_3d", "choose_occupancy_threshold",
+           "end_effector_errors_mm", "OVERLAP_TOL_DEG"]
+
+OVERLAP_TOL_DEG = 0.5  # the paper's capture tolerance: two captures of one command differ by up to this per joint
+
+
+class OverlappingTestSetError(ValueError):
+    """A test set shares poses with the training data (within the capture tolerance)."""
 
 
 def nearest_neighbour_images(train_angles_deg: np.ndarray, query_angles_deg: np.ndarray, chunk: int = 512) -> np.ndarray:
@@ -37,6 +53,59 @@ def nearest_neighbour_images(train_angles_deg: np.ndarray, query_angles_deg: np.
         d = ((q[:, None, :] - train_angles_deg[None, :, :]) ** 2).sum(-1)
         out[s : s + chunk] = d.argmin(1)
     return out
+
+
+def nearest_pose_distance_deg(train_angles_deg: np.ndarray, query_angles_deg: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """Distance (Q,) in degrees from each query pose to its nearest training pose.
+
+    The distance between two poses is their largest joint difference (max over joints of
+    |a_j - b_j|), so "within 0.5 degree" means what the capture tolerance means: every joint
+    within 0.5 degree.
+    """
+    train = np.asarray(train_angles_deg, dtype=np.float64)
+    query = np.asarray(query_angles_deg, dtype=np.float64)
+    if len(train) == 0:
+        return np.full(len(query), np.inf)
+    out = np.empty(len(query))
+    for s in range(0, len(query), chunk):
+        q = query[s : s + chunk]
+        out[s : s + chunk] = np.abs(q[:, None, :] - train[None, :, :]).max(-1).min(1)
+    return out
+
+
+def training_overlap(train_angles_deg: np.ndarray, test_angles_deg: np.ndarray, tol_deg: float = OVERLAP_TOL_DEG) -> dict:
+    """How far a test set lies from the training poses: the statistics every evaluation reports.
+
+    ``within_tol`` counts the test poses with every joint within ``tol_deg`` of some training pose
+    (for a headline figure it must be 0).
+    """
+    d = nearest_pose_distance_deg(train_angles_deg, test_angles_deg)
+    return {"distance": "largest joint difference (deg) to the nearest training pose", "n_test": int(len(d)),
+            "n_train": int(len(train_angles_deg)), "min_deg": float(d.min()) if len(d) else None,
+            "median_deg": float(np.median(d)) if len(d) else None, "tol_deg": float(tol_deg),
+            "within_tol": int((d <= tol_deg).sum()), "share_within_tol": float((d <= tol_deg).mean()) if len(d) else 0.0}
+
+
+def nearest_neighbour_rendered(robot, train_angles_deg: np.ndarray, test_angles_deg: np.ndarray, target: str = "body",
+                               scene=None) -> np.ndarray:
+    """The Nearest Neighbour baseline without the training images: the simulator's exact
+    silhouettes (N, H, W) at each test pose's nearest training pose (L2 in degrees, as
+    :func:`nearest_neighbour_images`), so that a shipped model's NN can be scored from its recorded
+    training poses alone. The poses are clipped to the joint limits (a reading can lie up to the
+    capture tolerance outside them). Against exact masks this NN is a little stronger than the
+    paper's, whose images carry the segmentation's errors.
+    """
+    from .sim import SceneConfig, SimBackend
+
+    nn = nearest_neighbour_images(np.asarray(train_angles_deg, float), np.asarray(test_angles_deg, float))
+    lo, hi = robot.limits_deg.T
+    out = []
+    with SimBackend(robot, scene or SceneConfig()) as sim:
+        for q in np.asarray(train_angles_deg, float)[nn]:
+            sim.set_joints_deg(np.clip(q, lo, hi))
+            gt = sim.capture().ground_truth
+            out.append(gt.body_mask if target == "body" else gt.ee_mask)
+    return np.stack(out)
 
 
 def _mse(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -61,38 +130,75 @@ def summarise(per_image: dict[str, np.ndarray]) -> dict[str, dict]:
 
 @dataclass
 class Evaluation:
-    per_image_mse: dict[str, np.ndarray]
-    iou: np.ndarray
+    """OM and baseline scores on one test set, against each truth it has, and its overlap with training."""
+
+    per_image_mse: dict[str, np.ndarray]  # against the segmented masks: "OM", "NN", "RS", "black" -> (N,)
+    iou: np.ndarray  # (N,) silhouette IoU of OM against the segmented masks
     predictions: np.ndarray  # (N, H, W) of the OM model
+    overlap: dict  # :func:`training_overlap` of the test poses
+    exact_mse: dict[str, np.ndarray] | None = None  # the same against the simulator's exact masks (None: a rig's data)
+    exact_iou: np.ndarray | None = None
 
     def summary(self) -> dict:
-        s = summarise(self.per_image_mse)
-        s["OM_iou"] = {"mean": float(self.iou.mean()), "sd": float(self.iou.std()), "n": int(len(self.iou))}
-        s["OM_over_NN"] = s["OM"]["mean"] / s["NN"]["mean"]
+        """The segmented-mask scores at the top level (the paper's protocol), ``exact`` beside them."""
+        s = _scores(self.per_image_mse, self.iou)
+        if self.exact_mse is not None:
+            s["exact"] = _scores(self.exact_mse, self.exact_iou)
+        s["overlap"] = self.overlap
         return s
 
 
+def _scores(per_image: dict[str, np.ndarray], iou: np.ndarray) -> dict:
+    s = summarise(per_image)
+    s["OM_iou"] = {"mean": float(iou.mean()), "sd": float(iou.std()), "n": int(len(iou))}
+    om, nn = s["OM"]["mean"], s["NN"]["mean"]
+    s["OM_over_NN"] = om / nn if nn > 0 else (float("nan") if om == 0 else float("inf"))
+    return s
+
+
 def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body", n_images: int | None = None,
-                   n_samples: int = 64, seed: int = 0, split: str | None = "test") -> Evaluation:
+                   n_samples: int = 64, seed: int = 0, split: str | None = "test", allow_overlap: bool = False) -> Evaluation:
     """OM and the baselines on ``test_ds``'s ``split`` (all its frames if None or if it has none that split).
 
-    The baselines draw from ``train_ds``'s train split. A freshly collected test set is scored
-    whole (``split=None``).
+    The baselines draw from ``train_ds``'s train split (its segmented masks, what the model learns
+    from) and are scored against the test set's segmented masks and, where it has them, its exact
+    ones. A freshly collected test set is scored whole (``split=None``). The test poses' distance
+    to every pose of the training run (``train_ds``'s train and validation splits) is measured;
+    any within :data:`OVERLAP_TOL_DEG` raises :class:`OverlappingTestSetError` unless ``allow_overlap``.
     """
-    masks_of = (lambda d: d.body_mask) if target == "body" else (lambda d: d.ee_mask)
+    if target not in ("body", "ee"):
+        raise ValueError(f"target must be 'body' or 'ee', got {target!r}")
     test_idx = test_ds.indices(split) if split else np.arange(len(test_ds))
     if len(test_idx) == 0:
         test_idx = np.arange(len(test_ds))
     test_idx = test_idx[:n_images] if n_images else test_idx
     tr = train_ds.indices("train")
-    test_masks, test_angles = masks_of(test_ds)[test_idx], test_ds.angles_deg[test_idx]
-    per = baseline_mse(masks_of(train_ds)[tr], train_ds.angles_deg[tr], test_masks, test_angles, seed)
+    seen = np.concatenate([tr, train_ds.indices("val")])
+    test_angles = test_ds.angles_deg[test_idx]
+    overlap = training_overlap(train_ds.angles_deg[seen], test_angles)
+    if overlap["within_tol"] and not allow_overlap:
+        raise OverlappingTestSetError(
+            f"{test_ds.path}: {overlap['within_tol']} of {len(test_idx)} test poses lie within {OVERLAP_TOL_DEG} deg (every joint) "
+            f"of a pose of the training set {train_ds.path}; collect the test set off the grid "
+            "(collect --schedule uniform) or pass allow_overlap=True (--allow-overlap) to score it anyway")
+    segmented = (test_ds.body_mask if target == "body" else test_ds.ee_mask)
+    exact = test_ds.gt_body if target == "body" else test_ds.gt_ee
+    train_masks = (train_ds.body_mask if target == "body" else train_ds.ee_mask)[tr]
     preds = []
     for s in range(0, len(test_idx), 8):
         preds.append(sm.render_images(test_angles[s : s + 8], n_samples).detach().cpu().numpy())
     pred = np.concatenate(preds)
-    per["OM"] = ((pred - test_masks.astype(np.float32)) ** 2).mean(axis=(1, 2))
-    return Evaluation(per, mask_iou(pred > 0.5, test_masks), pred)
+
+    def scored(truth: np.ndarray) -> tuple[dict, np.ndarray]:
+        per = baseline_mse(train_masks, train_ds.angles_deg[tr], truth, test_angles, seed)
+        per["OM"] = ((pred - truth.astype(np.float32)) ** 2).mean(axis=(1, 2))
+        return per, mask_iou(pred > 0.5, truth)
+
+    per, iou = scored(segmented[test_idx])
+    ev = Evaluation(per, iou, pred, overlap)
+    if exact is not None:
+        ev.exact_mse, ev.exact_iou = scored(exact[test_idx])
+    return ev
 
 
 @dataclass

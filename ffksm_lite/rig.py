@@ -24,7 +24,6 @@ from typing import Callable
 
 import numpy as np
 
-from .babble import BabbleSchedule
 from .camera import PinholeCamera
 from .cameras import EmulatorCamera, FrameTransform, open_camera
 from .collect import CollectConfig, collect
@@ -122,7 +121,7 @@ def collect_on_rig(
     limits = babbling_limits_deg(robot, setup.calibration)
     if not np.allclose(limits, robot.limits_deg, atol=1e-4):
         log.warning("babbling inside the calibration's limits %s (the robot model allows %s)", limits.tolist(), robot.limits_deg.tolist())
-    schedule = BabbleSchedule(limits, cfg.step_deg, cfg.seed, cfg.block_size)
+    schedule = cfg.make_schedule(limits)
     scene = {"kind": "rig", "emulated": setup.emulated, "calibration": [asdict(j) for j in setup.calibration.joints],
              "frame_transform": setup.transform.to_dict(), "camera_source": "emulated" if setup.camera == "emulated" else "device"}
     with open_rig(setup) as backend:
