@@ -25,7 +25,7 @@ import numpy as np
 from ffksm_lite.babble import BabbleSchedule, move_with_feedback, retreat
 from ffksm_lite.collect import CollectConfig, collect_in_sim
 from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import machine_info
+from ffksm_lite.machine import provenance
 from ffksm_lite.robots import load_robot
 from ffksm_lite.sim import SimBackend
 
@@ -68,7 +68,7 @@ def main() -> None:
     result = {
         "benchmark": "collect_speed",
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "machine": machine_info(),
+        **provenance(),
         "robot": args.robot,
         "image": [100, 100],
         "end_to_end": list(end_to_end.values()),

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import machine_info
+from ffksm_lite.machine import provenance
 from ffksm_lite.plan import CollisionChecker, load_scene
 from ffksm_lite.shipped import data_dir, load_shipped
 
@@ -53,7 +53,7 @@ def main() -> None:
               f"{rows[name]['disagree_with_reference']} disagree with every_point_fp32")
     result = {"benchmark": "collision_check", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
               "torch_threads": torch.get_num_threads(), "scene": str(args.scene), "configs": args.configs, "margin_m": args.margin_m,
-              "threshold": threshold, "seed": args.seed, "machine": machine_info(), "variants": rows}
+              "threshold": threshold, "seed": args.seed, **provenance(), "variants": rows}
     atomic_write_json(args.out, result)
     print(json.dumps({k: round(v["configs_per_s"], 1) for k, v in rows.items()}))
 

@@ -33,7 +33,7 @@ def main() -> None:
                                 (0.45 * nn, "0.45 x NN (target)", "r:"), (0.0046, "0.0046 (paper)", "g:")):
         ax.axhline(level, ls=style[1:], color=style[0], lw=0.9, label=label)
     ax.axvline(30, color="grey", lw=0.6)
-    ax.set(xlabel="training minutes on " + m["machine"]["cpu"] + f" ({m['machine']['cores']} cores)", ylabel="per-pixel MSE", yscale="log")
+    ax.set(xlabel="training minutes on " + m["trained"]["machine"]["cpu"] + f" ({m['trained']['machine']['cores']} cores)", ylabel="per-pixel MSE", yscale="log")
     ax.legend(fontsize=7)
     fig.tight_layout()
     out = ROOT / "benchmarks" / "results" / "learning_curve_arm2.png"

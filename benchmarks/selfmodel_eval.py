@@ -1,8 +1,10 @@
-"""Benchmark: test MSE of a trained self-model against the RS / NN / black baselines, with its training cost.
+"""Benchmark: validation MSE of a trained self-model against the RS / NN / black baselines, with its training cost.
 
     ./dev run python benchmarks/selfmodel_eval.py --run runs/train_arm2_book --images 300
 
-Evaluates the run's checkpoint on its dataset's test split (64 samples per ray) and writes
+Training variants (the silhouette-ray share, the schedule, ...) are compared here, so it scores
+the **validation** split: a choice made on the test split would leave the test figure no longer
+unseen. Evaluates the run's checkpoint on its dataset's validation split (64 samples per ray) and writes
 benchmarks/results/selfmodel_arm2_book.json with the training steps and wall-clock time taken
 from the run's metrics.json and the machine it was measured on.
 """
@@ -17,7 +19,7 @@ from pathlib import Path
 from ffksm_lite.dataset import load_dataset
 from ffksm_lite.evaluate import evaluate_model
 from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import machine_info
+from ffksm_lite.machine import provenance
 from ffksm_lite.train import load_checkpoint
 
 
@@ -31,10 +33,10 @@ def main() -> None:
     metrics = json.loads((args.run / "metrics.json").read_text())
     ds = load_dataset(cfg["dataset"])
     t0 = time.perf_counter()
-    ev = evaluate_model(load_checkpoint(args.run), ds, ds, cfg["train_config"]["target"], args.images)
+    ev = evaluate_model(load_checkpoint(args.run), ds, ds, cfg["train_config"]["target"], args.images, split="val")
     result = {
-        "benchmark": "selfmodel_eval", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "machine": machine_info(),
-        "run": str(args.run), "dataset": cfg["dataset"], "train_images": int(len(ds.indices("train"))),
+        "benchmark": "selfmodel_eval", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance(),
+        "split": "val", "run": str(args.run), "dataset": cfg["dataset"], "train_images": int(len(ds.indices("train"))),
         "steps": metrics["step"], "train_minutes": metrics["history"][-1]["wall_s"] / 60, "learning_curve": metrics["history"],
         "n_parameters": metrics["n_parameters"], "size_bytes": metrics["size_bytes"], "eval_seconds": time.perf_counter() - t0,
         **ev.summary(),

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import machine_info
+from ffksm_lite.machine import provenance
 from ffksm_lite.viewer import PoseViewer
 
 
@@ -46,7 +46,7 @@ def main() -> None:
             draw_s.append(time.perf_counter() - t)
         bf16 = viewer.bf16
     total = [a + b for a, b in zip(frame_s, draw_s, strict=True)]
-    out = {"model": args.model, "poses": args.poses, "bf16": bf16, "torch_threads": torch.get_num_threads(), "machine": machine_info(),
+    out = {"model": args.model, "poses": args.poses, "bf16": bf16, "torch_threads": torch.get_num_threads(), **provenance(),
            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
            "seconds_median": {"view": statistics.median(frame_s), "draw": statistics.median(draw_s), "total": statistics.median(total)},
            "seconds_max": {"total": max(total)}}

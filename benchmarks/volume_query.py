@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import machine_info
+from ffksm_lite.machine import provenance
 from ffksm_lite.query import VolumeConfig, volume_query
 from ffksm_lite.shipped import load_shipped
 
@@ -63,7 +63,7 @@ def main() -> None:
             seconds[name] += _time(lambda cfg=cfg, fast=fast, pose=pose: volume_query(sm, pose, cfg, fast=fast), 2)
             mismatch[name] += int((volume_query(sm, pose, cfg, fast=fast).occupied != ref).sum())
     result = {
-        "benchmark": "volume_query", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "machine": machine_info(),
+        "benchmark": "volume_query", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance(),
         "torch_threads": torch.get_num_threads(), "model": args.model, "poses": args.poses, "points_per_query": 100 * 100 * 64,
         "threshold": threshold, "occupied_points_mean": float(np.mean(occupied)),
         "seconds_median": {k: statistics.median(v) for k, v in seconds.items()},

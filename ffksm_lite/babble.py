@@ -9,9 +9,10 @@
   lopsided prefix: with blocks of 2,000, the first 400 commands all had A0 < -54 degrees). Command ``k`` is a pure
   function of (seed, k), so an interrupted collection resumes exactly.
 * Fresh test poses come from :class:`UniformSchedule` instead: commands drawn uniformly at random
-  in the continuous joint space, off the 9 degree grid, so that no test pose repeats a training
-  command (a second grid permutation shares about 7% of its commands with the first; the book's
-  evaluation protocol, :mod:`ffksm_lite.evaluate`, measures and refuses such overlap).
+  in the continuous joint space and kept away from the 9 degree grid, so that no test pose can
+  repeat a training pose (a second grid permutation shares about 7% of its commands with the
+  first; the book's evaluation protocol, :mod:`ffksm_lite.evaluate`, measures and refuses such
+  overlap).
 * Feedback: after a command, the joints are read until every one is within 0.5 degree of its
   target (then a frame is captured) or 1 s has passed on the backend's clock (a collision, with
   the ground or with itself: the command is dropped and logged, and the arm goes back to the
@@ -86,39 +87,62 @@ class BabbleSchedule:
 
 
 class UniformSchedule:
-    """Commands (degrees) drawn uniformly at random within the joint limits: off-grid test poses.
+    """Commands (degrees) drawn uniformly at random within the joint limits, away from the
+    babbling grid: off-grid test poses.
 
-    Command ``k`` is a pure function of (seed, k) (its own generator seeded by both), so a
-    resumed collection gives the same commands; ``size`` bounds the schedule like the grid's size.
+    A draw is kept only if at least one joint lies ``min_grid_distance_deg`` or more from its
+    nearest grid value (``grid_step_deg`` apart from the lower limit); about (2 x 2 / 9)^4 = 4% of
+    draws are refused at the defaults. A captured test pose is then at least 1.5 degrees (2 minus
+    the 0.5 degree capture tolerance) from every grid point on some joint, and a grid-babbled
+    training pose at most 0.5 degree from its grid point: no test pose can lie within 0.5 degree
+    of a training pose on every joint, by construction. Command ``k`` is a pure function of
+    (seed, k) (its own generator seeded by both), so a resumed collection gives the same commands;
+    ``size`` bounds the schedule like the grid's size.
     """
 
-    def __init__(self, limits_deg: np.ndarray, seed: int = 0, size: int = 1_000_000):
+    def __init__(self, limits_deg: np.ndarray, seed: int = 0, size: int = 1_000_000, grid_step_deg: float = 9.0,
+                 min_grid_distance_deg: float = 2.0):
         self.limits_deg = np.asarray(limits_deg, dtype=float)
         if self.limits_deg.ndim != 2 or self.limits_deg.shape[1] != 2 or np.any(self.limits_deg[:, 1] <= self.limits_deg[:, 0]):
             raise ValueError(f"limits_deg must be (n_joints, 2) with lower < upper, got {self.limits_deg.tolist()}")
+        if grid_step_deg <= 0 or not 0 <= min_grid_distance_deg < grid_step_deg / 2:
+            raise ValueError(f"need grid_step_deg > 0 and 0 <= min_grid_distance_deg < grid_step_deg / 2, "
+                             f"got {grid_step_deg} and {min_grid_distance_deg}")
         self.seed = seed
         self.size = size
+        self.grid_step_deg = grid_step_deg
+        self.min_grid_distance_deg = min_grid_distance_deg
 
     def __len__(self) -> int:
         return self.size
+
+    def grid_distance_deg(self, angles_deg: np.ndarray) -> np.ndarray:
+        """Largest joint distance (...,) from ``angles_deg`` (..., n_joints) to the nearest grid point."""
+        lo = self.limits_deg[:, 0]
+        rel = (np.asarray(angles_deg, float) - lo) / self.grid_step_deg
+        return (np.abs(rel - np.round(rel)) * self.grid_step_deg).max(axis=-1)
 
     def command(self, k: int) -> np.ndarray:
         if not 0 <= k < self.size:
             raise IndexError(f"command index {k} outside the schedule of {self.size} commands")
         rng = np.random.default_rng([self.seed, k])
         lo, hi = self.limits_deg.T
-        return lo + (hi - lo) * rng.random(len(lo))
+        while True:
+            q = lo + (hi - lo) * rng.random(len(lo))
+            if self.grid_distance_deg(q) >= self.min_grid_distance_deg:
+                return q
 
 
-SCHEDULES = ("grid", "uniform")
+SCHEDULES = ("grid", "offgrid")
 
 
 def make_schedule(kind: str, limits_deg: np.ndarray, step_deg: float, seed: int, block_size: int):
-    """The babbling grid (``"grid"``, the paper's) or uniform off-grid commands (``"uniform"``, test poses)."""
+    """The babbling grid (``"grid"``, the paper's) or uniform commands kept off that grid
+    (``"offgrid"``, test poses); ``step_deg`` is the grid's step either way."""
     if kind == "grid":
         return BabbleSchedule(limits_deg, step_deg, seed, block_size)
-    if kind == "uniform":
-        return UniformSchedule(limits_deg, seed)
+    if kind == "offgrid":
+        return UniformSchedule(limits_deg, seed, grid_step_deg=step_deg)
     raise ValueError(f"unknown schedule {kind!r}; choose one of {', '.join(SCHEDULES)}")
 
 

@@ -95,6 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--test-fraction", type=float, default=cc.test_fraction, help="share of samples held out for test (default 1/6)")
     p.add_argument("--val-fraction", type=float, default=cc.val_fraction, help=f"share of the rest for validation (default {cc.val_fraction:g})")
     p.add_argument("--seed", type=int, default=cc.seed, help=f"seed of the schedule and the splits (default {cc.seed})")
+    p.add_argument("--schedule", choices=("grid", "offgrid"), default=cc.schedule,
+                   help="grid: the paper's 9 degree babbling (default); offgrid: commands drawn uniformly at least 2 deg "
+                   "(on some joint) from every grid point, a test set no grid-babbled training set can share a pose with")
     p.add_argument("--workers", type=int, default=2,
                    help="simulator processes babbling in parallel (default 2); part of the dataset's identity, so keep it to resume")
     p.add_argument("--backend", choices=("sim", "real"), default="sim",
@@ -183,6 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train-dataset", type=Path, default=None, help="dataset whose train split the baselines draw from (default --dataset)")
     p.add_argument("--target", choices=("body", "ee"), default="body", help="score against body or end-effector masks")
     p.add_argument("--images", type=int, default=None, help="score only the first N test images")
+    p.add_argument("--split", choices=("test", "val", "all"), default="test",
+                   help="which frames of --dataset are scored (default test; a fresh, off-grid test set: all)")
+    p.add_argument("--allow-overlap", action="store_true",
+                   help="score a test set even if some of its poses lie within 0.5 deg of a training pose (reported either way)")
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
 
     from .shipped import RECIPES
@@ -195,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache", type=Path, default=Path("data/cache"), help="dataset folder (default data/cache)")
     p.add_argument("--runs", type=Path, default=Path("runs/ship"), help="training runs folder (default runs/ship)")
     p.add_argument("--out", type=Path, default=None, help="where NAME/ is written (default data/checkpoints)")
+    p.add_argument("--rescore", action="store_true",
+                   help="only score the shipped NAME again (off-grid test set and the paper's split), keeping what its training recorded")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
     p = sub.add_parser("ik", help="follow the paper's spiral by gradient IK through an end-effector self-model",
@@ -265,7 +274,7 @@ def _cmd_collect(args) -> int:
         from .rig import collect_on_rig
 
         cfg = CollectConfig(n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
-                            seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction)
+                            seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction, schedule=args.schedule)
         ds = collect_on_rig(_rig_setup(args), robot, args.out, cfg, progress=not args.no_progress)
         m = ds.manifest
         print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}))
@@ -274,6 +283,7 @@ def _cmd_collect(args) -> int:
     cfg = CollectConfig(
         n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
         seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction, workers=args.workers,
+        schedule=args.schedule,
     )
     log.info("collect %s into %s: %s", robot.name, args.out, json.dumps(cfg.identity()))
     ds = collect_in_sim(robot, args.out, cfg, scene, progress=not args.no_progress)
@@ -360,7 +370,8 @@ def _cmd_evaluate(args) -> int:
 
     test = load_dataset(args.dataset)
     train_ds = load_dataset(args.train_dataset) if args.train_dataset else test
-    ev = evaluate_model(load_checkpoint(args.checkpoint), train_ds, test, args.target, args.images)
+    ev = evaluate_model(load_checkpoint(args.checkpoint), train_ds, test, args.target, args.images,
+                        split=None if args.split == "all" else args.split, allow_overlap=args.allow_overlap)
     summary = {"checkpoint": str(args.checkpoint), "dataset": str(args.dataset), "target": args.target, **ev.summary()}
     if args.out:
         atomic_write_json(args.out, summary)
@@ -369,11 +380,15 @@ def _cmd_evaluate(args) -> int:
 
 
 def _cmd_ship(args) -> int:
-    from .shipped import ship
+    from .shipped import score_shipped, ship
 
-    m = ship(args.name, args.out, args.cache, args.runs, progress=not args.no_progress)
+    if args.rescore:
+        m = score_shipped(args.name, args.out, args.cache, progress=not args.no_progress)
+    else:
+        m = ship(args.name, args.out, args.cache, args.runs, progress=not args.no_progress)
     print(json.dumps({"name": args.name, "OM": m["mse"]["OM"], "NN": m["mse"]["NN"], "OM_over_NN": m["mse"]["OM_over_NN"],
-                      "3d": m["3d"], "ee_error_mm": m.get("ee_error_mm")}))
+                      "exact": {k: m["mse"]["exact"][k] for k in ("OM", "NN", "OM_over_NN")} if "exact" in m["mse"] else None,
+                      "overlap": m["test_set"]["overlap"], "3d": m["3d"], "ee_error_mm": m.get("ee_error_mm")}))
     return 0
 
 
@@ -453,7 +468,9 @@ def _cmd_reproduce(args) -> int:
     out = args.out or Path("runs") / args.profile
     summary = run_book(args.profile, out, only=args.only, force=args.force)
     for n in summary["notebooks"]:
-        print(f"{n['notebook']}: {'ran' if n.get('ran_now') else 'unchanged, skipped'}, {n['seconds']:.0f} s, claims held")
+        missed = f"; targets missed: {', '.join(n['targets_missed'])}" if n.get("targets_missed") else ""
+        print(f"{n['notebook']}: {'ran' if n.get('ran_now') else 'unchanged, skipped'}, {n['seconds']:.0f} s, "
+              f"{n.get('floors_asserted', 0)} floors held, {n.get('targets_met', 0)} of {n.get('targets_checked', 0)} targets met{missed}")
     if summary["failure"]:
         print(f"FAILED {summary['failure']['notebook']}:\n{summary['failure']['error']}", file=sys.stderr)
     print(f"summary: {out / 'summary.json'}")

@@ -46,8 +46,9 @@ class CollectConfig:
 
     Defaults are the paper's: 9 degree grid, capture within 0.5 degree, 1 s to reach a command,
     12,000 samples, of which 1/6 (2,000) are test and 20% of the other 10,000 validation.
-    ``schedule="uniform"`` draws the commands uniformly off the grid instead (fresh test sets,
-    :class:`~ffksm_lite.babble.UniformSchedule`); ``step_deg`` then only bounds ``tol_deg``.
+    ``schedule="offgrid"`` draws the commands uniformly, at least 2 degrees (on some joint) from
+    every point of the ``step_deg`` grid, instead (fresh test sets,
+    :class:`~ffksm_lite.babble.UniformSchedule`).
     """
 
     n_samples: int = 12000
@@ -61,7 +62,7 @@ class CollectConfig:
     block_size: int = 100
     fsync_every: int = 64
     workers: int = 1  # simulator processes babbling in parallel (each its own share of the blocks)
-    schedule: str = "grid"  # "grid": the paper's 9 degree babbling; "uniform": off-grid commands (test sets)
+    schedule: str = "grid"  # "grid": the paper's 9 degree babbling; "offgrid": off-grid commands (test sets)
     segmentation: SegmentConfig = field(default_factory=SegmentConfig)
 
     def __post_init__(self):

@@ -3,15 +3,17 @@
 Damage is Arm 2's second link bent by 30 degrees (the book's ``arm3``), swapped in mid-run.
 
 * Detection: each frame is scored by how far the silhouette the self-model predicts for the
-  measured joint angles is from the silhouette the camera segments. Two scores are candidates
-  (:func:`frame_scores`): the per-pixel MSE (the paper's divergence) and the fraction of pixels
+  measured joint angles is from the silhouette the camera segments. The paper's score, the
+  per-pixel MSE, is the primary detector (``detection``). A second score, the fraction of pixels
   where the prediction thresholded at 0.5 disagrees with the mask (blind to the soft edges that
-  every prediction has, which vary with the pose). The score used is the one that separates
-  better on a *selection set* that the stream never contains (undamaged validation frames
-  against damaged training frames); the stream's AUC is reported for both. The threshold is a
-  high quantile of the chosen score on the undamaged validation frames; damage is declared at the
-  first frame above it. Reported: the detection delay (frames after the swap), the false alarms
-  before it, and the ROC AUC separating damaged from undamaged frames of the stream.
+  every prediction has, which vary with the pose), is a candidate beside it: whichever of the two
+  separates better on a *selection set* that the stream never contains (undamaged validation
+  frames against damaged training frames) runs as ``detection_selected``, and the stream's AUC is
+  reported for both. (The second score was added after MSE missed the book's first AUC bar, so it
+  stays a labelled alternative, never the headline.) The threshold is a high quantile of the
+  score on the undamaged validation frames; damage is declared at the first frame above it.
+  Reported: the detection delay (frames after the swap), the false alarms before it, and the ROC
+  AUC separating damaged from undamaged frames of the stream.
 * Recovery: the pre-damage model fine-tuned on N post-damage samples (``train`` with ``init_from``),
   its divergence on held-out damaged frames tracked during fine-tuning.
 """
@@ -139,7 +141,9 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     score = max(selection_auc, key=selection_auc.get)
     stream_auc = {k: roc_auc(before_s[k], after_s[k]) for k in before_s}
     before, after = before_s["mse"], after_s["mse"]
-    detection = detect(np.concatenate([before_s[score], after_s[score]]), len(before), val_s[score])
+    stream = {k: np.concatenate([before_s[k], after_s[k]]) for k in before_s}
+    detection = detect(stream["mse"], len(before), val_s["mse"])
+    detection_selected = detect(stream[score], len(before), val_s[score])
 
     # recovery: fine-tune on N damaged samples; test on the damaged test split
     scored = d_test[stream_frames:] if len(d_test) > 2 * stream_frames else d_test
@@ -165,9 +169,11 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     spiral_before = run_spiral(EndEffectorModel(ee_sm, EndEffectorConfig(threshold_ee)), arm3, spiral_points, progress=progress)
     spiral_after = run_spiral(EndEffectorModel(ee_after, EndEffectorConfig(threshold_ee)), arm3, spiral_points, progress=progress)
     return {
-        "detection": {**detection.to_dict(), "score": score, "selection_auc": selection_auc, "stream_auc_by_score": stream_auc},
-        "stream_divergence": np.concatenate([before, after]).tolist(),
-        "stream_score": np.concatenate([before_s[score], after_s[score]]).tolist(),
+        "detection": {**detection.to_dict(), "score": "mse"},
+        "detection_selected": {**detection_selected.to_dict(), "score": score, "selection_auc": selection_auc},
+        "stream_auc_by_score": stream_auc,
+        "stream_divergence": stream["mse"].tolist(),
+        "stream_scores": {k: v.tolist() for k, v in stream.items()},
         "validation_divergence_quantile": 0.995, "undamaged_mse": undamaged_mse, "pre_damage_model_on_damaged_mse": pre_mse,
         "recovery": recovery, "ee_finetune_samples": n_ee,
         "spiral_on_damaged_arm": {"before": spiral_before["summary"], "after": spiral_after["summary"]},

@@ -18,7 +18,8 @@ A test pose is only worth scoring if the model never trained on it: :func:`train
 measures each test pose's distance to the nearest pose of the training run, and
 :func:`evaluate_model` refuses a test set with any pose within the capture tolerance (0.5 degree)
 of a training pose (:class:`OverlappingTestSetError`). Fresh test sets are collected off the babbling
-grid (``CollectConfig(schedule="uniform")``), so they cannot overlap by construction; the paper's
+grid (``CollectConfig(schedule="offgrid")``, at least 2 degrees on some joint from every grid
+point), so they cannot overlap a grid-babbled training set by construction; the paper's
 own protocol (a random split of one babbling run) cannot either, since the grid visits each
 command once. ``python -m ffksm_lite evaluate`` writes the scores and the overlap as JSON.
 """
@@ -163,7 +164,8 @@ def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body"
     The baselines draw from ``train_ds``'s train split (its segmented masks, what the model learns
     from) and are scored against the test set's segmented masks and, where it has them, its exact
     ones. A freshly collected test set is scored whole (``split=None``). The test poses' distance
-    to every pose of the training run (``train_ds``'s train and validation splits) is measured;
+    to every pose of the training run (``train_ds``'s train and validation splits, less the scored
+    frames when ``test_ds`` is ``train_ds``, as for ``split="val"``) is measured;
     any within :data:`OVERLAP_TOL_DEG` raises :class:`OverlappingTestSetError` unless ``allow_overlap``.
     """
     if target not in ("body", "ee"):
@@ -174,13 +176,15 @@ def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body"
     test_idx = test_idx[:n_images] if n_images else test_idx
     tr = train_ds.indices("train")
     seen = np.concatenate([tr, train_ds.indices("val")])
+    if test_ds is train_ds:  # scoring a split of the training set itself: the scored frames are not "seen"
+        seen = np.setdiff1d(seen, test_idx)
     test_angles = test_ds.angles_deg[test_idx]
     overlap = training_overlap(train_ds.angles_deg[seen], test_angles)
     if overlap["within_tol"] and not allow_overlap:
         raise OverlappingTestSetError(
             f"{test_ds.path}: {overlap['within_tol']} of {len(test_idx)} test poses lie within {OVERLAP_TOL_DEG} deg (every joint) "
             f"of a pose of the training set {train_ds.path}; collect the test set off the grid "
-            "(collect --schedule uniform) or pass allow_overlap=True (--allow-overlap) to score it anyway")
+            "(collect --schedule offgrid) or pass allow_overlap=True (--allow-overlap) to score it anyway")
     segmented = (test_ds.body_mask if target == "body" else test_ds.ee_mask)
     exact = test_ds.gt_body if target == "body" else test_ds.gt_ee
     train_masks = (train_ds.body_mask if target == "body" else train_ds.ee_mask)[tr]

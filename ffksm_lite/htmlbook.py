@@ -9,7 +9,7 @@ equations show as their TeX source; widget outputs (progress bars, the viewer's 
 out too (the viewer's static figure stays).
 
 A chapter whose executed notebook holds an error output is refused (the book shows only runs
-whose claims held); a chapter the run has not executed gets a page saying so.
+whose asserted floors held); a chapter the run has not executed gets a page saying so.
 """
 
 from __future__ import annotations
@@ -207,7 +207,9 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
         atomic_write_text(tmp / href, page)
     results = ("<h1>Results: the paper's claims beside this book's figures</h1>"
                "<p>Every figure below comes from a metrics file of the run (or of the shipped checkpoints and the "
-               "benchmarks); none is typed by hand. <em>met?</em> compares it with the paper's figure or the book's target.</p>"
+               "benchmarks); none is typed by hand. Each row is a claim of the book's registry: <em>floor held?</em> says "
+               "whether the figure holds the floor its chapter asserts, <em>target met?</em> whether it reaches the claim's "
+               "target (the paper's figure or an issue's); <em>stale</em> marks a figure measured with older code.</p>"
                + _link_sources(_markdown(table(run_dir)), [c["file"] for c in chapters]))
     atomic_write_text(tmp / "results.html", _standalone("Results", results, pages, "results.html"))
     shutil.rmtree(out, ignore_errors=True)

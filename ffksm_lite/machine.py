@@ -1,12 +1,25 @@
-"""What machine a figure was measured on: written next to every benchmark and chapter metric."""
+"""Where and from what a figure was measured: the machine and the code, written next to every
+benchmark, chapter metric and shipped checkpoint's metrics (the provenance a reviewer checks)."""
 
 from __future__ import annotations
 
+import hashlib
 import os
 import platform
+import subprocess
+import sys
+from importlib import metadata
 from pathlib import Path
 
-__all__ = ["machine_info"]
+__all__ = ["machine_info", "code_version", "package_code_sha256", "loaded_modules_sha256", "modules_changed",
+           "modules_edited_during_run", "process_start_epoch", "package_versions", "provenance", "repository_root"]
+
+_VERSIONED = ("torch", "numpy", "pybullet", "trimesh", "scipy")
+
+
+def repository_root() -> Path:
+    """The folder that holds the ``ffksm_lite`` package (the repository, for a checkout)."""
+    return Path(__file__).resolve().parents[1]
 
 
 def machine_info() -> dict:
@@ -19,3 +32,96 @@ def machine_info() -> dict:
     except OSError:
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
+
+
+def code_version(root: Path | None = None) -> dict:
+    """The git commit of the code and whether tracked files differ from it (``dirty``).
+
+    ``{"commit": None, ...}`` outside a git checkout (an installed package, an exported tree).
+    """
+    root = root or repository_root()
+
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=20)
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    modules = loaded_modules_sha256(root)
+    return {"commit": commit, "dirty": bool(status) if status is not None else None, "package_sha256": package_code_sha256(root),
+            "modules": modules, "edited_during_run": modules_edited_during_run(modules, root)}
+
+
+def package_code_sha256(root: Path | None = None) -> str:
+    """SHA-256 over the package's Python sources and the pinned environment: a figure measured
+    under another value was measured with other code (the results table marks it stale)."""
+    root = root or repository_root()
+    h = hashlib.sha256()
+    for f in sorted((root / "ffksm_lite").rglob("*.py")) + [root / "environment.txt"]:
+        if f.exists():
+            h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def loaded_modules_sha256(root: Path | None = None) -> dict[str, str]:
+    """SHA-256 of every package module this process has imported, by path from the repository root:
+    the code a measurement actually ran (a figure is stale once one of them changes)."""
+    root = root or repository_root()
+    pkg = (root / "ffksm_lite").resolve()
+    out = {}
+    for mod in list(sys.modules.values()):
+        f = getattr(mod, "__file__", None)
+        if f and Path(f).resolve().is_relative_to(pkg) and Path(f).exists():
+            out[str(Path(f).resolve().relative_to(root.resolve()))] = _sha256(Path(f))
+    return dict(sorted(out.items()))
+
+
+def process_start_epoch() -> float | None:
+    """When this process started (seconds since the epoch; Linux's /proc), None where unknown."""
+    try:
+        fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        boot = next(int(ln.split()[1]) for ln in Path("/proc/stat").read_text().splitlines() if ln.startswith("btime"))
+        return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
+def modules_edited_during_run(modules: dict[str, str], root: Path | None = None) -> list[str]:
+    """The recorded modules whose file changed after this process started: the hash recorded for
+    them may not be the code that ran (the results table treats such a figure as stale)."""
+    start = process_start_epoch()
+    root = root or repository_root()
+    if start is None:
+        return []
+    return [p for p in modules if (root / p).exists() and (root / p).stat().st_mtime > start]
+
+
+def modules_changed(modules: dict[str, str] | None, root: Path | None = None) -> list[str]:
+    """Which of the recorded ``modules`` (path -> sha256) differ from this checkout's files now;
+    every one of them when nothing was recorded (a figure of unknown code)."""
+    if not modules:
+        return ["(no code recorded)"]
+    root = root or repository_root()
+    return [p for p, sha in modules.items() if not (root / p).exists() or _sha256(root / p) != sha]
+
+
+def package_versions(names: tuple[str, ...] = _VERSIONED) -> dict:
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def provenance(root: Path | None = None) -> dict:
+    """Code (commit, dirty), package versions and machine of a measurement."""
+    return {"code": code_version(root), "versions": package_versions(), "machine": machine_info()}

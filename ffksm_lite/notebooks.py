@@ -121,12 +121,22 @@ def _describe_failure(output: Path, exc) -> str:
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
 
-def save_metrics(run_dir: str | Path, chapter: str, metrics: dict) -> Path:
-    """Write a chapter's measured figures to ``run_dir/metrics/<chapter>.json`` (with the machine)."""
-    from .machine import machine_info
+def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) -> Path:
+    """Write a chapter's measured figures to ``run_dir/metrics/<chapter>.json``, with the
+    provenance of the measurement (code commit, package versions, machine) and the verdicts of
+    its claims (a :class:`~ffksm_lite.claims.ClaimChecks`)."""
+    from .machine import process_start_epoch, provenance, repository_root
 
-    record = {"chapter": chapter, "machine": machine_info(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-              "metrics": metrics}
+    prov = provenance()
+    source = repository_root() / "notebooks" / f"{chapter}.py"
+    if source.exists():  # the chapter's own source is part of the code its figures came from
+        prov["code"]["modules"][f"notebooks/{chapter}.py"] = hashlib.sha256(source.read_bytes()).hexdigest()
+        start = process_start_epoch()
+        if start is not None and source.stat().st_mtime > start:
+            prov["code"]["edited_during_run"].append(f"notebooks/{chapter}.py")
+    record = {"chapter": chapter, "machine": prov["machine"], "code": prov["code"], "versions": prov["versions"],
+              "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "metrics": metrics,
+              "claims": claims.to_list() if claims is not None else []}
     return atomic_write_json(Path(run_dir) / "metrics" / f"{chapter}.json", record)
 
 
@@ -153,6 +163,18 @@ def notebook_key(source: Path, profile: str, code_sha: str, previous_key: str) -
     return h.hexdigest()
 
 
+def _claims_summary(run_dir: Path, chapter: str) -> dict:
+    """What a chapter's claims say: its floors held (it asserts them, so a chapter that finished
+    held them all) and which of its targets were met and missed."""
+    path = run_dir / "metrics" / f"{chapter}.json"
+    verdicts = read_json(path).get("claims", []) if path.exists() else []
+    with_target = [v for v in verdicts if v.get("target_met") is not None]
+    name = lambda v: v["claim"] + (f" [{v['label']}]" if v.get("label") else "")  # noqa: E731
+    return {"floors_held": all(v.get("floor_held") is not False for v in verdicts), "floors_asserted": sum(v.get("floor_held") is not None for v in verdicts),
+            "targets_met": sum(bool(v["target_met"]) for v in with_target), "targets_checked": len(with_target),
+            "targets_missed": [name(v) for v in with_target if not v["target_met"]]}
+
+
 def run_book(profile: str, out: Path, only: list[str] | None = None, force: bool = False) -> dict:
     """Execute the notebooks at ``profile`` into ``out``, in order; stops at the first failure.
 
@@ -161,11 +183,12 @@ def run_book(profile: str, out: Path, only: list[str] | None = None, force: bool
     ``out/state.json`` after its last successful run is skipped, unless ``force``. ``only`` runs
     the notebooks whose names start with one of its entries (the others keep their records).
     ``out/summary.json`` covers every notebook the run folder holds, run now or before: how long
-    each took, whether its claims held (every notebook ends by asserting them) and the results
+    each took, whether its floors held and which of its targets were met (every notebook ends by
+    asserting its claims' floors, :mod:`ffksm_lite.claims`) and the results
     table's rows that come from it.
     """
     from .machine import machine_info
-    from .results import HEADER, rows
+    from .results import all_rows
 
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -201,10 +224,9 @@ def run_book(profile: str, out: Path, only: list[str] | None = None, force: bool
                             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         atomic_write_json(state_path, {"profile": profile, "notebooks": records})
         log.info("%s done in %.1f s", nb.stem, r.seconds)
-    table = rows(out)
-    src = HEADER.index("source")
-    notebooks = [{"notebook": stem, "claims_held": True, **{k: v for k, v in rec.items() if k != "key"},
-                  "results": [dict(zip(HEADER, row, strict=True)) for row in table if row[src] == stem]}
+    table = all_rows(out)
+    notebooks = [{"notebook": stem, **_claims_summary(out, stem), **{k: v for k, v in rec.items() if k != "key"},
+                  "results": [row.to_dict() for row in table if row.source == stem]}
                  for stem, rec in sorted(records.items())]
     summary = {"profile": profile, "run_dir": str(out), "ok": failure is None, "machine": machine_info(),
                "seconds_total": round(sum(n["seconds"] for n in notebooks), 1), "notebooks": notebooks, "failure": failure}

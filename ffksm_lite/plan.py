@@ -292,8 +292,16 @@ def verify_on_robot(sim, path_deg: np.ndarray, step_deg: float = 0.5, margin_m: 
 
 
 def planning_experiment(scene_path: str | Path, n_problems: int = 20, margin_m: float = 0.02, seed: int = 0,
-                        config: PlannerConfig | None = None, n_check_configs: int = 500, progress: bool = True) -> dict:
+                        config: PlannerConfig | None = None, n_check_configs: int = 500, progress: bool = True,
+                        goal_tol_m: float = 0.02) -> dict:
     """The book's planning experiment on Arm 2 with the shipped models; every plan verified in pybullet.
+
+    A problem is solved (``success``) when its plan is collision-free on the true robot **and** the
+    true end effector (forward kinematics of the final configuration, as executed) ends within
+    ``goal_tol_m`` of the goal. The 2 cm default was fixed before measuring: the planner stops when
+    the self-model believes it is within 1 cm, and the end-effector model's own error is about
+    another centimetre at its 90th percentile. ``free_rate`` is the share whose plan is merely
+    collision-free (what the planner believes it solved).
 
     Problems: a start configuration and a goal end-effector position taken from another
     configuration (true kinematics), both drawn with ``seed`` among the configurations that are
@@ -348,22 +356,27 @@ def planning_experiment(scene_path: str | Path, n_problems: int = 20, margin_m: 
             if p.success:
                 free, why = verify_on_robot(sim, p.path_deg)
                 sim.set_joints_deg(p.path_deg[-1])
-                end = robot.ee_position_world(np.radians(p.path_deg[-1]))
+                end = robot.ee_position_world(np.radians(sim.read_joints_deg()))
                 row.update({"verified": free, "verification": why, "path_length_deg": path_length_deg(p.path_deg),
                             "true_goal_error_mm": 1000 * float(np.linalg.norm(end - goal))})
             else:
                 row.update({"verified": False, "verification": "not planned"})
-            row["success"] = bool(row["planned"] and row["verified"])
+            row["free"] = bool(row["planned"] and row["verified"])
+            row["success"] = bool(row["free"] and row["true_goal_error_mm"] <= 1000 * goal_tol_m)
             rows.append(row)
     planned = [r for r in rows if r["planned"]]
+    free = [r for r in rows if r["free"]]
     ok = [r for r in rows if r["success"]]
+    errors = [r["true_goal_error_mm"] for r in free]
     summary = {
         "scene": str(scene_path), "problems": n_problems, "margin_m": margin_m, "planner": cfg.to_dict(), "seed": seed,
-        "success_rate": len(ok) / n_problems, "planned": len(planned),
+        "goal_tol_mm": 1000 * goal_tol_m, "success_rate": len(ok) / n_problems, "free_rate": len(free) / n_problems,
+        "planned": len(planned),
+        "true_goal_error_mm": {"median": float(np.median(errors)), "p90": float(np.percentile(errors, 90)),
+                               "max": float(max(errors)), "n": len(errors)} if errors else None,
         "planned_but_collided_on_robot": sum(1 for r in planned if not r["verified"]),
         "seconds_median": float(np.median([r["seconds"] for r in rows])), "seconds_max": float(max(r["seconds"] for r in rows)),
-        "path_length_deg_median": float(np.median([r["path_length_deg"] for r in ok])) if ok else None,
-        "true_goal_error_mm_median": float(np.median([r["true_goal_error_mm"] for r in ok])) if ok else None,
+        "path_length_deg_median": float(np.median([r["path_length_deg"] for r in free])) if free else None,
         "collision_test": agreement,
     }
     return {"summary": summary, "rows": rows}

@@ -1,16 +1,24 @@
 """The trained self-models shipped in ``data/checkpoints/``: how each is made, and loading them.
 
 Each shipped model is a :class:`Recipe`: which arm, which dataset (collected by the simulator
-from a seed), which training configuration, which model it starts from, and which fresh test set
-scores it. ``python -m ffksm_lite ship arm2_body`` runs the recipe end to end with the package's
-own ``collect``/``train``/``evaluate`` code and writes
+from a seed), which training configuration, which shipped model it starts from, and which fresh
+test set scores it. ``python -m ffksm_lite ship arm2_body`` runs the recipe end to end with the
+package's own ``collect``/``train``/``evaluate`` code and writes
 
     data/checkpoints/<name>/model.pt      weights + model config + geometry (no optimiser state)
     data/checkpoints/<name>/config.json   the recipe, the training config, the datasets' hashes, the command
-    data/checkpoints/<name>/metrics.json  what it scored on its fresh test set, the training time, the machine
+    data/checkpoints/<name>/metrics.json  its scores, the training time and restarts, and the provenance of both
+
+The headline test set of every recipe is collected off the babbling grid (uniform random joint
+angles, the feedback rule, colliding commands dropped), so it shares no pose with the training
+data; its distance to the training poses is recorded and a set with any pose within 0.5 degree
+is refused. Scores are given against the segmented masks (what the model learns from) and the
+simulator's exact masks. The paper's own protocol, the test split of the training run, is scored
+too (``mse_paper_split``). ``ship NAME --rescore`` repeats only the scoring of a shipped model
+(:func:`score_shipped`), keeping what its training recorded.
 
 Later chapters open them with :func:`load_shipped`, so a reader can start at any chapter without
-training; ``tests/test_shipped.py`` re-scores each on a test set generated afresh.
+training; ``tests/test_shipped.py`` re-scores each on an off-grid test set generated afresh.
 """
 
 from __future__ import annotations
@@ -25,7 +33,8 @@ import torch
 
 from .io import atomic_write_json, atomic_write_with, read_json
 
-__all__ = ["Recipe", "RECIPES", "ship", "load_shipped", "shipped_dir", "data_dir", "export_model"]
+__all__ = ["Recipe", "RECIPES", "ship", "score_shipped", "load_shipped", "shipped_dir", "data_dir", "export_model",
+           "write_train_poses", "load_train_poses"]
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +49,8 @@ class Recipe:
     steps: int
     test_samples: int  # size of the fresh test set (collected with its own seed)
     test_seed: int
-    init_from: str | None = None  # another recipe whose checkpoint this one fine-tunes
+    init_from: str | None = None  # another shipped checkpoint (by name) this one fine-tunes
+    test_schedule: str = "offgrid"  # the fresh test set's commands: off the babbling grid
     eval_every: int = 2000
     poses_3d: int = 50  # poses of the fresh test set scored in 3D (voxel IoU, Chamfer)
     ee_poses: int = 200  # poses scored for end-effector error (end-effector models)
@@ -79,13 +89,17 @@ def shipped_dir() -> Path:
     return data_dir() / "checkpoints"
 
 
-def _dataset(robot: str, n: int, seed: int, cache: Path, progress: bool):
+def _dataset(robot: str, n: int, seed: int, cache: Path, progress: bool, schedule: str = "grid"):
     """A simulated dataset (collected and segmented on first use, two simulator processes)."""
     from .collect import CollectConfig, collect_in_sim
     from .robots import load_robot
 
-    out = cache / (f"{robot}_paper" if (n, seed) == (12000, 0) else f"{robot}_n{n}_s{seed}")
-    return collect_in_sim(load_robot(robot), out, CollectConfig(n_samples=n, seed=seed, workers=2), progress=progress)
+    if schedule == "grid":
+        out = cache / (f"{robot}_paper" if (n, seed) == (12000, 0) else f"{robot}_n{n}_s{seed}")
+    else:
+        out = cache / f"{robot}_{schedule}_n{n}_s{seed}"
+    cfg = CollectConfig(n_samples=n, seed=seed, workers=2, schedule=schedule)
+    return collect_in_sim(load_robot(robot), out, cfg, progress=progress)
 
 
 def export_model(sm, path: Path, extra: dict) -> Path:
@@ -93,6 +107,29 @@ def export_model(sm, path: Path, extra: dict) -> Path:
     state = {"model": sm.model.state_dict(), "model_config": sm.model.config.to_dict(), "geometry": sm.geometry.to_dict(),
              "renderer": sm.renderer, **extra}
     return atomic_write_with(path, lambda f: torch.save(state, f))
+
+
+def write_train_poses(folder: Path, ds) -> Path:
+    """Write the joint angles of the poses a model trained on (``train_deg``) and validated on
+    (``val_deg``), so that any test set can be checked for overlap with them without the dataset."""
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, train_deg=ds.angles_deg[ds.indices("train")].astype(np.float32),
+                        val_deg=ds.angles_deg[ds.indices("val")].astype(np.float32))
+    from .io import atomic_write_bytes
+
+    return atomic_write_bytes(Path(folder) / "train_poses.npz", buf.getvalue())
+
+
+def load_train_poses(name: str, root: str | Path | None = None) -> dict[str, np.ndarray]:
+    """The training and validation poses (degrees) of the shipped ``name``: ``{"train_deg", "val_deg"}``."""
+    path = (Path(root) if root else shipped_dir()) / name / "train_poses.npz"
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: the shipped {name} has no record of its training poses; "
+                                f"`python -m ffksm_lite ship {name} --rescore` writes it")
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k].astype(np.float64) for k in ("train_deg", "val_deg")}
 
 
 def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu"):
@@ -107,7 +144,7 @@ def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu")
         raise FileNotFoundError(f"{path}: no shipped checkpoint {name!r} (known: {known}); make it with "
                                 f"`python -m ffksm_lite ship {name}`")
     try:
-        state = torch.load(path, map_location=device, weights_only=False)
+        state = torch.load(path, map_location=device, weights_only=True)  # tensors and plain data only: no code runs
         model = FFKSM(ModelConfig.from_dict(state["model_config"]))
         model.load_state_dict(state["model"])
     except Exception as exc:
@@ -119,33 +156,89 @@ def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu")
 def ship(name: str, out_root: str | Path | None = None, cache: str | Path = "data/cache", runs: str | Path = "runs/ship",
          progress: bool = True) -> dict:
     """Make the shipped checkpoint ``name`` from its recipe (resumes an interrupted run); returns its metrics."""
-    from .evaluate import choose_occupancy_threshold, end_effector_errors_mm, evaluate_3d, evaluate_model
-    from .machine import machine_info
+    from .io import sha256_file
+    from .machine import provenance
     from .train import load_checkpoint, train
 
-    if name not in RECIPES:
-        raise ValueError(f"unknown recipe {name!r}; choose one of {', '.join(RECIPES)}")
-    r = RECIPES[name]
+    r = _recipe(name)
     out_root, cache, runs = Path(out_root) if out_root else shipped_dir(), Path(cache), Path(runs)
     ds = _dataset(r.robot, r.train_samples, r.train_seed, cache, progress)
-    init = runs / r.init_from if r.init_from else None
-    if init is not None and not (init / "checkpoint.pt").exists():
-        raise FileNotFoundError(f"{init}: {name} fine-tunes {r.init_from}; run `python -m ffksm_lite ship {r.init_from}` first")
+    init = out_root / r.init_from / "model.pt" if r.init_from else None
+    if init is not None and not init.exists():
+        raise FileNotFoundError(f"{init}: {name} fine-tunes the shipped {r.init_from}; run `python -m ffksm_lite ship {r.init_from}` first")
     run_dir = runs / name
-    sm = train(ds, run_dir, r.train_config(), init_from=init / "checkpoint.pt" if init else None, progress=progress)
-    history = read_json(run_dir / "metrics.json")["history"]
-    test = _dataset(r.robot, r.test_samples, r.test_seed, cache, progress)
-    all_test = np.arange(len(test))
+    train(ds, run_dir, r.train_config(), init_from=init, progress=progress)
+    run_metrics = read_json(run_dir / "metrics.json")
+    history = run_metrics["history"]
+    sm = load_checkpoint(run_dir)
+    threshold, by_threshold, val = _choose_threshold(sm, ds, r)
+    trained = {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance(),
+               "restarts": run_metrics.get("restarts"),
+               "init_from": {"shipped": r.init_from, "model_sha256": sha256_file(init)} if init else None}
+    metrics = {"recipe": r.to_dict(), "train_minutes": history[-1]["train_s"] / 60, "train_wall_minutes": history[-1]["wall_s"] / 60,
+               "history": history, "n_parameters": sm.model.n_parameters(), "size_bytes": sm.model.size_bytes(), "trained": trained,
+               "occupancy_threshold": {"chosen": threshold, "val_voxel_iou": by_threshold, "val_poses": len(val)}}
+    folder = out_root / name
+    folder.mkdir(parents=True, exist_ok=True)
+    export_model(sm, folder / "model.pt", {"occupancy_threshold": threshold, "target": r.target, "robot": r.robot})
+    train_meta = read_json(run_dir / "config.json")
+    atomic_write_json(folder / "config.json", {"recipe": r.to_dict(), "command": r.command, "train": train_meta,
+                                               "dataset_manifest_sha256": ds.manifest["files"]["arrays.npz"]})
+    atomic_write_json(folder / "metrics.json", metrics)
+    return score_shipped(name, out_root, cache, progress)
 
-    t0 = time.perf_counter()
-    ev = evaluate_model(sm, ds, test, r.target, split=None)
-    metrics = {"recipe": r.to_dict(), "test_set": {"path": str(test.path), "samples": len(test), "seed": r.test_seed},
-               "mse": ev.summary(), "train_minutes": history[-1]["train_s"] / 60, "train_wall_minutes": history[-1]["wall_s"] / 60,
-               "history": history, "n_parameters": sm.model.n_parameters(), "size_bytes": sm.model.size_bytes()}
+
+def _recipe(name: str) -> Recipe:
+    if name not in RECIPES:
+        raise ValueError(f"unknown recipe {name!r}; choose one of {', '.join(RECIPES)}")
+    return RECIPES[name]
+
+
+def _choose_threshold(sm, ds, r: Recipe) -> tuple[float, dict, np.ndarray]:
+    """The occupancy threshold with the best voxel IoU on 10 validation poses of the training set."""
+    from .evaluate import choose_occupancy_threshold
+
     links = ds.robot.moving_links if r.target == "body" else (ds.robot.ee_link,)
     val = ds.indices("val")[:10]
     threshold, by_threshold = choose_occupancy_threshold(sm, ds, val, links=links)
-    metrics["occupancy_threshold"] = {"chosen": threshold, "val_voxel_iou": by_threshold, "val_poses": len(val)}
+    return threshold, by_threshold, val
+
+
+def score_shipped(name: str, root: str | Path | None = None, cache: str | Path = "data/cache", progress: bool = True) -> dict:
+    """Score the shipped checkpoint ``name`` on its recipe's off-grid test set and on the paper's
+    split; rewrites its metrics.json (what training recorded is kept) and returns it.
+
+    The occupancy threshold is the one shipped with the model (chosen on validation poses).
+    """
+    from .evaluate import end_effector_errors_mm, evaluate_3d, evaluate_model
+    from .machine import provenance
+
+    r = _recipe(name)
+    folder = (Path(root) if root else shipped_dir()) / name
+    cache = Path(cache)
+    sm, old = load_shipped(name, folder.parent)
+    threshold = float(old["occupancy_threshold"]["chosen"])
+    ds = _dataset(r.robot, r.train_samples, r.train_seed, cache, progress)
+    config = read_json(folder / "config.json")
+    if config.get("dataset_manifest_sha256") != ds.manifest["files"]["arrays.npz"]:
+        raise ValueError(f"{ds.path}: not the dataset {name} was trained on (its arrays' hash differs from config.json's); "
+                         "its baselines and overlap would be measured against other poses")
+    test = _dataset(r.robot, r.test_samples, r.test_seed, cache, progress, schedule=r.test_schedule)
+    write_train_poses(folder, ds)
+
+    t0 = time.perf_counter()
+    ev = evaluate_model(sm, ds, test, r.target, split=None)
+    paper = evaluate_model(sm, ds, ds, r.target, split="test")
+    all_test = np.arange(len(test))
+    links = ds.robot.moving_links if r.target == "body" else (ds.robot.ee_link,)
+    metrics = {k: v for k, v in old.items() if k not in ("test_set", "mse", "mse_paper_split", "3d", "ee_error_mm", "eval_minutes",
+                                                          "machine", "date_utc", "scored")}
+    metrics["recipe"] = r.to_dict()
+    metrics["test_set"] = {"path": str(test.path), "samples": len(test), "seed": r.test_seed, "schedule": r.test_schedule,
+                           "sha256": test.manifest["files"]["arrays.npz"], "overlap": ev.overlap}
+    metrics["mse"] = ev.summary()
+    metrics["mse_paper_split"] = {"protocol": "the test split of the training run (a random split of one babbling run, the paper's)",
+                                  **paper.summary()}
     metrics["3d"] = evaluate_3d(sm, test, all_test[: r.poses_3d], threshold, links).summary()
     if r.target == "ee":
         err = end_effector_errors_mm(sm, test, all_test[: r.ee_poses], threshold)
@@ -154,17 +247,13 @@ def ship(name: str, out_root: str | Path | None = None, cache: str | Path = "dat
             {"median": None, "p90": None, "mean": None}
         metrics["ee_error_mm"] = {**stats, "n": int(len(err)), "n_nothing_occupied": int(len(err) - len(ok))}
     metrics["eval_minutes"] = (time.perf_counter() - t0) / 60
-    metrics["machine"] = machine_info()
-    metrics["date_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-
-    folder = out_root / name
-    folder.mkdir(parents=True, exist_ok=True)
-    sm_final = load_checkpoint(run_dir)
-    export_model(sm_final, folder / "model.pt", {"occupancy_threshold": threshold, "target": r.target, "robot": r.robot})
-    train_meta = read_json(run_dir / "config.json")
-    atomic_write_json(folder / "config.json", {"recipe": r.to_dict(), "command": r.command, "train": train_meta,
-                                               "dataset_manifest_sha256": ds.manifest["files"]["arrays.npz"],
-                                               "test_set_sha256": test.manifest["files"]["arrays.npz"]})
+    metrics["scored"] = {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance()}
+    if "trained" not in metrics:  # a checkpoint trained before the book recorded provenance
+        metrics["trained"] = {"date_utc": old.get("date_utc"), "machine": old.get("machine"), "code": None, "restarts": None,
+                              "init_from": {"shipped": r.init_from} if r.init_from else None,
+                              "note": "trained before the book recorded code and restarts; they are unknown"}
+    atomic_write_json(folder / "config.json", {**config, "recipe": r.to_dict(), "test_set_sha256": metrics["test_set"]["sha256"]})
     atomic_write_json(folder / "metrics.json", metrics)
-    log.info("%s: test MSE %.5f (NN %.5f), written to %s", name, metrics["mse"]["OM"]["mean"], metrics["mse"]["NN"]["mean"], folder)
+    log.info("%s: off-grid test MSE %.5f (NN %.5f) segmented, %.5f exact; written to %s", name, metrics["mse"]["OM"]["mean"],
+             metrics["mse"]["NN"]["mean"], metrics["mse"]["exact"]["OM"]["mean"], folder)
     return metrics

@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
 #     language: python
@@ -45,6 +47,7 @@ import numpy as np
 from ffksm_lite import viz
 from ffksm_lite.babble import BabbleSchedule, move_with_feedback
 from ffksm_lite.collect import book_dataset
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.robots import ARM_NAMES, ArmDimensions, load_robot
@@ -99,7 +102,8 @@ print("K =\n", np.round(cam.K, 2))
 print("camera position (world, m):", cam.position_world, " looking at J =", arm2.J_world)
 u, v, depth = cam.project(arm2.J_world[None])
 print(f"J projects to (u, v) = ({u[0]:.2f}, {v[0]:.2f}) at depth {depth[0]:.3f} m")
-assert abs(depth[0] - 1.0) < 1e-9 and abs(u[0] - cam.cx) < 1e-9 and abs(v[0] - cam.cy) < 1e-9
+claims = ClaimChecks("01_data_collection")  # every figure this chapter claims, checked against the registry's bars
+claims.check("camera_centre_error", max(abs(depth[0] - 1.0), abs(u[0] - cam.cx), abs(v[0] - cam.cy)))
 
 # %% [markdown]
 # ## The feedback rule
@@ -119,7 +123,7 @@ with SimBackend(arm2) as sim:
         traces[key], targets[key] = trace, target
         reached.append(res.reached)
 fig = viz.plot_joint_traces(traces, targets, arm2.joint_names, tol_deg=0.5, timeout_s=1.0)
-assert reached == [True, False], "the free move must be captured and the collision detected"
+claims.check("feedback_rule_outcomes", reached == [True, False])
 
 # %% [markdown]
 # ## The babbling schedule
@@ -133,7 +137,7 @@ assert reached == [True, False], "the free move must be captured and the collisi
 # %%
 schedule = BabbleSchedule(arm2.limits_deg, step_deg=9.0, seed=0)
 cmds = np.array([schedule.command(k) for k in range(2000)])
-assert all(len(np.unique(cmds[:400, j])) == 21 for j in range(4)), "the first 400 commands must cover every joint's grid"
+claims.check("schedule_prefix_covers_grid", all(len(np.unique(cmds[:400, j])) == 21 for j in range(4)))
 moves = np.abs(np.diff(cmds, axis=0)).max(axis=1)
 fig, ax = plt.subplots(1, 2, figsize=(11, 3))
 for j, name in enumerate(arm2.joint_names):
@@ -173,11 +177,14 @@ fig = viz.show_images(ds.rgb[idx], [str(np.round(ds.angles_deg[i]).astype(int)) 
 # * the end-effector position from forward kinematics projects onto the end effector's exact mask
 #   (within a pixel or two: the cube's centre can be hidden behind another link);
 # * no dropped (colliding) command appears among the samples, and the splits are 8:2 plus a held-out test set.
+#
+# Each check is a claim of the book's registry (`ffksm_lite.claims`): the chapter asserts its
+# *floor* and reports whether its *target* is met (here the two are the same bar).
 
 # %%
 err = np.abs(ds.angles_deg - ds.angles_cmd_deg).max()
 print(f"largest |reading - command|: {err:.3f} deg")
-assert err <= 0.5
+claims.check("capture_error_deg", err)
 
 check = idx[:8]
 with SimBackend(arm2) as sim:
@@ -186,19 +193,22 @@ with SimBackend(arm2) as sim:
         sim.set_joints_deg(np.clip(ds.angles_deg[i], -90, 90))
         agree.append(mask_iou(sim.capture().ground_truth.body_mask, ds.gt_body[i]))
 print("silhouette IoU of re-rendered samples:", np.round(agree, 3))
-assert min(agree) > 0.95
+claims.check("rerender_iou_min", min(agree))
 
 gap_px = ds.ee_projection_gap_px()  # projected FK end effector to the nearest pixel of its exact mask
 print(f"FK end effector to its mask: median {np.median(gap_px):.2f} px, max {np.max(gap_px):.2f} px over {len(gap_px)} frames")
-assert np.median(gap_px) < 1.0 and np.max(gap_px) < 3.0  # the end-effector cube is about 5 px wide
+claims.check("ee_projection_gap_px", np.median(gap_px))
+claims.check("ee_projection_gap_max_px", np.max(gap_px))
 
 sample_set = {tuple(c) for c in ds.angles_cmd_deg}
-assert not any(tuple(c) in sample_set for c in ds.collisions_cmd_deg)
+claims.check("dropped_in_samples", sum(tuple(c) in sample_set for c in ds.collisions_cmd_deg))
 n_test, n_val, n_train = m["splits"]["test"], m["splits"]["val"], m["splits"]["train"]
-assert abs(n_test - len(ds) / 6) <= 1 and abs(n_val / (n_val + n_train) - 0.2) < 0.01
-print("all checks passed")
+claims.check("splits_as_paper", abs(n_test - len(ds) / 6) <= 1 and abs(n_val / (n_val + n_train) - 0.2) < 0.01)
+claims.check("collision_share", m["collection"]["n_collisions"] / m["collection"]["n_commands"])
 save_metrics(run, "01_data_collection", {
     "profile": profile, "robot": "arm2", "samples": len(ds), "commands": m["collection"]["n_commands"],
     "collisions": m["collection"]["n_collisions"], "splits": m["splits"],
     "max_reading_error_deg": float(err), "ee_gap_px_median": float(np.median(gap_px)), "ee_gap_px_max": float(np.max(gap_px)),
-})
+}, claims)
+print(claims.summary())
+claims.assert_floors()

@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
 #     language: python
@@ -44,6 +46,7 @@ import numpy as np
 
 from ffksm_lite import viz
 from ffksm_lite.collect import book_dataset
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.segment import SegmentConfig, mask_iou, segment_frames
@@ -144,10 +147,15 @@ for r in rows:
 
 # %%
 table = {(r["robot"], r["background"]): r for r in rows}
+claims = ClaimChecks("02_segmentation")
+scale = f"{profile}, {P.iou_frames} frames"
 for name in ("arm2", "arm3", "arm1"):
-    assert table[(name, "median_unpainted")]["body IoU"] >= 0.95, (name, table[(name, "median_unpainted")])
-    assert table[(name, "median")]["body IoU"] < table[(name, "median_unpainted")]["body IoU"]
+    robust_iou, literal_iou = table[(name, "median_unpainted")]["body IoU"], table[(name, "median")]["body IoU"]
+    claims.check("seg_body_iou", robust_iou, name, scale)
+    claims.check("seg_body_iou_literal", literal_iou, name, scale)
+    claims.check("seg_literal_median_loss", robust_iou - literal_iou, name, scale)
 for name in ("arm2", "arm3"):
-    assert table[(name, "median_unpainted")]["end-effector IoU"] >= 0.90, (name, table[(name, "median_unpainted")])
-print("segmentation claims hold")
-save_metrics(run, "02_segmentation", {"profile": profile, "frames_per_robot": P.iou_frames, "iou": rows})
+    claims.check("seg_ee_iou", table[(name, "median_unpainted")]["end-effector IoU"], name, scale)
+save_metrics(run, "02_segmentation", {"profile": profile, "frames_per_robot": P.iou_frames, "iou": rows}, claims)
+print(claims.summary())
+claims.assert_floors()

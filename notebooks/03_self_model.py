@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
 #     language: python
@@ -43,6 +45,7 @@ from ffksm_lite.body import RobotBody
 from ffksm_lite.collect import book_dataset
 from ffksm_lite.evaluate import evaluate_model
 from ffksm_lite.model import FFKSM
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.render import render_om
@@ -89,7 +92,8 @@ same_points = [world_to_virtual(body.sample_surface(np.radians(q), 200, np.rando
                                 *np.radians(q[:2]), robot.J_world, robot.yaw_axis_world, robot.pitch_axis_world) for q in poses]
 spread_m = np.ptp(same_points, axis=0).max()
 print(f"the same surface points of the three poses differ in X' by at most {spread_m:.1e} m")
-assert spread_m < 1e-9
+claims = ClaimChecks("03_self_model")  # every figure this chapter claims, checked against the registry's bars
+claims.check("xprime_spread_m", spread_m)
 
 # %% [markdown]
 # ## The network
@@ -104,7 +108,7 @@ assert spread_m < 1e-9
 model = FFKSM()
 print(model)
 print(f"{model.n_parameters()} parameters = {model.size_bytes() / 1000:.0f} KB as float32 (the paper's model: 333 KB)")
-assert model.size_bytes() <= 333_000
+claims.check("model_size_kb", model.size_bytes() / 1000)
 
 # %% [markdown]
 # ## Rendering a pixel
@@ -196,17 +200,25 @@ fig = viz.show_images(
     [f"OM {np.round(ds.angles_deg[test_idx[i]]).astype(int)}" for i in show] + ["truth"] * len(show),
     ncols=len(show), size=2.0, cmap="gray",
 )
+scale = (f"{profile}, {len(ds.indices('train'))} train images, {P.train_steps} steps in {history[-1]['train_s'] / 60:.1f} min, "
+         f"{s['OM']['n']} test-split images")
+claims.check("ch3_om_over_black", s["OM"]["mean"] / s["black"]["mean"], scale=scale)
+claims.check("ch3_om_over_nn", s["OM_over_NN"], scale=scale)
+claims.check("om_mse_exact", s["exact"]["OM"]["mean"], "chapter 3 run", scale)
+claims.check("ch3_collapses", sum(r["collapsed"] for r in rows), f"of {len(rows)} short runs", f"{profile}, {P.ablation_steps} steps each")
 save_metrics(run, "03_self_model", {"profile": profile, "steps": P.train_steps, "train_minutes": history[-1]["train_s"] / 60,
-                                    "restarts": restarts, "train_images": int(len(ds.indices("train"))), "tricks_ablation": rows, **s})
+                                    "restarts": restarts, "train_images": int(len(ds.indices("train"))), "tricks_ablation": rows, **s},
+             claims)
 
 # %% [markdown]
 # ## The claim
 #
-# The self-model predicts unseen poses better than copying the nearest training pose. (The
-# paper's level is 0.45 x NN; reaching it on a CPU is the target of the training work, measured
-# in `benchmarks/selfmodel_eval.py` and reported in the README.)
+# The self-model predicts unseen poses better than copying the nearest training pose (the
+# paper's Fig. 5), and it does not sit at the all-black image. These are this chapter's floors,
+# asserted at every scale; the shipped model's figure at the paper's scale, against its target,
+# is chapter 5's. The test split is the paper's protocol: a random split of one babbling run, so no
+# test pose repeats a training command.
 
 # %%
-assert s["OM"]["mean"] < s["black"]["mean"], "the model must not sit at the all-black image"
-assert s["OM"]["mean"] < s["NN"]["mean"], f"OM {s['OM']['mean']:.4f} does not beat NN {s['NN']['mean']:.4f}"
-print("claims hold")
+print(claims.summary())
+claims.assert_floors()

@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
 #     language: python
@@ -42,6 +44,7 @@ import numpy as np
 from ffksm_lite import viz
 from ffksm_lite.collect import book_dataset
 from ffksm_lite.evaluate import evaluate_model
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.render import RENDERERS
@@ -100,9 +103,6 @@ sds = [results[n]["mse"]["sd"] for n in results] + [baselines[k]["sd"] for k in 
 ax.bar([n.upper().replace("_", "+") for n in names], means, yerr=sds, capsize=4, color=["C2", "C0", "C1", "grey", "grey", "k"])
 ax.set(ylabel="test MSE per pixel", title=f"same budget: {P.compare_steps} steps ({profile} profile)")
 fig.tight_layout()
-save_metrics(run, "04_rendering_comparison", {"profile": profile, "steps": P.compare_steps, "test_images": int(len(test_idx)),
-                                              "renderers": {k: {kk: vv for kk, vv in v.items() if kk != "history"} for k, v in results.items()},
-                                              "baselines": baselines})
 
 # %% [markdown]
 # ## What this shows
@@ -130,5 +130,12 @@ for name, r in results.items():
     print(f"{name}: {'learnt something' if learnt else 'only black'} (MSE {r['mse']['mean']:.4f} vs black {black:.4f})")
 ranking = sorted(results, key=lambda n: results[n]["mse"]["mean"])
 print("lowest test MSE first: " + ", ".join(f"{n} {results[n]['mse']['mean']:.4f}" for n in ranking))
-assert results["om"]["mse"]["mean"] < black, "OM must learn the body"
-print("claims hold")
+claims = ClaimChecks("04_rendering_comparison")
+scale = f"{profile}, {P.compare_steps} steps each, {len(test_idx)} test-split images"
+claims.check("ch4_om_over_black", results["om"]["mse"]["mean"] / black, scale=scale)
+claims.check("ch4_vr_over_black", min(results["vr"]["mse"]["mean"], results["vr_at"]["mse"]["mean"]) / black, scale=scale)
+save_metrics(run, "04_rendering_comparison", {"profile": profile, "steps": P.compare_steps, "test_images": int(len(test_idx)),
+                                              "renderers": {k: {kk: vv for kk, vv in v.items() if kk != "history"} for k, v in results.items()},
+                                              "baselines": baselines, "ranking": ranking}, claims)
+print(claims.summary())
+claims.assert_floors()

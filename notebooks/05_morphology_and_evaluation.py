@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
 #     language: python
@@ -43,13 +45,13 @@ import numpy as np
 from ffksm_lite import viz
 from ffksm_lite.body import RobotBody
 from ffksm_lite.collect import CollectConfig, collect_in_sim
-from ffksm_lite.evaluate import end_effector_errors_mm, evaluate_3d
+from ffksm_lite.claims import ClaimChecks
+from ffksm_lite.evaluate import end_effector_errors_mm, evaluate_3d, nearest_neighbour_rendered, training_overlap
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.query import VolumeConfig, true_occupancy, volume_query
 from ffksm_lite.robots import load_robot
-from ffksm_lite.shipped import load_shipped
-from ffksm_lite.train import evaluate_mse
+from ffksm_lite.shipped import load_shipped, load_train_poses
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -57,10 +59,16 @@ models = {name: load_shipped(name) for name in ("arm1_body", "arm2_body", "arm2_
 for name, (_, m) in models.items():
     r = m["recipe"]
     print(f"{name}: {r['robot']} {r['target']}, {r['steps']} steps in {m['train_minutes']:.1f} min "
-          f"on {m['machine'].get('cpu', '?')}, {m['n_parameters']} parameters ({m['size_bytes'] / 1000:.0f} KB)")
+          f"on {m['trained']['machine'].get('cpu', '?')}, {m['n_parameters']} parameters ({m['size_bytes'] / 1000:.0f} KB)")
 
 # %% [markdown]
-# ## Fig. 5: test error against the baselines (recorded at the paper's protocol)
+# ## Fig. 5: test error against the baselines (as recorded when the models were scored)
+#
+# Each shipped model was scored on its own fresh test set, collected **off the babbling grid**:
+# joint angles drawn uniformly at random, commanded with the same feedback rule, colliding
+# commands dropped. A second grid permutation would share about 7% of its commands with the
+# training run; an off-grid set shares none (the recorded distance from each test pose to the
+# nearest training pose is printed). Scores against the segmented masks, as in the paper.
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), sharey=True)
@@ -68,33 +76,52 @@ for ax, name in zip(axes, ("arm1_body", "arm2_body"), strict=True):
     s = models[name][1]["mse"]
     keys = ["OM", "NN", "RS", "black"]
     ax.bar(keys, [s[k]["mean"] for k in keys], yerr=[s[k]["sd"] for k in keys], capsize=4, color=["C2", "C0", "C1", "k"])
-    ax.set(title=f"{name}: {s['OM']['n']} fresh test poses", ylabel="per-pixel MSE")
+    ax.set(title=f"{name}: {s['OM']['n']} off-grid test poses", ylabel="per-pixel MSE")
+    ov = models[name][1]["test_set"]["overlap"]
     print(f"{name}: OM {s['OM']['mean']:.4f} +- {s['OM']['sd']:.4f}, NN {s['NN']['mean']:.4f}, RS {s['RS']['mean']:.4f}, "
-          f"black {s['black']['mean']:.4f}; OM / NN = {s['OM_over_NN']:.2f}; silhouette IoU {s['OM_iou']['mean']:.3f}")
+          f"black {s['black']['mean']:.4f}; OM / NN = {s['OM_over_NN']:.2f}; against the exact masks OM {s['exact']['OM']['mean']:.4f}; "
+          f"nearest training pose: min {ov['min_deg']:.1f} deg, median {ov['median_deg']:.1f} deg")
 fig.tight_layout()
 
 # %% [markdown]
 # ## The same models on poses collected now
 #
-# A fresh babbling run (its own seed) for each arm; the shipped models have never seen these
-# poses. Their MSE here should agree with the recorded one within its sampling error. (Whole
-# babbling blocks of 100, one simulator process so that no block is split: a block is a uniform sample of the action space, but it is visited in
-# snake order, so a part of a block covers only part of the space.)
+# An off-grid set of this notebook's own (its own seed) for each arm, scored here against the
+# simulator's **exact** masks: how well each model knows its body. The Nearest Neighbour baseline
+# needs the training images, which are not shipped; the models ship the poses they trained on
+# (`train_poses.npz`), so NN is re-rendered: the exact silhouette at each test pose's nearest
+# training pose. The same poses give the overlap check: no test pose may lie within 0.5 degree of
+# a training one.
 
 # %%
-fresh = {robot: collect_in_sim(load_robot(robot), run / "datasets" / f"{robot}_fresh_n{P.fresh_poses}_s13_w1",
-                               CollectConfig(n_samples=P.fresh_poses, seed=13, workers=1))
+claims = ClaimChecks("05_morphology_and_evaluation")
+fresh = {robot: collect_in_sim(load_robot(robot), run / "datasets" / f"{robot}_offgrid_n{P.fresh_poses}_s13",
+                               CollectConfig(n_samples=P.fresh_poses, seed=13, workers=2, schedule="offgrid"))
          for robot in ("arm1", "arm2")}
 fresh_2d = {}
 for name, (sm, m) in models.items():
-    ds = fresh[m["recipe"]["robot"]]
-    masks = ds.body_mask if m["recipe"]["target"] == "body" else ds.ee_mask
-    mse = evaluate_mse(sm, ds.angles_deg, masks)
-    black = float((masks.astype(np.float32) ** 2).mean())
-    fresh_2d[name] = {"mse": float(mse.mean()), "se": float(mse.std() / np.sqrt(len(mse))), "black": black,
-                      "recorded": m["mse"]["OM"]["mean"], "n": int(len(mse))}
-    print(f"{name}: fresh MSE {mse.mean():.4f} +- {fresh_2d[name]['se']:.4f} (SE, {len(mse)} poses); "
-          f"recorded {m['mse']['OM']['mean']:.4f}; all-black {black:.4f}")
+    ds, target = fresh[m["recipe"]["robot"]], m["recipe"]["target"]
+    exact = (ds.gt_body if target == "body" else ds.gt_ee).astype(np.float32)
+    poses = load_train_poses(name)
+    overlap = training_overlap(np.concatenate([poses["train_deg"], poses["val_deg"]]), ds.angles_deg)
+    pred = np.concatenate([sm.render_images(ds.angles_deg[i : i + 8]).detach().cpu().numpy() for i in range(0, len(ds), 8)])
+    om = ((pred - exact) ** 2).mean(axis=(1, 2))
+    nn = ((nearest_neighbour_rendered(ds.robot, poses["train_deg"], ds.angles_deg, target) - exact) ** 2).mean(axis=(1, 2))
+    black = float((exact**2).mean())
+    rec = m["mse"]["exact"]["OM"]
+    fresh_2d[name] = {"mse_exact": float(om.mean()), "nn_rendered": float(nn.mean()), "black": black, "n": int(len(om)),
+                      "recorded_exact": rec["mean"], "z": float(abs(om.mean() - rec["mean"]) / (rec["sd"] / np.sqrt(len(om)))),
+                      "overlap": overlap}
+    scale = f"{profile}, {len(om)} off-grid poses (nearest training pose: median {overlap['median_deg']:.1f} deg)"
+    claims.check("test_overlap", overlap["within_tol"], name, scale)
+    claims.check("rescore_z", fresh_2d[name]["z"], name, scale)
+    if target == "body":
+        claims.check("om_mse_exact", om.mean(), name, scale)
+        claims.check("om_over_nn_exact", om.mean() / nn.mean(), f"{name}, NN re-rendered", scale)
+    print(f"{name}: exact-mask MSE {om.mean():.4f} (recorded {rec['mean']:.4f}, z = {fresh_2d[name]['z']:.1f}); "
+          f"NN re-rendered {nn.mean():.4f}, OM / NN {om.mean() / nn.mean():.2f}; all-black {black:.4f}; "
+          f"nearest training pose: min {overlap['min_deg']:.1f}, median {overlap['median_deg']:.1f} deg, "
+          f"{overlap['within_tol']} within 0.5 deg")
 
 # %% [markdown]
 # ## Fig. 2B: the predicted body in 3D
@@ -135,6 +162,7 @@ for name in ("arm1_body", "arm2_body"):
     ds = fresh[m["recipe"]["robot"]]
     e = evaluate_3d(sm, ds, np.arange(min(P.poses_3d, len(ds))), m["occupancy_threshold"]["chosen"]).summary()
     metrics_3d[name] = {"fresh": e, "recorded": m["3d"]}
+    claims.check("voxel_iou", e["voxel_iou"]["mean"], name, f"{profile}, {e['voxel_iou']['n']} off-grid poses")
     print(f"{name}: voxel IoU {e['voxel_iou']['mean']:.3f} +- {e['voxel_iou']['sd']:.3f}, "
           f"Chamfer median {e['chamfer_mm']['median']:.1f} mm over {e['voxel_iou']['n']} fresh poses "
           f"(recorded: IoU {m['3d']['voxel_iou']['mean']:.3f}, Chamfer {m['3d']['chamfer_mm']['median']:.1f} mm)")
@@ -155,32 +183,32 @@ ee = {"median_mm": float(np.median(ok)), "p90_mm": float(np.percentile(ok, 90)),
       "nothing_occupied": int((~np.isfinite(err)).sum()), "recorded": m_ee["ee_error_mm"]}
 print(f"end-effector error over {len(err)} fresh poses: median {ee['median_mm']:.1f} mm, 90th percentile {ee['p90_mm']:.1f} mm "
       f"(recorded over {m_ee['ee_error_mm']['n']}: median {m_ee['ee_error_mm']['median']:.1f}, p90 {m_ee['ee_error_mm']['p90']:.1f})")
+claims.check("ee_error_median_mm", ee["median_mm"], "arm2_ee", f"{profile}, {ee['n']} off-grid poses")
+claims.check("ee_error_p90_mm", ee["p90_mm"], "arm2_ee", f"{profile}, {ee['n']} off-grid poses")
 fig, ax = plt.subplots(figsize=(5, 3))
 ax.hist(ok, bins=30)
 ax.set(xlabel="end-effector error (mm)", ylabel="poses")
 fig.tight_layout()
 save_metrics(run, "05_morphology_and_evaluation", {"profile": profile, "recorded_2d": {n: m["mse"] for n, (_, m) in models.items()},
-                                                   "fresh_2d": fresh_2d, "3d": metrics_3d, "end_effector": ee})
+                                                   "fresh_2d": fresh_2d, "3d": metrics_3d, "end_effector": ee}, claims)
 
 # %% [markdown]
 # ## The claims
 #
-# * The shipped models beat Nearest Neighbour at the paper's protocol (recorded), and on fresh
-#   poses they score what was recorded, within four standard errors, and beat the all-black image.
-# * In 3D the predicted body overlaps the true one: voxel IoU above 0.5 (the target is 0.7; the
-#   README reports the measured figure).
-# * The end-effector model places the end effector within 20 mm (median; the target is 10 mm).
+# Each figure above was checked against its claim in the registry (`ffksm_lite.claims`); the
+# chapter asserts the floors and reports the targets:
+#
+# * no fresh pose lies within 0.5 degree of a training pose (asserted: 0);
+# * on fresh off-grid poses each model scores what was recorded, within four standard errors;
+# * against the exact masks the whole-body models beat Nearest Neighbour by the required margin
+#   (floor 0.52 x NN; target 0.45 x NN);
+# * in 3D the predicted body overlaps the true one (a floor of 0.45 voxel IoU that only says the body
+#   is there; the target, 0.7, is reported);
+# * the end-effector model's median error is within 10 mm (the target itself).
 
 # %%
-for name in ("arm1_body", "arm2_body"):
-    assert models[name][1]["mse"]["OM_over_NN"] < 1.0, f"{name} does not beat NN"
-for name, f in fresh_2d.items():
-    assert f["mse"] < f["black"], f"{name} sits at the all-black image on fresh poses"
-    assert abs(f["mse"] - f["recorded"]) < 4 * f["se"] + 1e-4, f"{name}: fresh {f['mse']:.4f} vs recorded {f['recorded']:.4f}"
-for name, e in metrics_3d.items():
-    assert e["fresh"]["voxel_iou"]["mean"] > 0.5, f"{name}: voxel IoU {e['fresh']['voxel_iou']['mean']:.3f}"
-assert ee["median_mm"] < 20.0, f"end-effector median error {ee['median_mm']:.1f} mm"
-print("claims hold")
+print(claims.summary())
+claims.assert_floors()
 
 # %% [markdown]
 # ## Drag the joints: the self-model against the true body

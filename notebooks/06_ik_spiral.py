@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
 #     language: python
@@ -41,6 +43,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 from ffksm_lite.ik import SPIRAL_OFFSET_M, spiral_experiment, spiral_paper_frame
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 
@@ -99,18 +102,23 @@ fig, ax = plt.subplots(figsize=(6, 2.8))
 ax.plot(result["true_error_mm"])
 ax.set(xlabel="spiral point", ylabel="true error (mm)", yscale="log")
 fig.tight_layout()
-save_metrics(run, "06_ik_spiral", {"profile": profile, **s})
 
 # %% [markdown]
 # ## The claim
 #
-# The true end effector follows the spiral: median true error under 10 mm at any profile (the
-# end-effector model's own median error, chapter 5, is 7 mm, so IK through it cannot do much
-# better; the authors' stored end-effector comparisons show 14 to 21 mm). The book's targets, 5 mm
-# median and 10 mm 90th percentile, are reported with the measured figures in the README's
-# results table. Every waypoint was reached by the simulated motors.
+# The true end effector follows the spiral. The chapter asserts that every waypoint was reached
+# by the simulated motors and, as a floor, a median true error under 10 mm at any profile; the
+# book's targets (5 mm median, 10 mm 90th percentile) are reported beside it. IK through the
+# end-effector model cannot be much more accurate than that model itself (chapter 5 measures its
+# error against forward kinematics); the authors' stored end-effector comparisons show 14 to 21 mm.
 
 # %%
-assert s["waypoints_reached_fraction"] == 1.0, "a waypoint was not reached on the true arm"
-assert s["true_error_mm"]["median"] < 10.0, f"median true error {s['true_error_mm']['median']:.1f} mm"
-print("claims hold")
+claims = ClaimChecks("06_ik_spiral")
+scale = f"{profile}, {n_points} points"
+claims.check("spiral_reached", s["waypoints_reached_fraction"], scale=scale)
+claims.check("spiral_error_median_mm", s["true_error_mm"]["median"], scale=scale)
+claims.check("spiral_error_p90_mm", s["true_error_mm"]["p90"], scale=scale)
+claims.check("spiral_solve_s_per_1000", s["solve_seconds"] * 1000 / n_points, scale=scale)
+save_metrics(run, "06_ik_spiral", {"profile": profile, **s}, claims)
+print(claims.summary())
+claims.assert_floors()

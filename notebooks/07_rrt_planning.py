@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
 #     language: python
@@ -32,6 +34,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.plan import PlannerConfig, load_scene, planning_experiment
 from ffksm_lite.profiles import get_profile
@@ -53,7 +56,10 @@ for b in scene.boxes:
 # safety margin (a planner that keeps 2 cm from everything cannot start or end closer). Safety
 # margin 2 cm, chosen before measuring; the collision test is also scored against pybullet on random
 # configurations (false alarms: free configurations the self-model calls colliding; misses: the
-# reverse, the dangerous kind).
+# reverse, the dangerous kind). A problem counts as **solved** only on the true robot: its plan is
+# collision-free there and the true end effector (forward kinematics of the final configuration)
+# ends within 2 cm of the goal, a tolerance fixed before measuring (the planner stops when the
+# self-model *believes* it is within 1 cm).
 
 # %%
 result = planning_experiment(scene_path, n_problems=P.plan_problems, margin_m=0.02, seed=0,
@@ -63,33 +69,48 @@ c = s["collision_test"]
 print(f"collision test: {c['checks_per_s']:.0f} configurations/s; on {c['configs']} random configurations "
       f"{c['false_alarms']} false alarms ({100 * c['false_alarm_rate']:.1f}% of the free ones), "
       f"{c['misses']} misses ({100 * c['miss_rate']:.1f}% of the colliding ones)")
-print(f"{s['problems']} problems: {s['planned']} planned, {int(s['success_rate'] * s['problems'])} verified free on the true robot, "
-      f"{s['planned_but_collided_on_robot']} planned paths touched something on the true robot")
-print(f"planning time median {s['seconds_median']:.1f} s (max {s['seconds_max']:.1f} s); "
-      f"path length median {s['path_length_deg_median']} deg; true end-effector error at the goal median {s['true_goal_error_mm_median']} mm")
+print(f"{s['problems']} problems: {s['planned']} planned, {round(s['free_rate'] * s['problems'])} verified free on the true robot, "
+      f"{s['planned_but_collided_on_robot']} planned paths touched something on the true robot, "
+      f"{round(s['success_rate'] * s['problems'])} solved (free and within {s['goal_tol_mm']:.0f} mm of the goal)")
+e = s["true_goal_error_mm"]
+print(f"planning time median {s['seconds_median']:.1f} s (max {s['seconds_max']:.1f} s); path length median {s['path_length_deg_median']} deg")
+if e:
+    print(f"true end-effector error at the goal: median {e['median']:.1f} mm, p90 {e['p90']:.1f} mm, max {e['max']:.1f} mm")
 for r in result["rows"]:
     if not r["success"]:
-        print(f"  problem {r['problem']}: {r['reason']}; {r['verification']}")
+        goal = f", true goal error {r['true_goal_error_mm']:.1f} mm" if "true_goal_error_mm" in r else ""
+        print(f"  problem {r['problem']}: {r['reason']}; {r['verification']}{goal}")
 
 # %%
 rows = result["rows"]
 fig, ax = plt.subplots(1, 2, figsize=(10, 3))
-ax[0].bar(["verified", "planned,\ncollided", "not planned"],
-          [sum(r["success"] for r in rows), s["planned_but_collided_on_robot"], sum(not r["planned"] for r in rows)], color=["C2", "C3", "grey"])
+ax[0].bar(["solved", "free, goal\nmissed", "planned,\ncollided", "not planned"],
+          [sum(r["success"] for r in rows), sum(r["free"] and not r["success"] for r in rows), s["planned_but_collided_on_robot"],
+           sum(not r["planned"] for r in rows)], color=["C2", "C1", "C3", "grey"])
 ax[0].set(ylabel="problems")
 ax[1].hist([r["seconds"] for r in rows], bins=15)
 ax[1].set(xlabel="planning time (s)", ylabel="problems")
 fig.tight_layout()
-save_metrics(run, "07_rrt_planning", {"profile": profile, **s})
 
 # %% [markdown]
 # ## The claims
 #
 # No plan the self-model produced touched an obstacle, the ground or the robot itself when played
-# on the true robot (the goal is zero; the margin and the dense verification are what make it
-# hold), and the planner solves most problems.
+# on the true robot (required: zero; the margin and the dense verification are what make it hold),
+# and, as a floor, the planner solves at least half the problems on the true robot. The paper shows
+# one plan and reports no rate, so the solved share, the true goal errors and the collision test's
+# disagreement with the truth are reported beside it.
 
 # %%
-assert s["planned_but_collided_on_robot"] == 0, f"{s['planned_but_collided_on_robot']} planned paths collided on the true robot"
-assert s["success_rate"] >= 0.5, f"success rate {s['success_rate']:.2f}"
-print("claims hold")
+claims = ClaimChecks("07_rrt_planning")
+scale = f"{profile}, {s['problems']} problems, margin {s['margin_m']:g} m"
+claims.check("rrt_collided", s["planned_but_collided_on_robot"], scale=scale)
+claims.check("rrt_true_success", s["success_rate"], scale=scale)
+claims.check("rrt_true_goal_error_median_mm", e["median"] if e else None, scale=scale)
+claims.check("rrt_time_max_s", s["seconds_max"], scale=scale)
+checked = f"{profile}, {c['configs']} random configurations"
+claims.check("collision_false_alarms", c["false_alarm_rate"], scale=checked)
+claims.check("collision_misses", c["miss_rate"], scale=checked)
+save_metrics(run, "07_rrt_planning", {"profile": profile, **s}, claims)
+print(claims.summary())
+claims.assert_floors()

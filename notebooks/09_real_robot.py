@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
 #     language: python
@@ -49,7 +51,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ffksm_lite.babble import BabbleSchedule
+from ffksm_lite.babble import UniformSchedule
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.collect import CollectConfig
 from ffksm_lite.evaluate import evaluate_model
 from ffksm_lite.lx_bus import LXBus
@@ -85,7 +88,8 @@ print("bus:", bus_url, "(emulated servos run 4x faster than the wall clock)" if 
 # %%
 move = encode(1, Command.MOVE_TIME_WRITE, pack_u16(500) + pack_u16(1000))
 print(" ".join(f"{b:02X}" for b in move))
-assert move == bytes.fromhex("55 55 01 07 01 F4 01 E8 03 16")
+claims = ClaimChecks("09_real_robot")  # every figure this chapter claims, checked against the registry's bars
+claims.check("protocol_example_bytes", move == bytes.fromhex("55 55 01 07 01 F4 01 E8 03 16"))
 
 # %% [markdown]
 # ## The rig: which servos answer, and their calibration
@@ -102,7 +106,8 @@ with LXBus(bus_url) as bus:
     ids = bus.scan(range(0, 8))
     print("servos answering:", ids)
     if calibration_file is None:
-        assert emulated, "a real rig needs its calibration_file (servo calibrate poses the arm by hand)"
+        if not emulated:
+            raise ValueError("a real rig needs its calibration_file (`servo calibrate` writes one with the arm posed at zero by hand)")
         calibration = calibrate_at_zero(bus, robot.joint_names)  # the emulated arm powers up at its zero pose
         calibration.save(work / "rig_calibration.json")
     else:
@@ -155,10 +160,12 @@ if emulated:
 # logged with timestamps (here recorded from the emulated camera: a lossless video, `frames.csv`
 # with each frame's time, `joints.csv`). Ingestion aligns every frame with the joint log, drops
 # frames taken while the arm moved and frames with no reading near them, keeps one frame per still
-# pose, takes the median background and segments as in chapter 2.
+# pose, takes the median background and segments as in chapter 2. The filmed commands are drawn off
+# the babbling grid (uniformly in the joint ranges), so that the film's poses, on which the
+# self-model is scored below, can never repeat one of the babbling run's.
 
 # %%
-schedule = BabbleSchedule(robot.limits_deg, 9.0, seed=12)
+schedule = UniformSchedule(robot.limits_deg, seed=12)
 commands = [schedule.command(k) for k in range(P.rig_video_commands)]
 video_dir = work / f"video_c{P.rig_video_commands}"
 with open_rig(setup) as arm:
@@ -222,7 +229,6 @@ if emulated:
 k = np.arange(min(6, len(video_ds)))
 show_images(list(video_ds.body_mask[k]) + list(ev.predictions[k]), ncols=6,
             suptitle="video poses: segmented silhouette (top), the rig-trained self-model's rendering (bottom)")
-save_metrics(run, "09_real_robot", metrics)
 
 # %% [markdown]
 # ## The claims
@@ -234,10 +240,15 @@ save_metrics(run, "09_real_robot", metrics)
 # sensor noise notwithstanding) and so do the self-model's renderings.
 
 # %%
-assert len(rig_ds) == P.rig_samples and len(video_ds) >= 0.8 * P.rig_video_commands
 sm_s = metrics["self_model"]
-assert sm_s["OM"]["mean"] < sm_s["NN"]["mean"], f"OM {sm_s['OM']['mean']:.4f} does not beat NN {sm_s['NN']['mean']:.4f}"
+scale = f"{profile}, {sm_s['train_images']} rig train images, {sm_s['steps']} steps, {sm_s['OM']['n']} video poses"
+claims.check("rig_dataset_complete", len(rig_ds) == P.rig_samples and len(video_ds) >= 0.8 * P.rig_video_commands, scale=profile)
+claims.check("test_overlap", sm_s["overlap"]["within_tol"], "video poses vs the rig's", scale)
+claims.check("rig_om_over_nn", sm_s["OM_over_NN"], scale=scale)
 if emulated:
-    assert metrics["rig_segmentation_iou"]["body"] >= 0.9 and metrics["video_segmentation_iou"] >= 0.9
-    assert sm_s["iou_vs_truth"] >= 0.5, f"rendered silhouettes reach IoU {sm_s['iou_vs_truth']:.2f} against the truth"
-print("claims hold")
+    claims.check("rig_seg_body_iou", metrics["rig_segmentation_iou"]["body"], scale=f"{profile}, {len(rig_ds)} rig frames")
+    claims.check("video_seg_iou", metrics["video_segmentation_iou"], scale=f"{profile}, {len(video_ds)} video frames")
+    claims.check("rig_iou_vs_truth", sm_s["iou_vs_truth"], scale=scale)
+save_metrics(run, "09_real_robot", metrics, claims)
+print(claims.summary())
+claims.assert_floors()

@@ -93,6 +93,10 @@ def test_evaluate_model_scores_both_truths_and_refuses_an_overlapping_test_set()
     with pytest.raises(OverlappingTestSetError, match="1 of 2 test poses lie within 0.5 deg"):
         evaluate_model(sm, train, near, split=None)
     assert evaluate_model(sm, train, near, split=None, allow_overlap=True).summary()["overlap"]["within_tol"] == 1
+    # the validation split of the training set itself is scored against its train poses only
+    sm.images[80.0] = pred
+    val = evaluate_model(sm, train, train, split="val").summary()
+    assert val["overlap"]["n_train"] == 2 and val["overlap"]["min_deg"] == pytest.approx(40.0)
 
 
 def test_a_rig_dataset_without_exact_masks_is_scored_on_its_segmented_ones():
@@ -143,10 +147,15 @@ def test_uniform_schedule_is_off_grid_seeded_and_resumable():
     assert np.all(cmds >= -90) and np.all(cmds <= 90)
     np.testing.assert_array_equal(UniformSchedule(limits, seed=5).command(321), cmds[321])  # a pure function of (seed, k)
     assert not np.allclose(UniformSchedule(limits, seed=6).command(0), cmds[0])
+    # every command is at least 2 deg (on some joint) from every grid point, so a pose captured
+    # within 0.5 deg of it stays 1.5 deg away, and so more than 0.5 deg from any grid-babbled pose
+    assert np.all(np.abs(cmds - 9.0 * np.round(cmds / 9.0)).max(axis=1) >= 2.0)
     grid = np.array([BabbleSchedule(limits, 9.0, seed=0).command(k) for k in range(2000)])
-    assert training_overlap(grid, cmds)["within_tol"] == 0
-    # about (1/9)^4 of uniform poses lie within 0.5 deg of *some* grid point; none of these 500 is on the grid itself
-    assert np.all(np.abs(cmds - 9.0 * np.round(cmds / 9.0)).max(axis=1) > 0.0)
-    assert isinstance(make_schedule("uniform", limits, 9.0, 0, 100), UniformSchedule)
+    jitter = np.random.default_rng(1).uniform(-0.5, 0.5, grid.shape)
+    captured = cmds + np.random.default_rng(2).uniform(-0.5, 0.5, cmds.shape)
+    assert nearest_pose_distance_deg(grid + jitter, captured).min() > 0.5
+    assert isinstance(make_schedule("offgrid", limits, 9.0, 0, 100), UniformSchedule)
+    with pytest.raises(ValueError, match="min_grid_distance_deg"):
+        UniformSchedule(limits, min_grid_distance_deg=5.0)
     with pytest.raises(ValueError, match="unknown schedule"):
         make_schedule("spiral", limits, 9.0, 0, 100)

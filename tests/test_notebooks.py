@@ -87,4 +87,4 @@ def test_the_html_book_builds_from_the_ci_run(run_dir, tmp_path):
         for src in re.findall(r"<img[^>]+src=\"([^\"]+)\"", text):
             assert src.startswith("data:") or (tmp_path / "html" / src).exists(), f"{stem}.html shows a missing figure {src}"
     assert len(build.figures) >= len(chapters)  # every chapter plots
-    assert "met?" in (tmp_path / "html" / "results.html").read_text(encoding="utf-8")
+    assert "target met?" in (tmp_path / "html" / "results.html").read_text(encoding="utf-8")

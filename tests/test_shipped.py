@@ -1,10 +1,11 @@
 """Each checkpoint shipped in data/checkpoints scores what its metrics.json says, on poses it never saw.
 
-A fresh test set (its own babbling seed, different from the training and recorded test sets) is
-collected in the simulator; the model's mean per-pixel MSE there must lie within four standard
-errors of the recorded mean (the recorded per-image SD over the fresh set's size), and beat the
-all-black image. The end-effector model's median error on fresh poses must stay within the
-recorded 90th percentile.
+A fresh test set is collected off the babbling grid (uniform random joint angles, its own seed);
+none of its poses may lie within 0.5 degree of a pose the model trained on (the shipped
+``train_poses.npz``). The model's mean per-pixel MSE there against the exact masks must lie
+within four standard errors of the recorded mean (the recorded per-image SD over the fresh set's
+size), and beat the all-black image. The end-effector model's median error on fresh poses must
+stay within the recorded 90th percentile. Every shipped metrics.json carries its provenance.
 """
 
 import json
@@ -13,14 +14,12 @@ import numpy as np
 import pytest
 
 from ffksm_lite.collect import CollectConfig, collect_in_sim
-from ffksm_lite.evaluate import end_effector_errors_mm
+from ffksm_lite.evaluate import end_effector_errors_mm, training_overlap
 from ffksm_lite.robots import load_robot
-from ffksm_lite.shipped import RECIPES, load_shipped, shipped_dir
+from ffksm_lite.shipped import RECIPES, load_shipped, load_train_poses, shipped_dir
 from ffksm_lite.train import evaluate_mse
 
-# one whole babbling block: a block is a uniform sample of the action space, but it is visited in
-# snake order, so its first 40 poses cover only part of the space (their MSE was 25% below the mean)
-FRESH_POSES = 100
+FRESH_POSES = 60
 FRESH_SEED = 11
 
 
@@ -28,28 +27,38 @@ FRESH_SEED = 11
 def fresh_sets(tmp_path_factory):
     root = tmp_path_factory.mktemp("fresh")
     robots = sorted({r.robot for r in RECIPES.values()})
-    return {r: collect_in_sim(load_robot(r), root / r, CollectConfig(n_samples=FRESH_POSES, seed=FRESH_SEED, workers=1), progress=False)
-            for r in robots}
+    cfg = CollectConfig(n_samples=FRESH_POSES, seed=FRESH_SEED, workers=1, schedule="offgrid")
+    return {r: collect_in_sim(load_robot(r), root / r, cfg, progress=False) for r in robots}
 
 
 @pytest.mark.parametrize("name", list(RECIPES))
-def test_shipped_checkpoint_is_there_with_its_config_and_command(name):
+def test_shipped_checkpoint_is_there_with_its_config_command_and_provenance(name):
     folder = shipped_dir() / name
     assert (folder / "model.pt").stat().st_size < 400_000, "a shipped checkpoint is a few hundred KB"
     config = json.loads((folder / "config.json").read_text())
     assert config["command"] == f"python -m ffksm_lite ship {name}"
     assert config["recipe"] == RECIPES[name].to_dict()
+    m = json.loads((folder / "metrics.json").read_text())
+    scored = m["scored"]
+    assert scored["code"]["commit"] and scored["versions"]["torch"] and scored["machine"]["cpu"]
+    assert "restarts" in m["trained"], "the restarts of the training run are recorded (None where unknown)"
+    if RECIPES[name].init_from:
+        assert m["trained"]["init_from"]["shipped"] == RECIPES[name].init_from  # a shipped checkpoint, not a runs/ path
+    assert m["test_set"]["schedule"] == "offgrid" and m["test_set"]["overlap"]["within_tol"] == 0
 
 
 @pytest.mark.parametrize("name", list(RECIPES))
-def test_shipped_checkpoint_scores_its_recorded_mse_on_fresh_poses(name, fresh_sets):
+def test_shipped_checkpoint_scores_its_recorded_mse_on_fresh_off_grid_poses(name, fresh_sets):
     r = RECIPES[name]
     sm, recorded = load_shipped(name)
     ds = fresh_sets[r.robot]
-    masks = ds.body_mask if r.target == "body" else ds.ee_mask
-    mse = evaluate_mse(sm, ds.angles_deg, masks)
-    black = (masks.astype(np.float32) ** 2).mean(axis=(1, 2))
-    rec = recorded["mse"]["OM"]
+    poses = load_train_poses(name)
+    overlap = training_overlap(np.concatenate([poses["train_deg"], poses["val_deg"]]), ds.angles_deg)
+    assert overlap["within_tol"] == 0, overlap
+    exact = ds.gt_body if r.target == "body" else ds.gt_ee
+    mse = evaluate_mse(sm, ds.angles_deg, exact)
+    black = (exact.astype(np.float32) ** 2).mean(axis=(1, 2))
+    rec = recorded["mse"]["exact"]["OM"]
     se = rec["sd"] / np.sqrt(len(mse))
     assert abs(mse.mean() - rec["mean"]) < 4 * se, f"{name}: fresh MSE {mse.mean():.5f}, recorded {rec['mean']:.5f} +- {se:.5f} (SE)"
     assert mse.mean() < black.mean()

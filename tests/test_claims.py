@@ -1,0 +1,129 @@
+"""The claims registry, the results table built on it, and the provenance that marks stale rows."""
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ffksm_lite.claims import CLAIMS, Claim, ClaimChecks, ClaimFloorError, claim
+from ffksm_lite.machine import code_version, loaded_modules_sha256, modules_changed, provenance
+from ffksm_lite.results import Row, all_rows, chapter_rows
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_claim_a_notebook_checks_is_registered():
+    checked = set()
+    for nb in sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.py")):
+        ids = re.findall(r"claims\.check\(\s*\"([a-z0-9_]+)\"", nb.read_text(encoding="utf-8"))
+        assert ids, f"{nb.name} checks no claim"
+        checked |= set(ids)
+    missing = sorted(checked - set(CLAIMS))
+    assert not missing, f"claims checked by notebooks but missing from the registry: {missing}"
+
+
+def test_no_notebook_asserts_outside_the_registry():
+    for nb in sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.py")):
+        code = [ln for ln in nb.read_text(encoding="utf-8").splitlines() if not ln.lstrip().startswith("#")]
+        asserts = [ln for ln in code if re.match(r"\s*assert\b", ln)]
+        assert not asserts, f"{nb.name} asserts outside its claims: {asserts}"
+        assert any("claims.assert_floors()" in ln for ln in code), f"{nb.name} never asserts its claims' floors"
+
+
+def test_floor_and_target_verdicts():
+    c = claim("om_over_nn")
+    assert (c.floor_held(0.5), c.target_met(0.5)) == (True, False)
+    assert (c.floor_held(0.6), c.target_met(0.4)) == (False, True)
+    assert c.asserts == "floor" and claim("rrt_collided").asserts == "target" and claim("nn_mse").asserts == "nothing"
+    strict = claim("ch3_om_over_nn")
+    assert strict.floor_held(0.999) and not strict.floor_held(1.0)
+
+
+def test_a_floor_below_the_target_must_say_why():
+    with pytest.raises(ValueError, match="floor_note"):
+        Claim("x", "x", "lower", "how", target=1.0, floor=2.0)
+    with pytest.raises(ValueError, match="better"):
+        Claim("x", "x", "smaller", "how")
+
+
+def test_checks_record_every_figure_and_fail_loudly_on_a_missed_floor():
+    checks = ClaimChecks("05_test")
+    checks.check("om_over_nn", 0.4, "arm2")
+    checks.check("voxel_iou", 0.3, "arm1")
+    checks.check("nn_mse", 0.01)  # reported only: no floor to miss
+    checks.check("damage_detected", None)  # not measured misses a floor
+    assert [v.floor_held for v in checks.verdicts] == [True, False, None, False]
+    with pytest.raises(ClaimFloorError, match=r"voxel_iou \[arm1\] = 0.3 misses its floor.*damage_detected"):
+        checks.assert_floors()
+    with pytest.raises(KeyError, match="not in the registry"):
+        checks.check("made_up_claim", 1.0)
+
+
+def test_a_row_of_an_unregistered_claim_is_an_error():
+    with pytest.raises(KeyError, match="not in the registry"):
+        Row("no_such_claim", "1", {"no_such_claim": 1.0}, "", "", "x").cells()
+
+
+def test_a_missing_figure_misses_its_bars_and_a_pipe_cannot_break_the_table():
+    row = Row("rrt_true_success", "(none)", {"rrt_true_success": None}, "a | b", "", "07")
+    assert row.verdicts() == (False, None)
+    assert "a \\| b" in row.cells()
+
+
+def test_a_variant_meets_its_bars_only_if_it_meets_both():
+    fast_inexact = Row("volume_query_s", "", {"volume_query_s": 0.09, "volume_query_mismatch": 407}, "", "", "b")
+    slow_exact = Row("volume_query_s", "", {"volume_query_s": 0.17, "volume_query_mismatch": 0}, "", "", "b")
+    both = Row("volume_query_s", "", {"volume_query_s": 0.09, "volume_query_mismatch": 0}, "", "", "b")
+    assert [r.verdicts()[1] for r in (fast_inexact, slow_exact, both)] == [False, False, True]
+
+
+def test_provenance_names_the_commit_the_versions_and_the_code_that_ran():
+    p = provenance()
+    assert set(p) == {"code", "versions", "machine"} and p["versions"]["torch"] and p["versions"]["numpy"]
+    if (ROOT / ".git").exists():
+        assert re.fullmatch(r"[0-9a-f]{40}", code_version()["commit"]) and isinstance(code_version()["dirty"], bool)
+    mods = loaded_modules_sha256()
+    assert "ffksm_lite/claims.py" in mods and "ffksm_lite/machine.py" in mods
+    assert all(p.startswith("ffksm_lite/") for p in mods)
+    assert modules_changed({**mods, "ffksm_lite/claims.py": "0" * 64}) == ["ffksm_lite/claims.py"]
+    assert modules_changed({}) and modules_changed(None)  # nothing recorded: of unknown code
+
+
+def test_a_row_measured_with_other_code_is_stale(tmp_path):
+    (tmp_path / "ffksm_lite").mkdir()
+    mod = tmp_path / "ffksm_lite" / "evaluate.py"
+    mod.write_text("x = 1\n")
+    import hashlib
+
+    sha = hashlib.sha256(mod.read_bytes()).hexdigest()
+    metrics = tmp_path / "run" / "metrics"
+    metrics.mkdir(parents=True)
+    record = {"chapter": "05_x", "machine": {"cpu": "cpu"}, "date_utc": "2026-12-15T00:00:00Z", "metrics": {"profile": "ci"},
+              "code": {"modules": {"ffksm_lite/evaluate.py": sha}},
+              "claims": [{"claim": "voxel_iou", "value": 0.6, "label": "arm2", "scale": "ci, 8 poses"}]}
+    (metrics / "05_x.json").write_text(json.dumps(record))
+    (row,) = chapter_rows([tmp_path / "run"], ("05",), tmp_path)
+    assert not row.stale and row.verdicts() == (True, False) and row.scale == "ci, 8 poses"
+    mod.write_text("x = 2\n")
+    (row,) = chapter_rows([tmp_path / "run"], ("05",), tmp_path)
+    assert row.stale and row.cells()[3].startswith("**stale**")
+    record["code"]["edited_during_run"] = ["ffksm_lite/evaluate.py"]  # the file changed while the measurement ran
+    record["code"]["modules"]["ffksm_lite/evaluate.py"] = hashlib.sha256(mod.read_bytes()).hexdigest()
+    (metrics / "05_x.json").write_text(json.dumps(record))
+    assert chapter_rows([tmp_path / "run"], ("05",), tmp_path)[0].stale
+    record.pop("code")
+    (metrics / "05_x.json").write_text(json.dumps(record))
+    assert chapter_rows([tmp_path / "run"], ("05",), tmp_path)[0].stale  # no code recorded: stale
+
+
+def test_the_shipped_rows_are_all_registered_and_show_the_overlap():
+    rows = [r for r in all_rows([ROOT / "runs" / "none"]) if r.source.startswith("data/checkpoints")]
+    if not rows:
+        pytest.skip("no shipped metrics in the new format")
+    for r in rows:
+        r.cells()  # raises for an unregistered claim
+    overlaps = [r for r in rows if r.claim == "test_overlap"]
+    assert overlaps and all(r.values["test_overlap"] == 0 for r in overlaps)
+    assert np.isfinite([v for r in rows for v in r.values.values() if v is not None]).all()
