@@ -53,7 +53,8 @@ class Row:
 
     def cells(self) -> list[str]:
         c = claim(self.claim)
-        paper = c.paper + (f" ({c.paper_source})" if c.paper_source and c.paper != "(not reported)" else "")
+        shown = c.paper_source and c.paper != "(not reported)" and c.paper_source not in c.paper
+        paper = c.paper + (f" ({c.paper_source})" if shown else "")
         bars = "; ".join(claim(k).bar_text() or "reported only" for k in self.values) if len(self.values) > 1 else (c.bar_text() or "reported only")
         floor, target = self.verdicts()
         book = ("**stale** (older code): " if self.stale else "") + self.text
@@ -146,9 +147,10 @@ def shipped_rows(root: Path = ROOT) -> list[Row]:
         row("test_overlap", f"{ov['within_tol']} of {ov['n_test']}", ov["within_tol"])
         if r["target"] == "body":
             ex = mse["exact"]
-            row("om_mse_exact", f"{ex['OM']['mean']:.5f} +- {ex['OM']['sd']:.4f} ({ex['OM_over_NN']:.2f} x NN {ex['NN']['mean']:.4f})",
+            own = "" if name == "arm2_body" else "_other_arm"  # the paper's 0.0046 is Arm 2's
+            row("om_mse_exact" + own, f"{ex['OM']['mean']:.5f} +- {ex['OM']['sd']:.4f} ({ex['OM_over_NN']:.2f} x NN {ex['NN']['mean']:.4f})",
                 ex["OM"]["mean"])
-            row("om_mse", f"{mse['OM']['mean']:.5f} +- {mse['OM']['sd']:.4f}", mse["OM"]["mean"])
+            row("om_mse" + own, f"{mse['OM']['mean']:.5f} +- {mse['OM']['sd']:.4f}", mse["OM"]["mean"])
             row("om_over_nn", f"{mse['OM_over_NN']:.2f} (NN {mse['NN']['mean']:.4f})", mse["OM_over_NN"])
             row("om_over_nn_exact", f"{ex['OM_over_NN']:.2f}", ex["OM_over_NN"])
             if name == "arm2_body":
@@ -158,7 +160,7 @@ def shipped_rows(root: Path = ROOT) -> list[Row]:
             ps = m.get("mse_paper_split")
             if ps:
                 split = f"the paper's protocol: {ps['OM']['n']} test-split poses of the training run; {trained}"
-                row("om_mse", f"{ps['OM']['mean']:.5f} +- {ps['OM']['sd']:.4f} (exact masks {ps['exact']['OM']['mean']:.5f})",
+                row("om_mse" + own, f"{ps['OM']['mean']:.5f} +- {ps['OM']['sd']:.4f} (exact masks {ps['exact']['OM']['mean']:.5f})",
                     ps["OM"]["mean"], split, f"{name}, paper's split")
                 row("om_over_nn", f"{ps['OM_over_NN']:.2f} (NN {ps['NN']['mean']:.4f})", ps["OM_over_NN"], split, f"{name}, paper's split")
         else:

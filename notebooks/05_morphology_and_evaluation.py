@@ -110,7 +110,8 @@ for name, (sm, m) in models.items():
     black = float((exact**2).mean())
     rec = m["mse"]["exact"]["OM"]
     fresh_2d[name] = {"mse_exact": float(om.mean()), "nn_rendered": float(nn.mean()), "black": black, "n": int(len(om)),
-                      "recorded_exact": rec["mean"], "z": float(abs(om.mean() - rec["mean"]) / (rec["sd"] / np.sqrt(len(om)))),
+                      "recorded_exact": rec["mean"],  # z: the difference over the standard error of a difference of two means
+                      "z": float(abs(om.mean() - rec["mean"]) / (rec["sd"] * np.sqrt(1 / len(om) + 1 / rec["n"]))),
                       "overlap": overlap}
     scale = f"{profile}, {len(om)} off-grid poses (nearest training pose: median {overlap['median_deg']:.1f} deg)"
     claims.check("test_overlap", overlap["within_tol"], name, scale)

@@ -3,8 +3,8 @@
 A fresh test set is collected off the babbling grid (uniform random joint angles, its own seed);
 none of its poses may lie within 0.5 degree of a pose the model trained on (the shipped
 ``train_poses.npz``). The model's mean per-pixel MSE there against the exact masks must lie
-within four standard errors of the recorded mean (the recorded per-image SD over the fresh set's
-size), and beat the all-black image. The end-effector model's median error on fresh poses must
+within four standard errors of the recorded mean (the standard error of a difference of two means,
+from the recorded per-image SD and both sets' sizes), and beat the all-black image. The end-effector model's median error on fresh poses must
 stay within the recorded 90th percentile. Every shipped metrics.json carries its provenance.
 """
 
@@ -59,7 +59,7 @@ def test_shipped_checkpoint_scores_its_recorded_mse_on_fresh_off_grid_poses(name
     mse = evaluate_mse(sm, ds.angles_deg, exact)
     black = (exact.astype(np.float32) ** 2).mean(axis=(1, 2))
     rec = recorded["mse"]["exact"]["OM"]
-    se = rec["sd"] / np.sqrt(len(mse))
+    se = rec["sd"] * np.sqrt(1 / len(mse) + 1 / rec["n"])  # of the difference between the two means
     assert abs(mse.mean() - rec["mean"]) < 4 * se, f"{name}: fresh MSE {mse.mean():.5f}, recorded {rec['mean']:.5f} +- {se:.5f} (SE)"
     assert mse.mean() < black.mean()
 
