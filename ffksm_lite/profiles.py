@@ -47,7 +47,7 @@ class Profile:
 PROFILES = {
     "ci": Profile("ci", collect_samples=400, image_size=100, iou_frames=300, train_steps=300, eval_images=24,
                   ablation_steps=120, ablation_seeds=1, compare_steps=200, compare_images=16,
-                  fresh_poses=100, poses_3d=8, ee_poses=20, spiral_points=200, plan_problems=4, plan_check_configs=200,
+                  fresh_poses=100, poses_3d=8, ee_poses=100, spiral_points=200, plan_problems=4, plan_check_configs=200,
                   damage_sizes=(10, 50), damage_steps=150, damage_samples=200, damage_stream=30,
                   rig_samples=150, rig_video_commands=30, rig_train_steps=500),
     "book": Profile("book", collect_samples=3000, image_size=100, iou_frames=500, train_steps=4000, eval_images=200,
