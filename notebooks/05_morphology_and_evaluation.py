@@ -116,8 +116,8 @@ for name, (sm, m) in models.items():
     scale = f"{profile}, {len(om)} off-grid poses (nearest training pose: median {overlap['median_deg']:.1f} deg)"
     claims.check("test_overlap", overlap["within_tol"], name, scale)
     claims.check("rescore_z", fresh_2d[name]["z"], name, scale)
-    if target == "body":
-        claims.check("om_mse_exact", om.mean(), name, scale)
+    if target == "body":  # the paper's 0.0046 is Arm 2's figure; Arm 1's bar is only plotted in Fig. 5
+        claims.check("om_mse_exact" if m["recipe"]["robot"] == "arm2" else "om_mse_exact_other_arm", om.mean(), name, scale)
         claims.check("om_over_nn_exact", om.mean() / nn.mean(), f"{name}, NN re-rendered", scale)
     print(f"{name}: exact-mask MSE {om.mean():.4f} (recorded {rec['mean']:.4f}, z = {fresh_2d[name]['z']:.1f}); "
           f"NN re-rendered {nn.mean():.4f}, OM / NN {om.mean() / nn.mean():.2f}; all-black {black:.4f}; "
