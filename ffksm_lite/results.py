@@ -121,10 +121,6 @@ def chapter_rows(runs: list[Path], prefixes: tuple[str, ...], root: Path = ROOT)
     return out
 
 
-def _where(m: dict) -> str:
-    return f"{m['machine']['cpu']}, {m['date_utc'][:10]}"
-
-
 def shipped_rows(root: Path = ROOT) -> list[Row]:
     """Rows from the shipped checkpoints' metrics.json (``python -m ffksm_lite ship NAME [--rescore]``)."""
     out = []
