@@ -24,6 +24,22 @@ __all__ = ["main", "build_parser"]
 log = logging.getLogger("ffksm_lite")
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {n}")
+    return n
+
+
+def _add_mismatch_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-mismatch", nargs="+", choices=("camera", "image", "robot"), default=[], metavar="WHAT",
+                   help="use a dataset whose camera, image size or robot differs from the model's training data, with a "
+                   "warning (refused by default: the figures would be wrong)")
+
+
 def _add_robot_args(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--robot", choices=("arm1", "arm2", "arm3"), default=None, help="one of the book's arms (default: arm2)")
@@ -176,7 +192,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bf16", choices=("auto", "on", "off"), default=tc.bf16,
                    help="bfloat16 matmuls: auto = on CPUs with AMX units, off elsewhere (default auto)")
     p.add_argument("--device", default=tc.device, help="cpu, cuda, cuda:N or auto (default auto: CUDA when present)")
-    p.add_argument("--eval-every", type=int, default=tc.eval_every, help=f"validation MSE every N steps (default {tc.eval_every})")
+    p.add_argument("--eval-every", type=_positive_int, default=tc.eval_every, help=f"validation MSE every N steps (default {tc.eval_every})")
+    p.add_argument("--checkpoint-every", type=_positive_int, default=tc.checkpoint_every,
+                   help=f"save a checkpoint every N steps (default {tc.checkpoint_every}) ...")
+    p.add_argument("--checkpoint-every-s", type=float, default=tc.checkpoint_every_s,
+                   help=f"... and at least every this many seconds (default {tc.checkpoint_every_s:g}); Ctrl-C or SIGTERM "
+                   "also saves one, after the step in flight")
+    _add_mismatch_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("evaluate", help="test MSE of a self-model and of the RS / NN baselines",
@@ -185,11 +207,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dataset", type=Path, required=True, help="dataset whose test split is scored")
     p.add_argument("--train-dataset", type=Path, default=None, help="dataset whose train split the baselines draw from (default --dataset)")
     p.add_argument("--target", choices=("body", "ee"), default="body", help="score against body or end-effector masks")
-    p.add_argument("--images", type=int, default=None, help="score only the first N test images")
+    p.add_argument("--images", type=_positive_int, default=None, help="score only the first N test images")
     p.add_argument("--split", choices=("test", "val", "all"), default="test",
                    help="which frames of --dataset are scored (default test; a fresh, off-grid test set: all)")
     p.add_argument("--allow-overlap", action="store_true",
                    help="score a test set even if some of its poses lie within 0.5 deg of a training pose (reported either way)")
+    _add_mismatch_arg(p)
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
 
     from .shipped import RECIPES
@@ -347,9 +370,11 @@ def _cmd_train(args) -> int:
     cfg = TrainConfig(steps=args.steps, images_per_batch=args.images_per_batch, rays_per_image=args.rays_per_image,
                       samples_per_ray=args.samples_per_ray, lr=args.lr, target=args.target, renderer=args.renderer, seed=args.seed,
                       eval_every=args.eval_every, silhouette_fraction=args.silhouette_fraction, crop_steps=args.crop_steps,
-                      restart_check_step=args.restart_check_step, warmup_steps=args.warmup_steps, bf16=args.bf16, device=args.device)
+                      restart_check_step=args.restart_check_step, warmup_steps=args.warmup_steps, bf16=args.bf16, device=args.device,
+                      checkpoint_every=args.checkpoint_every, checkpoint_every_s=args.checkpoint_every_s)
     log.info("train %s -> %s: %s", args.dataset, args.out, json.dumps(cfg.to_dict()))
-    train(load_dataset(args.dataset), args.out, cfg, init_from=args.init_from, progress=not args.no_progress)
+    train(load_dataset(args.dataset), args.out, cfg, init_from=args.init_from, progress=not args.no_progress,
+          allow_mismatch=tuple(args.allow_mismatch))
     import torch.distributed as dist
 
     if dist.is_initialized():  # under torchrun: wait for every rank, then leave the group
@@ -371,7 +396,8 @@ def _cmd_evaluate(args) -> int:
     test = load_dataset(args.dataset)
     train_ds = load_dataset(args.train_dataset) if args.train_dataset else test
     ev = evaluate_model(load_checkpoint(args.checkpoint), train_ds, test, args.target, args.images,
-                        split=None if args.split == "all" else args.split, allow_overlap=args.allow_overlap)
+                        split=None if args.split == "all" else args.split, allow_overlap=args.allow_overlap,
+                        allow_mismatch=tuple(args.allow_mismatch))
     summary = {"checkpoint": str(args.checkpoint), "dataset": str(args.dataset), "target": args.target, **ev.summary()}
     if args.out:
         atomic_write_json(args.out, summary)
@@ -488,6 +514,7 @@ def main(argv: list[str] | None = None) -> int:
     from .htmlbook import BookBuildError
     from .lx_bus import ServoBusError
     from .records import CorruptFileError
+    from .runlock import RunFolderBusyError
     from .urdf import RobotDescriptionError
 
     args = build_parser().parse_args(argv)
@@ -501,9 +528,23 @@ def main(argv: list[str] | None = None) -> int:
         hint = "; what was collected so far is kept, run the same command again to resume" if args.verb == "collect" else ""
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
-    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, BookBuildError, ValueError, FileNotFoundError) as exc:
+    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, BookBuildError, RunFolderBusyError, ValueError,
+            FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted; what was collected so far is kept, run the same command again to resume", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        if getattr(exc, "signal_name", None):  # train.TrainingInterrupted: its checkpoint is saved, it says where
+            print(f"interrupted: {exc}", file=sys.stderr)
+            return 143 if exc.signal_name == "SIGTERM" else 130
+        print(f"interrupted; {_INTERRUPTED.get(args.verb, 'nothing half-written is left behind')}", file=sys.stderr)
         return 130
+
+
+_INTERRUPTED = {
+    "collect": "what was collected so far is kept, run the same command again to resume",
+    "record": "the files of a recording are written only when it is complete; run it again",
+    "train": "the last checkpoint is kept, run the same command again to resume from it",
+    "ship": "the training run keeps its last checkpoint, run the same command again to resume",
+    "reproduce": "chapters that finished are kept, run the same command again to resume at the next one",
+    "damage": "finished datasets and the fine-tuning runs' checkpoints are kept, run the same command again to resume",
+}

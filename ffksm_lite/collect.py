@@ -4,7 +4,14 @@
 outcome to the record log as it happens, and when enough samples are in, splits them (train /
 val / test), segments them, and writes the finished dataset (:mod:`ffksm_lite.dataset`).
 Run it again on the same folder after an interruption and it resumes at the next command;
-run it on a finished folder with the same configuration and it returns that dataset.
+run it on a finished folder with the same configuration and it returns that dataset (with other
+split fractions, it re-splits it: the splits do not change what is collected). Every setting is
+checked when the :class:`CollectConfig` is made, before any babbling; a folder that holds a
+collection made with other settings is refused with the settings that differ.
+
+One writer per folder: the collection holds the folder's lock (:mod:`ffksm_lite.runlock`) and each
+worker its record log's, so a second ``collect`` on a folder that a live run (or a worker that
+outlived it) still writes is refused. Worker processes watch their parent and stop when it dies.
 
 ``python -m ffksm_lite collect`` is the command line for it; notebook ``01_data_collection``
 calls it at book scale.
@@ -14,8 +21,12 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
+import threading
+import time
 from collections import deque
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -25,9 +36,10 @@ from tqdm.auto import tqdm
 
 from .babble import SCHEDULES, BabbleSchedule, make_schedule, move_with_feedback, retreat
 from .backend import RobotBackend
-from .dataset import Dataset, assign_splits, load_dataset, robot_manifest, write_dataset, write_segmentation
+from .dataset import Dataset, assign_splits, load_dataset, resplit_dataset, robot_manifest, write_dataset, write_segmentation
 from .io import atomic_write_json, read_json
-from .records import KIND_COLLISION, KIND_SAMPLE, Record, RecordLayout, RecordWriter, scan
+from .records import KIND_COLLISION, KIND_SAMPLE, CorruptFileError, Record, RecordLayout, RecordWriter, scan
+from .runlock import RunFolderBusyError, file_is_held, run_lock
 from .segment import SegmentConfig, segment_frames
 from .urdf import RobotModel
 
@@ -76,6 +88,14 @@ class CollectConfig:
             raise ValueError("workers and block_size must be >= 1")
         if self.schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
+        if not (0 <= self.test_fraction < 1 and 0 <= self.val_fraction < 1):
+            raise ValueError(f"test_fraction and val_fraction must be in [0, 1), got {self.test_fraction:g} and {self.val_fraction:g}")
+        n_test = int(round(self.n_samples * self.test_fraction))
+        if self.n_samples - n_test - int(round((self.n_samples - n_test) * self.val_fraction)) < 1:
+            raise ValueError(f"test_fraction={self.test_fraction:g} and val_fraction={self.val_fraction:g} leave no training "
+                             f"sample of {self.n_samples}")
+        if not self.step_deg > 0 or self.fsync_every < 1:
+            raise ValueError("step_deg must be positive and fsync_every >= 1")
 
     def make_schedule(self, limits_deg: np.ndarray):
         """The command schedule this config babbles over the joint limits ``limits_deg``."""
@@ -87,11 +107,18 @@ class CollectConfig:
         return d
 
     def identity(self) -> dict:
-        """The fields that decide what is collected (a resumed run must agree on these)."""
+        """The collection's settings as the manifest records them (all but durability and segmentation).
+
+        A resumed run must agree on all of them except :data:`SPLIT_FIELDS`, which change only
+        how the samples are split.
+        """
         d = self.to_dict()
         for k in ("fsync_every", "segmentation"):
             d.pop(k)
         return d
+
+
+SPLIT_FIELDS = ("test_fraction", "val_fraction")
 
 
 def collect(
@@ -119,19 +146,24 @@ def collect(
         raise ValueError(f"collect() drives one backend; workers={cfg.workers} needs collect_in_sim()")
     out = Path(out_dir)
     header = _header(cfg, robot, camera_dict, scene_dict)
-    done, layout = _begin(out, header, backend)
+    done = _already_collected(out, header)
     if done is not None:
         return done
-    schedule = schedule if schedule is not None else cfg.make_schedule(robot.limits_deg)
-    with tqdm(total=cfg.n_samples, desc=f"collect {robot.name}", unit="sample", disable=not progress) as bar:
+    with run_lock(out, "collect"):
+        done, layout = _begin(out, header, backend, cfg)
+        if done is not None:
+            return done
+        schedule = schedule if schedule is not None else cfg.make_schedule(robot.limits_deg)
+        with tqdm(total=cfg.n_samples, desc=f"collect {robot.name}", unit="sample", disable=not progress) as bar:
 
-        def counted(n_done: int) -> None:
-            bar.update(n_done - bar.n)
-            if on_sample is not None:
-                on_sample(n_done)
+            def counted(n_done: int) -> None:
+                bar.update(n_done - bar.n)
+                if on_sample is not None:
+                    on_sample(n_done)
 
-        babble_worker(backend, robot, _log_path(out, 0, 1), layout, cfg, schedule, worker=0, quota=cfg.n_samples, on_sample=counted)
-    return _finalize(out, robot, cfg, header, layout)
+            babble_worker(backend, robot, _log_path(out, 0, 1), layout, cfg, schedule, worker=0, quota=cfg.n_samples,
+                          on_sample=counted)
+        return _finalize(out, robot, cfg, header, layout)
 
 
 def babble_worker(
@@ -144,12 +176,13 @@ def babble_worker(
     worker: int,
     quota: int,
     on_sample: Callable[[int], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> int:
     """One worker's babbling loop: its blocks of the schedule, appended to its own record log.
 
     Worker ``w`` of ``cfg.workers`` takes the schedule's blocks w, w + W, w + 2W, ... in order and
-    stops after ``quota`` samples; an existing log is resumed after its last command. Returns the
-    number of samples in the log.
+    stops after ``quota`` samples (or, between commands, when ``should_stop()`` says so); an
+    existing log is resumed after its last command. Returns the number of samples in the log.
     """
     writer = RecordWriter(log_path, layout, cfg.fsync_every)
     records = writer.open()
@@ -166,6 +199,9 @@ def babble_worker(
     try:
         for k in _worker_commands(len(schedule), cfg.block_size, worker, cfg.workers, start):
             if n_done >= quota:
+                break
+            if should_stop is not None and should_stop():
+                log.warning("worker %d: stopping after %d samples (its parent process ended)", worker, n_done)
                 break
             cmd = schedule.command(k)
             res = move_with_feedback(backend, cmd, cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
@@ -189,7 +225,7 @@ def babble_worker(
                 retreat(backend, [*reversed(good), home], cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
     finally:
         writer.close()
-    if n_done < quota:
+    if n_done < quota and not (should_stop is not None and should_stop()):
         log.warning("worker %d ran out of grid after %d of %d samples", worker, n_done, quota)
     return n_done
 
@@ -216,29 +252,56 @@ def _header(cfg: CollectConfig, robot: RobotModel, camera_dict, scene_dict) -> d
     return {"config": cfg.identity(), "robot": robot_manifest(robot), "camera": camera_dict, "scene": scene_dict}
 
 
-def _begin(out: Path, header: dict, backend: RobotBackend) -> tuple[Dataset | None, RecordLayout | None]:
-    """(the finished dataset, None) if ``out`` holds it; else (None, the record layout), ready to babble."""
-    done = _finished_or_check(out, header)
+def _already_collected(out: Path, header: dict) -> Dataset | None:
+    """The finished dataset in ``out`` if it was made with exactly these settings (no lock needed to read it)."""
+    if not (out / "manifest.json").exists():
+        return None
+    ds = load_dataset(out)
+    if _identity(_manifest_header(ds.manifest), with_splits=True) != _identity(header, with_splits=True):
+        return None
+    log.info("%s: already collected (%d samples)", out, len(ds))
+    return ds
+
+
+def _begin(out: Path, header: dict, backend: RobotBackend, cfg: CollectConfig) -> tuple[Dataset | None, RecordLayout | None]:
+    """(the finished dataset, None) if ``out`` holds it; else (None, the record layout), ready to babble.
+
+    Call with the folder's lock held.
+    """
+    done = _finished_or_check(out, header, cfg)
     if done is not None:
         return done, None
+    held = [p.name for p in sorted((out / "collection").glob("*.rec")) if file_is_held(p)]
+    if held:
+        raise RunFolderBusyError(f"{out / 'collection'}: {', '.join(held)} still held by a live process (a worker of an "
+                                 "earlier collection?); stop it before collecting again")
     first = backend.capture()
     layout = RecordLayout(first.rgb.shape[0], first.rgb.shape[1], first.ground_truth is not None)
     atomic_write_json(out / "collection" / "collect.json", header | {"layout": layout.to_dict()})
     return None, layout
 
 
-def _finished_or_check(out: Path, header: dict) -> Dataset | None:
-    """The finished dataset in ``out`` if it matches ``header``; None if there is work to do.
+def _manifest_header(m: dict) -> dict:
+    return {"config": m["collection"]["config"], "robot": m["robot"], "scene": m["scene"], "camera": m["camera"]}
+
+
+def _finished_or_check(out: Path, header: dict, cfg: CollectConfig) -> Dataset | None:
+    """The finished dataset in ``out`` if it matches ``header`` (re-split if only the split
+    fractions differ); None if there is work to do.
 
     Refuses (:class:`CollectionMismatchError`) a finished or unfinished collection made differently.
     """
     want = _identity(header)
     if (out / "manifest.json").exists():
         ds = load_dataset(out)
-        m = ds.manifest
-        have = _identity({"config": m["collection"]["config"], "robot": m["robot"], "scene": m["scene"], "camera": m["camera"]})
+        have = _identity(_manifest_header(ds.manifest))
         if have != want:
             raise CollectionMismatchError(f"{out} already holds a finished dataset made differently ({_differences(have, want)})")
+        old = {k: ds.manifest["collection"]["config"].get(k) for k in SPLIT_FIELDS}
+        new = {k: getattr(cfg, k) for k in SPLIT_FIELDS}
+        if old != new:
+            log.warning("%s: re-splitting the finished dataset (%s there, %s asked)", out, old, new)
+            return resplit_dataset(out, cfg.test_fraction, cfg.val_fraction)
         log.info("%s: already collected (%d samples)", out, len(ds))
         return ds
     head_path = out / "collection" / "collect.json"
@@ -254,9 +317,14 @@ def _finished_or_check(out: Path, header: dict) -> Dataset | None:
     return None
 
 
-def _identity(header: dict) -> str:
-    """What must agree between a collection and its resumption: config, robot, scene, camera."""
-    keep = {"config": header.get("config"), "robot": (header.get("robot") or {}).get("urdf_sha256"),
+def _identity(header: dict, with_splits: bool = False) -> str:
+    """What must agree between a collection and its resumption: config (but the split fractions,
+    unless ``with_splits``), robot, scene, camera."""
+    config = dict(header.get("config") or {})
+    if not with_splits:
+        for k in SPLIT_FIELDS:
+            config.pop(k, None)
+    keep = {"config": config, "robot": (header.get("robot") or {}).get("urdf_sha256"),
             "scene": header.get("scene"), "camera": header.get("camera")}
     return json.dumps(keep, sort_keys=True)
 
@@ -278,6 +346,11 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
     for w in range(cfg.workers):
         records += scan(_log_path(out, w, cfg.workers), layout)[0]
     records.sort(key=lambda r: r.command_index)
+    indices = np.array([r.command_index for r in records], dtype=np.int64)
+    if len(indices) and np.any(np.diff(indices) == 0):
+        dup = sorted(set(indices[1:][np.diff(indices) == 0].tolist()))
+        raise CorruptFileError(out / "collection", f"{len(dup)} commands were recorded twice (e.g. {dup[:5]}): two runs "
+                               "wrote this collection at once; it cannot be finished safely, collect it again in a new folder")
     samples = [r for r in records if r.kind == KIND_SAMPLE]
     collisions = [r for r in records if r.kind == KIND_COLLISION]
     n = len(samples)
@@ -311,6 +384,10 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
     write_dataset(out, manifest, robot, arrays)
     background, body, ee = segment_frames(arrays["rgb"], cfg.segmentation)
     write_segmentation(out, background, body, ee, cfg.segmentation.to_dict())
+    for cut in sorted((out / "collection").glob("*.damaged-at-*")):  # what a damaged log lost: kept for inspection
+        (out / "damaged_records").mkdir(exist_ok=True)
+        shutil.move(cut, out / "damaged_records" / cut.name)
+        log.warning("%s: kept %s, the bytes cut off a damaged record log", out, out / "damaged_records" / cut.name)
     shutil.rmtree(out / "collection")
     return load_dataset(out)
 
@@ -345,24 +422,49 @@ def collect_in_sim(
     if cfg.workers == 1:
         with SimBackend(robot, scene) as sim:
             return collect(sim, robot, out, cfg, sim.camera.to_dict(), sim.scene.to_dict(), progress=progress)
-    with SimBackend(robot, scene) as sim:
+    with ExitStack() as stack:
+        sim = stack.enter_context(SimBackend(robot, scene))
         header = _header(cfg, robot, sim.camera.to_dict(), sim.scene.to_dict())
-        done, layout = _begin(out, header, sim)
-    if done is not None:
-        return done
-    _run_sim_workers(robot, scene, out, cfg, layout, progress)
-    return _finalize(out, robot, cfg, header, layout)
+        done = _already_collected(out, header)
+        if done is not None:
+            return done
+        stack.enter_context(run_lock(out, "collect"))
+        done, layout = _begin(out, header, sim, cfg)
+        if done is not None:
+            return done
+        _run_sim_workers(robot, scene, out, cfg, layout, progress)
+        return _finalize(out, robot, cfg, header, layout)
 
 
-def _sim_worker(robot, scene, out, cfg, layout, worker, quota, queue) -> None:
+def _watch_parent(parent_pid: int, grace_s: float = 10.0) -> threading.Event:
+    """An event set when this process's parent dies; ``grace_s`` later the process exits anyway.
+
+    A worker checks it between commands and stops cleanly (its log closed and flushed); the hard
+    exit is for a worker stuck elsewhere, whose partial last record the next run drops.
+    """
+    orphaned = threading.Event()
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.2)
+        orphaned.set()
+        time.sleep(grace_s)
+        os._exit(3)
+
+    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
+    return orphaned
+
+
+def _sim_worker(robot, scene, out, cfg, layout, worker, quota, queue, parent_pid) -> None:
     """Entry point of one collection process: reports progress and errors through ``queue``."""
     from .sim import SimBackend
 
+    orphaned = _watch_parent(parent_pid)
     try:
         schedule = cfg.make_schedule(robot.limits_deg)
         with SimBackend(robot, scene) as sim:
             n = babble_worker(sim, robot, _log_path(out, worker, cfg.workers), layout, cfg, schedule, worker, quota,
-                              on_sample=lambda n: queue.put(("progress", worker, n)))
+                              on_sample=lambda n: queue.put(("progress", worker, n)), should_stop=orphaned.is_set)
         queue.put(("done", worker, n))
     except BaseException as exc:  # the parent reports it; the log keeps what was collected
         queue.put(("error", worker, f"{type(exc).__name__}: {exc}"))
@@ -375,7 +477,7 @@ def _run_sim_workers(robot, scene, out, cfg, layout, progress) -> None:
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     quotas = _quotas(cfg.n_samples, cfg.workers)
-    procs = [ctx.Process(target=_sim_worker, args=(robot, scene, out, cfg, layout, w, quotas[w], q), daemon=True)
+    procs = [ctx.Process(target=_sim_worker, args=(robot, scene, out, cfg, layout, w, quotas[w], q, os.getpid()), daemon=True)
              for w in range(cfg.workers)]
     counts, finished, errors = [0] * cfg.workers, set(), []
     try:

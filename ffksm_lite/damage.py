@@ -114,6 +114,7 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     from .ik import run_spiral
     from .query import EndEffectorConfig, EndEffectorModel
     from .robots import load_robot
+    from .selfmodel import require_same_setup
     from .shipped import load_shipped, shipped_dir
     from .train import TrainConfig, load_checkpoint, train
 
@@ -126,6 +127,10 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
                                CollectConfig(n_samples=n_undamaged, seed=21 + seed, workers=2), progress=progress)
     damaged = collect_in_sim(arm3, work / "datasets" / f"arm3_n{damaged_samples}_s{22 + seed}",
                              CollectConfig(n_samples=damaged_samples, seed=22 + seed, workers=2), progress=progress)
+    # the camera must be the models' own; the robot differs on purpose (that is the damage)
+    for ds, allowed in ((undamaged, ()), (damaged, ("robot",))):
+        for sm in (body, ee_sm):
+            require_same_setup(sm, ds, "damage experiment", allow=allowed)
     d_test = damaged.indices("test")
     if len(d_test) < stream_frames or max(sizes) > len(damaged.indices("train")):
         raise ValueError(f"{damaged.path}: too few frames for stream_frames={stream_frames} and sizes={sizes}")
@@ -153,7 +158,8 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     for n in sizes:
         cfg = TrainConfig(steps=steps, eval_every=max(steps // 8, 10), eval_images=32, restart_check_step=0, warmup_steps=min(100, steps // 4))
         folder = work / "recovery" / f"body_n{n}"
-        sm = train(damaged, folder, cfg, init_from=shipped_dir() / "arm2_body" / "model.pt", progress=progress, train_images=n)
+        sm = train(damaged, folder, cfg, init_from=shipped_dir() / "arm2_body" / "model.pt", progress=progress, train_images=n,
+                   allow_mismatch=("robot",))
         hist = load_json_history(folder)
         mse = float(divergence(sm, damaged.angles_deg[scored], damaged.body_mask[scored]).mean())
         recovery[n] = {"test_mse": mse, "ratio_to_undamaged": mse / undamaged_mse, "curve": hist}
@@ -164,7 +170,8 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     cfg = TrainConfig(steps=steps, target="ee", eval_every=max(steps // 4, 10), eval_images=32, restart_check_step=0,
                       warmup_steps=min(100, steps // 4))
     ee_folder = work / "recovery" / f"ee_n{n_ee}"
-    train(damaged, ee_folder, cfg, init_from=shipped_dir() / "arm2_ee" / "model.pt", progress=progress, train_images=n_ee)
+    train(damaged, ee_folder, cfg, init_from=shipped_dir() / "arm2_ee" / "model.pt", progress=progress, train_images=n_ee,
+          allow_mismatch=("robot",))
     ee_after = load_checkpoint(ee_folder)
     spiral_before = run_spiral(EndEffectorModel(ee_sm, EndEffectorConfig(threshold_ee)), arm3, spiral_points, progress=progress)
     spiral_after = run_spiral(EndEffectorModel(ee_after, EndEffectorConfig(threshold_ee)), arm3, spiral_points, progress=progress)

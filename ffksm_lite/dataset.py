@@ -5,7 +5,8 @@ A finished dataset folder holds::
     manifest.json      what it is (format, robot, camera, image size, collection config, seed,
                        splits, segmentation method and thresholds, package version) and the
                        SHA-256 of every other file; written last, atomically
-    robot.urdf         the exact robot description the data came from
+    robot.urdf         the exact robot description the data came from (its mesh files copied into
+                       meshes/ and referenced there, so that the folder is self-contained)
     arrays.npz         angles_deg (N, 4) reached, angles_cmd_deg (N, 4) commanded,
                        rgb (N, H, W, 3) uint8, split (N,) 0/1/2 = train/val/test,
                        command_index (N,), collisions_cmd_deg (M, 4) dropped commands,
@@ -14,8 +15,9 @@ A finished dataset folder holds::
 
 While a collection runs the folder holds ``collection/`` (an append-only record log, see
 :mod:`ffksm_lite.records`) and no manifest, so nothing half-made can load: :func:`load_dataset`
-refuses a folder without a manifest, a file whose checksum does not match, or arrays with wrong
-shapes, with an error naming the file.
+refuses a folder without a manifest, a manifest that lacks an entry or a checksum, a file whose
+checksum does not match, arrays with wrong shapes, split codes other than 0/1/2, or angles outside
+the robot's limits (plus the capture tolerance), with one error naming the file.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from . import __version__
 from .camera import PinholeCamera
 from .io import atomic_write_bytes, atomic_write_json, atomic_write_text, read_json, sha256_file
 from .records import CorruptFileError
-from .urdf import RobotModel, parse_urdf
+from .urdf import RobotModel, parse_urdf, portable_urdf
 
 __all__ = [
     "FORMAT",
@@ -43,6 +45,7 @@ __all__ = [
     "load_dataset",
     "write_dataset",
     "write_segmentation",
+    "resplit_dataset",
     "assign_splits",
     "robot_manifest",
 ]
@@ -87,7 +90,7 @@ class Dataset:
     def robot(self) -> RobotModel:
         r = self.manifest["robot"]
         text = (self.path / "robot.urdf").read_text(encoding="utf-8")
-        return parse_urdf(text, source=str(self.path / "robot.urdf"), ee_link=r["ee_link"])
+        return parse_urdf(text, source=str(self.path / "robot.urdf"), ee_link=r["ee_link"], base_dir=self.path)
 
     @property
     def image_shape(self) -> tuple[int, int]:
@@ -156,7 +159,8 @@ def write_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: d
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     _check_arrays(arrays, path / "arrays.npz")
-    atomic_write_text(path / "robot.urdf", robot.urdf_text)
+    urdf_text, mesh_files = portable_urdf(robot, path)
+    atomic_write_text(path / "robot.urdf", urdf_text)
     atomic_write_bytes(path / "arrays.npz", _npz_bytes(arrays))
     man = dict(manifest)
     man.update(
@@ -168,11 +172,27 @@ def write_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: d
         n_samples=int(len(arrays["angles_deg"])),
         splits={k: int((arrays["split"] == v).sum()) for k, v in SPLITS.items()} | {"seed": manifest.get("splits_seed")},
         ground_truth="gt_body" in arrays,
-        files={"robot.urdf": sha256_file(path / "robot.urdf"), "arrays.npz": sha256_file(path / "arrays.npz")},
+        files={"robot.urdf": sha256_file(path / "robot.urdf"), "arrays.npz": sha256_file(path / "arrays.npz")}
+        | {f: sha256_file(path / f) for f in mesh_files},
         segmentation=None,
     )
+    _check_angle_range(arrays["angles_deg"], man, path / "arrays.npz")
     atomic_write_json(path / "manifest.json", man)
     return path
+
+
+def resplit_dataset(path: str | Path, test_fraction: float, val_fraction: float) -> "Dataset":
+    """Assign a finished dataset's samples to train / val / test anew (same seed, other fractions)."""
+    path = Path(path)
+    man = _read_manifest(path)
+    a = _load_npz(path / "arrays.npz", man["files"]["arrays.npz"], True)
+    a["split"] = assign_splits(len(a["angles_deg"]), test_fraction, val_fraction, man["splits"].get("seed"))
+    atomic_write_bytes(path / "arrays.npz", _npz_bytes(a))
+    man["files"]["arrays.npz"] = sha256_file(path / "arrays.npz")
+    man["splits"] = {k: int((a["split"] == v).sum()) for k, v in SPLITS.items()} | {"seed": man["splits"].get("seed")}
+    man["collection"]["config"] |= {"test_fraction": test_fraction, "val_fraction": val_fraction}
+    atomic_write_json(path / "manifest.json", man)
+    return load_dataset(path)
 
 
 def write_segmentation(path: str | Path, background: np.ndarray, body: np.ndarray, ee: np.ndarray, config: dict) -> None:
@@ -203,13 +223,69 @@ def _read_manifest(path: Path) -> dict:
         raise CorruptFileError(mpath, str(exc)) from exc
     if not isinstance(man, dict) or man.get("format") != FORMAT:
         raise CorruptFileError(mpath, f"not an {FORMAT} manifest (format={man.get('format') if isinstance(man, dict) else None!r})")
+    _check_manifest(man, mpath)
     return man
 
 
-def _load_npz(path: Path, expected_sha: str | None, verify: bool) -> dict[str, np.ndarray]:
+_MANIFEST_KEYS = {
+    "robot": ("name", "ee_link", "joint_names", "limits_deg", "J_world", "yaw_axis_world", "pitch_axis_world"),
+    "camera": ("width", "height", "fx", "fy", "cx", "cy", "T_world_cam"),
+    "image": ("height", "width"),
+    "files": ("robot.urdf", "arrays.npz"),
+    "splits": (),
+    "collection": ("config",),
+    "n_samples": None,
+}
+
+
+def _check_manifest(man: dict, mpath: Path) -> None:
+    """Every entry the book reads is there and of the right kind; else one error naming it."""
+    for key, inner in _MANIFEST_KEYS.items():
+        if key not in man:
+            raise CorruptFileError(mpath, f"lacks the entry {key!r}")
+        if inner is None:
+            continue
+        if not isinstance(man[key], dict):
+            raise CorruptFileError(mpath, f"entry {key!r} is a {type(man[key]).__name__}, expected an object")
+        missing = [k for k in inner if k not in man[key]]
+        if missing:
+            what = "checksum of" if key == "files" else "entry"
+            raise CorruptFileError(mpath, f"lacks the {what} {', '.join(f'{key}.{k}' for k in missing)}")
+    if not isinstance(man["n_samples"], int) or man["n_samples"] < 1:
+        raise CorruptFileError(mpath, f"n_samples is {man['n_samples']!r}, expected a positive integer")
+    cam, img = man["camera"], man["image"]
+    if (cam["height"], cam["width"]) != (img["height"], img["width"]):
+        raise CorruptFileError(mpath, f"the camera is {cam['width']}x{cam['height']} but the images are {img['width']}x{img['height']}")
+    if man.get("segmentation") is not None and "segmentation.npz" not in man["files"]:
+        raise CorruptFileError(mpath, "lacks the checksum of files.segmentation.npz (the dataset is segmented)")
+    limits = np.asarray(man["robot"]["limits_deg"], dtype=float)
+    if limits.shape != (4, 2) or not np.all(limits[:, 0] < limits[:, 1]):
+        raise CorruptFileError(mpath, f"robot.limits_deg is {man['robot']['limits_deg']!r}, expected 4 [lower, upper] pairs")
+
+
+def _angle_margin_deg(man: dict) -> float:
+    """How far outside its limits a recorded angle may lie: the capture tolerance of the collection
+    (a reading is within it of its command, and commands lie within the limits); 1 degree for a
+    dataset that records none (ingested video, whose stills are readings, not commands)."""
+    tol = (man.get("collection") or {}).get("config", {}).get("tol_deg")
+    return float(tol) if isinstance(tol, (int, float)) else 1.0
+
+
+def _check_angle_range(angles_deg: np.ndarray, man: dict, where: Path) -> None:
+    limits = np.asarray(man["robot"]["limits_deg"], dtype=float)
+    margin = _angle_margin_deg(man) + 1e-6
+    below, above = angles_deg < limits[:, 0] - margin, angles_deg > limits[:, 1] + margin
+    bad = np.flatnonzero((below | above).any(axis=1))
+    if len(bad):
+        k = bad[0]
+        raise CorruptFileError(where, f"{len(bad)} samples hold angles outside the robot's limits plus {margin:.2g} deg "
+                               f"(sample {k}: {np.round(angles_deg[k], 2).tolist()} deg, limits {limits.tolist()})")
+
+
+def _load_npz(path: Path, expected_sha: str, verify: bool) -> dict[str, np.ndarray]:
     if not path.exists():
         raise CorruptFileError(path, "listed in the manifest but missing")
-    if verify and expected_sha is not None and sha256_file(path) != expected_sha:
+    if verify and sha256_file(path) != expected_sha:
         raise CorruptFileError(path, "checksum does not match the manifest (the file is damaged or was changed)")
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -234,6 +310,9 @@ def _check_arrays(a: dict[str, np.ndarray], where: Path) -> None:
             raise CorruptFileError(where, f"{k} holds non-finite angles")
     if a["split"].shape != (n,) or a["command_index"].shape != (n,):
         raise CorruptFileError(where, "split/command_index do not have one entry per sample")
+    bad_split = sorted(set(np.unique(a["split"]).tolist()) - set(SPLITS.values()))
+    if bad_split:
+        raise CorruptFileError(where, f"split holds codes {bad_split}; only 0 (train), 1 (val) and 2 (test) exist")
     H, W = rgb.shape[1:3]
     for k in ("gt_body", "gt_ee"):
         if k in a and a[k].shape != (n, H, W):
@@ -248,14 +327,21 @@ def load_dataset(path: str | Path, verify: bool = True) -> Dataset:
     """
     path = Path(path)
     man = _read_manifest(path)
-    files = man.get("files", {})
-    urdf = path / "robot.urdf"
-    if not urdf.exists() or (verify and sha256_file(urdf) != files.get("robot.urdf")):
-        raise CorruptFileError(urdf, "missing or its checksum does not match the manifest")
-    a = _load_npz(path / "arrays.npz", files.get("arrays.npz"), verify)
+    files = man["files"]
+    for name in sorted(set(files) - {"arrays.npz", "segmentation.npz"}):  # robot.urdf and its meshes
+        f = path / name
+        if not f.is_file():
+            raise CorruptFileError(f, "listed in the manifest but missing (a dataset folder must be copied whole)")
+        if verify and sha256_file(f) != files[name]:
+            raise CorruptFileError(f, "its checksum does not match the manifest (the file is damaged or was changed)")
+    a = _load_npz(path / "arrays.npz", files["arrays.npz"], verify)
     _check_arrays(a, path / "arrays.npz")
-    if len(a["angles_deg"]) != man.get("n_samples"):
-        raise CorruptFileError(path / "arrays.npz", f"holds {len(a['angles_deg'])} samples, the manifest says {man.get('n_samples')}")
+    if len(a["angles_deg"]) != man["n_samples"]:
+        raise CorruptFileError(path / "arrays.npz", f"holds {len(a['angles_deg'])} samples, the manifest says {man['n_samples']}")
+    if a["rgb"].shape[1:3] != (man["image"]["height"], man["image"]["width"]):
+        raise CorruptFileError(path / "arrays.npz", f"images are {a['rgb'].shape[2]}x{a['rgb'].shape[1]}, the manifest says "
+                               f"{man['image']['width']}x{man['image']['height']}")
+    _check_angle_range(a["angles_deg"], man, path / "arrays.npz")
     ds = Dataset(
         path=path,
         manifest=man,
@@ -270,7 +356,7 @@ def load_dataset(path: str | Path, verify: bool = True) -> Dataset:
         ee_position_world_m=a.get("ee_position_world_m"),
     )
     if man.get("segmentation") is not None:
-        s = _load_npz(path / "segmentation.npz", files.get("segmentation.npz"), verify)
+        s = _load_npz(path / "segmentation.npz", files["segmentation.npz"], verify)
         n, (H, W) = len(ds), ds.image_shape
         if s.get("body", np.empty(0)).shape != (n, H, W) or s.get("ee", np.empty(0)).shape != (n, H, W):
             raise CorruptFileError(path / "segmentation.npz", f"masks do not have shape ({n}, {H}, {W})")

@@ -34,6 +34,7 @@ from .body import RobotBody
 from .dataset import Dataset
 from .query import EndEffectorConfig, EndEffectorModel, VolumeConfig, chamfer_mm, true_occupancy, volume_query, voxel_iou
 from .segment import mask_iou
+from .selfmodel import require_same_setup
 
 __all__ = ["nearest_neighbour_images", "nearest_neighbour_rendered", "nearest_pose_distance_deg", "training_overlap", "OverlappingTestSetError", "baseline_mse",
            "summarise", "evaluate_model", "Evaluation", "Evaluation3D", "evaluate_3d", "choose_occupancy_threshold",
@@ -158,7 +159,8 @@ def _scores(per_image: dict[str, np.ndarray], iou: np.ndarray) -> dict:
 
 
 def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body", n_images: int | None = None,
-                   n_samples: int = 64, seed: int = 0, split: str | None = "test", allow_overlap: bool = False) -> Evaluation:
+                   n_samples: int = 64, seed: int = 0, split: str | None = "test", allow_overlap: bool = False,
+                   allow_mismatch: tuple[str, ...] = ()) -> Evaluation:
     """OM and the baselines on ``test_ds``'s ``split`` (all its frames if None or if it has none that split).
 
     The baselines draw from ``train_ds``'s train split (its segmented masks, what the model learns
@@ -167,9 +169,20 @@ def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body"
     to every pose of the training run (``train_ds``'s train and validation splits, less the scored
     frames when ``test_ds`` is ``train_ds``, as for ``split="val"``) is measured;
     any within :data:`OVERLAP_TOL_DEG` raises :class:`OverlappingTestSetError` unless ``allow_overlap``.
+    Both datasets must come from the setup the model was trained with (camera, image size, robot;
+    :func:`~ffksm_lite.selfmodel.require_same_setup`), except for what ``allow_mismatch`` names.
     """
     if target not in ("body", "ee"):
         raise ValueError(f"target must be 'body' or 'ee', got {target!r}")
+    if n_images is not None and n_images < 1:
+        raise ValueError(f"n_images must be >= 1 (or None for all), got {n_images}")
+    for ds in {id(test_ds): test_ds, id(train_ds): train_ds}.values():
+        if hasattr(sm, "geometry"):  # a self-model (stand-ins in tests render given images and have no setup)
+            require_same_setup(sm, ds, "evaluate", allow=allow_mismatch)
+        if (ds.body_mask if target == "body" else ds.ee_mask) is None:
+            raise ValueError(f"{ds.path}: not segmented; run `python -m ffksm_lite segment {ds.path}` first")
+    if len(train_ds.indices("train")) == 0:
+        raise ValueError(f"{train_ds.path}: its train split is empty, and the baselines draw from it")
     test_idx = test_ds.indices(split) if split else np.arange(len(test_ds))
     if len(test_idx) == 0:
         test_idx = np.arange(len(test_ds))

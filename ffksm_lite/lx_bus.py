@@ -177,16 +177,44 @@ class LXBus:
     def read_voltage_v(self, servo_id: int) -> float:
         return u16(self.request(servo_id, Command.VIN_READ)) / 1000.0
 
-    def scan(self, ids=range(0, BROADCAST_ID)) -> list[int]:
-        """The ids that answer an id read (one try each, so a silent id costs one timeout)."""
-        found = []
+    def scan(self, ids=range(0, BROADCAST_ID), retries: int | None = None) -> list[int]:
+        """The ids that answer an id read (see :meth:`scan_report`)."""
+        return self.scan_report(ids, retries).found
+
+    def scan_report(self, ids=range(0, BROADCAST_ID), retries: int | None = None) -> "ScanReport":
+        """Which ids answer an id read, each tried up to ``retries`` + 1 times (default: the bus's
+        retries), so that a reply lost on a noisy bus is asked again; a silent id costs that many
+        timeouts. Bad replies (checksum errors, garbled packets, the wrong id) are counted per id."""
+        retries = self.config.retries if retries is None else retries
+        found, bad = [], {}
         for i in ids:
-            try:
-                if self.read_id(i, retries=0) == i:
+            for _ in range(retries + 1):
+                before = self.stats["bad_packets"]
+                try:
+                    answered = self.read_id(i, retries=0) == i
+                except ServoBusError as exc:
+                    answered = False
+                    if "reply came from servo" in str(exc):
+                        bad[i] = bad.get(i, 0) + 1
+                if self.stats["bad_packets"] > before:
+                    bad[i] = bad.get(i, 0) + self.stats["bad_packets"] - before
+                if answered:
                     found.append(i)
-            except ServoBusError:
-                pass
-        return found
+                    break
+        return ScanReport(found, bad, retries + 1)
+
+
+@dataclass(frozen=True)
+class ScanReport:
+    """What :meth:`LXBus.scan_report` saw: the ids that answered, bad replies per id, tries per id."""
+
+    found: list[int]
+    bad_replies: dict[int, int]
+    tries_per_id: int
+
+    @property
+    def n_bad(self) -> int:
+        return sum(self.bad_replies.values())
 
 
 class _BadReply(Exception):

@@ -1,6 +1,6 @@
 """``python -m ffksm_lite servo ...``: bring-up tools for a rig's LX servo bus (and the emulator).
 
-    servo scan      --port P                     which ids answer
+    servo scan      --port P [--retries 3]       which ids answer (each tried 1 + retries times; bad replies fail it)
     servo read      --port P [--id N ...]        position, voltage, temperature, torque of each
     servo move      --port P --id N (--ticks T | --deg D --calibration F) [--time-ms 1000] [--hold]
     servo set-id    --port P --id N --new-id M
@@ -14,6 +14,7 @@ ends, also on an error or Ctrl-C; ``move --hold`` keeps the moved servo's torque
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -83,9 +84,16 @@ def run_servo(args: argparse.Namespace) -> int:
 
     with _bus(args) as bus:
         if args.servo_verb == "scan":
-            ids = bus.scan(range(0, args.max_id + 1))
-            print(" ".join(map(str, ids)) if ids else "no servo answered")
-            return 0 if ids else 1
+            rep = bus.scan_report(range(0, args.max_id + 1), args.retries)
+            print(" ".join(map(str, rep.found)) if rep.found else "no servo answered")
+            where = ", ".join(f"id {i}: {n}" for i, n in sorted(rep.bad_replies.items()))
+            print(f"scanned ids 0..{args.max_id}, up to {rep.tries_per_id} tries each: {len(rep.found)} answered, "
+                  f"{rep.n_bad} bad replies{f' ({where})' if where else ''}", file=sys.stderr)
+            if rep.n_bad:
+                print("error: the bus gave bad replies, so a servo may have been missed: check the wiring, the power and the "
+                      "baud rate, or scan again with more --retries", file=sys.stderr)
+                return 1
+            return 0 if rep.found else 1
         if args.servo_verb == "read":
             cal = {j.servo_id: j for j in load_calibration(args.calibration).joints} if args.calibration else {}
             for i in args.id:
@@ -96,13 +104,19 @@ def run_servo(args: argparse.Namespace) -> int:
             return 0
         if args.servo_verb == "move":
             ticks = args.ticks
-            if args.deg is not None:
-                if args.calibration is None:
-                    raise ValueError("--deg needs --calibration (ticks <-> degrees and the joint limits)")
+            if args.deg is not None and args.calibration is None:
+                raise ValueError("--deg needs --calibration (ticks <-> degrees and the joint limits)")
+            if args.calibration is not None:
                 joint = {j.servo_id: j for j in load_calibration(args.calibration).joints}.get(args.id)
                 if joint is None:
                     raise ValueError(f"{args.calibration}: no joint uses servo {args.id}")
-                ticks = joint.to_ticks(args.deg)
+                if args.deg is not None:
+                    ticks = joint.to_ticks(args.deg)
+                else:  # ticks with a calibration: its limits hold too
+                    try:
+                        joint.to_ticks(joint.to_deg(ticks))
+                    except ValueError as exc:
+                        raise ValueError(f"--ticks {ticks}: {exc} ({args.calibration})") from None
             try:
                 bus.move(args.id, ticks, args.time_ms)
                 time.sleep(args.time_ms / 1000.0 + 0.3)

@@ -8,7 +8,12 @@ to ``samples.rec`` as one self-checking record::
 A crash or a pulled cable can only cut the last record short; :func:`scan` finds the last
 complete record, and :meth:`RecordWriter.open` truncates the partial tail before appending, so
 a resumed collection loses at most the sample that was in flight. A damaged record anywhere
-but at the end is refused (:class:`CorruptFileError`), never skipped silently.
+but at the end (a disk fault, an edited file) is never skipped silently: :func:`scan` refuses it
+(:class:`CorruptFileError`), and :meth:`RecordWriter.open`, which resumes a collection, cuts the
+log at the last good record with a warning, keeping every record before the damage and saving
+the cut-off bytes beside the log (``samples.rec.damaged-at-<byte>``); the commands after the cut
+are babbled again. The writer holds an exclusive lock on its log while it is open
+(:func:`~ffksm_lite.runlock.hold_file`), so two processes never append to one log.
 """
 
 from __future__ import annotations
@@ -21,6 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .io import atomic_write_bytes
+from .runlock import hold_file
 
 __all__ = ["CorruptFileError", "RecordLayout", "Record", "RecordWriter", "scan"]
 
@@ -115,37 +123,44 @@ def decode(payload: bytes, layout: RecordLayout) -> Record:
     return Record(kind, idx, cmd, reached, t, rgb, body, ee, ee_pos)
 
 
-def scan(path: str | Path, layout: RecordLayout) -> tuple[list[Record], int, bool]:
-    """Read every complete record; returns (records, bytes of complete records, tail_was_partial).
+def scan(path: str | Path, layout: RecordLayout, stop_at_damage: bool = False) -> tuple[list[Record], int, str]:
+    """Read every complete record; returns (records, bytes of the good records, tail) where tail is
+    "" (the log ends cleanly), "partial" (an interrupted last write) or "damaged".
 
-    A bad record followed by more data is corruption, not an interrupted write, and raises
-    :class:`CorruptFileError`.
+    A bad record followed by more data is corruption, not an interrupted write: it raises
+    :class:`CorruptFileError`, or with ``stop_at_damage`` ends the scan there (tail "damaged").
     """
     path = Path(path)
     data = path.read_bytes() if path.exists() else b""
     records, off = [], 0
     sizes = {_FIXED.size, layout.sample_payload_bytes}
+
+    def damaged(reason: str):
+        if stop_at_damage:
+            return records, off, "damaged"
+        raise CorruptFileError(path, reason)
+
     while off < len(data):
         if len(data) - off < _HEAD.size:
-            return records, off, True
+            return records, off, "partial"
         magic, n, crc = _HEAD.unpack_from(data, off)
         if magic != MAGIC or n not in sizes:
-            raise CorruptFileError(path, f"bad record header at byte {off} (record {len(records)})")
+            return damaged(f"bad record header at byte {off} (record {len(records)})")
         end = off + _HEAD.size + n
         if end > len(data):
-            return records, off, True
+            return records, off, "partial"
         payload = data[off + _HEAD.size : end]
         if zlib.crc32(payload) != crc:
             if end == len(data):
-                return records, off, True
-            raise CorruptFileError(path, f"checksum mismatch in record {len(records)} at byte {off}")
+                return records, off, "partial"
+            return damaged(f"checksum mismatch in record {len(records)} at byte {off}")
         kind = payload[0]
         expected = _FIXED.size if kind == KIND_COLLISION else layout.sample_payload_bytes
         if kind not in (KIND_SAMPLE, KIND_COLLISION) or n != expected:
-            raise CorruptFileError(path, f"record {len(records)} at byte {off} has kind {kind} and {n} bytes, expected {expected}")
+            return damaged(f"record {len(records)} at byte {off} has kind {kind} and {n} bytes, expected {expected}")
         records.append(decode(payload, layout))
         off = end
-    return records, off, False
+    return records, off, ""
 
 
 class RecordWriter:
@@ -157,14 +172,28 @@ class RecordWriter:
         self._since_sync = 0
 
     def open(self) -> list[Record]:
-        """Open for appending; returns the records already there (after dropping a partial tail)."""
-        records, good_bytes, partial = scan(self.path, self.layout)
-        if partial:
-            log.warning("%s: dropping an incomplete last record (an interrupted write) at byte %d", self.path, good_bytes)
+        """Open for appending (holding the log's lock); returns the good records already there,
+        after dropping a partial tail or cutting the log at a damaged record (see the module)."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "ab")
-        self._f.truncate(good_bytes)
-        self._f.seek(good_bytes)
+        f = open(self.path, "ab")
+        try:
+            hold_file(f, str(self.path))
+            records, good_bytes, tail = scan(self.path, self.layout, stop_at_damage=True)
+            if tail == "partial":
+                log.warning("%s: dropping an incomplete last record (an interrupted write) at byte %d", self.path, good_bytes)
+            elif tail == "damaged":
+                with open(self.path, "rb") as r:
+                    r.seek(good_bytes)
+                    cut = atomic_write_bytes(self.path.with_name(f"{self.path.name}.damaged-at-{good_bytes}"), r.read())
+                log.warning("%s: record %d at byte %d is damaged; the log is cut there: the %d records before it are kept, "
+                            "the %d bytes from it on are saved in %s, and the commands after the cut are babbled again",
+                            self.path, len(records), good_bytes, len(records), cut.stat().st_size, cut.name)
+            f.truncate(good_bytes)
+            f.seek(good_bytes)
+        except BaseException:
+            f.close()
+            raise
+        self._f = f
         return records
 
     def append(self, rec: Record) -> None:

@@ -7,6 +7,7 @@ in the joint angles. ``render_rays`` is the training path (a batch of rays from 
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +18,9 @@ from .model import FFKSM, density_from_raw
 from .rays import RayGrid, sample_along, world_to_virtual_torch
 from .render import RENDERERS
 
-__all__ = ["Geometry", "SelfModel"]
+__all__ = ["Geometry", "SelfModel", "SetupMismatchError", "setup_of_dataset", "setup_differences", "require_same_setup"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -54,6 +57,7 @@ class SelfModel:
         self.geometry = geometry
         self.renderer = renderer
         self.device = torch.device(device)
+        self.trained_on: dict | None = None  # the setup of its training data (setup_of_dataset), when known
         self.grid = RayGrid.from_camera(geometry.camera, geometry.J_world, model.config.reach_m)
         for name in ("origin", "directions", "t_near", "t_far", "hits"):
             setattr(self.grid, name, getattr(self.grid, name).to(self.device))
@@ -138,3 +142,65 @@ class SelfModel:
         Xv = world_to_virtual_torch(X_world, angles_rad, self.J, self.yaw_axis, self.pitch_axis)
         vis, raw = self.model.points(Xv, self.model.image_bias(angles_rad[:, 2:4]))
         return vis * density_from_raw(raw)
+
+
+class SetupMismatchError(ValueError):
+    """A self-model paired with data from another camera, image size or robot; the message says what differs."""
+
+
+def setup_of_dataset(ds) -> dict:
+    """What a self-model learns to be true of its training data: the camera (intrinsics, pose, image
+    size) and the robot (name and the checksum of its description)."""
+    r = ds.manifest["robot"]
+    return {"camera": ds.manifest["camera"], "robot": {"name": r["name"], "urdf_sha256": r.get("urdf_sha256")}}
+
+
+def _numbers_differ(a, b, tol: float = 1e-6) -> bool:
+    try:
+        return not np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), atol=tol, rtol=0)
+    except (TypeError, ValueError):
+        return a != b
+
+
+def setup_differences(sm: SelfModel, ds) -> dict[str, str]:
+    """How ``ds``'s setup differs from the one ``sm`` was trained with: {"camera" | "image" | "robot": what}.
+
+    The camera and image size are compared with the model's own geometry (every checkpoint has it),
+    the robot with what the checkpoint recorded of its training data (its name, and the checksum of
+    its description where recorded), and the robot's pivot J and first two axes with the geometry.
+    """
+    out = {}
+    mine, theirs = sm.geometry.camera.to_dict(), ds.manifest["camera"]
+    if (mine["width"], mine["height"]) != (theirs["width"], theirs["height"]):
+        out["image"] = f"images of {mine['width']}x{mine['height']} in training, {theirs['width']}x{theirs['height']} here"
+    keys = [k for k in ("fx", "fy", "cx", "cy", "T_world_cam") if _numbers_differ(mine[k], theirs[k])]
+    if keys:
+        out["camera"] = f"camera {', '.join(keys)} differ from the training camera's (e.g. {keys[0]}: {mine[keys[0]]} there, {theirs[keys[0]]} here)"
+    r = ds.manifest["robot"]
+    geo = [k for k in ("J_world", "yaw_axis_world", "pitch_axis_world") if _numbers_differ(getattr(sm.geometry, k), r[k])]
+    robot = (sm.trained_on or {}).get("robot") or {}
+    why = []
+    if robot.get("name") and robot["name"] != r["name"]:
+        why.append(f"trained on {robot['name']!r}, this is {r['name']!r}")
+    elif robot.get("urdf_sha256") and r.get("urdf_sha256") and robot["urdf_sha256"] != r["urdf_sha256"]:
+        why.append(f"robot {r['name']!r} has another description than in training (URDF checksum differs)")
+    if geo:
+        why.append(f"{', '.join(geo)} differ")
+    if why:
+        out["robot"] = "; ".join(why)
+    return out
+
+
+def require_same_setup(sm: SelfModel, ds, where: str, allow: tuple[str, ...] = ()) -> dict[str, str]:
+    """Refuse (:class:`SetupMismatchError`) to pair ``sm`` with ``ds`` if their setups differ, except
+    in what ``allow`` names, which is logged as a warning; returns the differences."""
+    diffs = setup_differences(sm, ds)
+    refused = {k: v for k, v in diffs.items() if k not in allow}
+    for k, v in diffs.items():
+        if k in allow:
+            log.warning("%s: %s differs from the model's training data (allowed): %s", where, k, v)
+    if refused:
+        raise SetupMismatchError(f"{where}: the dataset {ds.path} was not taken with the setup the model was trained with "
+                                 f"({'; '.join(refused.values())}); its figures would be wrong. Use data from the same "
+                                 f"setup, or allow it (--allow-mismatch {','.join(refused)})")
+    return diffs

@@ -29,9 +29,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from .io import atomic_write_json, atomic_write_with, read_json
+from .checkpoint import read_checkpoint, save_checkpoint
+from .io import atomic_write_json, read_json
 
 __all__ = ["Recipe", "RECIPES", "ship", "score_shipped", "load_shipped", "shipped_dir", "data_dir", "export_model",
            "write_train_poses", "load_train_poses"]
@@ -106,7 +106,7 @@ def export_model(sm, path: Path, extra: dict) -> Path:
     """Write a self-model's weights, model config and geometry (no optimiser) atomically to ``path``."""
     state = {"model": sm.model.state_dict(), "model_config": sm.model.config.to_dict(), "geometry": sm.geometry.to_dict(),
              "renderer": sm.renderer, **extra}
-    return atomic_write_with(path, lambda f: torch.save(state, f))
+    return save_checkpoint(path, state)
 
 
 def write_train_poses(folder: Path, ds) -> Path:
@@ -134,8 +134,7 @@ def load_train_poses(name: str, root: str | Path | None = None) -> dict[str, np.
 
 def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu"):
     """A shipped self-model and its metrics: ``(SelfModel, metrics dict)``."""
-    from .model import FFKSM, ModelConfig
-    from .selfmodel import Geometry, SelfModel
+    from .train import self_model_from_state
 
     folder = Path(root) if root else shipped_dir()
     path = folder / name / "model.pt"
@@ -143,14 +142,8 @@ def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu")
         known = ", ".join(RECIPES)
         raise FileNotFoundError(f"{path}: no shipped checkpoint {name!r} (known: {known}); make it with "
                                 f"`python -m ffksm_lite ship {name}`")
-    try:
-        state = torch.load(path, map_location=device, weights_only=True)  # tensors and plain data only: no code runs
-        model = FFKSM(ModelConfig.from_dict(state["model_config"]))
-        model.load_state_dict(state["model"])
-    except Exception as exc:
-        raise ValueError(f"{path}: not a readable shipped checkpoint ({exc})") from exc
-    sm = SelfModel(model, Geometry.from_dict(state["geometry"]), state["renderer"], device)
-    return sm, read_json(folder / name / "metrics.json")
+    state = read_checkpoint(path, device, required=("model", "model_config", "geometry", "renderer"))
+    return self_model_from_state(state, path, device), read_json(folder / name / "metrics.json")
 
 
 def ship(name: str, out_root: str | Path | None = None, cache: str | Path = "data/cache", runs: str | Path = "runs/ship",

@@ -16,8 +16,15 @@ central crop only (50x50 of 100x100), and a model that predicts only black at ``
 is re-initialised (``max_restarts`` times).
 
 Runs are resumable: ``run_dir`` holds ``checkpoint.pt`` (written atomically every
-``checkpoint_every`` steps), ``config.json`` and ``metrics.json``; calling :func:`train` again on
-the same folder continues where it stopped. ``python -m ffksm_lite train`` is the command line.
+``checkpoint_every`` steps and every ``checkpoint_every_s`` seconds, whichever comes first, and on
+SIGINT or SIGTERM after the step in flight), ``config.json`` and ``metrics.json``; calling
+:func:`train` again on the same folder continues where it stopped, so no run loses more than one
+interval (an interrupt loses nothing). A rerun with other settings is refused with the settings
+that differ (those that do not change the result, like the checkpoint interval, may change). One
+run per folder: training holds the folder's lock (:mod:`ffksm_lite.runlock`). Checkpoints hold
+tensors and plain data only and load without running code (:mod:`ffksm_lite.checkpoint`); they
+record the camera and robot they were trained with, and a dataset from another setup is refused
+(:func:`~ffksm_lite.selfmodel.require_same_setup`). ``python -m ffksm_lite train`` is the command line.
 
 Many processes: started by ``torchrun`` (``WORLD_SIZE`` > 1 in the environment), the same
 ``train`` joins the process group (NCCL on GPUs, gloo on CPUs) and wraps the renderer in
@@ -32,7 +39,10 @@ from __future__ import annotations
 import logging
 import math
 import os
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -41,12 +51,14 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
+from .checkpoint import CheckpointError, read_checkpoint, save_checkpoint
 from .dataset import Dataset
-from .io import atomic_write_json, atomic_write_with, read_json
+from .io import atomic_write_json, read_json
 from .model import FFKSM, ModelConfig
-from .selfmodel import Geometry, SelfModel
+from .runlock import run_lock
+from .selfmodel import Geometry, SelfModel, require_same_setup, setup_of_dataset
 
-__all__ = ["TrainConfig", "train", "load_checkpoint", "evaluate_mse", "choose_device", "cpu_has_amx"]
+__all__ = ["TrainConfig", "TrainingInterrupted", "train", "load_checkpoint", "evaluate_mse", "choose_device", "cpu_has_amx"]
 
 log = logging.getLogger(__name__)
 
@@ -72,7 +84,8 @@ class TrainConfig:
     seed: int = 0
     eval_every: int = 500
     eval_images: int = 64
-    checkpoint_every: int = 500
+    checkpoint_every: int = 500  # steps between checkpoints ...
+    checkpoint_every_s: float = 300.0  # ... or seconds, whichever comes first
     bf16: str = "auto"  # "auto": bfloat16 matmuls on CPUs with AMX, float32 elsewhere; "on"; "off"
     device: str = "auto"
 
@@ -85,9 +98,71 @@ class TrainConfig:
             raise ValueError("bf16 must be 'auto', 'on' or 'off'")
         if min(self.steps, self.images_per_batch, self.rays_per_image, self.samples_per_ray, self.eval_samples) < 1:
             raise ValueError("steps, batch sizes and sample counts must be >= 1")
+        for name in ("eval_every", "eval_images", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not self.checkpoint_every_s > 0:
+            raise ValueError(f"checkpoint_every_s must be positive, got {self.checkpoint_every_s}")
+        if not (self.lr > 0 and self.lr_final >= 0) or min(self.crop_steps, self.restart_check_step, self.max_restarts,
+                                                            self.warmup_steps) < 0:
+            raise ValueError("lr must be positive; lr_final, warmup_steps, crop_steps, restart_check_step and max_restarts >= 0")
+        if not 0 < self.crop_fraction <= 1:
+            raise ValueError(f"crop_fraction must be in (0, 1], got {self.crop_fraction}")
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    #: fields that change when checkpoints are written or progress is reported, not what is trained
+    NOT_IDENTITY = ("checkpoint_every", "checkpoint_every_s")
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Training stopped by SIGINT or SIGTERM after its checkpoint was saved; rerun to resume."""
+
+    def __init__(self, run_dir: Path, step: int, steps: int, signal_name: str):
+        self.run_dir, self.step, self.signal_name = run_dir, step, signal_name
+        super().__init__(f"training interrupted by {signal_name} at step {step} of {steps}; the checkpoint of step {step} "
+                         f"is saved in {run_dir}: run the same command again to resume there")
+
+
+@contextmanager
+def _stop_requests():
+    """A dict whose "signal" is set by SIGINT or SIGTERM while the block runs (main thread only;
+    elsewhere the signals keep their handlers). The training loop checks it after every step."""
+    req = {"signal": None}
+    if threading.current_thread() is not threading.main_thread():
+        yield req
+        return
+
+    def handler(signum, frame):
+        if req["signal"] is not None:  # a second Ctrl-C while saving: give up at once
+            raise KeyboardInterrupt
+        req["signal"] = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield req
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _config_differences(old: dict, new: dict) -> list[str]:
+    """The settings of ``new`` (config.json entries) that differ from a run folder's ``old`` ones,
+    ignoring :attr:`TrainConfig.NOT_IDENTITY`; a setting the old file lacks counts as its default."""
+    defaults = {"train_config": TrainConfig().to_dict(), "model_config": ModelConfig().to_dict()}
+    diffs = []
+    for key, value in new.items():
+        if isinstance(value, dict) and isinstance(old.get(key), dict):
+            for k in value:
+                if key == "train_config" and k in TrainConfig.NOT_IDENTITY:
+                    continue
+                have = old[key].get(k, defaults.get(key, {}).get(k))
+                if have != value[k]:
+                    diffs.append(f"{key}.{k}: {have!r} there, {value[k]!r} asked")
+        elif old.get(key) != value:
+            diffs.append(f"{key}: {old.get(key)!r} there, {value!r} asked")
+    return diffs
 
 
 def cpu_has_amx() -> bool:
@@ -209,6 +284,7 @@ def evaluate_mse(sm: SelfModel, angles_deg: np.ndarray, masks: np.ndarray, n_sam
 
 def _save(run_dir: Path, sm: SelfModel, opt, step: int, restarts: int, history: list, cfg: TrainConfig, rng_state, extra: dict) -> None:
     state = {
+        "trained_on": sm.trained_on,
         "model": sm.model.state_dict(),
         "model_config": sm.model.config.to_dict(),
         "optimizer": opt.state_dict(),
@@ -220,55 +296,82 @@ def _save(run_dir: Path, sm: SelfModel, opt, step: int, restarts: int, history: 
         "rng": rng_state,
         **extra,
     }
-    atomic_write_with(run_dir / "checkpoint.pt", lambda f: torch.save(state, f))
+    save_checkpoint(run_dir / "checkpoint.pt", state)
     atomic_write_json(run_dir / "metrics.json", {"step": step, "restarts": restarts, "history": history, **extra})
 
 
 def load_checkpoint(path: str | Path, device: str = "cpu") -> SelfModel:
     """A :class:`SelfModel` from a checkpoint written by :func:`train` (a file or its run folder),
-    or from a shipped ``model.pt`` (:mod:`ffksm_lite.shipped`)."""
+    or from a shipped ``model.pt`` (:mod:`ffksm_lite.shipped`); no code from the file runs.
+    :class:`~ffksm_lite.checkpoint.CheckpointError` names the file and what is wrong with it."""
     path = Path(path)
     if path.is_dir():
         path = path / "checkpoint.pt"
+    state = read_checkpoint(path, device, required=("model", "model_config", "geometry"))
+    return self_model_from_state(state, path, device)
+
+
+def self_model_from_state(state: dict, path: Path, device: str | torch.device = "cpu") -> SelfModel:
+    """The :class:`SelfModel` a checkpoint's ``state`` describes (``path`` for the messages)."""
+    if "renderer" in state:
+        renderer = state["renderer"]
+    elif isinstance(state.get("train_config"), dict) and "renderer" in state["train_config"]:
+        renderer = state["train_config"]["renderer"]
+    else:
+        raise CheckpointError(path, "names no renderer (neither 'renderer' nor 'train_config.renderer')")
     try:
-        state = torch.load(path, map_location=device, weights_only=False)
-    except FileNotFoundError:
-        raise
-    except Exception as exc:
-        raise ValueError(f"{path}: not a readable checkpoint ({exc})") from exc
-    model = FFKSM(ModelConfig.from_dict(state["model_config"]))
-    model.load_state_dict(state["model"])
-    renderer = state["renderer"] if "renderer" in state else state["train_config"]["renderer"]
-    return SelfModel(model, Geometry.from_dict(state["geometry"]), renderer, device)
+        model = FFKSM(ModelConfig.from_dict(state["model_config"]))
+        model.load_state_dict(state["model"])
+        geometry = Geometry.from_dict(state["geometry"])
+        sm = SelfModel(model, geometry, renderer, device)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(path, f"its model does not load ({type(exc).__name__}: {str(exc).splitlines()[0]})") from exc
+    sm.trained_on = state.get("trained_on") or ({"robot": {"name": state["robot"]}} if isinstance(state.get("robot"), str) else None)
+    return sm
 
 
 def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, model_config: ModelConfig | None = None,
-          init_from: str | Path | None = None, progress: bool = True, callback=None, train_images: int | None = None) -> SelfModel:
+          init_from: str | Path | None = None, progress: bool = True, callback=None, train_images: int | None = None,
+          allow_mismatch: tuple[str, ...] = ()) -> SelfModel:
     """Train (or resume training) a self-model on ``ds``'s train split; returns it.
 
     ``init_from``: a checkpoint to start from (fine-tuning, e.g. the end-effector model from the
-    whole-body one, or recovery after damage). ``callback(step, loss)`` runs after every step
-    (a notebook can plot with it; an exception from it stops training, the last checkpoint kept).
+    whole-body one, or recovery after damage); it must have been trained with ``ds``'s camera,
+    image size and robot, except for what ``allow_mismatch`` names ("camera", "image", "robot":
+    recovery after damage fine-tunes on a changed robot), which is only warned about.
+    ``callback(step, loss)`` runs after every step (a notebook can plot with it; an exception from
+    it stops training, the last checkpoint kept). SIGINT / SIGTERM stop training after the step in
+    flight, save a checkpoint of that step and raise :class:`TrainingInterrupted`.
     ``train_images``: use only the first N images of the train split (e.g. few post-damage samples).
     """
     cfg = config or TrainConfig()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     dist, device = _join_process_group(cfg.device)
-    progress = progress and dist.main
+    if not dist.main:
+            return _train(ds, run_dir, cfg, dist, device, model_config, init_from, False, callback, train_images, allow_mismatch)
+    with run_lock(run_dir, "train"):
+        return _train(ds, run_dir, cfg, dist, device, model_config, init_from, progress, callback, train_images, allow_mismatch)
+
+
+def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: torch.device, model_config, init_from,
+           progress: bool, callback, train_images, allow_mismatch) -> SelfModel:
     use_bf16 = device.type == "cpu" and (cfg.bf16 == "on" or (cfg.bf16 == "auto" and cpu_has_amx()))
     meta = {"dataset": str(ds.path), "dataset_sha256": ds.manifest["files"]["arrays.npz"], "train_config": cfg.to_dict(),
             "model_config": (model_config or ModelConfig()).to_dict(), "init_from": str(init_from) if init_from else None}
     if train_images is not None:
         meta["train_images"] = int(train_images)
     if (run_dir / "config.json").exists():
-        old = read_json(run_dir / "config.json")
-        if {k: old.get(k) for k in meta} != meta:
-            raise ValueError(f"{run_dir} holds a training run with another configuration or dataset; use another folder")
+        diffs = _config_differences(read_json(run_dir / "config.json"), meta)
+        if diffs:
+            raise ValueError(f"{run_dir} holds a training run with another configuration or dataset ({'; '.join(diffs[:4])}"
+                             f"{'; ...' if len(diffs) > 4 else ''}); run it with its own settings, or use another folder")
+    masks = _targets(ds, cfg.target)
+    if init_from is not None:
+        require_same_setup(load_checkpoint(init_from), ds, f"--init-from {init_from}", allow=allow_mismatch)
     if dist.main:
         atomic_write_json(run_dir / "config.json", {**meta, "processes": dist.world})
 
-    masks = _targets(ds, cfg.target)
     train_idx, val_idx = ds.indices("train"), ds.indices("val")
     if train_images is not None:
         if not 0 < train_images <= len(train_idx):
@@ -286,6 +389,7 @@ def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, m
             sm.renderer = cfg.renderer
         else:
             sm = SelfModel(FFKSM(model_config), geometry, cfg.renderer, device)
+        sm.trained_on = setup_of_dataset(ds)
         renderer = _BatchRenderer(sm)
         if dist.world > 1:
             renderer = nn.parallel.DistributedDataParallel(renderer, device_ids=[device.index] if device.type == "cuda" else None)
@@ -296,27 +400,40 @@ def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, m
     sm, renderer, opt = fresh(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
+    elapsed_s, eval_s = 0.0, 0.0
     if ckpt.exists():
-        state = torch.load(ckpt, map_location=device, weights_only=False)
+        state = read_checkpoint(ckpt, device, required=("model", "optimizer", "step", "restarts", "history", "rng"))
         restarts = state["restarts"]
         sm, renderer, opt = fresh(cfg.seed + restarts)
-        sm.model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
+        try:
+            sm.model.load_state_dict(state["model"])
+            opt.load_state_dict(state["optimizer"])
+            rng.bit_generator.state = state["rng"]["numpy"]
+            gen.set_state(state["rng"]["torch"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise CheckpointError(ckpt, f"does not fit this run ({type(exc).__name__}: {str(exc).splitlines()[0]}); "
+                                  "move it away to start afresh") from exc
         step, history = state["step"], state["history"]
-        rng.bit_generator.state = state["rng"]["numpy"]
-        gen.set_state(state["rng"]["torch"])
+        elapsed_s = state.get("elapsed_s", history[-1]["wall_s"] if history else 0.0)
+        eval_s = state.get("eval_s", history[-1].get("eval_s", 0.0) if history else 0.0)
         log.info("%s: resuming at step %d", run_dir, step)
 
     sampler = RaySampler(masks[train_idx], sm.grid.hits.cpu().numpy(), *sm.image_shape, cfg.crop_fraction)
     angles_all = torch.as_tensor(np.radians(ds.angles_deg), dtype=torch.float32)
     targets_flat = torch.as_tensor(masks.reshape(len(masks), -1))
-    t_start = time.perf_counter() - (history[-1]["wall_s"] if history else 0.0)
+    t_start = time.perf_counter() - elapsed_s
     bar = tqdm(total=cfg.steps, initial=step, desc=f"train {cfg.target}", unit="step", disable=not progress)
     loss_ema = None
     # a short run (fewer steps than the paper's check) checks for all-black halfway instead
     check_step = min(cfg.restart_check_step, cfg.steps // 2) if cfg.restart_check_step else 0
-    eval_s = history[-1].get("eval_s", 0.0) if history else 0.0
-    try:
+    last_save = time.perf_counter()
+
+    def save() -> None:
+        _save(run_dir, sm, opt, step, restarts, history, cfg, {"numpy": rng.bit_generator.state, "torch": gen.get_state()},
+              {"n_parameters": sm.model.n_parameters(), "size_bytes": sm.model.size_bytes(), "bf16": use_bf16,
+               "device": str(device), "elapsed_s": time.perf_counter() - t_start, "eval_s": eval_s})
+
+    with _stop_requests() as stop, bar:
         while step < cfg.steps:
             for g in opt.param_groups:
                 g["lr"] = _lr_at(cfg, step)
@@ -359,10 +476,23 @@ def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, m
                 history.append({"step": step, "wall_s": wall_s, "train_s": wall_s - eval_s, "eval_s": eval_s,
                                 "train_loss": loss_ema, "val_mse": mse})
                 log.info("step %d: val MSE %.5f", step, mse)
-            if dist.main and (step % cfg.checkpoint_every == 0 or step == cfg.steps):
-                _save(run_dir, sm, opt, step, restarts, history, cfg,
-                      {"numpy": rng.bit_generator.state, "torch": gen.get_state()},
-                      {"n_parameters": sm.model.n_parameters(), "size_bytes": sm.model.size_bytes(), "bf16": use_bf16, "device": str(device)})
-    finally:
-        bar.close()
+            stopping = _agree(stop["signal"] is not None, dist, device)
+            due = step % cfg.checkpoint_every == 0 or step == cfg.steps or time.perf_counter() - last_save >= cfg.checkpoint_every_s
+            if dist.main and (due or stopping):
+                save()
+                last_save = time.perf_counter()
+            if stopping:
+                raise TrainingInterrupted(run_dir, step, cfg.steps, stop["signal"] or "another process's signal")
     return sm
+
+
+def _agree(flag: bool, dist: _Dist, device: torch.device) -> bool:
+    """Whether any process of the job has ``flag`` set (the flag itself when alone), so that every
+    process stops after the same step."""
+    if dist.world <= 1:
+        return flag
+    import torch.distributed as tdist
+
+    t = torch.tensor([1.0 if flag else 0.0], device=device)
+    tdist.all_reduce(t, op=tdist.ReduceOp.MAX)
+    return bool(t.item())

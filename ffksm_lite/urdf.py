@@ -22,7 +22,7 @@ import numpy as np
 
 from .transforms import make_T, rot_axis, rpy_to_matrix
 
-__all__ = ["RobotDescriptionError", "Geometry", "Joint", "RobotModel", "load_urdf", "parse_urdf"]
+__all__ = ["RobotDescriptionError", "Geometry", "Joint", "RobotModel", "load_urdf", "parse_urdf", "portable_urdf"]
 
 N_JOINTS = 4
 _PARALLEL_TOL = np.cos(np.radians(1.0))  # axes within 1 degree count as parallel
@@ -88,6 +88,7 @@ class RobotModel:
     J_world: np.ndarray
     yaw_axis_world: np.ndarray
     pitch_axis_world: np.ndarray
+    base_dir: str | None = None  # where relative mesh paths were resolved (None: the text has none)
 
     @property
     def urdf_sha256(self) -> str:
@@ -181,11 +182,7 @@ def parse_urdf(text: str, source: str = "<urdf>", ee_link: str | None = None, ba
         raise fail("no <link> elements")
 
     joints = tuple(_parse_joint(je, links, fail) for je in root.findall("joint"))
-    children = {j.child for j in joints}
-    roots = [n for n in links if n not in children]
-    if len(roots) != 1:
-        raise fail(f"expected one root link, found {roots or 'none (a cycle)'}")
-    root_link = roots[0]
+    root_link = _check_tree(links, joints, fail)
 
     if ee_link is None:
         ee_link = _deepest_link(joints, root_link)
@@ -216,6 +213,7 @@ def parse_urdf(text: str, source: str = "<urdf>", ee_link: str | None = None, ba
         J_world=np.zeros(3),
         yaw_axis_world=np.zeros(3),
         pitch_axis_world=np.zeros(3),
+        base_dir=str(base_dir) if base_dir is not None else None,
     )
     J, yaw_axis, pitch_axis = _check_yaw_pitch(model, movable, fail)
     object.__setattr__(model, "J_world", J)
@@ -270,13 +268,78 @@ def _parse_visual(v, link: str, base_dir: Path | None, fail) -> Geometry:
         fname = shape.get("filename")
         if not fname:
             raise fail(f"{what} mesh has no filename")
-        rel = fname.split("://", 1)[-1]
-        path = Path(rel) if Path(rel).is_absolute() or base_dir is None else base_dir / rel
-        if not path.exists():
-            raise fail(f"{what} mesh file {fname!r} not found (looked at {path})")
+        path = _resolve_mesh(fname, base_dir, what, fail)
         scale = _floats(shape.get("scale"), 3, f"{what} mesh scale", fail, (1.0, 1.0, 1.0))
         return Geometry("mesh", scale, T, rgba, mesh_path=str(path))
     raise fail(f"{what}: unsupported geometry <{shape.tag}>")
+
+
+def _resolve_mesh(fname: str, base_dir: Path | None, what: str, fail) -> Path:
+    rel = fname.split("://", 1)[-1]
+    path = Path(rel) if Path(rel).is_absolute() or base_dir is None else Path(base_dir) / rel
+    if not path.is_file():
+        raise fail(f"{what} mesh file {fname!r} not found (looked at {path})")
+    return path
+
+
+def portable_urdf(robot: RobotModel, dest_dir: str | Path) -> tuple[str, list[str]]:
+    """The robot's URDF with every mesh it uses (visual and collision) copied into
+    ``dest_dir/meshes/`` and its ``filename`` pointing there, relative to ``dest_dir``.
+
+    Returns (the URDF text, the copied files relative to ``dest_dir``). A description without
+    meshes comes back unchanged (its text, and so its checksum, is the same).
+    """
+    import shutil
+
+    root = ET.fromstring(robot.urdf_text)
+    meshes = list(root.iter("mesh"))
+    if not meshes:
+        return robot.urdf_text, []
+    fail = lambda reason: RobotDescriptionError(robot.source, reason)  # noqa: E731
+    base = Path(robot.base_dir) if robot.base_dir else None
+    dest_dir = Path(dest_dir)
+    copied: dict[Path, str] = {}
+    for el in meshes:
+        src = _resolve_mesh(el.get("filename") or "", base, "a <mesh>", fail).resolve()
+        if src not in copied:
+            rel = f"meshes/{len(copied):02d}_{src.name}"
+            (dest_dir / "meshes").mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dest_dir / rel)
+            copied[src] = rel
+        el.set("filename", copied[src])
+    return ET.tostring(root, encoding="unicode") + "\n", list(copied.values())
+
+
+def _check_tree(links: dict, joints, fail) -> str:
+    """The root link of a tree of ``links`` joined by ``joints``; refuses anything else in one line:
+    a link with two parent joints, a cycle, more than one root, links no joint reaches."""
+    parents: dict[str, list[str]] = {}
+    for j in joints:
+        parents.setdefault(j.child, []).append(j.name)
+    twice = {c: names for c, names in parents.items() if len(names) > 1}
+    if twice:
+        c, names = next(iter(twice.items()))
+        raise fail(f"link {c!r} is the child of {len(names)} joints ({', '.join(map(repr, names))}); a robot description "
+                   "must be a tree, every link with at most one parent joint")
+    self_loops = [j.name for j in joints if j.parent == j.child]
+    if self_loops:
+        raise fail(f"joint {self_loops[0]!r} joins link {next(j.parent for j in joints if j.name == self_loops[0])!r} to itself")
+    roots = [n for n in links if n not in parents]
+    if len(roots) != 1:
+        raise fail(f"expected one root link, found {roots or 'none (the joints form a cycle)'}")
+    reached, frontier = {roots[0]}, [roots[0]]
+    by_parent: dict[str, list[str]] = {}
+    for j in joints:
+        by_parent.setdefault(j.parent, []).append(j.child)
+    while frontier:
+        for c in by_parent.get(frontier.pop(), []):
+            if c not in reached:
+                reached.add(c)
+                frontier.append(c)
+    cut_off = sorted(set(links) - reached)
+    if cut_off:
+        raise fail(f"links {cut_off} are not reachable from the root link {roots[0]!r}: the joints form a cycle among them")
+    return roots[0]
 
 
 def _parse_joint(je, links, fail) -> Joint:

@@ -306,10 +306,17 @@ def record_session(backend, commands_deg, out_dir: str | Path, fps: float = 15.0
     ``timeout_s`` (a collision; the next command follows). Every frame is written with its time
     and the joint reading taken with it (the backend's clock from the first frame). The video is
     lossless (FFV1); the files are written under temporary names and renamed when complete.
+    One recording per folder: it holds the folder's lock (:mod:`ffksm_lite.runlock`).
     """
+    from .runlock import run_lock
+
+    with run_lock(out_dir, "record"):
+        return _record_session(backend, commands_deg, Path(out_dir), fps, hold_s, timeout_s, tol_deg, progress)
+
+
+def _record_session(backend, commands_deg, out: Path, fps, hold_s, timeout_s, tol_deg, progress) -> RecordedSession:
     import cv2
 
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     commands = np.asarray(commands_deg, dtype=float).reshape(-1, 4)
     tmp_video = out / "video.part.avi"

@@ -95,7 +95,9 @@ def test_a_partial_last_record_is_dropped_and_recollected(tmp_path, arm2, refere
     _same(collect_in_sim(arm2, out, CFG, progress=False), reference)
 
 
-def test_damage_inside_the_record_log_is_refused(tmp_path, arm2):
+def test_damage_inside_the_record_log_is_cut_off_and_the_collection_resumes(tmp_path, arm2, reference, caplog):
+    """A damaged record with more after it: scan refuses it, a resumed collection keeps every
+    record before it, saves the cut-off bytes, babbles the rest again and finishes (no loop)."""
     out = tmp_path / "ds"
     _interrupted(arm2, out, after=10)
     rec = out / "collection" / "samples.rec"
@@ -104,19 +106,23 @@ def test_damage_inside_the_record_log_is_refused(tmp_path, arm2):
 
     layout = RecordLayout(100, 100, True)
     records, _, _ = scan(rec, layout)
-    first_sample = next(i for i, r in enumerate(records) if r.kind == KIND_SAMPLE)
+    k = next(i for i, r in enumerate(records) if r.kind == KIND_SAMPLE and i >= 4)
     sizes = {KIND_SAMPLE: layout.sample_payload_bytes, KIND_COLLISION: COLLISION_PAYLOAD_BYTES}
-    offset = sum(RECORD_HEADER_BYTES + sizes[r.kind] for r in records[:first_sample])
-    data = bytearray(good)
-    data[offset + RECORD_HEADER_BYTES + 5000] ^= 0xFF  # a pixel of the first sample, with more records after it
-    rec.write_bytes(bytes(data))
-    with pytest.raises(CorruptFileError, match=rf"samples\.rec: checksum mismatch in record {first_sample}"):
-        collect_in_sim(arm2, out, CFG, progress=False)
-    data = bytearray(good)
-    data[offset + 6] ^= 0x10  # its length field: must not pass for a cut-off tail
-    rec.write_bytes(bytes(data))
-    with pytest.raises(CorruptFileError, match=rf"samples\.rec: bad record header at byte {offset}"):
-        collect_in_sim(arm2, out, CFG, progress=False)
+    offset = sum(RECORD_HEADER_BYTES + sizes[r.kind] for r in records[:k])
+    for flip, message in ((RECORD_HEADER_BYTES + 5000, f"checksum mismatch in record {k}"), (6, f"bad record header at byte {offset}")):
+        data = bytearray(good)
+        data[offset + flip] ^= 0x10 if flip == 6 else 0xFF  # a pixel of record k / its length field, records after it
+        rec.write_bytes(bytes(data))
+        with pytest.raises(CorruptFileError, match=rf"samples\.rec: {message}"):
+            scan(rec, layout)
+    kept, good_bytes, tail = scan(rec, layout, stop_at_damage=True)
+    assert tail == "damaged" and len(kept) == k and good_bytes == offset
+    with caplog.at_level("WARNING"):
+        ds = collect_in_sim(arm2, out, CFG, progress=False)
+    assert f"record {k} at byte {offset} is damaged; the log is cut there" in caplog.text
+    _same(ds, reference)
+    saved = out / "damaged_records" / f"samples.rec.damaged-at-{offset}"
+    assert saved.read_bytes() == bytes(data[offset:])
 
 
 def test_resuming_with_another_configuration_is_refused(tmp_path, arm2):
