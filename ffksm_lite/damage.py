@@ -107,6 +107,7 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     (``steps`` each; the validation curve is the divergence on held-out damaged frames), fine-tunes
     the end-effector model on the largest N no bigger than 1000, and runs the spiral on the damaged
     arm with the end-effector model before and after. Returns figures and per-size curves.
+    Every setting is checked before anything is collected.
     """
     from pathlib import Path
 
@@ -118,6 +119,15 @@ def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damage
     from .shipped import load_shipped, shipped_dir
     from .train import TrainConfig, load_checkpoint, train
 
+    if min(steps, stream_frames, spiral_points) < 1 or not sizes or min(sizes) < 1:
+        raise ValueError(f"steps, stream_frames, spiral_points and every size must be >= 1 (got steps={steps}, "
+                         f"stream_frames={stream_frames}, spiral_points={spiral_points}, sizes={tuple(sizes)})")
+    probe = CollectConfig(n_samples=damaged_samples, seed=22 + seed, workers=2)  # checks the counts and splits
+    n_test = int(round(damaged_samples * probe.test_fraction))
+    n_train = damaged_samples - n_test - int(round((damaged_samples - n_test) * probe.val_fraction))
+    if n_test < stream_frames or max(sizes) > n_train:
+        raise ValueError(f"damaged_samples={damaged_samples} gives {n_train} training and {n_test} test frames: too few for "
+                         f"sizes up to {max(sizes)} and stream_frames={stream_frames}")
     work = Path(work_dir)
     body, body_meta = load_shipped("arm2_body")
     ee_sm, ee_meta = load_shipped("arm2_ee")
