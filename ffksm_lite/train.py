@@ -149,10 +149,14 @@ def _stop_requests():
 
 def _config_differences(old: dict, new: dict) -> list[str]:
     """The settings of ``new`` (config.json entries) that differ from a run folder's ``old`` ones,
-    ignoring :attr:`TrainConfig.NOT_IDENTITY`; a setting the old file lacks counts as its default."""
+    ignoring :attr:`TrainConfig.NOT_IDENTITY` and where the dataset lies (its checksum is compared);
+    a setting the old file lacks counts as its default."""
     defaults = {"train_config": TrainConfig().to_dict(), "model_config": ModelConfig().to_dict()}
     diffs = []
     for key, value in new.items():
+        if key == "dataset" and old.get("dataset_sha256") == new.get("dataset_sha256"):
+            continue  # the same data, moved: datasets are self-contained
+
         if isinstance(value, dict) and isinstance(old.get(key), dict):
             for k in value:
                 if key == "train_config" and k in TrainConfig.NOT_IDENTITY:
