@@ -18,45 +18,13 @@ import numpy as np
 import trimesh
 
 from .transforms import apply_T, invert_T
-from .urdf import Geometry, RobotModel
+from .shapes import LinkShape, shape_mesh
+from .urdf import RobotModel
 
-__all__ = ["RobotBody", "geometry_centroid", "geometry_mesh"]
-
-
-def geometry_mesh(g: Geometry, sections: int = 32) -> trimesh.Trimesh:
-    """A trimesh of one link geometry, in the link frame."""
-    if g.kind == "box":
-        m = trimesh.creation.box(extents=g.size_m)
-    elif g.kind == "cylinder":
-        m = trimesh.creation.cylinder(radius=g.size_m[0], height=g.size_m[1], sections=sections)
-    elif g.kind == "sphere":
-        m = trimesh.creation.icosphere(subdivisions=2, radius=g.size_m[0])
-    else:
-        m = trimesh.load(g.mesh_path, force="mesh")
-        m.apply_scale(np.asarray(g.size_m))
-    m.apply_transform(g.T_link_geom)
-    return m
+__all__ = ["RobotBody"]
 
 
-def _volume_and_centroid(g: Geometry) -> tuple[float, np.ndarray]:
-    if g.kind == "box":
-        return float(np.prod(g.size_m)), g.T_link_geom[:3, 3].copy()
-    if g.kind == "cylinder":
-        return float(np.pi * g.size_m[0] ** 2 * g.size_m[1]), g.T_link_geom[:3, 3].copy()
-    if g.kind == "sphere":
-        return float(4 / 3 * np.pi * g.size_m[0] ** 3), g.T_link_geom[:3, 3].copy()
-    m = geometry_mesh(g)
-    return float(abs(m.volume)), np.asarray(m.center_mass)
-
-
-def geometry_centroid(geoms) -> np.ndarray:
-    """Volume-weighted centroid (3,) of several geometries of one link, in the link frame."""
-    vc = [_volume_and_centroid(g) for g in geoms]
-    total = sum(v for v, _ in vc)
-    return sum(v * c for v, c in vc) / total
-
-
-def _inside_primitive(g: Geometry, X_geom: np.ndarray) -> np.ndarray:
+def _inside_primitive(g: LinkShape, X_geom: np.ndarray) -> np.ndarray:
     """Closed-form containment for points already in the geometry's own frame; (N,) bool."""
     if g.kind == "box":
         half = np.asarray(g.size_m) / 2
@@ -77,7 +45,7 @@ class RobotBody:
     @cached_property
     def _mesh_cache(self) -> dict[tuple[str, int], trimesh.Trimesh]:
         return {
-            (link, i): geometry_mesh(g)
+            (link, i): shape_mesh(g)
             for link, geoms in self.model.links.items()
             for i, g in enumerate(geoms)
             if g.kind == "mesh"
@@ -114,7 +82,7 @@ class RobotBody:
             if links is not None and link not in links:
                 continue
             for g in geoms:
-                m = geometry_mesh(g)
+                m = shape_mesh(g)
                 m.apply_transform(poses[link])
                 parts.append(m)
         return trimesh.util.concatenate(parts)

@@ -221,7 +221,7 @@ _CLAIMS = (
           "08_damage_recovery", "recovery re-enables the task", "Fig. 4", 1.0, "paper", 1.0, strict=True),
     # 09: the real robot
     Claim("protocol_example_bytes", "the LX move packet equals the servo manual's example byte for byte (1 = yes)", "higher",
-          "ffksm_lite.lx_protocol.encode (09_real_robot)", target=1.0, target_source="the servo manual", floor=1.0),
+          "ffksm_lite.rig.protocol.encode (09_real_robot)", target=1.0, target_source="the servo manual", floor=1.0),
     Claim("rig_dataset_complete", "the rig filled its dataset and the film gave a sample for most commands (1 = yes)", "higher",
           "rig samples == asked, video samples >= 80% of the filmed commands (09_real_robot)", target=1.0, target_source="book",
           floor=1.0),

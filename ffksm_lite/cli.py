@@ -54,7 +54,7 @@ def _add_transform_args(p: argparse.ArgumentParser) -> None:
 
 
 def _frame_transform(args):
-    from .cameras import FrameTransform
+    from .rig.cameras import FrameTransform
 
     return FrameTransform(tuple(args.crop) if args.crop else None, args.rotate_deg, tuple(args.size) if args.size else None)
 
@@ -69,8 +69,8 @@ def _add_rig_args(p: argparse.ArgumentParser, required: bool) -> None:
 
 
 def _rig_setup(args):
-    from .lx_calibration import load_calibration
-    from .rig import RigSetup, load_camera_model
+    from .rig.calibration import load_calibration
+    from .rig.collect import RigSetup, load_camera_model
 
     if args.port is None or args.calibration is None:
         raise ValueError("a real rig needs --port and --calibration")
@@ -80,7 +80,7 @@ def _rig_setup(args):
 
 def build_parser() -> argparse.ArgumentParser:
     from .collect import CollectConfig
-    from .lx_cli import add_servo_parser
+    from .rig.cli import add_servo_parser
     from .segment import SegmentConfig
     from .sim import SceneConfig
 
@@ -294,7 +294,7 @@ def _cmd_collect(args) -> int:
 
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
     if args.backend == "real":
-        from .rig import collect_on_rig
+        from .rig.collect import collect_on_rig
 
         cfg = CollectConfig(n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
                             seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction, schedule=args.schedule)
@@ -318,9 +318,9 @@ def _cmd_collect(args) -> int:
 def _cmd_record(args) -> int:
     from .babble import BabbleSchedule
     from .io import atomic_write_json
-    from .rig import babbling_limits_deg, camera_model_of, open_rig
+    from .rig.collect import babbling_limits_deg, camera_model_of, open_rig
     from .robots import load_robot
-    from .video import record_session
+    from .rig.video import record_session
 
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
     setup = _rig_setup(args)
@@ -335,9 +335,9 @@ def _cmd_record(args) -> int:
 
 
 def _cmd_ingest(args) -> int:
-    from .rig import load_camera_model
+    from .rig.collect import load_camera_model
     from .robots import load_robot
-    from .video import IngestConfig, ingest_video
+    from .rig.video import IngestConfig, ingest_video
 
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
     transform = _frame_transform(args)
@@ -483,7 +483,7 @@ def _cmd_book(args) -> int:
 
 
 def _cmd_servo(args) -> int:
-    from .lx_cli import run_servo
+    from .rig.cli import run_servo
 
     return run_servo(args)
 
@@ -509,10 +509,10 @@ def _cmd_reproduce(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .cameras import CameraError
+    from .rig.cameras import CameraError
     from .dataset import DatasetNotFinishedError
     from .htmlbook import BookBuildError
-    from .lx_bus import ServoBusError
+    from .rig.bus import ServoBusError
     from .records import CorruptFileError
     from .runlock import RunFolderBusyError
     from .urdf import RobotDescriptionError

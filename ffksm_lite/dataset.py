@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .camera import PinholeCamera
+from .pinhole import PinholeCamera
 from .io import atomic_write_bytes, atomic_write_json, atomic_write_text, read_json, sha256_file
 from .records import CorruptFileError
 from .urdf import RobotModel, parse_urdf, portable_urdf

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .camera import PinholeCamera
+from .pinhole import PinholeCamera
 
 __all__ = ["RayGrid", "rotation_about", "first_two_joints_rotation", "world_to_virtual_torch", "sample_along"]
 

@@ -13,18 +13,18 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .camera import PinholeCamera
+from .pinhole import PinholeCamera
 from .model import FFKSM, density_from_raw
 from .rays import RayGrid, sample_along, world_to_virtual_torch
 from .render import RENDERERS
 
-__all__ = ["Geometry", "SelfModel", "SetupMismatchError", "setup_of_dataset", "setup_differences", "require_same_setup"]
+__all__ = ["ViewGeometry", "SelfModel", "SetupMismatchError", "setup_of_dataset", "setup_differences", "require_same_setup"]
 
 log = logging.getLogger(__name__)
 
 
 @dataclass
-class Geometry:
+class ViewGeometry:
     """Where the model's rays come from: the dataset's camera, the robot's J and first two axes."""
 
     camera: PinholeCamera
@@ -33,7 +33,7 @@ class Geometry:
     pitch_axis_world: np.ndarray
 
     @classmethod
-    def from_dataset(cls, ds) -> "Geometry":
+    def from_dataset(cls, ds) -> "ViewGeometry":
         r = ds.manifest["robot"]
         return cls(ds.camera, np.asarray(r["J_world"]), np.asarray(r["yaw_axis_world"]), np.asarray(r["pitch_axis_world"]))
 
@@ -42,7 +42,7 @@ class Geometry:
                 "yaw_axis_world": self.yaw_axis_world.tolist(), "pitch_axis_world": self.pitch_axis_world.tolist()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Geometry":
+    def from_dict(cls, d: dict) -> "ViewGeometry":
         return cls(PinholeCamera.from_dict(d["camera"]), np.asarray(d["J_world"]), np.asarray(d["yaw_axis_world"]),
                    np.asarray(d["pitch_axis_world"]))
 
@@ -50,7 +50,7 @@ class Geometry:
 class SelfModel:
     """An :class:`~ffksm_lite.model.FFKSM` placed in its camera's world."""
 
-    def __init__(self, model: FFKSM, geometry: Geometry, renderer: str = "om", device: str | torch.device = "cpu"):
+    def __init__(self, model: FFKSM, geometry: ViewGeometry, renderer: str = "om", device: str | torch.device = "cpu"):
         if renderer not in RENDERERS:
             raise ValueError(f"unknown renderer {renderer!r}; choose one of {list(RENDERERS)}")
         self.model = model.to(device)

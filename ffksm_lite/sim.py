@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .backend import Capture, GroundTruth, check_joint_command
-from .camera import PinholeCamera, look_at
+from .pinhole import PinholeCamera, look_at
 from .urdf import RobotDescriptionError, RobotModel
 
 __all__ = ["SceneConfig", "SimBackend", "make_camera"]

@@ -56,7 +56,7 @@ from .dataset import Dataset
 from .io import atomic_write_json, read_json
 from .model import FFKSM, ModelConfig
 from .runlock import run_lock
-from .selfmodel import Geometry, SelfModel, require_same_setup, setup_of_dataset
+from .selfmodel import ViewGeometry, SelfModel, require_same_setup, setup_of_dataset
 
 __all__ = ["TrainConfig", "TrainingInterrupted", "train", "load_checkpoint", "evaluate_mse", "choose_device", "cpu_has_amx"]
 
@@ -326,7 +326,7 @@ def self_model_from_state(state: dict, path: Path, device: str | torch.device = 
     try:
         model = FFKSM(ModelConfig.from_dict(state["model_config"]))
         model.load_state_dict(state["model"])
-        geometry = Geometry.from_dict(state["geometry"])
+        geometry = ViewGeometry.from_dict(state["geometry"])
         sm = SelfModel(model, geometry, renderer, device)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise CheckpointError(path, f"its model does not load ({type(exc).__name__}: {str(exc).splitlines()[0]})") from exc
@@ -384,7 +384,7 @@ def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: to
     if len(train_idx) == 0:
         raise ValueError(f"{ds.path}: empty train split")
     val_idx = val_idx[: cfg.eval_images] if len(val_idx) else train_idx[: cfg.eval_images]
-    geometry = Geometry.from_dataset(ds)
+    geometry = ViewGeometry.from_dataset(ds)
 
     def fresh(seed: int) -> tuple[SelfModel, nn.Module, torch.optim.Optimizer]:
         torch.manual_seed(seed)

@@ -14,15 +14,17 @@ forward kinematics in numpy (tested against pybullet link poses in ``tests/test_
 from __future__ import annotations
 
 import hashlib
+import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .shapes import LinkShape, shapes_centroid
 from .transforms import make_T, rot_axis, rpy_to_matrix
 
-__all__ = ["RobotDescriptionError", "Geometry", "Joint", "RobotModel", "load_urdf", "parse_urdf", "portable_urdf"]
+__all__ = ["RobotDescriptionError", "Joint", "RobotModel", "load_urdf", "parse_urdf", "portable_urdf"]
 
 N_JOINTS = 4
 _PARALLEL_TOL = np.cos(np.radians(1.0))  # axes within 1 degree count as parallel
@@ -35,21 +37,6 @@ class RobotDescriptionError(ValueError):
     def __init__(self, source: str, reason: str):
         self.source, self.reason = source, reason
         super().__init__(f"{source}: {reason}")
-
-
-@dataclass(frozen=True)
-class Geometry:
-    """One visual shape of a link. ``T_link_geom`` places it in the link frame.
-
-    ``kind`` is 'box' (size_m = full extents), 'cylinder' (radius, length along z),
-    'sphere' (radius,) or 'mesh' (``mesh_path``, ``size_m`` = scale per axis).
-    """
-
-    kind: str
-    size_m: tuple[float, ...]
-    T_link_geom: np.ndarray
-    rgba: tuple[float, float, float, float]
-    mesh_path: str | None = None
 
 
 @dataclass(frozen=True)
@@ -81,7 +68,7 @@ class RobotModel:
     urdf_text: str
     root_link: str
     ee_link: str
-    links: dict[str, tuple[Geometry, ...]]
+    links: dict[str, tuple[LinkShape, ...]]
     joints: tuple[Joint, ...]  # every joint of the tree, in file order
     joint_names: tuple[str, ...]
     limits_deg: np.ndarray  # (4, 2)
@@ -136,10 +123,8 @@ class RobotModel:
     @property
     def ee_centroid_link(self) -> np.ndarray:
         """Volume centroid of the end-effector geometry in its link frame (the origin if none)."""
-        from .body import geometry_centroid  # local: body depends on this module
-
         geoms = self.links.get(self.ee_link, ())
-        return geometry_centroid(geoms) if geoms else np.zeros(3)
+        return shapes_centroid(geoms) if geoms else np.zeros(3)
 
 
 def load_urdf(path: str | Path, ee_link: str | None = None) -> RobotModel:
@@ -170,7 +155,7 @@ def parse_urdf(text: str, source: str = "<urdf>", ee_link: str | None = None, ba
     if root.tag != "robot":
         raise fail(f"root element is <{root.tag}>, expected <robot>")
 
-    links: dict[str, tuple[Geometry, ...]] = {}
+    links: dict[str, tuple[LinkShape, ...]] = {}
     for le in root.findall("link"):
         name = le.get("name")
         if not name:
@@ -245,7 +230,7 @@ def _origin(elem, what: str, fail) -> np.ndarray:
     return make_T(rpy_to_matrix(rpy), xyz)
 
 
-def _parse_visual(v, link: str, base_dir: Path | None, fail) -> Geometry:
+def _parse_visual(v, link: str, base_dir: Path | None, fail) -> LinkShape:
     what = f"link {link!r} visual"
     g = v.find("geometry")
     if g is None or len(g) == 0:
@@ -257,20 +242,20 @@ def _parse_visual(v, link: str, base_dir: Path | None, fail) -> Geometry:
         rgba = _floats(mat.find("color").get("rgba"), 4, f"{what} color", fail)
     T = _origin(v, what, fail)
     if shape.tag == "box":
-        return Geometry("box", _floats(shape.get("size"), 3, f"{what} box size", fail), T, rgba)
+        return LinkShape("box", _floats(shape.get("size"), 3, f"{what} box size", fail), T, rgba)
     if shape.tag == "cylinder":
         r = _floats(shape.get("radius"), 1, f"{what} cylinder radius", fail)
         h = _floats(shape.get("length"), 1, f"{what} cylinder length", fail)
-        return Geometry("cylinder", r + h, T, rgba)
+        return LinkShape("cylinder", r + h, T, rgba)
     if shape.tag == "sphere":
-        return Geometry("sphere", _floats(shape.get("radius"), 1, f"{what} sphere radius", fail), T, rgba)
+        return LinkShape("sphere", _floats(shape.get("radius"), 1, f"{what} sphere radius", fail), T, rgba)
     if shape.tag == "mesh":
         fname = shape.get("filename")
         if not fname:
             raise fail(f"{what} mesh has no filename")
         path = _resolve_mesh(fname, base_dir, what, fail)
         scale = _floats(shape.get("scale"), 3, f"{what} mesh scale", fail, (1.0, 1.0, 1.0))
-        return Geometry("mesh", scale, T, rgba, mesh_path=str(path))
+        return LinkShape("mesh", scale, T, rgba, mesh_path=str(path))
     raise fail(f"{what}: unsupported geometry <{shape.tag}>")
 
 
@@ -289,8 +274,6 @@ def portable_urdf(robot: RobotModel, dest_dir: str | Path) -> tuple[str, list[st
     Returns (the URDF text, the copied files relative to ``dest_dir``). A description without
     meshes comes back unchanged (its text, and so its checksum, is the same).
     """
-    import shutil
-
     root = ET.fromstring(robot.urdf_text)
     meshes = list(root.iter("mesh"))
     if not meshes:

@@ -92,7 +92,7 @@ fig = viz.show_images(images, titles, ncols=len(poses_deg), size=2.2, suptitle="
 # The camera is a pinhole model whose intrinsics and pose are written into every dataset, so that
 # the self-model can cast a ray through each pixel. pybullet's headless renderer (TinyRenderer)
 # samples each pixel half a pixel off its centre; the camera model carries that offset in its
-# principal point (`ffksm_lite.camera`, tested by rendering). A point at J lands at the image centre.
+# principal point (`ffksm_lite.pinhole`, tested by rendering). A point at J lands at the image centre.
 
 # %%
 arm2 = robots["arm2"]

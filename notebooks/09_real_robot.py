@@ -20,11 +20,12 @@
 #
 # The paper's arms are four LewanSoul/Hiwonder LX bus servos on one half-duplex serial line,
 # driven from a Jetson Nano, watched by a RealSense camera used as a plain RGB camera. Everything
-# in chapters 1 to 8 ran in pybullet; this chapter runs the *rig* code path: the servo protocol
-# (`ffksm_lite.lx_protocol`), the driver over pyserial (`lx_bus`), the calibration (`lx_calibration`),
-# the arm behind the same backend interface the simulator implements (`lx_backend`), the cameras
-# (`cameras`), the feedback babbling of chapter 1 unchanged (`rig.collect_on_rig`), and the video
-# path (`video`): film the arm while it babbles, log its joints, and turn both into a dataset.
+# in chapters 1 to 8 ran in pybullet; this chapter runs the *rig* code path, the subpackage
+# `ffksm_lite.rig`: the servo protocol (`rig.protocol`), the driver over pyserial (`rig.bus`), the
+# calibration (`rig.calibration`), the arm behind the same backend interface the simulator
+# implements (`rig.arm`), the cameras (`rig.cameras`), the feedback babbling of chapter 1 unchanged
+# (`rig.collect.collect_on_rig`), and the video path (`rig.video`): film the arm while it babbles,
+# log its joints, and turn both into a dataset.
 #
 # Without hardware (the default, `port = None`) the bus is the book's emulator
 # (`emulated://arm2?...`), reached through pyserial exactly like `/dev/ttyUSB0`: it answers the
@@ -55,16 +56,16 @@ from ffksm_lite.babble import UniformSchedule
 from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.collect import CollectConfig
 from ffksm_lite.evaluate import evaluate_model
-from ffksm_lite.lx_bus import LXBus
-from ffksm_lite.lx_calibration import calibrate_at_zero, load_calibration
-from ffksm_lite.lx_protocol import Command, PacketReader, encode, pack_u16
+from ffksm_lite.rig.bus import LXBus
+from ffksm_lite.rig.calibration import calibrate_at_zero, load_calibration
+from ffksm_lite.rig.protocol import Command, PacketReader, encode, pack_u16
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
-from ffksm_lite.rig import RigSetup, collect_on_rig, load_camera_model, open_rig, simulator_truth
+from ffksm_lite.rig.collect import RigSetup, collect_on_rig, load_camera_model, open_rig, simulator_truth
 from ffksm_lite.robots import load_robot
 from ffksm_lite.segment import mask_iou
 from ffksm_lite.train import TrainConfig, train
-from ffksm_lite.video import IngestConfig, ingest_video, record_session
+from ffksm_lite.rig.video import IngestConfig, ingest_video, record_session
 from ffksm_lite.viz import show_images
 
 logging.getLogger("ffksm_lite").setLevel(logging.WARNING)

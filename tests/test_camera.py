@@ -4,7 +4,7 @@ import numpy as np
 import pybullet
 import pytest
 
-from ffksm_lite.camera import PinholeCamera, look_at
+from ffksm_lite.pinhole import PinholeCamera, look_at
 from ffksm_lite.transforms import rot_z
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.cameras import CameraError, EmulatorCamera, FrameTransform, ImageFolderCamera, OpenCVCamera, open_camera
+from ffksm_lite.rig.cameras import CameraError, EmulatorCamera, FrameTransform, ImageFolderCamera, OpenCVCamera, open_camera
 
 
 def _frames(n=4, h=48, w=64):
@@ -36,12 +36,12 @@ def test_image_folder_in_name_order_then_a_clear_end(tmp_path):
     cam = open_camera(str(tmp_path))
     assert isinstance(cam, ImageFolderCamera)
     for f in frames:
-        np.testing.assert_array_equal(cam.grab(), f)
+        np.testing.assert_array_equal(cam.read(), f)
     with pytest.raises(CameraError, match="no more images after 3"):
-        cam.grab()
+        cam.read()
     (tmp_path / "frame_000.png").write_bytes(b"not a png")
     with pytest.raises(CameraError, match="frame_000.png: not a readable image"):
-        ImageFolderCamera(tmp_path).grab()
+        ImageFolderCamera(tmp_path).read()
 
 
 def test_video_file_frames_come_back_as_rgb_and_the_end_is_an_error(tmp_path):
@@ -60,25 +60,25 @@ def test_video_file_frames_come_back_as_rgb_and_the_end_is_an_error(tmp_path):
     writer.release()
     cam = open_camera(str(path))
     assert isinstance(cam, OpenCVCamera)
-    got = [cam.grab() for _ in frames]
+    got = [cam.read() for _ in frames]
     for g, f in zip(got, frames, strict=True):
         assert g.shape == f.shape and np.abs(g.astype(int) - f).mean() < 8  # MJPG is lossy
     k = 2
     assert got[k][18, 20 + 8 * k - 4, 0] > 200 and got[k][18, 20 + 8 * k - 4, 2] < 80  # red stays red: BGR -> RGB undone
     with pytest.raises(CameraError, match="no frame after 3 tries"):
-        cam.grab()
-    cam.close()
+        cam.read()
+    cam.disconnect()
     with pytest.raises(CameraError, match="no such camera device"):
         open_camera(str(tmp_path / "missing.avi"))
 
 
 def test_emulated_camera_renders_the_rig_and_a_dead_camera_is_an_error():
-    from ffksm_lite.lx_backend import ServoArmBackend
-    from ffksm_lite.lx_calibration import paper_calibration
+    from ffksm_lite.rig.arm import ServoArmBackend
+    from ffksm_lite.rig.calibration import paper_calibration
     from ffksm_lite.robots import load_robot
 
     with ServoArmBackend("emulated://arm2", paper_calibration(load_robot("arm2").joint_names)) as arm:
-        frame = EmulatorCamera(arm, transform=FrameTransform(size=(50, 50))).grab()
+        frame = EmulatorCamera(arm, transform=FrameTransform(size=(50, 50))).read()
         assert frame.shape == (50, 50, 3) and frame.dtype == np.uint8 and frame.std() > 0
         with pytest.raises(CameraError, match="no frame after 3 tries"):
-            EmulatorCamera(arm, fail=1.0).grab()
+            EmulatorCamera(arm, fail=1.0).read()

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from ffksm_lite.babble import move_with_feedback
-from ffksm_lite.cameras import EmulatorCamera
-from ffksm_lite.lx_backend import ServoArmBackend
-from ffksm_lite.lx_bus import BusConfig, LXBus, ServoBusError
-from ffksm_lite.lx_calibration import JointCalibration, RigCalibration, load_calibration, paper_calibration
-from ffksm_lite.lx_emulator import Mounting
-from ffksm_lite.lx_protocol import Command, encode
+from ffksm_lite.rig.cameras import EmulatorCamera
+from ffksm_lite.rig.arm import ServoArmBackend
+from ffksm_lite.rig.bus import BusConfig, LXBus, ServoBusError
+from ffksm_lite.rig.calibration import JointCalibration, RigCalibration, load_calibration, paper_calibration
+from ffksm_lite.rig.emulator import Mounting
+from ffksm_lite.rig.protocol import Command, encode
 from ffksm_lite.robots import load_robot
 
 QUICK = BusConfig(timeout_s=0.02, retries=3)
@@ -95,7 +95,7 @@ def test_the_feedback_loop_drives_the_emulated_arm_and_releases_torque_on_exit()
         res = move_with_feedback(arm, target, tol_deg=0.5, timeout_s=3.0, poll_s=0.01)
         assert res.reached, res
         np.testing.assert_allclose(emulator.sim.read_joints_deg(), target, atol=0.6)  # the true joints, not just the readings
-        frame = EmulatorCamera(arm).grab()
+        frame = EmulatorCamera(arm).read()
         assert frame.dtype == np.uint8 and frame.ndim == 3
         with pytest.raises(ValueError, match="outside its limits"):
             arm.command_joints_deg([0.0, 0.0, 95.0, 0.0])

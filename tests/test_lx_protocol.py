@@ -2,7 +2,7 @@
 
 import pytest
 
-from ffksm_lite.lx_protocol import Command, Packet, PacketReader, ProtocolError, checksum, decode, encode, pack_u16, s16
+from ffksm_lite.rig.protocol import Command, Packet, PacketReader, ProtocolError, checksum, decode, encode, pack_u16, s16
 
 
 def test_move_packet_matches_the_manual_example():

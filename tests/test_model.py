@@ -5,11 +5,11 @@ import pytest
 import torch
 
 from ffksm_lite import transforms as tf
-from ffksm_lite.camera import look_at
+from ffksm_lite.pinhole import look_at
 from ffksm_lite.model import FFKSM, ModelConfig, positional_encoding
 from ffksm_lite.rays import RayGrid, sample_along, world_to_virtual_torch
 from ffksm_lite.render import render_om, render_vr, render_vr_at
-from ffksm_lite.selfmodel import Geometry, SelfModel
+from ffksm_lite.selfmodel import ViewGeometry, SelfModel
 
 
 def test_positional_encoding_dimensions_as_in_the_paper():
@@ -90,7 +90,7 @@ def test_rendering_is_differentiable_in_the_joint_angles(small_dataset):
     """Autograd of a rendered pixel with respect to the angles matches central finite differences."""
     torch.manual_seed(1)
     model = FFKSM(ModelConfig(init_density_bias=2.0)).double()  # ReLU(B) alive at the sampled points
-    sm = SelfModel(model, Geometry.from_dataset(small_dataset))
+    sm = SelfModel(model, ViewGeometry.from_dataset(small_dataset))
     sm.grid.directions = sm.grid.directions.double()
     sm.grid.t_near, sm.grid.t_far, sm.grid.origin = sm.grid.t_near.double(), sm.grid.t_far.double(), sm.grid.origin.double()
     sm.J, sm.yaw_axis, sm.pitch_axis = sm.J.double(), sm.yaw_axis.double(), sm.pitch_axis.double()
@@ -140,7 +140,7 @@ def test_training_runs_checkpoints_and_resumes_to_the_same_weights(tmp_path, sma
 
 def test_coarse_to_fine_rendering_equals_rendering_every_pixel(small_dataset):
     """With a compact body (an analytic ball in X'), the fast path renders the same image."""
-    sm = SelfModel(FFKSM(), Geometry.from_dataset(small_dataset))
+    sm = SelfModel(FFKSM(), ViewGeometry.from_dataset(small_dataset))
     centre = torch.tensor([0.03, -0.02, 0.15])
 
     def ball_points(X_virtual, image_bias):

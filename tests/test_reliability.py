@@ -239,7 +239,7 @@ def test_other_settings_are_named_and_other_splits_resplit_a_finished_collection
 
 # 5. servo scan on a noisy bus ----------------------------------------------------------------------
 def test_scan_retries_a_noisy_bus_and_fails_loudly_on_bad_replies(capsys):
-    from ffksm_lite.lx_bus import BusConfig, LXBus
+    from ffksm_lite.rig.bus import BusConfig, LXBus
 
     def single_try(seed):
         with LXBus(f"emulated://arm2?drop=0.3&seed={seed}", BusConfig(timeout_s=0.01, retries=0)) as bus:

@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.cameras import CameraError, EmulatorCamera
+from ffksm_lite.rig.cameras import Camera, CameraBase, CameraError, EmulatorCamera
 from ffksm_lite.collect import CollectConfig, collect
-from ffksm_lite.lx_backend import ServoArmBackend
-from ffksm_lite.lx_bus import ServoBusError
-from ffksm_lite.lx_calibration import load_calibration
+from ffksm_lite.rig.arm import ServoArmBackend
+from ffksm_lite.rig.bus import ServoBusError
+from ffksm_lite.rig.calibration import load_calibration
 from ffksm_lite.records import KIND_SAMPLE, RecordLayout, scan
-from ffksm_lite.rig import RigSetup, collect_on_rig, open_rig, simulator_truth
+from ffksm_lite.rig.collect import RigSetup, collect_on_rig, open_rig, simulator_truth
 from ffksm_lite.robots import load_robot
 from ffksm_lite.segment import mask_iou
-from ffksm_lite.video import IngestConfig, JointLog, ingest_video, read_joint_log, record_session, still_frames
+from ffksm_lite.rig.video import IngestConfig, JointLog, ingest_video, read_joint_log, record_session, still_frames
 
 ROOM = "emulated://arm2?speed=4&clutter=1&lighting=0.05"
 
@@ -58,17 +58,17 @@ def test_a_servo_dying_mid_collection_stops_cleanly_and_the_run_resumes(tmp_path
     np.testing.assert_array_equal(ds.angles_deg[: len(before)], np.stack([r.reached_deg for r in before]))
 
 
-class _FailingCamera:
-    """The emulated camera, until it stops giving frames after ``frames`` grabs."""
+class _FailingCamera(CameraBase):
+    """The emulated camera, until it stops giving frames after ``frames`` reads."""
 
     def __init__(self, backend, frames):
         self.camera, self.left = EmulatorCamera(backend, fail=0.0), frames
 
-    def grab(self):
+    def read(self):
         self.left -= 1
         if self.left < 0:
             raise CameraError("test camera: no frame after 3 tries")
-        return self.camera.grab()
+        return self.camera.read()
 
 
 def test_a_camera_without_frames_stops_collection_with_the_samples_intact(tmp_path, calibration):
@@ -76,6 +76,7 @@ def test_a_camera_without_frames_stops_collection_with_the_samples_intact(tmp_pa
     cfg = CollectConfig(n_samples=10, seed=5)
     with ServoArmBackend("emulated://arm2?speed=4", calibration) as arm:
         arm.camera = _FailingCamera(arm, frames=6)
+        assert isinstance(arm.camera, Camera)
         cam = arm.bus.port.emulator.sim.camera.to_dict()
         with pytest.raises(CameraError, match="no frame"):
             collect(arm, robot, out, cfg, cam, {"kind": "rig"}, progress=False)
@@ -117,7 +118,7 @@ def test_joint_logs_with_errors_name_the_file_and_line(tmp_path):
 
 def test_a_recorded_video_and_joint_log_become_a_dataset_that_matches_the_truth(tmp_path, calibration):
     from ffksm_lite.babble import BabbleSchedule
-    from ffksm_lite.camera import PinholeCamera
+    from ffksm_lite.pinhole import PinholeCamera
 
     robot = load_robot("arm2")
     schedule = BabbleSchedule(robot.limits_deg, 9.0, seed=6)
@@ -152,7 +153,7 @@ def test_collection_rides_through_dropped_and_corrupted_replies(tmp_path, calibr
 
 
 def test_the_emulators_clutter_stands_out_of_every_arms_reach():
-    from ffksm_lite.lx_emulator import CLUTTER
+    from ffksm_lite.rig.emulator import CLUTTER
 
     for (dx, dy), size, _ in CLUTTER:
         nearest = np.hypot(max(abs(dx) - size[0] / 2, 0.0), max(abs(dy) - size[1] / 2, 0.0))

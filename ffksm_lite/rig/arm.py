@@ -1,10 +1,10 @@
 """The real arm behind :class:`~ffksm_lite.backend.RobotBackend`: LX bus servos and a camera.
 
 The babbling and feedback loop (:mod:`ffksm_lite.babble`) drives this class exactly as it drives
-the simulator. Angles go through the rig's calibration (:mod:`ffksm_lite.lx_calibration`), which
+the simulator. Angles go through the rig's calibration (:mod:`ffksm_lite.rig.calibration`), which
 refuses anything outside the joint limits before a byte is sent. Safety: used as a context
 manager, the servos' torque is released and the port closed on exit, on an exception and on
-Ctrl-C; a servo that stops answering raises :class:`~ffksm_lite.lx_bus.ServoBusError` (after the
+Ctrl-C; a servo that stops answering raises :class:`~ffksm_lite.rig.bus.ServoBusError` (after the
 bus's bounded retries), which stops a collection with what it has already written kept.
 """
 
@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backend import Capture, check_joint_command
-from .lx_bus import BusConfig, LXBus, ServoBusError
-from .lx_calibration import RigCalibration
+from ..backend import Capture, check_joint_command
+from .bus import BusConfig, LXBus, ServoBusError
+from .calibration import RigCalibration
 
 __all__ = ["ServoArmConfig", "ServoArmBackend"]
 
@@ -32,7 +32,7 @@ class ServoArmConfig:
 
 
 class ServoArmBackend:
-    """Four calibrated LX servos on one bus, and an optional camera (:mod:`ffksm_lite.cameras`)."""
+    """Four calibrated LX servos on one bus, and an optional camera (:mod:`ffksm_lite.rig.cameras`)."""
 
     def __init__(self, port: str, calibration: RigCalibration, camera=None, config: ServoArmConfig | None = None):
         if len(calibration.joints) != 4:
@@ -58,7 +58,7 @@ class ServoArmBackend:
             raise
 
     def disconnect(self) -> None:
-        """Torque off on every servo (best effort), then close the port."""
+        """Torque off on every servo (best effort), then close the port and disconnect the camera."""
         if self.bus is None:
             return
         try:
@@ -70,6 +70,8 @@ class ServoArmBackend:
         finally:
             self.bus.close()
             self.bus = None
+            if self.camera is not None:
+                self.camera.disconnect()
 
     def __enter__(self) -> "ServoArmBackend":
         self.connect()
@@ -100,7 +102,7 @@ class ServoArmBackend:
     def capture(self) -> Capture:
         if self.camera is None:
             raise RuntimeError("this ServoArmBackend has no camera")
-        rgb = self.camera.grab()
+        rgb = self.camera.read()
         return Capture(rgb, self.read_joints_deg(), self.now_s())
 
     def now_s(self) -> float:

@@ -9,7 +9,7 @@ camera software), log its joints with timestamps, and ingest both. The inputs:
 * the joint log, a CSV with header ``time_s,a0_deg,a1_deg,a2_deg,a3_deg`` (times increasing, in
   seconds; angles in degrees as the servos report them);
 * the camera model (intrinsics and ``T_world_cam`` of the frames after the rig's crop / rotate /
-  resize) and the robot model, as for :mod:`ffksm_lite.rig`.
+  resize) and the robot model, as for :mod:`ffksm_lite.rig.collect`.
 
 :func:`ingest_video` aligns each frame with the log, drops frames taken while the arm moved (any
 joint moving more than ``tol_deg``, the paper's capture tolerance, within ``window_s`` of the
@@ -19,7 +19,7 @@ per reached pose, as the babbling loop takes). The frames' angles are the log in
 frame's time. Background (median), segmentation and splits follow the foundation's rules, and
 the dataset is written like a collected one.
 
-:func:`record_session` is the recording side for a :class:`~ffksm_lite.lx_backend.ServoArmBackend`
+:func:`record_session` is the recording side for a :class:`~ffksm_lite.rig.arm.ServoArmBackend`
 (the emulator included): it babbles with the feedback rule while filming continuously, and
 writes the three files above.
 """
@@ -36,12 +36,12 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .camera import PinholeCamera
+from ..pinhole import PinholeCamera
 from .cameras import CameraError, FrameTransform
-from .dataset import Dataset, assign_splits, load_dataset, write_dataset, write_segmentation
-from .io import atomic_write_text
-from .segment import SegmentConfig, segment_frames
-from .urdf import RobotModel
+from ..dataset import Dataset, assign_splits, load_dataset, write_dataset, write_segmentation
+from ..io import atomic_write_text
+from ..segment import SegmentConfig, segment_frames
+from ..urdf import RobotModel
 
 __all__ = ["JOINT_LOG_HEADER", "JointLog", "read_joint_log", "joint_log_text", "read_frame_times", "IngestConfig",
            "still_frames", "ingest_video", "record_session", "RecordedSession"]
@@ -308,7 +308,7 @@ def record_session(backend, commands_deg, out_dir: str | Path, fps: float = 15.0
     lossless (FFV1); the files are written under temporary names and renamed when complete.
     One recording per folder: it holds the folder's lock (:mod:`ffksm_lite.runlock`).
     """
-    from .runlock import run_lock
+    from ..runlock import run_lock
 
     with run_lock(out_dir, "record"):
         return _record_session(backend, commands_deg, Path(out_dir), fps, hold_s, timeout_s, tol_deg, progress)

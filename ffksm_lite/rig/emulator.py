@@ -1,7 +1,7 @@
 """An emulated LX servo bus: answers the real protocol bytes and drives a pybullet arm.
 
-The driver (:mod:`ffksm_lite.lx_bus`) reaches it through pyserial as ``emulated://ROBOT?options``
-(:mod:`ffksm_lite.protocol_emulated`), so the exact code path of a real rig runs without
+The driver (:mod:`ffksm_lite.rig.bus`) reaches it through pyserial as ``emulated://ROBOT?options``
+(:mod:`ffksm_lite.rig.protocol_emulated`), so the exact code path of a real rig runs without
 hardware. Servo ``k + 1`` turns joint ``k`` of the simulated arm; its horn is mounted with an
 offset and a sign (:class:`Mounting`, like a real arm's, so that a calibration is needed). A move
 command ramps the servo's set point over the commanded time; the simulated motor follows at its
@@ -13,7 +13,7 @@ Fault injection (URL options, seeded): ``drop`` (probability that a reply is los
 (probability that a reply's checksum is wrong), ``dead`` (ids that never answer nor obey), ``echo``
 (the adapter echoes every transmitted byte), ``kill`` ("ID:N": servo ID stops answering after the
 bus has received N packets, a servo that dies mid-run). The room around the arm (for the emulated camera,
-:class:`ffksm_lite.cameras.EmulatorCamera`): ``clutter`` (static boxes behind the arm, out of its
+:class:`ffksm_lite.rig.cameras.EmulatorCamera`): ``clutter`` (static boxes behind the arm, out of its
 reach, that a median background must remove), ``lighting`` (relative amplitude of a slow
 brightness drift), ``noise`` (sensor noise SD in grey levels) and ``nofr`` (probability that a
 camera try returns no frame).
@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .lx_protocol import BROADCAST_ID, TICKS_PER_DEG, Command, PacketReader, encode, pack_u16, u16
+from .protocol import BROADCAST_ID, TICKS_PER_DEG, Command, PacketReader, encode, pack_u16, u16
 
 __all__ = ["Mounting", "EmulatorConfig", "EmulatedServoBus", "CLUTTER"]
 
@@ -91,8 +91,8 @@ class EmulatedServoBus:
     """Bytes in, bytes out: :meth:`receive` takes what the host wrote and returns what the bus answers."""
 
     def __init__(self, config: EmulatorConfig | None = None, clock=time.monotonic):
-        from .robots import load_robot
-        from .sim import SimBackend
+        from ..robots import load_robot
+        from ..sim import SimBackend
 
         self.config = cfg = config or EmulatorConfig()
         self.robot = load_robot(cfg.robot)

@@ -1,12 +1,12 @@
 """pyserial URL handler ``emulated://ROBOT?options``: a serial port wired to an emulated LX servo bus.
 
-:func:`ffksm_lite.lx_bus.open_port` registers this module with pyserial, so the driver opens the
+:func:`ffksm_lite.rig.bus.open_port` registers this module with pyserial, so the driver opens the
 emulator exactly as it opens ``/dev/ttyUSB0``. Options (all optional): ``speed`` (emulated
 seconds per second), ``drop`` and ``corrupt`` (reply fault probabilities), ``dead`` (comma-separated
 servo ids that never answer), ``kill`` (``ID:N``: servo ID goes silent after N packets), ``echo`` (1: echo transmitted bytes, as one-wire adapters do),
 ``seed``, and the emulated camera's room: ``clutter`` (1: static boxes behind the arm), ``lighting``
 (brightness drift amplitude), ``noise`` (sensor noise SD), ``nofr`` (no-frame probability). Example: ``emulated://arm2?drop=0.2&echo=1&seed=3``. The emulator itself is
-:class:`ffksm_lite.lx_emulator.EmulatedServoBus`, reachable as ``port.emulator``.
+:class:`ffksm_lite.rig.emulator.EmulatedServoBus`, reachable as ``port.emulator``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import urllib.parse
 
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
-from .lx_emulator import EmulatedServoBus, EmulatorConfig
+from .emulator import EmulatedServoBus, EmulatorConfig
 
 
 def parse_url(url: str) -> EmulatorConfig:

@@ -1,6 +1,6 @@
 """A driver for an LX bus-servo chain over pyserial (half duplex, 115200 baud).
 
-Every request is one packet (:mod:`ffksm_lite.lx_protocol`); a read waits for the servo's reply
+Every request is one packet (:mod:`ffksm_lite.rig.protocol`); a read waits for the servo's reply
 and validates it (header, length, checksum by the parser; then the replying id, the command and
 the parameter count). A timeout or a bad reply is retried ``retries`` times, then
 :class:`ServoBusError` names the servo, the command and what went wrong. USB adapters for the
@@ -8,7 +8,7 @@ one-wire bus often echo every transmitted byte back: the driver drops any receiv
 to the one it sent, so it works with and without echo and needs no setting for it.
 
 ``port`` is anything pyserial opens: a device (``/dev/ttyUSB0``, ``COM3``) or a URL, including
-the book's emulator (``emulated://arm2``, :mod:`ffksm_lite.protocol_emulated`).
+the book's emulator (``emulated://arm2``, :mod:`ffksm_lite.rig.protocol_emulated`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import logging
 import time
 from dataclasses import dataclass
 
-from .lx_protocol import BROADCAST_ID, REPLY_PARAMS, Command, Packet, PacketReader, encode, pack_u16, s16, u16
+from .protocol import BROADCAST_ID, REPLY_PARAMS, Command, Packet, PacketReader, encode, pack_u16, s16, u16
 
 __all__ = ["ServoBusError", "BusConfig", "LXBus", "open_port"]
 
@@ -47,8 +47,8 @@ def open_port(port: str, config: BusConfig):
     """Open a device path or pyserial URL; ``emulated://`` URLs reach the book's emulator."""
     import serial
 
-    if port.startswith("emulated://") and "ffksm_lite" not in serial.protocol_handler_packages:
-        serial.protocol_handler_packages.append("ffksm_lite")  # pyserial finds ffksm_lite.protocol_emulated
+    if port.startswith("emulated://") and "ffksm_lite.rig" not in serial.protocol_handler_packages:
+        serial.protocol_handler_packages.append("ffksm_lite.rig")  # pyserial finds ffksm_lite.rig.protocol_emulated
     try:
         return serial.serial_for_url(port, baudrate=config.baudrate, timeout=config.timeout_s)
     except (serial.SerialException, ValueError) as exc:

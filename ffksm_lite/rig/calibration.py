@@ -17,8 +17,8 @@ import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .io import atomic_write_json, read_json
-from .lx_protocol import TICKS_PER_DEG
+from ..io import atomic_write_json, read_json
+from .protocol import TICKS_PER_DEG
 
 __all__ = ["JointCalibration", "RigCalibration", "load_calibration", "paper_calibration", "calibrate_at_zero"]
 
@@ -108,7 +108,7 @@ def calibrate_at_zero(bus, joint_names, servo_ids=(1, 2, 3, 4), signs=(1, -1, -1
                       ticks_per_deg: float = TICKS_PER_DEG) -> RigCalibration:
     """Read each servo's position with the arm standing at its zero pose: that is its centre.
 
-    ``bus`` is an open :class:`~ffksm_lite.lx_bus.LXBus`; the caller poses the arm first (``servo
+    ``bus`` is an open :class:`~ffksm_lite.rig.bus.LXBus`; the caller poses the arm first (``servo
     calibrate`` releases the torque and waits for Enter). Signs and limits are the rig's choice.
     """
     lo, hi = limits_deg

@@ -1,8 +1,9 @@
 """Cameras for a real rig: one small interface, several sources, and the per-rig frame transform.
 
-Every camera has ``grab() -> rgb`` ((H, W, 3) uint8, already transformed) and ``close()``, and
-raises :class:`CameraError` (saying which camera and what happened) when no frame comes after
-``retries`` more tries. Sources: :class:`OpenCVCamera` (a device index or path, or a video file,
+Every camera speaks the :class:`Camera` protocol, beside the robot's
+:class:`~ffksm_lite.backend.RobotBackend`: ``connect()``, ``read() -> rgb`` ((H, W, 3) uint8,
+already transformed), ``disconnect()``, and a context manager; ``read`` raises :class:`CameraError`
+(saying which camera and what happened) when no frame comes after ``retries`` more tries. Sources: :class:`OpenCVCamera` (a device index or path, or a video file,
 through OpenCV), :class:`ImageFolderCamera` (a folder of images, in name order) and
 :class:`EmulatorCamera` (the emulated rig's pybullet view, with sensor noise and a fault option).
 :class:`FrameTransform` is the rig's crop, rotation and resize, stored with a dataset so that
@@ -12,11 +13,12 @@ frames of the same rig always come out the same size.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Protocol, runtime_checkable
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CameraError", "FrameTransform", "OpenCVCamera", "ImageFolderCamera", "EmulatorCamera", "open_camera"]
+__all__ = ["Camera", "CameraBase", "CameraError", "FrameTransform", "OpenCVCamera", "ImageFolderCamera", "EmulatorCamera", "open_camera"]
 
 
 class CameraError(RuntimeError):
@@ -65,7 +67,41 @@ class FrameTransform:
         return cls(tuple(d["crop"]) if d.get("crop") else None, int(d.get("rotate_deg", 0)), tuple(d["size"]) if d.get("size") else None)
 
 
-class OpenCVCamera:
+@runtime_checkable
+class Camera(Protocol):
+    """What the rig needs of a camera, beside :class:`~ffksm_lite.backend.RobotBackend`: connect,
+    read one RGB frame (H, W, 3) uint8 after the rig's :class:`FrameTransform`, disconnect; a
+    context manager that connects and disconnects. ``read`` raises :class:`CameraError` (naming the
+    camera) when no frame comes after its retries."""
+
+    def connect(self) -> "Camera": ...
+
+    def read(self) -> np.ndarray: ...
+
+    def disconnect(self) -> None: ...
+
+    def __enter__(self) -> "Camera": ...
+
+    def __exit__(self, *exc) -> None: ...
+
+
+class CameraBase:
+    """connect / disconnect that do nothing and the context manager, for cameras that need no more."""
+
+    def connect(self):
+        return self
+
+    def disconnect(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self.connect()
+
+    def __exit__(self, *exc) -> None:
+        self.disconnect()
+
+
+class OpenCVCamera(CameraBase):
     """A camera device (index or path) or a video file, read with OpenCV; frames converted to RGB."""
 
     def __init__(self, source: int | str, transform: FrameTransform | None = None, retries: int = 2):
@@ -80,7 +116,7 @@ class OpenCVCamera:
             raise CameraError(f"camera {source!r}: cannot open it")
         self.frames_read = 0
 
-    def grab(self) -> np.ndarray:
+    def read(self) -> np.ndarray:
         for _ in range(self.retries + 1):
             ok, bgr = self._cap.read()
             if ok and bgr is not None:
@@ -88,12 +124,17 @@ class OpenCVCamera:
                 return self.transform.apply(self._cv2.cvtColor(bgr, self._cv2.COLOR_BGR2RGB))
         raise CameraError(f"camera {self.source!r}: no frame after {self.retries + 1} tries ({self.frames_read} frames read before)")
 
-    def close(self) -> None:
+    def connect(self) -> "OpenCVCamera":
+        if not self._cap.isOpened() and not self._cap.open(self.source):
+            raise CameraError(f"camera {self.source!r}: cannot open it")
+        return self
+
+    def disconnect(self) -> None:
         self._cap.release()
 
 
-class ImageFolderCamera:
-    """The images of a folder (png, jpg), one per grab, in name order."""
+class ImageFolderCamera(CameraBase):
+    """The images of a folder (png, jpg), one per read, in name order."""
 
     def __init__(self, folder: str | Path, transform: FrameTransform | None = None):
         self.folder = Path(folder)
@@ -103,7 +144,7 @@ class ImageFolderCamera:
         self.transform = transform or FrameTransform()
         self._next = 0
 
-    def grab(self) -> np.ndarray:
+    def read(self) -> np.ndarray:
         from PIL import Image, UnidentifiedImageError
 
         if self._next >= len(self.paths):
@@ -116,11 +157,9 @@ class ImageFolderCamera:
             raise CameraError(f"{path}: not a readable image ({exc})") from exc
         return self.transform.apply(rgb)
 
-    def close(self) -> None:
-        pass
 
 
-class EmulatorCamera:
+class EmulatorCamera(CameraBase):
     """The emulated rig's camera: renders the emulator's arm (``backend.bus.port.emulator``) in its room.
 
     Sensor noise (Gaussian, SD in grey levels), the room's brightness drift and the no-frame fault
@@ -140,7 +179,7 @@ class EmulatorCamera:
             raise CameraError(f"{self.backend.port_name}: EmulatorCamera needs a connected emulated:// port")
         return emulator
 
-    def grab(self) -> np.ndarray:
+    def read(self) -> np.ndarray:
         emulator = self.emulator()
         cfg = emulator.config
         noise_sd = cfg.noise if self.noise_sd is None else self.noise_sd
@@ -153,8 +192,6 @@ class EmulatorCamera:
                 return self.transform.apply(np.clip(np.round(rgb), 0, 255).astype(np.uint8))
         raise CameraError(f"emulated camera: no frame after {self.retries + 1} tries")
 
-    def close(self) -> None:
-        pass
 
 
 def open_camera(spec: str, transform: FrameTransform | None = None):

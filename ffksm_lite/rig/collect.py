@@ -3,9 +3,9 @@
 A rig is a serial port (a device such as ``/dev/ttyUSB0``, or ``emulated://arm2?...`` for the
 book's emulator), the calibration file of its four servos (``servo calibrate``), a camera (a device
 index, a video device path, or ``emulated`` for the emulator's view) with the rig's crop, rotation
-and resize, and the camera's pose and intrinsics (a :class:`~ffksm_lite.camera.PinholeCamera` JSON
+and resize, and the camera's pose and intrinsics (a :class:`~ffksm_lite.pinhole.PinholeCamera` JSON
 file; the emulator knows its own). :func:`collect_on_rig` opens it as a
-:class:`~ffksm_lite.lx_backend.ServoArmBackend` and runs :func:`ffksm_lite.collect.collect` on it:
+:class:`~ffksm_lite.rig.arm.ServoArmBackend` and runs :func:`ffksm_lite.collect.collect` on it:
 samples are appended to the record log as they come (flushed and fsync'ed one by one here), a
 servo that stops answering or a camera that gives no frame stops the run with one clear error,
 the torque is released and the port closed, and the same call resumes it.
@@ -24,14 +24,14 @@ from typing import Callable
 
 import numpy as np
 
-from .camera import PinholeCamera
+from ..pinhole import PinholeCamera
 from .cameras import EmulatorCamera, FrameTransform, open_camera
-from .collect import CollectConfig, collect
-from .dataset import Dataset
-from .io import read_json
-from .lx_backend import ServoArmBackend, ServoArmConfig
-from .lx_calibration import RigCalibration
-from .urdf import RobotModel
+from ..collect import CollectConfig, collect
+from ..dataset import Dataset
+from ..io import read_json
+from .arm import ServoArmBackend, ServoArmConfig
+from .calibration import RigCalibration
+from ..urdf import RobotModel
 
 __all__ = ["RigSetup", "babbling_limits_deg", "open_rig", "camera_model_of", "collect_on_rig", "simulator_truth", "load_camera_model"]
 
@@ -87,7 +87,7 @@ def camera_model_of(backend: ServoArmBackend, setup: RigSetup) -> PinholeCamera:
         cam = backend.camera.emulator().sim.camera
         if setup.transform != FrameTransform():
             raise ValueError("the emulator's camera model holds for its raw frames; give a camera model with a crop/rotate/resize")
-    h, w = backend.camera.grab().shape[:2]
+    h, w = backend.camera.read().shape[:2]
     if (cam.width, cam.height) != (w, h):
         raise ValueError(f"the camera model is {cam.width}x{cam.height} but the camera gives {w}x{h} frames (after the rig's transform)")
     return cam
@@ -131,7 +131,7 @@ def collect_on_rig(
 
 def simulator_truth(robot: RobotModel, angles_deg: np.ndarray, scene=None) -> tuple[np.ndarray, np.ndarray]:
     """The exact (body, end-effector) silhouettes pybullet renders at each of ``angles_deg`` (N, 4)."""
-    from .sim import SimBackend
+    from ..sim import SimBackend
 
     angles = np.asarray(angles_deg, dtype=float).reshape(-1, 4)
     with SimBackend(robot, scene) as sim:
