@@ -38,8 +38,8 @@ def main() -> None:
     threshold = meta["occupancy_threshold"]["chosen"]
     q = np.random.default_rng(args.seed).uniform(-90, 90, (args.configs, 4))
     rows, reference = {}, None
-    for name, floor, bf16 in [("every_point_fp32", None, False), ("coarse_to_fine_fp32", 0.25, False),
-                              ("every_point_bf16", None, None), ("coarse_to_fine_bf16", 0.25, None)]:
+    for name, floor, bf16 in [("every_point_fp32", None, "off"), ("coarse_to_fine_fp32", 0.25, "off"),
+                              ("every_point_bf16", None, "auto"), ("coarse_to_fine_bf16", 0.25, "auto")]:
         checker = CollisionChecker(sm, scene, threshold, args.margin_m, bf16=bf16, coarse_floor=floor)
         checker.collides(q[:8])  # warm-up
         t = time.perf_counter()

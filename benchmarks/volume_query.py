@@ -49,8 +49,8 @@ def main() -> None:
     variants = {
         "plain_fp32": (VolumeConfig(threshold=threshold), False),
         "fast_fp32": (VolumeConfig(threshold=threshold), True),
-        "plain_bf16": (VolumeConfig(threshold=threshold, bf16=True), False),
-        "fast_bf16": (VolumeConfig(threshold=threshold, bf16=True), True),
+        "plain_bf16": (VolumeConfig(threshold=threshold, bf16="on"), False),
+        "fast_bf16": (VolumeConfig(threshold=threshold, bf16="on"), True),
     }
     seconds = {k: [] for k in variants}
     mismatch = {k: 0 for k in variants}

@@ -36,11 +36,11 @@ from tqdm.auto import tqdm
 
 from .babble import SCHEDULES, BabbleSchedule, make_schedule, move_with_feedback, retreat
 from .backend import RobotBackend
-from .dataset import Dataset, assign_splits, load_dataset, resplit_dataset, robot_manifest, write_dataset, write_segmentation
+from .dataset import Dataset, assign_splits, finish_dataset, load_dataset, resplit_dataset, robot_manifest, segment_dataset_frames
 from .io import atomic_write_json, read_json
 from .records import KIND_COLLISION, KIND_SAMPLE, CorruptFileError, Record, RecordLayout, RecordWriter, scan
 from .runlock import RunFolderBusyError, file_is_held, run_lock
-from .segment import SegmentConfig, segment_frames
+from .segment import SegmentConfig
 from .urdf import RobotModel
 
 __all__ = ["CollectConfig", "CollectionMismatchError", "collect", "collect_in_sim", "book_dataset", "segment_dataset"]
@@ -381,23 +381,19 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
         },
         "splits_seed": cfg.seed + 1,
     }
-    write_dataset(out, manifest, robot, arrays)
-    background, body, ee = segment_frames(arrays["rgb"], cfg.segmentation)
-    write_segmentation(out, background, body, ee, cfg.segmentation.to_dict())
+    ds = finish_dataset(out, manifest, robot, arrays, cfg.segmentation)
     for cut in sorted((out / "collection").glob("*.damaged-at-*")):  # what a damaged log lost: kept for inspection
         (out / "damaged_records").mkdir(exist_ok=True)
         shutil.move(cut, out / "damaged_records" / cut.name)
         log.warning("%s: kept %s, the bytes cut off a damaged record log", out, out / "damaged_records" / cut.name)
     shutil.rmtree(out / "collection")
-    return load_dataset(out)
+    return ds
 
 
 def segment_dataset(path: str | Path, config: SegmentConfig | None = None) -> Dataset:
     """(Re-)segment a finished dataset with the paper's colour rule; returns the reloaded dataset."""
     cfg = config or SegmentConfig()
-    ds = load_dataset(path)
-    background, body, ee = segment_frames(ds.rgb, cfg)
-    write_segmentation(path, background, body, ee, cfg.to_dict())
+    segment_dataset_frames(path, load_dataset(path).rgb, cfg)
     return load_dataset(path)
 
 

@@ -35,6 +35,7 @@ from . import __version__
 from .pinhole import PinholeCamera
 from .io import atomic_write_bytes, atomic_write_json, atomic_write_text, read_json, sha256_file
 from .records import CorruptFileError
+from .segment import SegmentConfig, segment_frames
 from .urdf import RobotModel, parse_urdf, portable_urdf
 
 __all__ = [
@@ -46,6 +47,7 @@ __all__ = [
     "write_dataset",
     "write_segmentation",
     "resplit_dataset",
+    "finish_dataset",
     "assign_splits",
     "robot_manifest",
 ]
@@ -181,7 +183,22 @@ def write_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: d
     return path
 
 
-def resplit_dataset(path: str | Path, test_fraction: float, val_fraction: float) -> "Dataset":
+def finish_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: dict[str, np.ndarray],
+                   segmentation: SegmentConfig) -> Dataset:
+    """The one way a dataset is finished: write it, segment its frames with the paper's rule
+    (:mod:`ffksm_lite.segment`), write the segmentation, and load it back (checking everything)."""
+    write_dataset(path, manifest, robot, arrays)
+    segment_dataset_frames(path, arrays["rgb"], segmentation)
+    return load_dataset(path)
+
+
+def segment_dataset_frames(path: str | Path, rgb: np.ndarray, segmentation: SegmentConfig) -> None:
+    """Segment the frames ``rgb`` of the finished dataset at ``path`` and write its segmentation."""
+    background, body, ee = segment_frames(rgb, segmentation)
+    write_segmentation(path, background, body, ee, segmentation.to_dict())
+
+
+def resplit_dataset(path: str | Path, test_fraction: float, val_fraction: float) -> Dataset:
     """Assign a finished dataset's samples to train / val / test anew (same seed, other fractions)."""
     path = Path(path)
     man = _read_manifest(path)

@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .io import atomic_write_text
+from .machine import repository_root
 
 __all__ = ["BookBuildError", "BookBuild", "load_toc", "build_html_book", "latest_run"]
 
 log = logging.getLogger(__name__)
-ROOT = Path(__file__).resolve().parents[1]
 
 
 class BookBuildError(RuntimeError):
@@ -41,7 +41,8 @@ class BookBuild:
     missing: list[str] = field(default_factory=list)  # chapters the run has not executed
 
 
-def load_toc(root: Path = ROOT) -> dict:
+def load_toc(root: Path | None = None) -> dict:
+    root = root or repository_root()
     import yaml
 
     path = root / "book" / "toc.yml"
@@ -54,8 +55,9 @@ def load_toc(root: Path = ROOT) -> dict:
     return toc
 
 
-def latest_run(root: Path = ROOT) -> Path:
+def latest_run(root: Path | None = None) -> Path:
     """The run folder under ``runs/`` whose ``summary.json`` is newest."""
+    root = root or repository_root()
     summaries = sorted((root / "runs").glob("*/summary.json"), key=lambda p: p.stat().st_mtime)
     if not summaries:
         raise BookBuildError(f"no run folder with a summary.json under {root / 'runs'}: run `./dev book` first")
@@ -160,12 +162,13 @@ def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, 
     return body, res.get("outputs", {})
 
 
-def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root: Path = ROOT) -> BookBuild:
+def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root: Path | None = None) -> BookBuild:
     """Build the HTML book from ``run_dir``'s executed notebooks into ``out_dir`` (default book/_build/html)."""
     import nbformat
 
     from .results import table
 
+    root = root or repository_root()
     run_dir = Path(run_dir)
     out = Path(out_dir) if out_dir else root / "book" / "_build" / "html"
     if not run_dir.is_dir():

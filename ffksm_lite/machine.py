@@ -11,6 +11,8 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
+from .io import sha256_file
+
 __all__ = ["machine_info", "code_version", "package_code_sha256", "loaded_modules_sha256", "modules_changed",
            "modules_edited_during_run", "process_start_epoch", "package_versions", "provenance", "repository_root"]
 
@@ -66,10 +68,6 @@ def package_code_sha256(root: Path | None = None) -> str:
     return h.hexdigest()
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def loaded_modules_sha256(root: Path | None = None) -> dict[str, str]:
     """SHA-256 of every package module this process has imported, by path from the repository root:
     the code a measurement actually ran (a figure is stale once one of them changes)."""
@@ -79,7 +77,7 @@ def loaded_modules_sha256(root: Path | None = None) -> dict[str, str]:
     for mod in list(sys.modules.values()):
         f = getattr(mod, "__file__", None)
         if f and Path(f).resolve().is_relative_to(pkg) and Path(f).exists():
-            out[str(Path(f).resolve().relative_to(root.resolve()))] = _sha256(Path(f))
+            out[str(Path(f).resolve().relative_to(root.resolve()))] = sha256_file(f)
     return dict(sorted(out.items()))
 
 

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-__all__ = ["ModelConfig", "positional_encoding", "FFKSM", "density_from_raw"]
+__all__ = ["ModelConfig", "positional_encoding", "FFKSM", "density_from_raw", "occupancy"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,16 @@ def density_from_raw(raw: torch.Tensor) -> torch.Tensor:
     return 1.0 - torch.exp(-torch.relu(raw))
 
 
+def occupancy(visibility: torch.Tensor, raw_density: torch.Tensor) -> torch.Tensor:
+    """The book's 3D body: occupancy = visibility * density = sigmoid(a) * (1 - exp(-ReLU(B))).
+
+    The image loss fixes only this product along each ray (OM's pixel is its sum), so it, not
+    density alone, is what the self-model knows of its body (chapters 5, 6 and 7 threshold it).
+    Computed in float32, also under bfloat16 autocast.
+    """
+    return visibility.float() * density_from_raw(raw_density.float())
+
+
 class FFKSM(nn.Module):
     """Occupancy of a point X' given joint angles (A2, A3): visibility and raw density."""
 
@@ -99,18 +109,22 @@ class FFKSM(nn.Module):
         c = self.coord_encoder(positional_encoding(X_virtual / self.config.reach_m, self.config.n_frequencies))
         return c @ self.head_in.weight[:, : self.config.coord_width].T
 
+    def heads(self, first_layer: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both heads from the predictive module's first layer (before its ReLU): visibility in
+        [0, 1] and raw density, each of the input's shape less its last axis."""
+        out = self.head_rest(first_layer)
+        return torch.sigmoid(out[..., 0]), out[..., 1]
+
     def points(self, X_virtual: torch.Tensor, image_bias: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Visibility (B, P) in [0, 1] and raw density (B, P) for points X' (B, P, 3) of B images."""
-        out = self.head_rest(self.coordinate_features(X_virtual) + image_bias[:, None, :])
-        return torch.sigmoid(out[..., 0]), out[..., 1]
+        return self.heads(self.coordinate_features(X_virtual) + image_bias[:, None, :])
 
     # --- the plain forward pass (the paper's, per point) -----------------------------------
     def forward(self, X_virtual: torch.Tensor, a23_rad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per point: X' (N, 3) and angles (N, 2) -> visibility (N,), raw density (N,)."""
         c = self.coord_encoder(positional_encoding(X_virtual / self.config.reach_m, self.config.n_frequencies))
         k = self.kin_encoder(positional_encoding(a23_rad, self.config.n_frequencies))
-        out = self.head_rest(self.head_in(torch.cat([c, k], dim=-1)))
-        return torch.sigmoid(out[..., 0]), out[..., 1]
+        return self.heads(self.head_in(torch.cat([c, k], dim=-1)))
 
     def n_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

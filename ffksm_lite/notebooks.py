@@ -18,6 +18,7 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 from .io import atomic_write_json, read_json
+from .machine import repository_root
 
 __all__ = ["headless", "NotebookFailed", "notebooks_dir", "list_notebooks", "execute_notebook", "run_book", "save_metrics", "code_fingerprint",
            "notebook_key"]
@@ -41,7 +42,7 @@ class NotebookFailed(RuntimeError):
 
 def notebooks_dir() -> Path:
     """The repository's ``notebooks/`` folder (the package is installed in editable mode)."""
-    d = Path(__file__).resolve().parents[1] / "notebooks"
+    d = repository_root() / "notebooks"
     if not d.is_dir():
         raise FileNotFoundError(f"{d}: the book's notebooks folder is missing (is ffksm_lite installed from the repository?)")
     return d
@@ -125,7 +126,7 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
     """Write a chapter's measured figures to ``run_dir/metrics/<chapter>.json``, with the
     provenance of the measurement (code commit, package versions, machine) and the verdicts of
     its claims (a :class:`~ffksm_lite.claims.ClaimChecks`)."""
-    from .machine import process_start_epoch, provenance, repository_root
+    from .machine import process_start_epoch, provenance
 
     prov = provenance()
     source = repository_root() / "notebooks" / f"{chapter}.py"
@@ -143,7 +144,7 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
 def code_fingerprint(root: Path | None = None) -> str:
     """SHA-256 over what every notebook's result depends on besides its own source: the package's
     code, the pinned environment and the shipped data (checkpoints, scenes)."""
-    root = Path(root) if root else Path(__file__).resolve().parents[1]
+    root = Path(root) if root else repository_root()
     files = sorted((root / "ffksm_lite").rglob("*.py")) + [root / "environment.txt"]
     files += sorted(p for p in (root / "data" / "checkpoints").rglob("*") if p.is_file())
     files += sorted((root / "data" / "scenes").glob("*.json"))

@@ -29,9 +29,10 @@ import numpy as np
 import torch
 
 from .ik import IKConfig, map_starts, solve_ik
+from .precision import use_bf16
 from .query import EndEffectorModel
 from .rays import world_to_virtual_torch
-from .model import density_from_raw
+from .model import occupancy
 
 __all__ = ["Box", "Scene", "load_scene", "CollisionChecker", "PlannerConfig", "Plan", "plan_rrt", "verify_on_robot", "path_length_deg"]
 
@@ -83,11 +84,9 @@ class CollisionChecker:
     """
 
     def __init__(self, sm, scene: Scene, threshold: float, margin_m: float = 0.02, spacing_m: float = 0.01,
-                 ground_z_m: float = 0.0, bf16: bool | None = None, coarse_floor: float | None = 0.25):
-        from .train import cpu_has_amx
-
+                 ground_z_m: float = 0.0, bf16: str = "auto", coarse_floor: float | None = 0.25):
         self.sm, self.threshold, self.margin_m = sm, threshold, margin_m
-        self.bf16 = cpu_has_amx() if bf16 is None else bf16  # None: bfloat16 where the CPU has AMX units
+        self.bf16 = use_bf16(bf16, sm.device)  # the policy (ffksm_lite.precision), resolved for this device
         J = np.asarray(sm.geometry.J_world)
         reach = sm.model.config.reach_m
         # the obstacles grown by the margin, and the layer from the ground up to the margin: the
@@ -127,10 +126,10 @@ class CollisionChecker:
         for s in range(0, len(q), chunk):
             a = torch.as_tensor(np.radians(q[s : s + chunk]), dtype=torch.float32, device=self.sm.device)
             X = pts.expand(len(a), -1, -1)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16 and self.sm.device.type == "cpu"):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
                 Xv = world_to_virtual_torch(X, a, self.sm.J, self.sm.yaw_axis, self.sm.pitch_axis)
                 vis, raw = m.points(Xv, m.image_bias(a[:, 2:4]))
-            occ = vis.float() * density_from_raw(raw.float())
+            occ = occupancy(vis, raw)
             out[s : s + chunk] = occ.max(dim=1).values.cpu().numpy()
         return out
 

@@ -33,8 +33,9 @@ import numpy as np
 import torch
 
 from .body import RobotBody
-from .model import density_from_raw
+from .model import occupancy
 from .rays import first_two_joints_rotation, sample_along, world_to_virtual_torch
+from .precision import use_bf16
 from .selfmodel import SelfModel
 
 __all__ = ["VolumeConfig", "Volume", "EndEffectorConfig", "EndEffectorModel", "volume_query", "end_effector_world", "true_occupancy",
@@ -50,7 +51,7 @@ class VolumeConfig:
     coarse_threshold: float = 0.02  # rendered pixel value above which a coarse pixel is "robot"
     dilate_px: int = 3
     chunk_points: int = 1 << 17
-    bf16: bool = False  # bfloat16 matmuls (faster on CPUs with AMX; occupancy then differs by ~1e-2)
+    bf16: str = "off"  # the bfloat16 policy (ffksm_lite.precision); "off" keeps the fast query identical to the plain one
 
     def __post_init__(self):
         if self.n_samples < 1 or self.coarse_stride < 1 or self.coarse_samples < 1 or self.dilate_px < 0:
@@ -109,7 +110,7 @@ def _occupancy_of_rays(sm: SelfModel, angles_rad: torch.Tensor, pix: torch.Tenso
     occ = torch.empty(Xv.shape[1], device=sm.device)
     for s in range(0, Xv.shape[1], chunk_points):
         vis, raw = sm.model.points(Xv[:, s : s + chunk_points], bias)
-        occ[s : s + chunk_points] = (vis.float() * density_from_raw(raw.float()))[0]
+        occ[s : s + chunk_points] = occupancy(vis, raw)[0]
     return occ.view(len(pix), n_samples), X
 
 
@@ -120,9 +121,9 @@ def volume_query(sm: SelfModel, angles_deg, config: VolumeConfig | None = None, 
     a = _angles_rad(angles_deg, sm.device)
     if len(a) != 1:
         raise ValueError(f"volume_query takes one pose of 4 angles, got {np.shape(angles_deg)}")
-    use_bf16 = cfg.bf16 and sm.device.type == "cpu"
+    bf16 = use_bf16(cfg.bf16, sm.device)
     H, W = sm.image_shape
-    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
         if fast:
             pix = sm.active_pixels(a, cfg.coarse_stride, cfg.coarse_samples, cfg.coarse_threshold, cfg.dilate_px)[0]
         else:
@@ -181,8 +182,7 @@ class EndEffectorModel:
 
     def _occupancy(self, features: torch.Tensor, a23_rad: torch.Tensor) -> torch.Tensor:
         m = self.sm.model
-        out = m.head_rest(features + m.image_bias(a23_rad.reshape(1, 2)))
-        return torch.sigmoid(out[:, 0]) * density_from_raw(out[:, 1])
+        return occupancy(*m.heads(features + m.image_bias(a23_rad.reshape(1, 2))))
 
     def _weighted_mean(self, X: torch.Tensor, occ: torch.Tensor) -> torch.Tensor:
         # weights fall to zero at the threshold, so a point crossing it does not jump the mean

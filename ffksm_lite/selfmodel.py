@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from .pinhole import PinholeCamera
-from .model import FFKSM, density_from_raw
+from .model import FFKSM, occupancy
 from .rays import RayGrid, sample_along, world_to_virtual_torch
 from .render import RENDERERS
 
@@ -140,8 +140,7 @@ class SelfModel:
         The image loss fixes only this product, so it, not density alone, is the 3D body.
         """
         Xv = world_to_virtual_torch(X_world, angles_rad, self.J, self.yaw_axis, self.pitch_axis)
-        vis, raw = self.model.points(Xv, self.model.image_bias(angles_rad[:, 2:4]))
-        return vis * density_from_raw(raw)
+        return occupancy(*self.model.points(Xv, self.model.image_bias(angles_rad[:, 2:4])))
 
 
 class SetupMismatchError(ValueError):

@@ -32,6 +32,7 @@ import numpy as np
 
 from .checkpoint import read_checkpoint, save_checkpoint
 from .io import atomic_write_json, read_json
+from .machine import repository_root
 
 __all__ = ["Recipe", "RECIPES", "ship", "score_shipped", "load_shipped", "shipped_dir", "data_dir", "export_model",
            "write_train_poses", "load_train_poses"]
@@ -81,7 +82,7 @@ RECIPES = {
 
 def data_dir() -> Path:
     """``data/`` of this repository (shipped checkpoints, scenes, the spiral)."""
-    return Path(__file__).resolve().parents[1] / "data"
+    return repository_root() / "data"
 
 
 def shipped_dir() -> Path:

@@ -55,10 +55,11 @@ from .checkpoint import CheckpointError, read_checkpoint, save_checkpoint
 from .dataset import Dataset
 from .io import atomic_write_json, read_json
 from .model import FFKSM, ModelConfig
+from .precision import check_bf16, use_bf16
 from .runlock import run_lock
 from .selfmodel import ViewGeometry, SelfModel, require_same_setup, setup_of_dataset
 
-__all__ = ["TrainConfig", "TrainingInterrupted", "train", "load_checkpoint", "evaluate_mse", "choose_device", "cpu_has_amx"]
+__all__ = ["TrainConfig", "TrainingInterrupted", "train", "load_checkpoint", "evaluate_mse", "choose_device"]
 
 log = logging.getLogger(__name__)
 
@@ -94,8 +95,7 @@ class TrainConfig:
             raise ValueError(f"target must be 'body' or 'ee', got {self.target!r}")
         if not 0 <= self.silhouette_fraction <= 1:
             raise ValueError("silhouette_fraction must be in [0, 1]")
-        if self.bf16 not in ("auto", "on", "off"):
-            raise ValueError("bf16 must be 'auto', 'on' or 'off'")
+        check_bf16(self.bf16)
         if min(self.steps, self.images_per_batch, self.rays_per_image, self.samples_per_ray, self.eval_samples) < 1:
             raise ValueError("steps, batch sizes and sample counts must be >= 1")
         for name in ("eval_every", "eval_images", "checkpoint_every"):
@@ -167,13 +167,6 @@ def _config_differences(old: dict, new: dict) -> list[str]:
         elif old.get(key) != value:
             diffs.append(f"{key}: {old.get(key)!r} there, {value!r} asked")
     return diffs
-
-
-def cpu_has_amx() -> bool:
-    try:
-        return "amx_bf16" in Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
 
 
 def choose_device(name: str = "auto") -> torch.device:
@@ -360,7 +353,7 @@ def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, m
 
 def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: torch.device, model_config, init_from,
            progress: bool, callback, train_images, allow_mismatch) -> SelfModel:
-    use_bf16 = device.type == "cpu" and (cfg.bf16 == "on" or (cfg.bf16 == "auto" and cpu_has_amx()))
+    bf16 = use_bf16(cfg.bf16, device)
     meta = {"dataset": str(ds.path), "dataset_sha256": ds.manifest["files"]["arrays.npz"], "train_config": cfg.to_dict(),
             "model_config": (model_config or ModelConfig()).to_dict(), "init_from": str(init_from) if init_from else None}
     if train_images is not None:
@@ -434,7 +427,7 @@ def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: to
 
     def save() -> None:
         _save(run_dir, sm, opt, step, restarts, history, cfg, {"numpy": rng.bit_generator.state, "torch": gen.get_state()},
-              {"n_parameters": sm.model.n_parameters(), "size_bytes": sm.model.size_bytes(), "bf16": use_bf16,
+              {"n_parameters": sm.model.n_parameters(), "size_bytes": sm.model.size_bytes(), "bf16": bf16,
                "device": str(device), "elapsed_s": time.perf_counter() - t_start, "eval_s": eval_s})
 
     with _stop_requests() as stop, bar:
@@ -449,7 +442,7 @@ def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: to
             images, pix, jitter = train_idx[local][mine], pix[mine], jitter[mine]
             pix_t = torch.as_tensor(pix, device=device)
             target = targets_flat[images[:, None], pix].float().to(device)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 pred = renderer(angles_all[images].to(device), pix_t, cfg.samples_per_ray, jitter.to(device))
             loss = torch.mean((pred.float() - target) ** 2)
             opt.zero_grad(set_to_none=True)

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .precision import use_bf16
+
 __all__ = ["ViewerFrame", "PoseViewer"]
 
 
@@ -32,7 +34,7 @@ class ViewerFrame:
 class PoseViewer:
     """A shipped whole-body model (or any :class:`~ffksm_lite.selfmodel.SelfModel` with its robot)."""
 
-    def __init__(self, model: str = "arm2_body", sm=None, robot=None, threshold: float | None = None, bf16: bool | None = None,
+    def __init__(self, model: str = "arm2_body", sm=None, robot=None, threshold: float | None = None, bf16: str = "auto",
                  true_points: int = 2500, seed: int = 0):
         from .body import RobotBody
         from .robots import load_robot
@@ -45,10 +47,8 @@ class PoseViewer:
             threshold = threshold if threshold is not None else metrics["occupancy_threshold"]["chosen"]
         if robot is None or threshold is None:
             raise ValueError("a model given directly needs its robot and its occupancy threshold")
-        from .train import cpu_has_amx
-
         self.sm, self.robot, self.threshold = sm, robot, float(threshold)
-        self.bf16 = cpu_has_amx() if bf16 is None else bf16
+        self.bf16 = use_bf16(bf16, sm.device)  # the policy (ffksm_lite.precision), resolved
         self.true_points, self._rng = true_points, np.random.default_rng(seed)
         self.body = RobotBody(robot)
         self.sim = SimBackend(robot)
@@ -74,7 +74,7 @@ class PoseViewer:
         self.sim.set_joints_deg(q)
         truth = self.sim.capture().ground_truth.body_mask
         t1 = time.perf_counter()
-        v = volume_query(self.sm, q, VolumeConfig(threshold=self.threshold, bf16=self.bf16))
+        v = volume_query(self.sm, q, VolumeConfig(threshold=self.threshold, bf16="on" if self.bf16 else "off"))
         pred = v.rendered().reshape(self.sm.image_shape)
         t2 = time.perf_counter()
         surface = self.body.sample_surface(np.radians(q), self.true_points, self._rng, self.robot.moving_links)

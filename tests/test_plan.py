@@ -40,7 +40,7 @@ def test_collision_test_on_a_known_body(small_dataset):
     sm = _ball_body(small_dataset)
     J = np.asarray(sm.geometry.J_world)
     box = Box(tuple(J + [0.0, 0.0, 0.25]), (0.04, 0.04, 0.04))  # exactly where the ball is at A0 = A1 = 0
-    checker = CollisionChecker(sm, Scene((box,)), threshold=0.5, margin_m=0.01, bf16=False)
+    checker = CollisionChecker(sm, Scene((box,)), threshold=0.5, margin_m=0.01, bf16="off")
     hit = checker.collides(np.array([[0.0, 0.0, 0.0, 0.0], [0.0, 60.0, 0.0, 0.0], [45.0, 0.0, 30.0, 30.0]]))
     assert hit.tolist() == [True, False, True]  # pitching moves the ball away; yaw turns it about its own axis
 
@@ -51,7 +51,7 @@ def test_rrt_plans_around_an_obstacle_and_reaches_the_goal(small_dataset):
     J = np.asarray(sm.geometry.J_world)
     # block the straight pitch path from A1 = -40 to +40 at A0 = 0; yawing goes around the box
     box = Box(tuple(J + centre.numpy()), (0.06, 0.06, 0.06))
-    checker = CollisionChecker(sm, Scene((box,)), threshold=0.5, margin_m=0.01, bf16=False)
+    checker = CollisionChecker(sm, Scene((box,)), threshold=0.5, margin_m=0.01, bf16="off")
     ee = EndEffectorModel(sm, EndEffectorConfig(threshold=0.3))
 
     def centre(a23):  # an end-effector field that A2 moves

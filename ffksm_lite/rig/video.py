@@ -27,7 +27,6 @@ writes the three files above.
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import logging
 from dataclasses import asdict, dataclass, field
@@ -38,9 +37,9 @@ from tqdm.auto import tqdm
 
 from ..pinhole import PinholeCamera
 from .cameras import CameraError, FrameTransform
-from ..dataset import Dataset, assign_splits, load_dataset, write_dataset, write_segmentation
-from ..io import atomic_write_text
-from ..segment import SegmentConfig, segment_frames
+from ..dataset import Dataset, assign_splits, finish_dataset, load_dataset
+from ..io import atomic_write_text, sha256_file
+from ..segment import SegmentConfig
 from ..urdf import RobotModel
 
 __all__ = ["JOINT_LOG_HEADER", "JointLog", "read_joint_log", "joint_log_text", "read_frame_times", "IngestConfig",
@@ -182,14 +181,6 @@ def still_frames(frame_times_s: np.ndarray, joints: JointLog, cfg: IngestConfig)
     return keep, period_id[keep], stats
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _video_frames(path: Path, transform: FrameTransform):
     """(fps, iterator of transformed RGB frames) of a video file."""
     import cv2
@@ -235,8 +226,8 @@ def ingest_video(
     if not video.exists():
         raise FileNotFoundError(f"{video}: no such video")
     joints = read_joint_log(joint_log)
-    source = {"kind": "video", "video": video.name, "video_sha256": _sha256(video), "joint_log": joint_log.name,
-              "joint_log_sha256": _sha256(joint_log), "frame_times_sha256": _sha256(Path(frame_times)) if frame_times else None,
+    source = {"kind": "video", "video": video.name, "video_sha256": sha256_file(video), "joint_log": joint_log.name,
+              "joint_log_sha256": sha256_file(joint_log), "frame_times_sha256": sha256_file(frame_times) if frame_times else None,
               "fps": fps, "start_s": start_s, "frame_transform": transform.to_dict(), "ingest": cfg.to_dict()}
     source = json.loads(json.dumps(source))  # as the manifest will hold it (tuples become lists)
     if (out / "manifest.json").exists():
@@ -283,10 +274,7 @@ def ingest_video(
                 "collection": {"config": {"source": "video"}, "n_commands": stats["still_periods"], "n_collisions": 0,
                                "grid_size": None, "ingest_stats": stats},
                 "splits_seed": cfg.seed + 1}
-    write_dataset(out, manifest, robot, arrays)
-    background, body, ee = segment_frames(arrays["rgb"], cfg.segmentation)
-    write_segmentation(out, background, body, ee, cfg.segmentation.to_dict())
-    return load_dataset(out)
+    return finish_dataset(out, manifest, robot, arrays, cfg.segmentation)
 
 
 @dataclass(frozen=True)
