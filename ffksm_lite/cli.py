@@ -40,6 +40,21 @@ def _add_mismatch_arg(p: argparse.ArgumentParser) -> None:
                    "warning (refused by default: the figures would be wrong)")
 
 
+def _add_profile_arg(p: argparse.ArgumentParser) -> None:
+    from .profiles import PROFILES
+
+    p.add_argument("--profile", choices=tuple(PROFILES), default="paper",
+                   help="the scale (ffksm_lite.profiles) that sets every size option not given (default paper: the paper's sizes)")
+
+
+def _scale(args, name: str, field: str):
+    """An option's value, or the profile's ``field`` when the option was not given."""
+    from .profiles import get_profile
+
+    value = getattr(args, name)
+    return value if value is not None else getattr(get_profile(args.profile), field)
+
+
 def _add_robot_args(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--robot", choices=("arm1", "arm2", "arm3"), default=None, help="one of the book's arms (default: arm2)")
@@ -80,11 +95,14 @@ def _rig_setup(args):
 
 def build_parser() -> argparse.ArgumentParser:
     from .collect import CollectConfig
+    from .model import ModelConfig
+    from .options import add_options
     from .rig.cli import add_servo_parser
+    from .rig.video import IngestConfig
     from .segment import SegmentConfig
     from .sim import SceneConfig
 
-    cc, sc, sg = CollectConfig(), SceneConfig(), SegmentConfig()
+    cc = CollectConfig()
     parser = argparse.ArgumentParser(prog="python -m ffksm_lite", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"ffksm_lite {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
@@ -100,22 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_robot_args(p)
     p.add_argument("--out", type=Path, required=True, help="dataset folder to create or resume")
-    p.add_argument("--samples", type=int, default=cc.n_samples, help=f"frames to capture (default {cc.n_samples}: 10,000 train/val + 2,000 test)")
-    p.add_argument("--width", type=int, default=sc.width, help=f"image width in pixels (default {sc.width})")
-    p.add_argument("--height", type=int, default=sc.height, help=f"image height in pixels (default {sc.height})")
-    p.add_argument("--fov-deg", type=float, default=sc.fov_deg, help=f"vertical field of view (default {sc.fov_deg:g})")
-    p.add_argument("--distance-m", type=float, default=sc.camera_distance_m, help=f"camera distance from J (default {sc.camera_distance_m:g} m)")
-    p.add_argument("--step-deg", type=float, default=cc.step_deg, help=f"babbling grid step (default {cc.step_deg:g} deg)")
-    p.add_argument("--tol-deg", type=float, default=cc.tol_deg, help=f"capture when every joint is this close to its command (default {cc.tol_deg:g} deg)")
-    p.add_argument("--timeout-s", type=float, default=cc.timeout_s, help=f"a command not reached in this time is a collision (default {cc.timeout_s:g} s)")
-    p.add_argument("--test-fraction", type=float, default=cc.test_fraction, help="share of samples held out for test (default 1/6)")
-    p.add_argument("--val-fraction", type=float, default=cc.val_fraction, help=f"share of the rest for validation (default {cc.val_fraction:g})")
-    p.add_argument("--seed", type=int, default=cc.seed, help=f"seed of the schedule and the splits (default {cc.seed})")
-    p.add_argument("--schedule", choices=("grid", "offgrid"), default=cc.schedule,
-                   help="grid: the paper's 9 degree babbling (default); offgrid: commands drawn uniformly at least 2 deg "
-                   "(on some joint) from every grid point, a test set no grid-babbled training set can share a pose with")
-    p.add_argument("--workers", type=int, default=2,
-                   help="simulator processes babbling in parallel (default 2); part of the dataset's identity, so keep it to resume")
+    add_options(p, CollectConfig, skip=("segmentation",), names={"n_samples": "samples"}, defaults={"workers": 2})
+    add_options(p, SceneConfig, only=("width", "height", "fov_deg", "camera_distance_m"), names={"camera_distance_m": "distance-m"})
     p.add_argument("--backend", choices=("sim", "real"), default="sim",
                    help="sim: pybullet (default); real: an LX bus-servo rig (or the emulator) through --port, --camera, --calibration")
     _add_rig_args(p, required=False)
@@ -146,8 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start-s", type=float, default=0.0, help="without --frame-times: time of the first frame on the log's clock")
     p.add_argument("--camera-model", type=Path, required=True, help="camera model JSON of the transformed frames")
     _add_transform_args(p)
-    p.add_argument("--tol-deg", type=float, default=0.5, help="still: no joint moves more than this around the frame (default 0.5)")
-    p.add_argument("--per-still", type=int, default=1, help="frames kept per still pose (default 1)")
+    add_options(p, IngestConfig, skip=("segmentation",))
     p.add_argument("--out", type=Path, required=True, help="dataset folder to write")
 
     p = sub.add_parser(
@@ -157,15 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
         "end effector where the RGB distance to --ee-color is below --ee-threshold. Replaces segmentation.npz.",
     )
     p.add_argument("dataset", type=Path, help="a finished dataset folder")
-    p.add_argument("--background", choices=("median", "median_unpainted"), default=sg.background,
-                   help="'median': the paper's rule as written; 'median_unpainted' (default): leave frames where a pixel shows robot paint out of its median")
-    p.add_argument("--body-threshold", type=float, default=sg.body_threshold, help=f"default {sg.body_threshold:g}")
-    p.add_argument("--ee-threshold", type=float, default=sg.ee_threshold, help=f"default {sg.ee_threshold:g}")
-    p.add_argument("--ee-color", type=float, nargs=3, default=sg.ee_color_rgb, metavar=("R", "G", "B"), help="end-effector colour in [0, 1] (default 0 0 1)")
+    add_options(p, SegmentConfig, names={"ee_color_rgb": "ee-color"})
 
     from .train import TrainConfig
 
-    tc = TrainConfig()
     p = sub.add_parser("train", help="train a self-model (FFKSM) on a dataset's silhouettes (also under torchrun)",
                        description="Trains on the dataset's train split; RUN folder gets checkpoint.pt, config.json, metrics.json. "
                        "Running the same command again resumes an interrupted run. Under torchrun "
@@ -173,31 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "through DistributedDataParallel (NCCL on GPUs, gloo on CPUs).")
     p.add_argument("--dataset", type=Path, required=True, help="a finished, segmented dataset folder")
     p.add_argument("--out", type=Path, required=True, help="the run folder")
-    p.add_argument("--steps", type=int, default=tc.steps, help=f"optimiser steps (default {tc.steps})")
-    p.add_argument("--images-per-batch", type=int, default=tc.images_per_batch, help=f"images per step (default {tc.images_per_batch})")
-    p.add_argument("--rays-per-image", type=int, default=tc.rays_per_image, help=f"rays per image per step (default {tc.rays_per_image})")
-    p.add_argument("--samples-per-ray", type=int, default=tc.samples_per_ray, help=f"samples per ray in training (default {tc.samples_per_ray}; evaluation uses 64)")
-    p.add_argument("--silhouette-fraction", type=float, default=tc.silhouette_fraction,
-                   help=f"share of each image's rays started on its silhouette (default {tc.silhouette_fraction:g})")
-    p.add_argument("--warmup-steps", type=int, default=tc.warmup_steps, help=f"linear learning-rate warm-up (default {tc.warmup_steps})")
-    p.add_argument("--crop-steps", type=int, default=tc.crop_steps,
-                   help=f"the paper's trick: first N steps on the central crop (default {tc.crop_steps}; 0 disables)")
-    p.add_argument("--restart-check-step", type=int, default=tc.restart_check_step,
-                   help=f"the paper's trick: re-initialise a model predicting only black at this step (default {tc.restart_check_step}; 0 disables)")
-    p.add_argument("--lr", type=float, default=tc.lr, help=f"peak learning rate of Adam (default {tc.lr:g})")
-    p.add_argument("--target", choices=("body", "ee"), default="body", help="whole-body masks or end-effector masks (default body)")
-    p.add_argument("--renderer", choices=("om", "vr", "vr_at"), default="om", help="OM (the paper's), VR or VR+AT (default om)")
     p.add_argument("--init-from", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
-    p.add_argument("--seed", type=int, default=tc.seed, help=f"seed (default {tc.seed})")
-    p.add_argument("--bf16", choices=("auto", "on", "off"), default=tc.bf16,
-                   help="bfloat16 matmuls: auto = on CPUs with AMX units, off elsewhere (default auto)")
-    p.add_argument("--device", default=tc.device, help="cpu, cuda, cuda:N or auto (default auto: CUDA when present)")
-    p.add_argument("--eval-every", type=_positive_int, default=tc.eval_every, help=f"validation MSE every N steps (default {tc.eval_every})")
-    p.add_argument("--checkpoint-every", type=_positive_int, default=tc.checkpoint_every,
-                   help=f"save a checkpoint every N steps (default {tc.checkpoint_every}) ...")
-    p.add_argument("--checkpoint-every-s", type=float, default=tc.checkpoint_every_s,
-                   help=f"... and at least every this many seconds (default {tc.checkpoint_every_s:g}); Ctrl-C or SIGTERM "
-                   "also saves one, after the step in flight")
+    add_options(p, TrainConfig)
+    add_options(p, ModelConfig)
     _add_mismatch_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -234,7 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "executes the joint trajectory on the simulated arm and reports the true end-effector error in mm.")
     p.add_argument("--model", default="arm2_ee", choices=tuple(n for n, r in RECIPES.items() if r.target == "ee"),
                    help="shipped end-effector model (default arm2_ee)")
-    p.add_argument("--points", type=int, default=1000, help="points along the spiral (default 1000, the paper's)")
+    _add_profile_arg(p)
+    p.add_argument("--points", type=_positive_int, default=None, help="points along the spiral (default: the profile's spiral_points)")
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -242,7 +219,10 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Random start/goal problems in a scene of boxes: the whole-body model tests collision, "
                        "the end-effector model gives goal configurations; every plan is replayed on the true robot.")
     p.add_argument("--scene", type=Path, default=None, help="scene JSON (default the book's, data/scenes/rrt_scene.json)")
-    p.add_argument("--problems", type=int, default=20, help="random problems (default 20)")
+    _add_profile_arg(p)
+    p.add_argument("--problems", type=_positive_int, default=None, help="random problems (default: the profile's plan_problems)")
+    p.add_argument("--check-configs", type=_positive_int, default=None,
+                   help="random configurations whose collision test is scored (default: the profile's plan_check_configs)")
     p.add_argument("--margin-m", type=float, default=0.02, help="safety margin around obstacles (default 0.02 m)")
     p.add_argument("--seed", type=int, default=0, help="seed of the problems and the planner (default 0)")
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
@@ -253,11 +233,14 @@ def build_parser() -> argparse.ArgumentParser:
                        "ROC AUC), recovery by fine-tuning the shipped models on N post-damage samples, and the spiral on the damaged arm "
                        "before and after.")
     p.add_argument("--work", type=Path, default=Path("runs/damage"), help="folder for datasets and fine-tuning runs (default runs/damage)")
-    p.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000], help="post-damage sample counts (default the paper's)")
-    p.add_argument("--steps", type=int, default=5000, help="fine-tuning steps per size (default 5000)")
-    p.add_argument("--damaged-samples", type=int, default=16000, help="babbling samples of the damaged arm (default 16000)")
-    p.add_argument("--stream-frames", type=int, default=500, help="frames before and after the damage (default 500)")
-    p.add_argument("--spiral-points", type=int, default=1000, help="spiral points (default 1000)")
+    _add_profile_arg(p)
+    p.add_argument("--sizes", type=_positive_int, nargs="+", default=None, help="post-damage sample counts (default: the profile's damage_sizes)")
+    p.add_argument("--steps", type=_positive_int, default=None, help="fine-tuning steps per size (default: the profile's damage_steps)")
+    p.add_argument("--damaged-samples", type=_positive_int, default=None,
+                   help="babbling samples of the damaged arm (default: the profile's damage_samples)")
+    p.add_argument("--stream-frames", type=_positive_int, default=None,
+                   help="frames before and after the damage (default: the profile's damage_stream)")
+    p.add_argument("--spiral-points", type=_positive_int, default=None, help="spiral points (default: the profile's spiral_points)")
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -289,27 +272,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_collect(args) -> int:
     from .collect import CollectConfig, collect_in_sim
+    from .options import from_options
     from .robots import load_robot
     from .sim import SceneConfig
 
+    cfg = from_options(CollectConfig, args, **({"workers": 1} if args.backend == "real" else {}))  # checked before any work
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
     if args.backend == "real":
         from .rig.collect import collect_on_rig
 
-        cfg = CollectConfig(n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
-                            seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction, schedule=args.schedule)
         ds = collect_on_rig(_rig_setup(args), robot, args.out, cfg, progress=not args.no_progress)
-        m = ds.manifest
-        print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}))
-        return 0
-    scene = SceneConfig(width=args.width, height=args.height, fov_deg=args.fov_deg, camera_distance_m=args.distance_m)
-    cfg = CollectConfig(
-        n_samples=args.samples, step_deg=args.step_deg, tol_deg=args.tol_deg, timeout_s=args.timeout_s,
-        seed=args.seed, test_fraction=args.test_fraction, val_fraction=args.val_fraction, workers=args.workers,
-        schedule=args.schedule,
-    )
-    log.info("collect %s into %s: %s", robot.name, args.out, json.dumps(cfg.identity()))
-    ds = collect_in_sim(robot, args.out, cfg, scene, progress=not args.no_progress)
+    else:
+        log.info("collect %s into %s: %s", robot.name, args.out, json.dumps(cfg.identity()))
+        ds = collect_in_sim(robot, args.out, cfg, from_options(SceneConfig, args), progress=not args.no_progress)
     m = ds.manifest
     print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}))
     return 0
@@ -335,14 +310,16 @@ def _cmd_record(args) -> int:
 
 
 def _cmd_ingest(args) -> int:
+    from .options import from_options
     from .rig.collect import load_camera_model
-    from .robots import load_robot
     from .rig.video import IngestConfig, ingest_video
+    from .robots import load_robot
 
+    cfg = from_options(IngestConfig, args)
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
     transform = _frame_transform(args)
     ds = ingest_video(args.video, args.joints, load_camera_model(args.camera_model), robot, args.out,
-                      IngestConfig(tol_deg=args.tol_deg, per_still=args.per_still), args.frame_times, args.fps, args.start_s, transform)
+                      cfg, args.frame_times, args.fps, args.start_s, transform)
     print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": ds.manifest["splits"],
                       "frames": ds.manifest["collection"]["ingest_stats"]}))
     return 0
@@ -350,10 +327,10 @@ def _cmd_ingest(args) -> int:
 
 def _cmd_segment(args) -> int:
     from .collect import segment_dataset
+    from .options import from_options
     from .segment import SegmentConfig, mask_iou
 
-    cfg = SegmentConfig(body_threshold=args.body_threshold, ee_threshold=args.ee_threshold,
-                        ee_color_rgb=tuple(args.ee_color), background=args.background)
+    cfg = from_options(SegmentConfig, args)
     ds = segment_dataset(args.dataset, cfg)
     out = {"dataset": str(ds.path), "segmentation": cfg.to_dict()}
     if ds.gt_body is not None:
@@ -365,15 +342,13 @@ def _cmd_segment(args) -> int:
 
 def _cmd_train(args) -> int:
     from .dataset import load_dataset
+    from .model import ModelConfig
+    from .options import from_options
     from .train import TrainConfig, train
 
-    cfg = TrainConfig(steps=args.steps, images_per_batch=args.images_per_batch, rays_per_image=args.rays_per_image,
-                      samples_per_ray=args.samples_per_ray, lr=args.lr, target=args.target, renderer=args.renderer, seed=args.seed,
-                      eval_every=args.eval_every, silhouette_fraction=args.silhouette_fraction, crop_steps=args.crop_steps,
-                      restart_check_step=args.restart_check_step, warmup_steps=args.warmup_steps, bf16=args.bf16, device=args.device,
-                      checkpoint_every=args.checkpoint_every, checkpoint_every_s=args.checkpoint_every_s)
+    cfg, model_cfg = from_options(TrainConfig, args), from_options(ModelConfig, args)  # checked before any work
     log.info("train %s -> %s: %s", args.dataset, args.out, json.dumps(cfg.to_dict()))
-    train(load_dataset(args.dataset), args.out, cfg, init_from=args.init_from, progress=not args.no_progress,
+    train(load_dataset(args.dataset), args.out, cfg, model_cfg, init_from=args.init_from, progress=not args.no_progress,
           allow_mismatch=tuple(args.allow_mismatch))
     import torch.distributed as dist
 
@@ -423,7 +398,8 @@ def _cmd_ik(args) -> int:
     from .io import atomic_write_json
     from .machine import machine_info
 
-    summary = {**spiral_experiment(args.model, args.points, progress=not args.no_progress)["summary"], "machine": machine_info()}
+    points = _scale(args, "points", "spiral_points")
+    summary = {**spiral_experiment(args.model, points, progress=not args.no_progress)["summary"], "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, summary)
     print(json.dumps(summary))
@@ -434,11 +410,11 @@ def _cmd_plan(args) -> int:
     from .io import atomic_write_json
     from .machine import machine_info
     from .plan import planning_experiment
-
     from .shipped import data_dir
 
     scene = args.scene or data_dir() / "scenes" / "rrt_scene.json"
-    res = planning_experiment(scene, args.problems, args.margin_m, args.seed, progress=not args.no_progress)
+    res = planning_experiment(scene, _scale(args, "problems", "plan_problems"), _scale(args, "check_configs", "plan_check_configs"),
+                              margin_m=args.margin_m, seed=args.seed, progress=not args.no_progress)
     out = {**res["summary"], "rows": res["rows"], "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, out)
@@ -451,8 +427,9 @@ def _cmd_damage(args) -> int:
     from .io import atomic_write_json
     from .machine import machine_info
 
-    res = damage_experiment(args.work, tuple(args.sizes), args.steps, args.damaged_samples, args.stream_frames, args.spiral_points,
-                            progress=not args.no_progress)
+    res = damage_experiment(args.work, tuple(_scale(args, "sizes", "damage_sizes")), _scale(args, "steps", "damage_steps"),
+                            _scale(args, "damaged_samples", "damage_samples"), _scale(args, "stream_frames", "damage_stream"),
+                            _scale(args, "spiral_points", "spiral_points"), progress=not args.no_progress)
     out = {k: v for k, v in res.items() if k != "spiral_paths"}
     out["recovery"] = {str(n): r for n, r in res["recovery"].items()}
     out["machine"] = machine_info()

@@ -38,6 +38,7 @@ from .babble import SCHEDULES, BabbleSchedule, make_schedule, move_with_feedback
 from .backend import RobotBackend
 from .dataset import Dataset, assign_splits, finish_dataset, load_dataset, resplit_dataset, robot_manifest, segment_dataset_frames
 from .io import atomic_write_json, read_json
+from .options import option
 from .records import KIND_COLLISION, KIND_SAMPLE, CorruptFileError, Record, RecordLayout, RecordWriter, scan
 from .runlock import RunFolderBusyError, file_is_held, run_lock
 from .segment import SegmentConfig
@@ -63,19 +64,22 @@ class CollectConfig:
     :class:`~ffksm_lite.babble.UniformSchedule`).
     """
 
-    n_samples: int = 12000
-    step_deg: float = 9.0
-    tol_deg: float = 0.5
-    timeout_s: float = 1.0
-    poll_s: float = 1.0 / 120.0  # how often the joints are read while moving
-    seed: int = 0
-    test_fraction: float = 1.0 / 6.0
-    val_fraction: float = 0.2
-    block_size: int = 100
-    fsync_every: int = 64
-    workers: int = 1  # simulator processes babbling in parallel (each its own share of the blocks)
-    schedule: str = "grid"  # "grid": the paper's 9 degree babbling; "offgrid": off-grid commands (test sets)
-    segmentation: SegmentConfig = field(default_factory=SegmentConfig)
+    n_samples: int = option(12000, "frames to capture (the paper's 10,000 train/val + 2,000 test)")
+    step_deg: float = option(9.0, "babbling grid step")
+    tol_deg: float = option(0.5, "capture when every joint is this close to its command")
+    timeout_s: float = option(1.0, "a command not reached in this time is a collision (dropped)")
+    poll_s: float = option(1.0 / 120.0, "how often the joints are read while moving")
+    seed: int = option(0, "seed of the schedule and the splits")
+    test_fraction: float = option(1.0 / 6.0, "share of samples held out for test")
+    val_fraction: float = option(0.2, "share of the rest for validation")
+    block_size: int = option(100, "commands per block; workers take every W-th block")
+    fsync_every: int = option(64, "records between fsyncs of the record log")
+    workers: int = option(1, "simulator processes babbling in parallel, each its own share of the blocks; part of the "
+                          "dataset's identity, so keep it to resume")
+    schedule: str = option("grid", "grid: the paper's 9 degree babbling; offgrid: commands drawn uniformly at least 2 deg "
+                           "(on some joint) from every grid point, a test set no grid-babbled training set shares a pose with",
+                           choices=SCHEDULES)
+    segmentation: SegmentConfig = option(default_factory=SegmentConfig, help="how the finished dataset is segmented")
 
     def __post_init__(self):
         if self.n_samples < 1:

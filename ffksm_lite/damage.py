@@ -98,8 +98,8 @@ def detect(stream_divergence: np.ndarray, damage_frame: int, validation_divergen
                            int(above[:damage_frame].sum()), roc_auc(d[:damage_frame], d[damage_frame:]))
 
 
-def damage_experiment(work_dir, sizes=(10, 100, 1000), steps: int = 1500, damaged_samples: int = 3000, stream_frames: int = 100,
-                      spiral_points: int = 1000, seed: int = 0, progress: bool = True) -> dict:
+def damage_experiment(work_dir, sizes: tuple[int, ...], steps: int, damaged_samples: int, stream_frames: int,
+                      spiral_points: int, seed: int = 0, progress: bool = True) -> dict:
     """Detection and recovery of the bent link with the shipped Arm 2 models (see the module docstring).
 
     Collects (under ``work_dir/datasets``) fresh undamaged Arm 2 frames and a damaged-arm dataset,

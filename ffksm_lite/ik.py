@@ -49,6 +49,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from .options import option
 from .query import EndEffectorModel
 
 __all__ = ["spiral_paper_frame", "SPIRAL_OFFSET_M", "spiral_world", "IKConfig", "IKResult", "solve_ik", "map_starts", "solve_trajectory",
@@ -77,14 +78,16 @@ def spiral_world(n_points: int = 1000, offset_m=SPIRAL_OFFSET_M) -> np.ndarray:
 
 @dataclass(frozen=True)
 class IKConfig:
-    lr: float = 0.04
-    loss_threshold_m2: float = 1e-5  # squared distance to the target, m^2 (3.2 mm)
-    max_iterations: int = 1000
-    limits_deg: tuple[float, float] = (-90.0, 90.0)
-    first_starts: int = 4  # at most this many starts for the first target of a trajectory
-    retry_starts: int = 4  # map starts for a later target whose warm start did not converge (0: none)
-    patience: int | None = 100  # stop when the best loss fell < 1% in this many iterations (None: the paper's rule)
-    map_step_deg: float = 10.0  # grid of the start map (map_starts)
+    """Gradient IK through an end-effector self-model (chapter 6, the paper's Eq. for the IK loss)."""
+
+    lr: float = option(0.04, "learning rate of Adam on the joint angles")
+    loss_threshold_m2: float = option(1e-5, "stop when the squared distance to the target is below this, m^2 (3.2 mm)")
+    max_iterations: int = option(1000, "iterations per start at most")
+    limits_deg: tuple[float, float] = option((-90.0, 90.0), "joint range")
+    first_starts: int = option(4, "at most this many starts for the first target of a trajectory")
+    retry_starts: int = option(4, "map starts for a later target whose warm start did not converge (0: none)")
+    patience: int | None = option(100, "stop when the best loss fell < 1% in this many iterations (None: the paper's rule)")
+    map_step_deg: float = option(10.0, "grid of the start map (map_starts)")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -232,7 +235,7 @@ def execute_trajectory(backend, robot, angles_deg: np.ndarray, tol_deg: float = 
     return {"measured_deg": np.array(measured), "true_world": np.array(true), "reached": np.array(reached)}
 
 
-def spiral_experiment(model: str = "arm2_ee", n_points: int = 1000, config: IKConfig | None = None,
+def spiral_experiment(model: str, n_points: int, config: IKConfig | None = None,
                       start_deg=(0.0, 30.0, 45.0, 45.0), progress: bool = True) -> dict:
     """The book's spiral experiment with a shipped end-effector model on its own (simulated) arm."""
     from .query import EndEffectorConfig

@@ -23,22 +23,26 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from .options import option
+
 __all__ = ["ModelConfig", "positional_encoding", "FFKSM", "density_from_raw", "occupancy"]
 
 
 @dataclass(frozen=True)
 class ModelConfig:
-    n_frequencies: int = 5
-    coord_width: int = 128
-    kin_width: int = 128
-    head_widths: tuple[int, ...] = (128, 64)
-    reach_m: float = 0.36  # coordinates are scaled by 1 / reach before encoding
+    """The FFKSM's shape (chapter 3, the paper's Fig. 2): encoders, widths, and the ball it covers."""
+
+    n_frequencies: int = option(5, "positional-encoding frequencies of both encoders (the paper's 5)")
+    coord_width: int = option(128, "width of the coordinate encoder")
+    kin_width: int = option(128, "width of the kinematic encoder")
+    head_widths: tuple[int, ...] = option((128, 64), "widths of the predictive module's hidden layers")
+    reach_m: float = option(0.36, "radius of the ball around J the model covers; coordinates are scaled by 1 / reach")
     # Initial biases of the two outputs (the initialisation, not the model). Zero, not PyTorch's
     # random default: with random biases one run collapsed to all black four times in a row; a
     # low visibility start (-4 or -6, density +1) learnt slower (val MSE 0.023 vs 0.016 after
     # 400 steps on book-scale arm2 data, one seed each).
-    init_visibility_bias: float = 0.0
-    init_density_bias: float = 0.0
+    init_visibility_bias: float = option(0.0, "initial bias of the visibility output")
+    init_density_bias: float = option(0.0, "initial bias of the raw density output")
 
     def __post_init__(self):
         if self.n_frequencies < 0 or self.coord_width < 1 or self.kin_width < 1 or not self.head_widths:

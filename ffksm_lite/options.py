@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import types
 import typing
 from typing import Any
 
@@ -47,6 +48,15 @@ def _show(value: Any) -> str:
     return str(value)
 
 
+def _unoptional(kind):
+    """``X`` for ``X | None`` (the option then defaults to None), else ``kind``."""
+    if typing.get_origin(kind) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(kind) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return kind
+
+
 def add_options(parser: argparse.ArgumentParser, cls, only: tuple[str, ...] | None = None, skip: tuple[str, ...] = (),
                 names: dict[str, str] | None = None, defaults: dict[str, Any] | None = None) -> None:
     """Add one option per field of ``cls`` (those in ``only``, less ``skip``) to ``parser``.
@@ -64,7 +74,7 @@ def add_options(parser: argparse.ArgumentParser, cls, only: tuple[str, ...] | No
             raise ValueError(f"{cls.__name__}.{f.name} has no help; give it one with option(..., help=...)")
         flag = "--" + names.get(f.name, f.name).replace("_", "-")
         default = defaults.get(f.name, _default(f))
-        kind = hints[f.name]
+        kind = _unoptional(hints[f.name])
         kw: dict[str, Any] = {"dest": f.name, "default": default, "help": f"{help_text} (default: {_show(default)})"}
         if f.metadata.get("choices"):
             kw["choices"] = f.metadata["choices"]
@@ -91,5 +101,5 @@ def from_options(cls, args: argparse.Namespace, **overrides) -> Any:
     for f in dataclasses.fields(cls):
         if hasattr(args, f.name):
             v = getattr(args, f.name)
-            values[f.name] = tuple(v) if typing.get_origin(hints[f.name]) is tuple and v is not None else v
+            values[f.name] = tuple(v) if typing.get_origin(_unoptional(hints[f.name])) is tuple and v is not None else v
     return cls(**(values | overrides))

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from .ik import IKConfig, map_starts, solve_ik
+from .options import option
 from .precision import use_bf16
 from .query import EndEffectorModel
 from .rays import world_to_virtual_torch
@@ -149,18 +150,20 @@ class CollisionChecker:
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    max_nodes: int = 3000
-    step_deg: float = 10.0  # tree extension step
-    edge_step_deg: float = 2.0  # edges are checked every this many degrees (largest joint)
-    goal_bias: float = 0.2
-    goal_tolerance_m: float = 0.01  # end-effector distance (self-model) that counts as reaching the goal
-    goal_starts: int = 12  # IK starts for goal configurations (the start, then map starts)
-    goal_ik_iterations: int = 400  # per start (with the IK's patience stop)
-    shortcut_tries: int = 100
-    smooth_passes: int = 2  # corner-cutting passes after shortcutting (0: none)
-    limits_deg: tuple[float, float] = (-90.0, 90.0)
-    time_limit_s: float = 30.0
-    seed: int = 0
+    """RRT in joint space with the self-model's collision test (chapter 7)."""
+
+    max_nodes: int = option(3000, "nodes of the tree before giving up")
+    step_deg: float = option(10.0, "tree extension step (largest joint)")
+    edge_step_deg: float = option(2.0, "edges are checked every this many degrees (largest joint)")
+    goal_bias: float = option(0.2, "share of extensions aimed at the goal")
+    goal_tolerance_m: float = option(0.01, "end-effector distance (self-model) that counts as reaching the goal")
+    goal_starts: int = option(12, "IK starts for goal configurations (the start, then map starts)")
+    goal_ik_iterations: int = option(400, "IK iterations per start (with the IK's patience stop)")
+    shortcut_tries: int = option(100, "random shortcuts tried on a found path")
+    smooth_passes: int = option(2, "corner-cutting passes after shortcutting (0: none)")
+    limits_deg: tuple[float, float] = option((-90.0, 90.0), "joint range searched")
+    time_limit_s: float = option(30.0, "give up after this long")
+    seed: int = option(0, "seed of the tree's samples")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -290,8 +293,8 @@ def verify_on_robot(sim, path_deg: np.ndarray, step_deg: float = 0.5, margin_m: 
     return True, "no contact"
 
 
-def planning_experiment(scene_path: str | Path, n_problems: int = 20, margin_m: float = 0.02, seed: int = 0,
-                        config: PlannerConfig | None = None, n_check_configs: int = 500, progress: bool = True,
+def planning_experiment(scene_path: str | Path, n_problems: int, n_check_configs: int, margin_m: float = 0.02, seed: int = 0,
+                        config: PlannerConfig | None = None, progress: bool = True,
                         goal_tol_m: float = 0.02) -> dict:
     """The book's planning experiment on Arm 2 with the shipped models; every plan verified in pybullet.
 

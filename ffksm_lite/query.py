@@ -35,7 +35,8 @@ import torch
 from .body import RobotBody
 from .model import occupancy
 from .rays import first_two_joints_rotation, sample_along, world_to_virtual_torch
-from .precision import use_bf16
+from .options import option
+from .precision import BF16_POLICIES, use_bf16
 from .selfmodel import SelfModel
 
 __all__ = ["VolumeConfig", "Volume", "EndEffectorConfig", "EndEffectorModel", "volume_query", "end_effector_world", "true_occupancy",
@@ -44,14 +45,17 @@ __all__ = ["VolumeConfig", "Volume", "EndEffectorConfig", "EndEffectorModel", "v
 
 @dataclass(frozen=True)
 class VolumeConfig:
-    n_samples: int = 64  # samples per ray, the paper's M
-    threshold: float = 0.5  # a point is occupied when visibility * density exceeds this
-    coarse_stride: int = 3
-    coarse_samples: int = 32
-    coarse_threshold: float = 0.02  # rendered pixel value above which a coarse pixel is "robot"
-    dilate_px: int = 3
-    chunk_points: int = 1 << 17
-    bf16: str = "off"  # the bfloat16 policy (ffksm_lite.precision); "off" keeps the fast query identical to the plain one
+    """The 100x100x64 volume query of chapter 5: which points of the camera's rays the model occupies."""
+
+    n_samples: int = option(64, "samples per ray, the paper's M")
+    threshold: float = option(0.5, "a point is occupied when visibility * density exceeds this")
+    coarse_stride: int = option(3, "coarse pass: every N-th pixel is rendered to find the robot")
+    coarse_samples: int = option(32, "coarse pass: samples per ray")
+    coarse_threshold: float = option(0.02, "coarse pass: rendered pixel value above which a pixel is robot")
+    dilate_px: int = option(3, "pixels around a coarse robot pixel that are queried in full")
+    chunk_points: int = option(1 << 17, "points per network call (memory, not results)")
+    bf16: str = option("off", "the bfloat16 policy (ffksm_lite.precision); off keeps the fast query identical to the plain one",
+                       choices=BF16_POLICIES)
 
     def __post_init__(self):
         if self.n_samples < 1 or self.coarse_stride < 1 or self.coarse_samples < 1 or self.dilate_px < 0:
@@ -147,11 +151,13 @@ def end_effector_world(sm: SelfModel, angles_deg, config: VolumeConfig | None = 
 
 @dataclass(frozen=True)
 class EndEffectorConfig:
-    threshold: float  # occupancy above which a point counts (the one shipped with the model)
-    coarse_spacing_m: float = 0.015
-    fine_spacing_m: float = 0.004
-    fine_half_width_m: float = 0.036  # the fine cube around the coarse estimate
-    recentre_m: float = 0.008  # rebuild the fine cube when the estimate moves this far from its centre
+    """Where an end-effector self-model believes the end effector is (chapter 6): two point grids."""
+
+    threshold: float = option(help="occupancy above which a point counts (the one shipped with the model)")
+    coarse_spacing_m: float = option(0.015, "spacing of the coarse grid over the whole ball")
+    fine_spacing_m: float = option(0.004, "spacing of the fine grid around the coarse estimate")
+    fine_half_width_m: float = option(0.036, "half width of the fine cube around the coarse estimate")
+    recentre_m: float = option(0.008, "rebuild the fine cube when the estimate moves this far from its centre")
 
 
 def _cube(centre: torch.Tensor, half_width: float, spacing: float) -> torch.Tensor:

@@ -23,6 +23,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .options import option
+
 __all__ = [
     "SegmentConfig",
     "to_uint8",
@@ -42,11 +44,12 @@ __all__ = [
 class SegmentConfig:
     """Thresholds of the paper's colour segmentation (pixel values in [0, 1])."""
 
-    body_threshold: float = 0.15
-    ee_threshold: float = 0.4
-    ee_color_rgb: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    background_frames: int = 500  # frames used for the median (spread evenly over the video)
-    background: str = "median_unpainted"  # or "median", the paper's rule read literally
+    body_threshold: float = option(0.15, "body where an RGB channel differs from the background by more than this")
+    ee_threshold: float = option(0.4, "end effector where the RGB distance to --ee-color is below this")
+    ee_color_rgb: tuple[float, float, float] = option((0.0, 0.0, 1.0), "end-effector colour in [0, 1]", metavar="C")
+    background_frames: int = option(500, "frames used for the median background (spread evenly over the collection)")
+    background: str = option("median_unpainted", "median: the paper's rule as written; median_unpainted: leave frames "
+                             "where a pixel shows robot paint out of its median", choices=("median", "median_unpainted"))
 
     def __post_init__(self):
         if self.background not in ("median", "median_unpainted"):

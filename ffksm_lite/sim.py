@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .backend import Capture, GroundTruth, check_joint_command
+from .options import option
 from .pinhole import PinholeCamera, look_at
 from .urdf import RobotDescriptionError, RobotModel
 
@@ -40,19 +41,19 @@ class SceneConfig:
     (the floor and backdrop differ from the body by ~0.8, the blue from pure blue by < 0.4).
     """
 
-    width: int = 100
-    height: int = 100
-    fov_deg: float = 42.0
-    camera_distance_m: float = 1.0
-    camera_azimuth_deg: float = 0.0  # 0: the camera sits on the world +x axis, looking at J
-    ground_rgba: tuple[float, float, float, float] = (0.82, 0.82, 0.8, 1.0)
-    light_direction: tuple[float, float, float] = (1.0, 0.3, 0.8)
-    light_ambient: float = 0.7
-    light_diffuse: float = 0.35
-    light_specular: float = 0.02
-    timestep_s: float = 1.0 / 240.0
-    solver_iterations: int = 50
-    gravity_m_s2: float = 9.81
+    width: int = option(100, "image width in pixels")
+    height: int = option(100, "image height in pixels")
+    fov_deg: float = option(42.0, "vertical field of view of the camera")
+    camera_distance_m: float = option(1.0, "camera distance from J")
+    camera_azimuth_deg: float = option(0.0, "camera azimuth around J; 0: on the world +x axis, looking at J")
+    ground_rgba: tuple[float, float, float, float] = option((0.82, 0.82, 0.8, 1.0), "colour of the floor")
+    light_direction: tuple[float, float, float] = option((1.0, 0.3, 0.8), "direction towards the light")
+    light_ambient: float = option(0.7, "ambient light")
+    light_diffuse: float = option(0.35, "diffuse light")
+    light_specular: float = option(0.02, "specular light")
+    timestep_s: float = option(1.0 / 240.0, "physics time step")
+    solver_iterations: int = option(50, "physics solver iterations per step")
+    gravity_m_s2: float = option(9.81, "gravity")
 
     def __post_init__(self):
         if self.width < 8 or self.height < 8:

@@ -55,7 +55,8 @@ from .checkpoint import CheckpointError, read_checkpoint, save_checkpoint
 from .dataset import Dataset
 from .io import atomic_write_json, read_json
 from .model import FFKSM, ModelConfig
-from .precision import check_bf16, use_bf16
+from .options import option
+from .precision import BF16_POLICIES, check_bf16, use_bf16
 from .runlock import run_lock
 from .selfmodel import ViewGeometry, SelfModel, require_same_setup, setup_of_dataset
 
@@ -66,29 +67,34 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class TrainConfig:
-    steps: int = 20000
-    images_per_batch: int = 32
-    rays_per_image: int = 64
-    samples_per_ray: int = 24
-    eval_samples: int = 64
-    silhouette_fraction: float = 0.05  # measured: 0.05 gave 0.32 x NN where 0.15 gave 0.50 x NN (book data, 6000 steps)
-    lr: float = 1e-3
-    lr_final: float = 2e-5
-    warmup_steps: int = 200
-    crop_steps: int = 200  # the paper's trick: central crop first (0 disables)
-    crop_fraction: float = 0.5  # 50x50 of 100x100
-    restart_check_step: int = 500  # the paper's trick: restart a model that predicts only black (0 disables)
-    black_threshold: float = 0.05
-    max_restarts: int = 3
-    target: str = "body"  # "body" (whole robot) or "ee" (end-effector masks, for fine-tuning)
-    renderer: str = "om"
-    seed: int = 0
-    eval_every: int = 500
-    eval_images: int = 64
-    checkpoint_every: int = 500  # steps between checkpoints ...
-    checkpoint_every_s: float = 300.0  # ... or seconds, whichever comes first
-    bf16: str = "auto"  # "auto": bfloat16 matmuls on CPUs with AMX, float32 elsewhere; "on"; "off"
-    device: str = "auto"
+    """How a self-model is trained (chapter 3): the batch of rays, the schedule, the paper's two
+    tricks, evaluation and checkpoints. The defaults are the paper's 20,000 steps."""
+
+    steps: int = option(20000, "optimiser steps")
+    images_per_batch: int = option(32, "images per step")
+    rays_per_image: int = option(64, "rays per image per step")
+    samples_per_ray: int = option(24, "stratified samples per ray in training (evaluation uses --eval-samples)")
+    eval_samples: int = option(64, "samples per ray when validation images are rendered (the paper's M)")
+    # measured: 0.05 gave 0.32 x NN where 0.15 gave 0.50 x NN (book data, 6000 steps)
+    silhouette_fraction: float = option(0.05, "share of each image's rays started on its silhouette")
+    lr: float = option(1e-3, "peak learning rate of Adam")
+    lr_final: float = option(2e-5, "learning rate at the end of the cosine decay")
+    warmup_steps: int = option(200, "linear learning-rate warm-up, in steps")
+    crop_steps: int = option(200, "the paper's trick: the first N steps draw rays from the central crop only (0 disables)")
+    crop_fraction: float = option(0.5, "side of that central crop as a share of the image (50x50 of 100x100)")
+    restart_check_step: int = option(500, "the paper's trick: re-initialise a model that predicts only black at this step (0 disables)")
+    black_threshold: float = option(0.05, "a model whose brightest validation pixel is below this predicts only black")
+    max_restarts: int = option(3, "re-initialisations allowed by that check")
+    target: str = option("body", "masks to learn: the whole robot, or the end effector (fine-tuning)", choices=("body", "ee"))
+    renderer: str = option("om", "renderer: OM (the paper's), VR or VR+AT", choices=("om", "vr", "vr_at"))
+    seed: int = option(0, "seed of the initialisation, the batches and the jitter")
+    eval_every: int = option(500, "validation MSE every N steps")
+    eval_images: int = option(64, "validation images scored each time")
+    checkpoint_every: int = option(500, "save a checkpoint every N steps ...")
+    checkpoint_every_s: float = option(300.0, "... and at least every this many seconds; Ctrl-C or SIGTERM also saves one, "
+                                       "after the step in flight")
+    bf16: str = option("auto", "bfloat16 matmuls: auto = on CPUs with AMX units, float32 elsewhere", choices=BF16_POLICIES)
+    device: str = option("auto", "cpu, cuda, cuda:N or auto (CUDA when present)")
 
     def __post_init__(self):
         if self.target not in ("body", "ee"):

@@ -217,9 +217,8 @@ def test_bad_settings_are_refused_before_any_babbling(tmp_path, capsys):
         CollectConfig(n_samples=4, test_fraction=0.5, val_fraction=0.9)
     with pytest.raises(ValueError, match="eval_every must be >= 1"):
         TrainConfig(eval_every=0)
-    with pytest.raises(SystemExit) as exit_:
-        main(["train", "--dataset", "x", "--out", "y", "--eval-every", "0"])
-    assert exit_.value.code == 2 and "expected a whole number >= 1" in capsys.readouterr().err
+    assert main(["train", "--dataset", "x", "--out", "y", "--eval-every", "0"]) == 2  # refused before the dataset is read
+    assert "eval_every must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_other_settings_are_named_and_other_splits_resplit_a_finished_collection(tmp_path, arm2, small_dataset, tiny_model):

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..backend import Capture, check_joint_command
+from ..options import option
 from .bus import BusConfig, LXBus, ServoBusError
 from .calibration import RigCalibration
 
@@ -27,8 +28,10 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ServoArmConfig:
-    speed_deg_s: float = 180.0  # move time = largest joint change / this (the servo ramps over it)
-    bus: BusConfig = field(default_factory=BusConfig)
+    """How the rig's arm is driven."""
+
+    speed_deg_s: float = option(180.0, "move time = largest joint change / this (the servo ramps over it)")
+    bus: BusConfig = option(default_factory=BusConfig, help="the serial line")
 
 
 class ServoArmBackend:

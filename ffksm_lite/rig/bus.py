@@ -17,6 +17,7 @@ import logging
 import time
 from dataclasses import dataclass
 
+from ..options import option
 from .protocol import BROADCAST_ID, REPLY_PARAMS, Command, Packet, PacketReader, encode, pack_u16, s16, u16
 
 __all__ = ["ServoBusError", "BusConfig", "LXBus", "open_port"]
@@ -38,9 +39,11 @@ class ServoBusError(RuntimeError):
 
 @dataclass(frozen=True)
 class BusConfig:
-    baudrate: int = 115200
-    timeout_s: float = 0.05  # for one reply (a reply of 8 bytes takes 0.7 ms on the wire)
-    retries: int = 3  # after the first try
+    """The serial line of an LX servo bus."""
+
+    baudrate: int = option(115200, "baud rate of the bus")
+    timeout_s: float = option(0.05, "wait for one reply this long (a reply of 8 bytes takes 0.7 ms on the wire)")
+    retries: int = option(3, "retries after a lost or bad reply, after the first try")
 
 
 def open_port(port: str, config: BusConfig):

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..options import option
 from .protocol import BROADCAST_ID, TICKS_PER_DEG, Command, PacketReader, encode, pack_u16, u16
 
 __all__ = ["Mounting", "EmulatorConfig", "EmulatedServoBus", "CLUTTER"]
@@ -41,22 +42,24 @@ class Mounting:
 
 @dataclass(frozen=True)
 class EmulatorConfig:
-    robot: str = "arm2"
-    mounting: Mounting = field(default_factory=Mounting)
-    speed: float = 1.0  # emulated seconds per wall-clock second
-    drop: float = 0.0
-    corrupt: float = 0.0
-    dead: tuple[int, ...] = ()
-    kill: tuple[int, int] | None = None  # (servo id, packets received before it goes silent)
-    echo: bool = False
-    seed: int = 0
-    temperature_c: int = 34
-    voltage_mv: int = 7400
-    clutter: bool = False
-    lighting: float = 0.0  # brightness = 1 + lighting * sin(2 pi t / lighting_period_s)
-    lighting_period_s: float = 40.0
-    noise: float = 3.0  # camera sensor noise SD, grey levels
-    nofr: float = 0.0  # probability that one camera try gives no frame
+    """The emulated rig, set by the options of its URL (``emulated://arm2?drop=0.1&seed=3``)."""
+
+    robot: str = option("arm2", "which book arm the emulated servos drive")
+    mounting: Mounting = option(default_factory=Mounting, help="how the servo horns are mounted")
+    speed: float = option(1.0, "emulated seconds per wall-clock second")
+    drop: float = option(0.0, "probability that a reply is lost")
+    corrupt: float = option(0.0, "probability that a reply's checksum is damaged")
+    dead: tuple[int, ...] = option((), "servo ids that never answer")
+    kill: tuple[int, int] | None = option(None, "(servo id, packets received before it goes silent)")
+    echo: bool = option(False, "the adapter echoes what is sent, as half-duplex adapters do")
+    seed: int = option(0, "seed of the faults and the camera noise")
+    temperature_c: int = option(34, "temperature every servo reports")
+    voltage_mv: int = option(7400, "supply voltage every servo reports")
+    clutter: bool = option(False, "static boxes behind the arm, out of its reach")
+    lighting: float = option(0.0, "brightness drift: brightness = 1 + lighting * sin(2 pi t / lighting_period_s)")
+    lighting_period_s: float = option(40.0, "period of the brightness drift")
+    noise: float = option(3.0, "camera sensor noise SD, grey levels")
+    nofr: float = option(0.0, "probability that one camera try gives no frame")
 
     def __post_init__(self):
         for name in ("drop", "corrupt", "nofr"):

@@ -39,6 +39,7 @@ from ..pinhole import PinholeCamera
 from .cameras import CameraError, FrameTransform
 from ..dataset import Dataset, assign_splits, finish_dataset, load_dataset
 from ..io import atomic_write_text, sha256_file
+from ..options import option
 from ..segment import SegmentConfig
 from ..urdf import RobotModel
 
@@ -119,14 +120,16 @@ def read_frame_times(path: str | Path) -> np.ndarray:
 
 @dataclass(frozen=True)
 class IngestConfig:
-    tol_deg: float = 0.5  # a frame is still when no joint moves more than this within the window
-    window_s: float | None = None  # each side of the frame; None: one frame period
-    max_gap_s: float = 0.1  # frames with no joint reading this close are dropped
-    per_still: int = 1  # frames kept per still period
-    test_fraction: float = 1.0 / 6.0
-    val_fraction: float = 0.2
-    seed: int = 0
-    segmentation: SegmentConfig = field(default_factory=SegmentConfig)
+    """How a video of the babbling arm and its joint log become a dataset (chapter 9)."""
+
+    tol_deg: float = option(0.5, "still: no joint moves more than this around the frame")
+    window_s: float | None = option(None, "the window each side of the frame; None: one frame period")
+    max_gap_s: float = option(0.1, "frames with no joint reading this close are dropped")
+    per_still: int = option(1, "frames kept per still pose")
+    test_fraction: float = option(1.0 / 6.0, "share of samples held out for test")
+    val_fraction: float = option(0.2, "share of the rest for validation")
+    seed: int = option(0, "seed of the splits")
+    segmentation: SegmentConfig = option(default_factory=SegmentConfig, help="how the dataset is segmented")
 
     def __post_init__(self):
         if self.tol_deg <= 0 or self.max_gap_s <= 0 or self.per_still < 1 or (self.window_s is not None and self.window_s <= 0):
