@@ -394,12 +394,12 @@ def _cmd_ship(args) -> int:
 
 
 def _cmd_ik(args) -> int:
-    from .ik import spiral_experiment
+    from .experiments import spiral_experiment
     from .io import atomic_write_json
     from .machine import machine_info
 
     points = _scale(args, "points", "spiral_points")
-    summary = {**spiral_experiment(args.model, points, progress=not args.no_progress)["summary"], "machine": machine_info()}
+    summary = {**spiral_experiment(args.model, points, progress=not args.no_progress).to_dict(), "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, summary)
     print(json.dumps(summary))
@@ -407,36 +407,34 @@ def _cmd_ik(args) -> int:
 
 
 def _cmd_plan(args) -> int:
+    from .experiments import planning_experiment
     from .io import atomic_write_json
     from .machine import machine_info
-    from .plan import planning_experiment
     from .shipped import data_dir
 
     scene = args.scene or data_dir() / "scenes" / "rrt_scene.json"
     res = planning_experiment(scene, _scale(args, "problems", "plan_problems"), _scale(args, "check_configs", "plan_check_configs"),
                               margin_m=args.margin_m, seed=args.seed, progress=not args.no_progress)
-    out = {**res["summary"], "rows": res["rows"], "machine": machine_info()}
+    out = {**res.to_dict(), "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, out)
-    print(json.dumps(res["summary"]))
+    print(json.dumps({k: v for k, v in res.to_dict().items() if k != "rows"}))
     return 0
 
 
 def _cmd_damage(args) -> int:
-    from .damage import damage_experiment
+    from .experiments import damage_experiment
     from .io import atomic_write_json
     from .machine import machine_info
 
     res = damage_experiment(args.work, tuple(_scale(args, "sizes", "damage_sizes")), _scale(args, "steps", "damage_steps"),
                             _scale(args, "damaged_samples", "damage_samples"), _scale(args, "stream_frames", "damage_stream"),
                             _scale(args, "spiral_points", "spiral_points"), progress=not args.no_progress)
-    out = {k: v for k, v in res.items() if k != "spiral_paths"}
-    out["recovery"] = {str(n): r for n, r in res["recovery"].items()}
-    out["machine"] = machine_info()
+    out = {**res.to_dict(), "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, out)
-    print(json.dumps({"detection": res["detection"], "recovery": {str(n): r["test_mse"] for n, r in res["recovery"].items()},
-                      "undamaged_mse": res["undamaged_mse"]}))
+    print(json.dumps({"detection": res.detection.to_dict(), "recovery": {str(n): r.test_mse for n, r in res.recovery.items()},
+                      "undamaged_mse": res.undamaged_mse}))
     return 0
 
 

@@ -53,7 +53,7 @@ from .options import option
 from .query import EndEffectorModel
 
 __all__ = ["spiral_paper_frame", "SPIRAL_OFFSET_M", "spiral_world", "IKConfig", "IKResult", "solve_ik", "map_starts", "solve_trajectory",
-           "execute_trajectory", "spiral_experiment", "run_spiral"]
+           "execute_trajectory"]
 
 log = logging.getLogger(__name__)
 
@@ -233,44 +233,3 @@ def execute_trajectory(backend, robot, angles_deg: np.ndarray, tol_deg: float = 
         true.append(robot.ee_position_world(np.radians(res.angles_deg)))
         reached.append(res.reached)
     return {"measured_deg": np.array(measured), "true_world": np.array(true), "reached": np.array(reached)}
-
-
-def spiral_experiment(model: str, n_points: int, config: IKConfig | None = None,
-                      start_deg=(0.0, 30.0, 45.0, 45.0), progress: bool = True) -> dict:
-    """The book's spiral experiment with a shipped end-effector model on its own (simulated) arm."""
-    from .query import EndEffectorConfig
-    from .robots import load_robot
-    from .shipped import load_shipped
-
-    sm, meta = load_shipped(model)
-    ee = EndEffectorModel(sm, EndEffectorConfig(threshold=meta["occupancy_threshold"]["chosen"]))
-    out = run_spiral(ee, load_robot(meta["recipe"]["robot"]), n_points, config, start_deg, progress)
-    out["summary"]["model"] = model
-    return out
-
-
-def run_spiral(ee: EndEffectorModel, robot, n_points: int = 1000, config: IKConfig | None = None,
-               start_deg=(0.0, 30.0, 45.0, 45.0), progress: bool = True) -> dict:
-    """IK for the spiral through ``ee``, executed on ``robot`` in the simulator (which may differ:
-    a damaged arm). Returns the targets, the solution, the self-model's belief and the true path,
-    the true error in mm (median, 90th percentile, max) and the solve time.
-    """
-    from .sim import SimBackend
-
-    targets = spiral_world(n_points)
-    sol = solve_trajectory(ee, targets, np.asarray(start_deg, float), config, progress)
-    with SimBackend(robot) as sim:
-        sim.set_joints_deg(sol["angles_deg"][0])
-        run = execute_trajectory(sim, robot, sol["angles_deg"], progress=progress)
-    err_true = 1000 * np.linalg.norm(run["true_world"] - targets, axis=1)
-    err_belief = 1000 * np.linalg.norm(sol["predicted_world"] - targets, axis=1)
-    model_vs_truth = 1000 * np.linalg.norm(sol["predicted_world"] - run["true_world"], axis=1)
-    summary = {
-        "robot": robot.name, "points": n_points, "offset_m": list(SPIRAL_OFFSET_M), "ik": (config or IKConfig()).to_dict(),
-        "solve_seconds": sol["seconds"], "converged_fraction": float(sol["converged"].mean()),
-        "iterations_mean": float(sol["iterations"].mean()), "retried_points": int(sol["retried"]), "waypoints_reached_fraction": float(run["reached"].mean()),
-        "true_error_mm": {"median": float(np.median(err_true)), "p90": float(np.percentile(err_true, 90)), "max": float(err_true.max())},
-        "belief_error_mm": {"median": float(np.median(err_belief)), "p90": float(np.percentile(err_belief, 90))},
-        "belief_vs_truth_mm": {"median": float(np.median(model_vs_truth)), "p90": float(np.percentile(model_vs_truth, 90))},
-    }
-    return {"summary": summary, "targets": targets, "solution": sol, "execution": run, "true_error_mm": err_true}

@@ -42,7 +42,8 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from ffksm_lite.ik import SPIRAL_OFFSET_M, spiral_experiment, spiral_paper_frame
+from ffksm_lite.experiments import spiral_experiment
+from ffksm_lite.ik import SPIRAL_OFFSET_M, spiral_paper_frame
 from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
@@ -72,16 +73,15 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 # %%
 n_points = P.spiral_points
 result = spiral_experiment("arm2_ee", n_points)
-s = result["summary"]
-print(f"{n_points} points solved in {s['solve_seconds']:.1f} s ({s['iterations_mean']:.1f} iterations per point, "
-      f"{100 * s['converged_fraction']:.0f}% below the loss threshold, {s['retried_points']} retried from map starts)")
-print(f"true end-effector error: median {s['true_error_mm']['median']:.1f} mm, 90th percentile {s['true_error_mm']['p90']:.1f} mm, "
-      f"max {s['true_error_mm']['max']:.1f} mm")
-print(f"what the self-model believed: median {s['belief_error_mm']['median']:.1f} mm from the target; "
-      f"belief vs truth median {s['belief_vs_truth_mm']['median']:.1f} mm")
+err = result.true_error_mm
+print(f"{n_points} points solved in {result.solve_seconds:.1f} s ({result.iterations_mean:.1f} iterations per point, "
+      f"{100 * result.converged_fraction:.0f}% below the loss threshold, {result.retried_points} retried from map starts)")
+print(f"true end-effector error: median {err.median:.1f} mm, 90th percentile {err.p90:.1f} mm, max {err.max:.1f} mm")
+print(f"what the self-model believed: median {result.belief_error_mm.median:.1f} mm from the target; "
+      f"belief vs truth median {result.belief_vs_truth_mm.median:.1f} mm")
 
 # %%
-targets, belief, true = result["targets"], result["solution"]["predicted_world"], result["execution"]["true_world"]
+targets, belief, true = result.targets_world_m, result.believed_world_m, result.true_world_m
 fig = plt.figure(figsize=(12, 4))
 ax = fig.add_subplot(1, 2, 1, projection="3d")
 ax.plot(*targets.T, "k-", lw=1, label="target")
@@ -90,7 +90,7 @@ ax.plot(*true.T, "r-", lw=1, label="true path (FK)")
 ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
 ax.legend(fontsize=7)
 ax = fig.add_subplot(1, 2, 2)
-q = result["execution"]["measured_deg"]
+q = result.measured_deg
 for j in range(4):
     ax.plot(q[:, j], label=f"A{j}")
 ax.set(xlabel="spiral point", ylabel="joint angle (deg)", title="executed joint trajectory")
@@ -99,7 +99,7 @@ fig.tight_layout()
 
 # %%
 fig, ax = plt.subplots(figsize=(6, 2.8))
-ax.plot(result["true_error_mm"])
+ax.plot(result.true_error_per_point_mm)
 ax.set(xlabel="spiral point", ylabel="true error (mm)", yscale="log")
 fig.tight_layout()
 
@@ -115,10 +115,10 @@ fig.tight_layout()
 # %%
 claims = ClaimChecks("06_ik_spiral")
 scale = f"{profile}, {n_points} points"
-claims.check("spiral_reached", s["waypoints_reached_fraction"], scale=scale)
-claims.check("spiral_error_median_mm", s["true_error_mm"]["median"], scale=scale)
-claims.check("spiral_error_p90_mm", s["true_error_mm"]["p90"], scale=scale)
-claims.check("spiral_solve_s_per_1000", s["solve_seconds"] * 1000 / n_points, scale=scale)
-save_metrics(run, "06_ik_spiral", {"profile": profile, **s}, claims)
+claims.check("spiral_reached", result.waypoints_reached_fraction, scale=scale)
+claims.check("spiral_error_median_mm", err.median, scale=scale)
+claims.check("spiral_error_p90_mm", err.p90, scale=scale)
+claims.check("spiral_solve_s_per_1000", result.solve_seconds * 1000 / n_points, scale=scale)
+save_metrics(run, "06_ik_spiral", {"profile": profile, **result.to_dict()}, claims)
 print(claims.summary())
 claims.assert_floors()
