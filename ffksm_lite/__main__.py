@@ -1,4 +1,7 @@
-"""``python -m ffksm_lite``: see :mod:`ffksm_lite.cli`."""
+"""``python -m ffksm_lite``: see :mod:`ffksm_lite.cli`.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
+"""
 
 import sys
 

@@ -20,6 +20,8 @@
 
 Backend-agnostic: works with any :class:`~ffksm_lite.backend.RobotBackend`. Notebook
 ``01_data_collection`` explains it; :mod:`ffksm_lite.collect` runs it into a dataset.
+
+Explained in chapter 1 (``notebooks/01_data_collection``).
 """
 
 from __future__ import annotations

@@ -3,6 +3,8 @@
 The babbling and feedback loop (:mod:`ffksm_lite.babble`) only talks to this interface, so the
 same loop drives pybullet and real hardware. Time is the backend's own: simulated seconds for
 the simulator (``wait_s`` steps physics), wall-clock seconds for hardware.
+
+Explained in chapters 1 (``notebooks/01_data_collection``) and 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

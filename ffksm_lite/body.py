@@ -7,6 +7,8 @@ points: (N, 3) in, (N,) bool out.
 
 Notebook ``05_morphology_and_evaluation`` uses it; ``tests/test_body.py`` checks it against
 pybullet's own renderings and closed-form volumes.
+
+Explained in chapter 5 (``notebooks/05_morphology_and_evaluation``).
 """
 
 from __future__ import annotations

@@ -7,6 +7,8 @@ refuses every other object, so a crafted file cannot run code when the book open
 unpickle, ``weights_only=False``, would call whatever the file names). :func:`save_checkpoint`
 checks the same rule before it writes, so that the book never writes a file it would refuse.
 Used by chapter 3's training (:mod:`ffksm_lite.train`) and the shipped models of chapters 5 to 8.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does. Chapter 3 writes the first checkpoints.
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ floor is reported, not asserted; one without a target has no bar (a description)
 Notebooks check their figures through :class:`ClaimChecks` (the floors are asserted there and
 nowhere else); the results table (:mod:`ffksm_lite.results`) shows, for every row, whether its
 floor held and whether its target is met. An unknown claim id is an error.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does. Every chapter checks its figures with it.
 """
 
 from __future__ import annotations

@@ -15,6 +15,8 @@ outlived it) still writes is refused. Worker processes watch their parent and st
 
 ``python -m ffksm_lite collect`` is the command line for it; notebook ``01_data_collection``
 calls it at book scale.
+
+Explained in chapter 1 (``notebooks/01_data_collection``).
 """
 
 from __future__ import annotations

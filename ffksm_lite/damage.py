@@ -16,6 +16,8 @@ Damage is Arm 2's second link bent by 30 degrees (the book's ``arm3``), swapped 
   AUC separating damaged from undamaged frames of the stream.
 * Recovery: the pre-damage model fine-tuned on N post-damage samples (``train`` with ``init_from``),
   its divergence on held-out damaged frames tracked during fine-tuning.
+
+Explained in chapter 8 (``notebooks/08_damage_recovery``).
 """
 
 from __future__ import annotations

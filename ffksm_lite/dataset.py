@@ -18,6 +18,8 @@ While a collection runs the folder holds ``collection/`` (an append-only record 
 refuses a folder without a manifest, a manifest that lacks an entry or a checksum, a file whose
 checksum does not match, arrays with wrong shapes, split codes other than 0/1/2, or angles outside
 the robot's limits (plus the capture tolerance), with one error naming the file.
+
+Explained in chapter 1 (``notebooks/01_data_collection``).
 """
 
 from __future__ import annotations

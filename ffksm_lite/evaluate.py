@@ -22,6 +22,8 @@ grid (``CollectConfig(schedule="offgrid")``, at least 2 degrees on some joint fr
 point), so they cannot overlap a grid-babbled training set by construction; the paper's
 own protocol (a random split of one babbling run) cannot either, since the grid visits each
 command once. ``python -m ffksm_lite evaluate`` writes the scores and the overlap as JSON.
+
+Explained in chapter 5 (``notebooks/05_morphology_and_evaluation``).
 """
 
 from __future__ import annotations

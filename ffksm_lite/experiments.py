@@ -7,6 +7,8 @@ lives here is the protocol around them: which models, which robot, which problem
 measured against the truth. Each result is a dataclass with the figures as fields and
 ``to_dict()`` for the JSON a chapter or ``python -m ffksm_lite ik | plan | damage`` writes, so a
 chapter reads ``result.true_error_mm.median``, not nested keys that only fail during a book run.
+
+Explained in chapters 6, 7 and 8 (``notebooks/06_ik_spiral``, ``07_rrt_planning``, ``08_damage_recovery``).
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ out too (the viewer's static figure stays).
 
 A chapter whose executed notebook holds an error output is refused (the book shows only runs
 whose asserted floors held); a chapter the run has not executed gets a page saying so.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
 
 from __future__ import annotations

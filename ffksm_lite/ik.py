@@ -37,6 +37,8 @@ Its x starts 2 cm from the paper's robot's origin, which the book's arms cannot 
 effector stays 0.137 to 0.319 m from J). :data:`SPIRAL_OFFSET_M` moves it into the book's Arm 2
 workspace, in front of the arm; ``tests/test_ik.py`` checks that the true kinematics reaches
 every point of the placed spiral within the joint limits.
+
+Explained in chapter 6 (``notebooks/06_ik_spiral``).
 """
 
 from __future__ import annotations

@@ -3,6 +3,8 @@
 Every file the book writes goes through here, so that an interrupted run never leaves a
 half-written file under the final name: data goes to a temporary file in the same folder,
 is flushed and fsync'ed, then renamed over the target (atomic on POSIX).
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
 
 from __future__ import annotations

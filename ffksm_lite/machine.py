@@ -1,5 +1,8 @@
 """Where and from what a figure was measured: the machine and the code, written next to every
-benchmark, chapter metric and shipped checkpoint's metrics (the provenance a reviewer checks)."""
+benchmark, chapter metric and shipped checkpoint's metrics (the provenance a reviewer checks).
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
+"""
 
 from __future__ import annotations
 

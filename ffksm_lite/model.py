@@ -14,6 +14,8 @@ concatenation [c, k] of coordinate and kinematic features, W [c; k] + b = W_c c 
 and k is the same for every point of one image. :meth:`FFKSM.image_bias` computes W_k k + b once
 per image; :meth:`FFKSM.points` then costs only the coordinate path per point. The result equals
 the plain forward pass (``tests/test_model.py``). Notebook ``03_self_model`` explains the model.
+
+Explained in chapter 3 (``notebooks/03_self_model``).
 """
 
 from __future__ import annotations

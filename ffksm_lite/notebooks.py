@@ -3,6 +3,8 @@
 Notebooks live in ``notebooks/`` as jupytext py:percent files (the reviewed source) paired with
 .ipynb. Each has one papermill ``parameters`` cell with ``profile`` and ``run_dir``; executing
 injects both, so every notebook of a run reads and writes inside one run folder.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
 
 from __future__ import annotations

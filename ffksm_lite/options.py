@@ -5,6 +5,8 @@ fields of a config class into ``--kebab-case`` options with the field's type, ch
 (the ``--help`` text says the default), and :func:`from_options` builds the config back from the
 parsed arguments. So a setting is typed, documented and defaulted once, in its config, and the
 command line (:mod:`ffksm_lite.cli`) cannot drift from it.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
 
 from __future__ import annotations

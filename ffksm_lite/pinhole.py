@@ -13,6 +13,8 @@ centres: measured here, it decides pixel (c, r) at the point that an ideal centr
 offset into (cx, cy) so that rays cast through pixel (c, r) pass where the renderer looked; the
 test ``tests/test_camera.py`` checks it by rendering. A real camera uses ``sampling="centre"``.
 Notebook ``01_data_collection`` shows the camera; ``03_self_model`` casts its rays.
+
+Explained in chapter 1 (``notebooks/01_data_collection``).
 """
 
 from __future__ import annotations

@@ -15,6 +15,8 @@
 
 :func:`verify_on_robot` replays the plan on the true robot in pybullet, densely, and checks contact
 with the obstacles, the ground and itself; a plan that fails there is a failure, with the reason.
+
+Explained in chapter 7 (``notebooks/07_rrt_planning``).
 """
 
 from __future__ import annotations

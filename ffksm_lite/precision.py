@@ -6,6 +6,8 @@ A policy is ``"auto"`` (bfloat16 matmuls on CPUs with AMX units, float32 elsewhe
 on a GPU every policy runs float32. The sums along rays and the occupancy are float32 either way
 (:func:`~ffksm_lite.model.occupancy`). Measured on this book's machine (README): bfloat16 speeds
 training up about 1.5x on AMX and changes occupancy values by about 1e-2.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does. Chapter 3 measures what bfloat16 buys.
 """
 
 from __future__ import annotations

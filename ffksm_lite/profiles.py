@@ -5,6 +5,8 @@
 * ``paper``: the paper's own sizes (12,000 samples at 100x100, ...), for a long CPU run or a GPU.
 
 Each notebook's ``parameters`` cell holds ``profile = "book"``; the tests inject ``"ci"``.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does. Every chapter reads its scale from it.
 """
 
 from __future__ import annotations

@@ -23,6 +23,8 @@ only A2 and A3 move the body: the coordinate features of those points are comput
 one estimate costs only the predictive module's last layers, and it is differentiable in all
 four angles (A0 and A1 exactly, by rotating the X' estimate into the world; A2 and A3 through
 the network), which is what gradient IK needs.
+
+Explained in chapters 5 (``notebooks/05_morphology_and_evaluation``) and 6 (``notebooks/06_ik_spiral``).
 """
 
 from __future__ import annotations

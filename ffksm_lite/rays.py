@@ -12,6 +12,8 @@ map is written in torch, batched over images and differentiable in the angles (I
 Sampling: the robot never leaves the ball of radius ``reach_m`` around J, so each ray is
 sampled only over its chord through that ball; rays that miss it are background by
 construction. Notebook ``03_self_model`` draws the frames and the samples.
+
+Explained in chapter 3 (``notebooks/03_self_model``).
 """
 
 from __future__ import annotations

@@ -14,6 +14,8 @@ log at the last good record with a warning, keeping every record before the dama
 the cut-off bytes beside the log (``samples.rec.damaged-at-<byte>``); the commands after the cut
 are babbled again. The writer holds an exclusive lock on its log while it is open
 (:func:`~ffksm_lite.runlock.hold_file`), so two processes never append to one log.
+
+Explained in chapter 1 (``notebooks/01_data_collection``).
 """
 
 from __future__ import annotations

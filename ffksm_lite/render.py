@@ -5,6 +5,8 @@ of those samples, and returns pixels (...). Sums are written as Riemann sums in 
 paper's spacing ``dt_ref`` (64 samples across the robot's ball), so that a pixel means the same
 whatever the number of samples: with M = 64 samples across the ball, ``dt / dt_ref = 1`` and each
 formula is exactly the paper's sum.
+
+Explained in chapter 4 (``notebooks/04_rendering_comparison``).
 """
 
 from __future__ import annotations

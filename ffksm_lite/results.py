@@ -10,6 +10,8 @@ than this checkout's (or before the book recorded its code) is marked stale.
 
 The README's table (``benchmarks/update_readme.py``), the book's results page and the run summary
 of ``reproduce`` are all this table.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does. The README's results table and the book's results page are its output.
 """
 
 from __future__ import annotations

@@ -14,6 +14,8 @@ it instead of writing beside it.
 
 Where ``fcntl`` is missing (Windows), the lock falls back to a pid file created exclusively; a
 holder that is no longer running on this host counts as stale.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
 
 from __future__ import annotations

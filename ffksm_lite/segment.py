@@ -15,6 +15,8 @@
 * Frames of another size are resized to the dataset size (default 100x100) before segmenting.
 
 Notebook ``02_segmentation`` shows each step and the IoU against pybullet's exact masks.
+
+Explained in chapter 2 (``notebooks/02_segmentation``).
 """
 
 from __future__ import annotations

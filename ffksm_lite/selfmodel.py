@@ -3,6 +3,8 @@
 :class:`SelfModel` is what the later chapters use: render the silhouette the robot expects to
 see at some joint angles, or ask which world points it occupies. All of it is differentiable
 in the joint angles. ``render_rays`` is the training path (a batch of rays from many images).
+
+Explained in chapter 3 (``notebooks/03_self_model``); chapters 5 to 8 use it.
 """
 
 from __future__ import annotations

@@ -19,6 +19,8 @@ too (``mse_paper_split``). ``ship NAME --rescore`` repeats only the scoring of a
 
 Later chapters open them with :func:`load_shipped`, so a reader can start at any chapter without
 training; ``tests/test_shipped.py`` re-scores each on an off-grid test set generated afresh.
+
+Explained in chapter 5 (``notebooks/05_morphology_and_evaluation``).
 """
 
 from __future__ import annotations

@@ -8,6 +8,8 @@ view, rendered by TinyRenderer. Each capture also returns the exact silhouettes 
 segmentation mask and the end-effector position from forward kinematics.
 
 Notebook ``01_data_collection`` walks through it.
+
+Explained in chapter 1 (``notebooks/01_data_collection``).
 """
 
 from __future__ import annotations

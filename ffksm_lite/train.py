@@ -32,6 +32,8 @@ Many processes: started by ``torchrun`` (``WORLD_SIZE`` > 1 in the environment),
 from the same seed and renders its own slice of the images; DDP averages the gradients, so the
 run follows the one-process run up to floating-point summation order (``tests/test_distributed.py``:
 two gloo processes against one, float32). Rank 0 alone evaluates and writes files.
+
+Explained in chapter 3 (``notebooks/03_self_model``).
 """
 
 from __future__ import annotations

@@ -11,6 +11,8 @@ Conventions (used everywhere in ffksm_lite):
 The notebook ``03_self_model`` explains the virtual frame X' used by the self-model; the
 function computing it, :func:`world_to_virtual`, lives here so that it is tested against
 pybullet link poses once (``tests/test_transforms.py``).
+
+Explained in chapter 3 (``notebooks/03_self_model``).
 """
 
 from __future__ import annotations

@@ -9,6 +9,8 @@ reason; pybullet is never asked to load a file that failed these checks.
 :class:`RobotModel` is what the rest of the package uses: joint names, limits, the pivot ``J``,
 the zero-configuration axes of the first two joints, the visual geometry of each link, and
 forward kinematics in numpy (tested against pybullet link poses in ``tests/test_kinematics.py``).
+
+Explained in chapter 1 (``notebooks/01_data_collection``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""Figures shared by the notebooks (matplotlib only; nothing here is needed headless)."""
+"""Figures shared by the notebooks (matplotlib only; nothing here is needed headless).
+
+Used by chapters 1 to 9 for their figures.
+"""
 
 from __future__ import annotations
 

@@ -6,6 +6,8 @@ refuses anything outside the joint limits before a byte is sent. Safety: used as
 manager, the servos' torque is released and the port closed on exit, on an exception and on
 Ctrl-C; a servo that stops answering raises :class:`~ffksm_lite.rig.bus.ServoBusError` (after the
 bus's bounded retries), which stops a collection with what it has already written kept.
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

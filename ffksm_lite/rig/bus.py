@@ -9,6 +9,8 @@ to the one it sent, so it works with and without echo and needs no setting for i
 
 ``port`` is anything pyserial opens: a device (``/dev/ttyUSB0``, ``COM3``) or a URL, including
 the book's emulator (``emulated://arm2``, :mod:`ffksm_lite.rig.protocol_emulated`).
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

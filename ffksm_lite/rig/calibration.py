@@ -9,6 +9,8 @@ datasheet, more than the 0.5 degree capture tolerance, so it is kept only as
 with it, most commands near the limits are never "reached" and count as collisions). A rig's file
 (JSON, written atomically) holds, per joint, the servo id, the centre (the ticks read with the
 joint at zero, ``servo calibrate`` records them), the sign, the scale and the joint limits in degrees.
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

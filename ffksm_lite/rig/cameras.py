@@ -8,6 +8,8 @@ through OpenCV), :class:`ImageFolderCamera` (a folder of images, in name order) 
 :class:`EmulatorCamera` (the emulated rig's pybullet view, with sensor noise and a fault option).
 :class:`FrameTransform` is the rig's crop, rotation and resize, stored with a dataset so that
 frames of the same rig always come out the same size.
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

@@ -9,6 +9,8 @@
 ``--port`` is a device (``/dev/ttyUSB0``) or a pyserial URL (``emulated://arm2`` for the book's
 emulator). Every verb releases the torque of the servos it touched and closes the port when it
 ends, also on an error or Ctrl-C; ``move --hold`` keeps the moved servo's torque on.
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

@@ -13,6 +13,8 @@ the torque is released and the port closed, and the same call resumes it.
 :func:`simulator_truth` renders, for the angles a rig recorded, the exact silhouettes the
 simulator would have given: the emulated rig's ground truth, for checking its segmentation and
 the self-model trained on it.
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

@@ -17,6 +17,8 @@ bus has received N packets, a servo that dies mid-run). The room around the arm 
 reach, that a median background must remove), ``lighting`` (relative amplitude of a slow
 brightness drift), ``noise`` (sensor noise SD in grey levels) and ``nofr`` (probability that a
 camera try returns no frame).
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

@@ -14,6 +14,8 @@ Only the commands the book uses are named (:class:`Command`); :data:`REPLY_PARAM
 parameter bytes each read command's reply carries. Reference: LewanSoul "Bus Servo
 Communication Protocol" (LX-16A/LX-224); ``tests/test_lx_protocol.py`` checks the bytes of the
 manual's move example and the checksum rule.
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

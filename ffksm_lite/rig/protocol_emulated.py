@@ -7,6 +7,8 @@ servo ids that never answer), ``kill`` (``ID:N``: servo ID goes silent after N p
 ``seed``, and the emulated camera's room: ``clutter`` (1: static boxes behind the arm), ``lighting``
 (brightness drift amplitude), ``noise`` (sensor noise SD), ``nofr`` (no-frame probability). Example: ``emulated://arm2?drop=0.2&echo=1&seed=3``. The emulator itself is
 :class:`ffksm_lite.rig.emulator.EmulatedServoBus`, reachable as ``port.emulator``.
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations

@@ -22,6 +22,8 @@ the dataset is written like a collected one.
 :func:`record_session` is the recording side for a :class:`~ffksm_lite.rig.arm.ServoArmBackend`
 (the emulator included): it babbles with the feedback rule while filming continuously, and
 writes the three files above.
+
+Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
 from __future__ import annotations
