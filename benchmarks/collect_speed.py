@@ -60,10 +60,17 @@ def main() -> None:
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            ds = collect_in_sim(robot, Path(tmp) / "ds", CollectConfig(n_samples=args.samples, seed=1, workers=workers), progress=False)
+            ds = collect_in_sim(
+                robot, Path(tmp) / "ds", CollectConfig(n_samples=args.samples, seed=1, workers=workers), progress=False
+            )
             dt = time.perf_counter() - t0
-        end_to_end[workers] = {"workers": workers, "samples": len(ds), "collisions": ds.manifest["collection"]["n_collisions"],
-                               "seconds": dt, "samples_per_s": len(ds) / dt}
+        end_to_end[workers] = {
+            "workers": workers,
+            "samples": len(ds),
+            "collisions": ds.manifest["collection"]["n_collisions"],
+            "seconds": dt,
+            "samples_per_s": len(ds) / dt,
+        }
     loops = [loop_only(robot, args.samples, p) for p in (CollectConfig().poll_s, 1.0 / 240.0)]
     result = {
         "benchmark": "collect_speed",
@@ -81,9 +88,13 @@ def main() -> None:
     atomic_write_json(args.out, result)
     print(f"machine: {result['machine']['cpu']} ({result['machine']['cores']} cores)")
     for e in result["end_to_end"]:
-        print(f"collect end to end, {e['workers']} worker(s): {e['samples']} samples in {e['seconds']:.1f} s = {e['samples_per_s']:.0f} samples/s")
-    print(f"two workers: {result['speedup_vs_authors'][0]:.1f}x to {result['speedup_vs_authors'][1]:.1f}x the authors' 50-75/s; "
-          f"{result['two_workers_vs_one']:.2f}x one worker")
+        print(
+            f"collect end to end, {e['workers']} worker(s): {e['samples']} samples in {e['seconds']:.1f} s = {e['samples_per_s']:.0f} samples/s"
+        )
+    print(
+        f"two workers: {result['speedup_vs_authors'][0]:.1f}x to {result['speedup_vs_authors'][1]:.1f}x the authors' 50-75/s; "
+        f"{result['two_workers_vs_one']:.2f}x one worker"
+    )
     for lp in loops:
         print(f"babbling loop only, poll every {lp['poll_s'] * 1000:.1f} ms: {lp['samples_per_s']:.0f} samples/s")
     print(f"written to {args.out}")

@@ -38,22 +38,42 @@ def main() -> None:
     threshold = meta["occupancy_threshold"]["chosen"]
     q = np.random.default_rng(args.seed).uniform(-90, 90, (args.configs, 4))
     rows, reference = {}, None
-    for name, floor, bf16 in [("every_point_fp32", None, "off"), ("coarse_to_fine_fp32", 0.25, "off"),
-                              ("every_point_bf16", None, "auto"), ("coarse_to_fine_bf16", 0.25, "auto")]:
+    for name, floor, bf16 in [
+        ("every_point_fp32", None, "off"),
+        ("coarse_to_fine_fp32", 0.25, "off"),
+        ("every_point_bf16", None, "auto"),
+        ("coarse_to_fine_bf16", 0.25, "auto"),
+    ]:
         checker = CollisionChecker(sm, scene, threshold, args.margin_m, bf16=bf16, coarse_floor=floor)
         checker.collides(q[:8])  # warm-up
         t = time.perf_counter()
         hit = checker.collides(q)
         seconds = time.perf_counter() - t
         reference = hit if reference is None else reference
-        rows[name] = {"configs_per_s": args.configs / seconds, "collides": int(hit.sum()), "bf16": checker.bf16,
-                      "disagree_with_reference": int((hit != reference).sum()),
-                      "missed_vs_reference": int((~hit & reference).sum()), "points": len(checker.points_world)}
-        print(f"{name:22s} {rows[name]['configs_per_s']:7.1f} configurations/s, {rows[name]['collides']} collide, "
-              f"{rows[name]['disagree_with_reference']} disagree with every_point_fp32")
-    result = {"benchmark": "collision_check", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-              "torch_threads": torch.get_num_threads(), "scene": str(args.scene), "configs": args.configs, "margin_m": args.margin_m,
-              "threshold": threshold, "seed": args.seed, **provenance(), "variants": rows}
+        rows[name] = {
+            "configs_per_s": args.configs / seconds,
+            "collides": int(hit.sum()),
+            "bf16": checker.bf16,
+            "disagree_with_reference": int((hit != reference).sum()),
+            "missed_vs_reference": int((~hit & reference).sum()),
+            "points": len(checker.points_world),
+        }
+        print(
+            f"{name:22s} {rows[name]['configs_per_s']:7.1f} configurations/s, {rows[name]['collides']} collide, "
+            f"{rows[name]['disagree_with_reference']} disagree with every_point_fp32"
+        )
+    result = {
+        "benchmark": "collision_check",
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "torch_threads": torch.get_num_threads(),
+        "scene": str(args.scene),
+        "configs": args.configs,
+        "margin_m": args.margin_m,
+        "threshold": threshold,
+        "seed": args.seed,
+        **provenance(),
+        "variants": rows,
+    }
     atomic_write_json(args.out, result)
     print(json.dumps({k: round(v["configs_per_s"], 1) for k, v in rows.items()}))
 

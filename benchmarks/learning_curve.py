@@ -28,12 +28,22 @@ def main() -> None:
     nn = m["mse"]["NN"]["mean"]
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
     ax.plot([x["train_s"] / 60 for x in h], [x["val_mse"] for x in h], "o-", label="validation MSE (64 images)")
-    ax.plot([h[-1]["train_s"] / 60], [m["mse"]["OM"]["mean"]], "s", color="C2", label=f"test MSE ({m['mse']['OM']['n']} fresh poses)")
-    for level, label, style in ((nn, "Nearest Neighbour (test)", "k-"), (0.52 * nn, "0.52 x NN (required)", "r--"),
-                                (0.45 * nn, "0.45 x NN (target)", "r:"), (0.0046, "0.0046 (paper)", "g:")):
+    ax.plot(
+        [h[-1]["train_s"] / 60], [m["mse"]["OM"]["mean"]], "s", color="C2", label=f"test MSE ({m['mse']['OM']['n']} fresh poses)"
+    )
+    for level, label, style in (
+        (nn, "Nearest Neighbour (test)", "k-"),
+        (0.52 * nn, "0.52 x NN (required)", "r--"),
+        (0.45 * nn, "0.45 x NN (target)", "r:"),
+        (0.0046, "0.0046 (paper)", "g:"),
+    ):
         ax.axhline(level, ls=style[1:], color=style[0], lw=0.9, label=label)
     ax.axvline(30, color="grey", lw=0.6)
-    ax.set(xlabel="training minutes on " + m["trained"]["machine"]["cpu"] + f" ({m['trained']['machine']['cores']} cores)", ylabel="per-pixel MSE", yscale="log")
+    ax.set(
+        xlabel="training minutes on " + m["trained"]["machine"]["cpu"] + f" ({m['trained']['machine']['cores']} cores)",
+        ylabel="per-pixel MSE",
+        yscale="log",
+    )
     ax.legend(fontsize=7)
     fig.tight_layout()
     out = ROOT / "benchmarks" / "results" / "learning_curve_arm2.png"

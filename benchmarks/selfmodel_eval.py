@@ -35,10 +35,19 @@ def main() -> None:
     t0 = time.perf_counter()
     ev = evaluate_model(load_checkpoint(args.run), ds, ds, cfg["train_config"]["target"], args.images, split="val")
     result = {
-        "benchmark": "selfmodel_eval", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance(),
-        "split": "val", "run": str(args.run), "dataset": cfg["dataset"], "train_images": int(len(ds.indices("train"))),
-        "steps": metrics["step"], "train_minutes": metrics["history"][-1]["wall_s"] / 60, "learning_curve": metrics["history"],
-        "n_parameters": metrics["n_parameters"], "size_bytes": metrics["size_bytes"], "eval_seconds": time.perf_counter() - t0,
+        "benchmark": "selfmodel_eval",
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **provenance(),
+        "split": "val",
+        "run": str(args.run),
+        "dataset": cfg["dataset"],
+        "train_images": int(len(ds.indices("train"))),
+        "steps": metrics["step"],
+        "train_minutes": metrics["history"][-1]["wall_s"] / 60,
+        "learning_curve": metrics["history"],
+        "n_parameters": metrics["n_parameters"],
+        "size_bytes": metrics["size_bytes"],
+        "eval_seconds": time.perf_counter() - t0,
         **ev.summary(),
     }
     atomic_write_json(args.out, result)

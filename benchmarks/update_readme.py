@@ -36,14 +36,21 @@ def times_table(run: Path) -> str:
     s = json.loads(path.read_text())
     m = s.get("machine", {})
     cells = " | ".join(f"{n['notebook'][:2]}: {n['seconds'] / 60:.1f}" for n in s["notebooks"])
-    return (f"Minutes per chapter of the last `{s['profile']}` run ({m.get('cpu', '?')}, {m.get('cores', '?')} cores, no GPU), "
-            f"{s['seconds_total'] / 60:.0f} min in all: {cells}.")
+    return (
+        f"Minutes per chapter of the last `{s['profile']}` run ({m.get('cpu', '?')}, {m.get('cores', '?')} cores, no GPU), "
+        f"{s['seconds_total'] / 60:.0f} min in all: {cells}."
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--run", type=Path, nargs="+", default=[ROOT / "runs" / "book"],
-                    help="run folders; each chapter's metrics come from the first that has them")
+    ap.add_argument(
+        "--run",
+        type=Path,
+        nargs="+",
+        default=[ROOT / "runs" / "book"],
+        help="run folders; each chapter's metrics come from the first that has them",
+    )
     args = ap.parse_args()
     readme = ROOT / "README.md"
     body = table(args.run)

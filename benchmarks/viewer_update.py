@@ -46,13 +46,25 @@ def main() -> None:
             draw_s.append(time.perf_counter() - t)
         bf16 = viewer.bf16
     total = [a + b for a, b in zip(frame_s, draw_s, strict=True)]
-    out = {"model": args.model, "poses": args.poses, "bf16": bf16, "torch_threads": torch.get_num_threads(), **provenance(),
-           "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-           "seconds_median": {"view": statistics.median(frame_s), "draw": statistics.median(draw_s), "total": statistics.median(total)},
-           "seconds_max": {"total": max(total)}}
+    out = {
+        "model": args.model,
+        "poses": args.poses,
+        "bf16": bf16,
+        "torch_threads": torch.get_num_threads(),
+        **provenance(),
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "seconds_median": {
+            "view": statistics.median(frame_s),
+            "draw": statistics.median(draw_s),
+            "total": statistics.median(total),
+        },
+        "seconds_max": {"total": max(total)},
+    }
     path = atomic_write_json(Path(__file__).resolve().parent / "results" / "viewer_update.json", out)
-    print(f"{args.poses} poses: view {1000 * out['seconds_median']['view']:.0f} ms, draw {1000 * out['seconds_median']['draw']:.0f} ms, "
-          f"total median {1000 * out['seconds_median']['total']:.0f} ms, max {1000 * out['seconds_max']['total']:.0f} ms -> {path}")
+    print(
+        f"{args.poses} poses: view {1000 * out['seconds_median']['view']:.0f} ms, draw {1000 * out['seconds_median']['draw']:.0f} ms, "
+        f"total median {1000 * out['seconds_median']['total']:.0f} ms, max {1000 * out['seconds_max']['total']:.0f} ms -> {path}"
+    )
 
 
 if __name__ == "__main__":

@@ -63,9 +63,15 @@ def main() -> None:
             seconds[name] += _time(lambda cfg=cfg, fast=fast, pose=pose: volume_query(sm, pose, cfg, fast=fast), 2)
             mismatch[name] += int((volume_query(sm, pose, cfg, fast=fast).occupied != ref).sum())
     result = {
-        "benchmark": "volume_query", "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance(),
-        "torch_threads": torch.get_num_threads(), "model": args.model, "poses": args.poses, "points_per_query": 100 * 100 * 64,
-        "threshold": threshold, "occupied_points_mean": float(np.mean(occupied)),
+        "benchmark": "volume_query",
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **provenance(),
+        "torch_threads": torch.get_num_threads(),
+        "model": args.model,
+        "poses": args.poses,
+        "points_per_query": 100 * 100 * 64,
+        "threshold": threshold,
+        "occupied_points_mean": float(np.mean(occupied)),
         "seconds_median": {k: statistics.median(v) for k, v in seconds.items()},
         "seconds_max": {k: max(v) for k, v in seconds.items()},
         "occupied_mismatch_points_total": mismatch,
@@ -73,7 +79,9 @@ def main() -> None:
         "target_s": 0.1,
     }
     atomic_write_json(args.out, result)
-    print(json.dumps({k: result[k] for k in ("seconds_median", "occupied_mismatch_points_total", "occupied_points_mean")}, indent=2))
+    print(
+        json.dumps({k: result[k] for k in ("seconds_median", "occupied_mismatch_points_total", "occupied_points_mean")}, indent=2)
+    )
 
 
 if __name__ == "__main__":

@@ -33,7 +33,17 @@ import numpy as np
 
 from .backend import RobotBackend
 
-__all__ = ["grid_values_deg", "BabbleSchedule", "UniformSchedule", "SCHEDULES", "make_schedule", "MoveResult", "RobotStuckError", "move_with_feedback", "retreat"]
+__all__ = [
+    "grid_values_deg",
+    "BabbleSchedule",
+    "UniformSchedule",
+    "SCHEDULES",
+    "make_schedule",
+    "MoveResult",
+    "RobotStuckError",
+    "move_with_feedback",
+    "retreat",
+]
 
 log = logging.getLogger(__name__)
 
@@ -102,14 +112,22 @@ class UniformSchedule:
     ``size`` bounds the schedule like the grid's size.
     """
 
-    def __init__(self, limits_deg: np.ndarray, seed: int = 0, size: int = 1_000_000, grid_step_deg: float = 9.0,
-                 min_grid_distance_deg: float = 2.0):
+    def __init__(
+        self,
+        limits_deg: np.ndarray,
+        seed: int = 0,
+        size: int = 1_000_000,
+        grid_step_deg: float = 9.0,
+        min_grid_distance_deg: float = 2.0,
+    ):
         self.limits_deg = np.asarray(limits_deg, dtype=float)
         if self.limits_deg.ndim != 2 or self.limits_deg.shape[1] != 2 or np.any(self.limits_deg[:, 1] <= self.limits_deg[:, 0]):
             raise ValueError(f"limits_deg must be (n_joints, 2) with lower < upper, got {self.limits_deg.tolist()}")
         if grid_step_deg <= 0 or not 0 <= min_grid_distance_deg < grid_step_deg / 2:
-            raise ValueError(f"need grid_step_deg > 0 and 0 <= min_grid_distance_deg < grid_step_deg / 2, "
-                             f"got {grid_step_deg} and {min_grid_distance_deg}")
+            raise ValueError(
+                f"need grid_step_deg > 0 and 0 <= min_grid_distance_deg < grid_step_deg / 2, "
+                f"got {grid_step_deg} and {min_grid_distance_deg}"
+            )
         self.seed = seed
         self.size = size
         self.grid_step_deg = grid_step_deg

@@ -19,8 +19,8 @@ from functools import cached_property
 import numpy as np
 import trimesh
 
-from .transforms import apply_T, invert_T
 from .shapes import LinkShape, shape_mesh
+from .transforms import apply_T, invert_T
 from .urdf import RobotModel
 
 __all__ = ["RobotBody"]
@@ -47,10 +47,7 @@ class RobotBody:
     @cached_property
     def _mesh_cache(self) -> dict[tuple[str, int], trimesh.Trimesh]:
         return {
-            (link, i): shape_mesh(g)
-            for link, geoms in self.model.links.items()
-            for i, g in enumerate(geoms)
-            if g.kind == "mesh"
+            (link, i): shape_mesh(g) for link, geoms in self.model.links.items() for i, g in enumerate(geoms) if g.kind == "mesh"
         }
 
     def contains(self, X_world: np.ndarray, q_rad, links: tuple[str, ...] | None = None) -> np.ndarray:

@@ -14,8 +14,9 @@ Infrastructure of the book, not the paper: no chapter explains it; the README do
 from __future__ import annotations
 
 import pickle
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import torch
 
@@ -59,7 +60,9 @@ def save_checkpoint(path: str | Path, state: dict) -> Path:
     return atomic_write_with(path, lambda f: torch.save(state, f))
 
 
-def read_checkpoint(path: str | Path, device: str | torch.device = "cpu", required: Iterable[str] = ("model", "model_config")) -> dict:
+def read_checkpoint(
+    path: str | Path, device: str | torch.device = "cpu", required: Iterable[str] = ("model", "model_config")
+) -> dict:
     """Load a checkpoint without running any code from it; :class:`CheckpointError` names the file
     and what is wrong (not a checkpoint, truncated, holding objects, missing entries)."""
     path = Path(path)
@@ -69,14 +72,22 @@ def read_checkpoint(path: str | Path, device: str | torch.device = "cpu", requir
         state = torch.load(path, map_location=device, weights_only=True)
     except pickle.UnpicklingError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(path, "holds objects other than tensors and plain data, so it is refused (loading it "
-                              f"could run code); the book's own checkpoints never do ({first})") from exc
+        raise CheckpointError(
+            path,
+            "holds objects other than tensors and plain data, so it is refused (loading it "
+            f"could run code); the book's own checkpoints never do ({first})",
+        ) from exc
     except Exception as exc:  # a truncated zip, another file type: torch raises RuntimeError, EOFError, ...
-        raise CheckpointError(path, f"not a readable checkpoint, perhaps truncated or not a torch file "
-                              f"({type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''})") from exc
+        raise CheckpointError(
+            path,
+            f"not a readable checkpoint, perhaps truncated or not a torch file "
+            f"({type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''})",
+        ) from exc
     if not isinstance(state, dict):
         raise CheckpointError(path, f"holds a {type(state).__name__}, expected a dict of entries")
     missing = [k for k in required if k not in state]
     if missing:
-        raise CheckpointError(path, f"lacks {', '.join(repr(k) for k in missing)} (entries: {', '.join(sorted(map(str, state)))})")
+        raise CheckpointError(
+            path, f"lacks {', '.join(repr(k) for k in missing)} (entries: {', '.join(sorted(map(str, state)))})"
+        )
     return state

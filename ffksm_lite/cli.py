@@ -35,16 +35,26 @@ def _positive_int(text: str) -> int:
 
 
 def _add_mismatch_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--allow-mismatch", nargs="+", choices=("camera", "image", "robot"), default=[], metavar="WHAT",
-                   help="use a dataset whose camera, image size or robot differs from the model's training data, with a "
-                   "warning (refused by default: the figures would be wrong)")
+    p.add_argument(
+        "--allow-mismatch",
+        nargs="+",
+        choices=("camera", "image", "robot"),
+        default=[],
+        metavar="WHAT",
+        help="use a dataset whose camera, image size or robot differs from the model's training data, with a "
+        "warning (refused by default: the figures would be wrong)",
+    )
 
 
 def _add_profile_arg(p: argparse.ArgumentParser) -> None:
     from .profiles import PROFILES
 
-    p.add_argument("--profile", choices=tuple(PROFILES), default="paper",
-                   help="the scale (ffksm_lite.profiles) that sets every size option not given (default paper: the paper's sizes)")
+    p.add_argument(
+        "--profile",
+        choices=tuple(PROFILES),
+        default="paper",
+        help="the scale (ffksm_lite.profiles) that sets every size option not given (default paper: the paper's sizes)",
+    )
 
 
 def _scale(args, name: str, field: str):
@@ -75,11 +85,22 @@ def _frame_transform(args):
 
 
 def _add_rig_args(p: argparse.ArgumentParser, required: bool) -> None:
-    p.add_argument("--port", required=required, default=None, help="the rig's serial device or pyserial URL (emulated://arm2?... for the emulator)")
+    p.add_argument(
+        "--port",
+        required=required,
+        default=None,
+        help="the rig's serial device or pyserial URL (emulated://arm2?... for the emulator)",
+    )
     p.add_argument("--camera", default="emulated", help="camera: a device index, a device path, or 'emulated' (default)")
-    p.add_argument("--calibration", type=Path, required=required, default=None, help="the rig's calibration file (servo calibrate)")
-    p.add_argument("--camera-model", type=Path, default=None,
-                   help="camera model JSON (intrinsics, T_world_cam) of the transformed frames; an emulated port has its own")
+    p.add_argument(
+        "--calibration", type=Path, required=required, default=None, help="the rig's calibration file (servo calibrate)"
+    )
+    p.add_argument(
+        "--camera-model",
+        type=Path,
+        default=None,
+        help="camera model JSON (intrinsics, T_world_cam) of the transformed frames; an emulated port has its own",
+    )
     _add_transform_args(p)
 
 
@@ -89,8 +110,13 @@ def _rig_setup(args):
 
     if args.port is None or args.calibration is None:
         raise ValueError("a real rig needs --port and --calibration")
-    return RigSetup(args.port, load_calibration(args.calibration), args.camera,
-                    load_camera_model(args.camera_model) if args.camera_model else None, _frame_transform(args))
+    return RigSetup(
+        args.port,
+        load_calibration(args.calibration),
+        args.camera,
+        load_camera_model(args.camera_model) if args.camera_model else None,
+        _frame_transform(args),
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -119,16 +145,25 @@ def build_parser() -> argparse.ArgumentParser:
     _add_robot_args(p)
     p.add_argument("--out", type=Path, required=True, help="dataset folder to create or resume")
     add_options(p, CollectConfig, skip=("segmentation",), names={"n_samples": "samples"}, defaults={"workers": 2})
-    add_options(p, SceneConfig, only=("width", "height", "fov_deg", "camera_distance_m"), names={"camera_distance_m": "distance-m"})
-    p.add_argument("--backend", choices=("sim", "real"), default="sim",
-                   help="sim: pybullet (default); real: an LX bus-servo rig (or the emulator) through --port, --camera, --calibration")
+    add_options(
+        p, SceneConfig, only=("width", "height", "fov_deg", "camera_distance_m"), names={"camera_distance_m": "distance-m"}
+    )
+    p.add_argument(
+        "--backend",
+        choices=("sim", "real"),
+        default="sim",
+        help="sim: pybullet (default); real: an LX bus-servo rig (or the emulator) through --port, --camera, --calibration",
+    )
     _add_rig_args(p, required=False)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("record", help="film a rig while it babbles: video.avi, frames.csv, joints.csv (for ingest)",
-                       description="Babbles through the first --commands of the babbling grid with the feedback rule while "
-                       "filming continuously; writes a lossless video, each frame's time and the joint readings. On an "
-                       "emulated port also camera.json (the emulator's camera model).")
+    p = sub.add_parser(
+        "record",
+        help="film a rig while it babbles: video.avi, frames.csv, joints.csv (for ingest)",
+        description="Babbles through the first --commands of the babbling grid with the feedback rule while "
+        "filming continuously; writes a lossless video, each frame's time and the joint readings. On an "
+        "emulated port also camera.json (the emulator's camera model).",
+    )
     _add_robot_args(p)
     _add_rig_args(p, required=True)
     p.add_argument("--out", type=Path, required=True, help="folder for the three files")
@@ -138,10 +173,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=cc.seed, help=f"seed of the babbling schedule (default {cc.seed})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("ingest", help="a video of the babbling arm + its joint log -> a segmented dataset",
-                       description="Aligns frames to joint readings (frames.csv times, or --start-s + i / fps), drops frames "
-                       "taken while moving or far from a reading, keeps one frame per still pose, segments with the median "
-                       "background and writes a dataset.")
+    p = sub.add_parser(
+        "ingest",
+        help="a video of the babbling arm + its joint log -> a segmented dataset",
+        description="Aligns frames to joint readings (frames.csv times, or --start-s + i / fps), drops frames "
+        "taken while moving or far from a reading, keeps one frame per still pose, segments with the median "
+        "background and writes a dataset.",
+    )
     _add_robot_args(p)
     p.add_argument("--video", type=Path, required=True, help="the video file")
     p.add_argument("--joints", type=Path, required=True, help="joint log CSV: time_s,a0_deg,a1_deg,a2_deg,a3_deg")
@@ -164,11 +202,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .train import TrainConfig
 
-    p = sub.add_parser("train", help="train a self-model (FFKSM) on a dataset's silhouettes (also under torchrun)",
-                       description="Trains on the dataset's train split; RUN folder gets checkpoint.pt, config.json, metrics.json. "
-                       "Running the same command again resumes an interrupted run. Under torchrun "
-                       "(torchrun --nproc_per_node=N -m ffksm_lite train ...) the processes share each batch "
-                       "through DistributedDataParallel (NCCL on GPUs, gloo on CPUs).")
+    p = sub.add_parser(
+        "train",
+        help="train a self-model (FFKSM) on a dataset's silhouettes (also under torchrun)",
+        description="Trains on the dataset's train split; RUN folder gets checkpoint.pt, config.json, metrics.json. "
+        "Running the same command again resumes an interrupted run. Under torchrun "
+        "(torchrun --nproc_per_node=N -m ffksm_lite train ...) the processes share each batch "
+        "through DistributedDataParallel (NCCL on GPUs, gloo on CPUs).",
+    )
     p.add_argument("--dataset", type=Path, required=True, help="a finished, segmented dataset folder")
     p.add_argument("--out", type=Path, required=True, help="the run folder")
     p.add_argument("--init-from", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
@@ -177,93 +218,163 @@ def build_parser() -> argparse.ArgumentParser:
     _add_mismatch_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("evaluate", help="test MSE of a self-model and of the RS / NN baselines",
-                       description="Renders the test split at 64 samples per ray; writes per-image means and SDs as JSON.")
+    p = sub.add_parser(
+        "evaluate",
+        help="test MSE of a self-model and of the RS / NN baselines",
+        description="Renders the test split at 64 samples per ray; writes per-image means and SDs as JSON.",
+    )
     p.add_argument("--checkpoint", type=Path, required=True, help="checkpoint.pt or its run folder")
     p.add_argument("--dataset", type=Path, required=True, help="dataset whose test split is scored")
-    p.add_argument("--train-dataset", type=Path, default=None, help="dataset whose train split the baselines draw from (default --dataset)")
+    p.add_argument(
+        "--train-dataset", type=Path, default=None, help="dataset whose train split the baselines draw from (default --dataset)"
+    )
     p.add_argument("--target", choices=("body", "ee"), default="body", help="score against body or end-effector masks")
     p.add_argument("--images", type=_positive_int, default=None, help="score only the first N test images")
-    p.add_argument("--split", choices=("test", "val", "all"), default="test",
-                   help="which frames of --dataset are scored (default test; a fresh, off-grid test set: all)")
-    p.add_argument("--allow-overlap", action="store_true",
-                   help="score a test set even if some of its poses lie within 0.5 deg of a training pose (reported either way)")
+    p.add_argument(
+        "--split",
+        choices=("test", "val", "all"),
+        default="test",
+        help="which frames of --dataset are scored (default test; a fresh, off-grid test set: all)",
+    )
+    p.add_argument(
+        "--allow-overlap",
+        action="store_true",
+        help="score a test set even if some of its poses lie within 0.5 deg of a training pose (reported either way)",
+    )
     _add_mismatch_arg(p)
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
 
     from .shipped import RECIPES
 
-    p = sub.add_parser("ship", help="make one of the trained self-models shipped in data/checkpoints",
-                       description="Runs a recipe end to end: collects its dataset and a fresh test set in the simulator "
-                       "(under --cache), trains (resumable, under --runs), scores it in 2D and 3D and writes "
-                       "model.pt, config.json and metrics.json into data/checkpoints/NAME.")
+    p = sub.add_parser(
+        "ship",
+        help="make one of the trained self-models shipped in data/checkpoints",
+        description="Runs a recipe end to end: collects its dataset and a fresh test set in the simulator "
+        "(under --cache), trains (resumable, under --runs), scores it in 2D and 3D and writes "
+        "model.pt, config.json and metrics.json into data/checkpoints/NAME.",
+    )
     p.add_argument("name", choices=tuple(RECIPES), help="which checkpoint")
     p.add_argument("--cache", type=Path, default=Path("data/cache"), help="dataset folder (default data/cache)")
     p.add_argument("--runs", type=Path, default=Path("runs/ship"), help="training runs folder (default runs/ship)")
     p.add_argument("--out", type=Path, default=None, help="where NAME/ is written (default data/checkpoints)")
-    p.add_argument("--rescore", action="store_true",
-                   help="only score the shipped NAME again (off-grid test set and the paper's split), keeping what its training recorded")
+    p.add_argument(
+        "--rescore",
+        action="store_true",
+        help="only score the shipped NAME again (off-grid test set and the paper's split), keeping what its training recorded",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
-    p = sub.add_parser("ik", help="follow the paper's spiral by gradient IK through an end-effector self-model",
-                       description="Solves IK for every spiral point through a shipped end-effector model (warm starts), "
-                       "executes the joint trajectory on the simulated arm and reports the true end-effector error in mm.")
-    p.add_argument("--model", default="arm2_ee", choices=tuple(n for n, r in RECIPES.items() if r.target == "ee"),
-                   help="shipped end-effector model (default arm2_ee)")
+    p = sub.add_parser(
+        "ik",
+        help="follow the paper's spiral by gradient IK through an end-effector self-model",
+        description="Solves IK for every spiral point through a shipped end-effector model (warm starts), "
+        "executes the joint trajectory on the simulated arm and reports the true end-effector error in mm.",
+    )
+    p.add_argument(
+        "--model",
+        default="arm2_ee",
+        choices=tuple(n for n, r in RECIPES.items() if r.target == "ee"),
+        help="shipped end-effector model (default arm2_ee)",
+    )
     _add_profile_arg(p)
-    p.add_argument("--points", type=_positive_int, default=None, help="points along the spiral (default: the profile's spiral_points)")
+    p.add_argument(
+        "--points", type=_positive_int, default=None, help="points along the spiral (default: the profile's spiral_points)"
+    )
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
-    p = sub.add_parser("plan", help="RRT planning around obstacles with the shipped Arm 2 self-models, verified in pybullet",
-                       description="Random start/goal problems in a scene of boxes: the whole-body model tests collision, "
-                       "the end-effector model gives goal configurations; every plan is replayed on the true robot.")
+    p = sub.add_parser(
+        "plan",
+        help="RRT planning around obstacles with the shipped Arm 2 self-models, verified in pybullet",
+        description="Random start/goal problems in a scene of boxes: the whole-body model tests collision, "
+        "the end-effector model gives goal configurations; every plan is replayed on the true robot.",
+    )
     p.add_argument("--scene", type=Path, default=None, help="scene JSON (default the book's, data/scenes/rrt_scene.json)")
     _add_profile_arg(p)
     p.add_argument("--problems", type=_positive_int, default=None, help="random problems (default: the profile's plan_problems)")
-    p.add_argument("--check-configs", type=_positive_int, default=None,
-                   help="random configurations whose collision test is scored (default: the profile's plan_check_configs)")
+    p.add_argument(
+        "--check-configs",
+        type=_positive_int,
+        default=None,
+        help="random configurations whose collision test is scored (default: the profile's plan_check_configs)",
+    )
     p.add_argument("--margin-m", type=float, default=0.02, help="safety margin around obstacles (default 0.02 m)")
     p.add_argument("--seed", type=int, default=0, help="seed of the problems and the planner (default 0)")
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
-    p = sub.add_parser("damage", help="bend Arm 2's second link: detect it, fine-tune the self-models, plan again",
-                       description="Detection (divergence of predicted vs observed silhouettes, threshold from undamaged frames, "
-                       "ROC AUC), recovery by fine-tuning the shipped models on N post-damage samples, and the spiral on the damaged arm "
-                       "before and after.")
-    p.add_argument("--work", type=Path, default=Path("runs/damage"), help="folder for datasets and fine-tuning runs (default runs/damage)")
+    p = sub.add_parser(
+        "damage",
+        help="bend Arm 2's second link: detect it, fine-tune the self-models, plan again",
+        description="Detection (divergence of predicted vs observed silhouettes, threshold from undamaged frames, "
+        "ROC AUC), recovery by fine-tuning the shipped models on N post-damage samples, and the spiral on the damaged arm "
+        "before and after.",
+    )
+    p.add_argument(
+        "--work", type=Path, default=Path("runs/damage"), help="folder for datasets and fine-tuning runs (default runs/damage)"
+    )
     _add_profile_arg(p)
-    p.add_argument("--sizes", type=_positive_int, nargs="+", default=None, help="post-damage sample counts (default: the profile's damage_sizes)")
-    p.add_argument("--steps", type=_positive_int, default=None, help="fine-tuning steps per size (default: the profile's damage_steps)")
-    p.add_argument("--damaged-samples", type=_positive_int, default=None,
-                   help="babbling samples of the damaged arm (default: the profile's damage_samples)")
-    p.add_argument("--stream-frames", type=_positive_int, default=None,
-                   help="frames before and after the damage (default: the profile's damage_stream)")
-    p.add_argument("--spiral-points", type=_positive_int, default=None, help="spiral points (default: the profile's spiral_points)")
+    p.add_argument(
+        "--sizes",
+        type=_positive_int,
+        nargs="+",
+        default=None,
+        help="post-damage sample counts (default: the profile's damage_sizes)",
+    )
+    p.add_argument(
+        "--steps", type=_positive_int, default=None, help="fine-tuning steps per size (default: the profile's damage_steps)"
+    )
+    p.add_argument(
+        "--damaged-samples",
+        type=_positive_int,
+        default=None,
+        help="babbling samples of the damaged arm (default: the profile's damage_samples)",
+    )
+    p.add_argument(
+        "--stream-frames",
+        type=_positive_int,
+        default=None,
+        help="frames before and after the damage (default: the profile's damage_stream)",
+    )
+    p.add_argument(
+        "--spiral-points", type=_positive_int, default=None, help="spiral points (default: the profile's spiral_points)"
+    )
     p.add_argument("--out", type=Path, default=None, help="metrics JSON to write (default: print only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
-    p = sub.add_parser("export-urdf", help="write one of the book's arms as a URDF file",
-                       description="Writes the URDF the package generates for a book arm, for use in other simulators.")
+    p = sub.add_parser(
+        "export-urdf",
+        help="write one of the book's arms as a URDF file",
+        description="Writes the URDF the package generates for a book arm, for use in other simulators.",
+    )
     p.add_argument("--robot", choices=("arm1", "arm2", "arm3"), required=True, help="which arm")
     p.add_argument("--out", type=Path, required=True, help="the .urdf file to write")
 
-    p = sub.add_parser("reproduce", help="execute the book's notebooks at a profile",
-                       description="Runs every notebook in notebooks/ in order with papermill into a run folder "
-                       "(executed .ipynb with figures, datasets, metrics, summary.json); notebooks whose source, code and "
-                       "inputs are unchanged since their last successful run there are skipped (content hashes in "
-                       "state.json); stops at the first failing notebook and shows its failing cell.")
+    p = sub.add_parser(
+        "reproduce",
+        help="execute the book's notebooks at a profile",
+        description="Runs every notebook in notebooks/ in order with papermill into a run folder "
+        "(executed .ipynb with figures, datasets, metrics, summary.json); notebooks whose source, code and "
+        "inputs are unchanged since their last successful run there are skipped (content hashes in "
+        "state.json); stops at the first failing notebook and shows its failing cell.",
+    )
     p.add_argument("--profile", choices=("ci", "book", "paper"), default="book", help="scale of every notebook (default book)")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<profile>)")
     p.add_argument("--only", nargs="*", default=None, help="run only notebooks whose name starts with one of these (e.g. 01 02)")
-    p.add_argument("--force", action="store_true", help="re-run notebooks whose inputs and code are unchanged (skipped otherwise)")
+    p.add_argument(
+        "--force", action="store_true", help="re-run notebooks whose inputs and code are unchanged (skipped otherwise)"
+    )
     p.add_argument("--no-html", action="store_true", help="do not build the HTML book (book/_build/html) after a successful run")
 
-    p = sub.add_parser("book", help="build the HTML book from a run folder's executed notebooks (offline)",
-                       description="Writes book/_build/html: the introduction, one page per chapter (book/toc.yml order) "
-                       "with its figures, and the results table of the run. Nothing is downloaded.")
-    p.add_argument("--run", type=Path, default=None, help="run folder (default: the one under runs/ with the newest summary.json)")
+    p = sub.add_parser(
+        "book",
+        help="build the HTML book from a run folder's executed notebooks (offline)",
+        description="Writes book/_build/html: the introduction, one page per chapter (book/toc.yml order) "
+        "with its figures, and the results table of the run. Nothing is downloaded.",
+    )
+    p.add_argument(
+        "--run", type=Path, default=None, help="run folder (default: the one under runs/ with the newest summary.json)"
+    )
     p.add_argument("--out", type=Path, default=None, help="output folder (default book/_build/html)")
 
     add_servo_parser(sub)
@@ -286,7 +397,11 @@ def _cmd_collect(args) -> int:
         log.info("collect %s into %s: %s", robot.name, args.out, json.dumps(cfg.identity()))
         ds = collect_in_sim(robot, args.out, cfg, from_options(SceneConfig, args), progress=not args.no_progress)
     m = ds.manifest
-    print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}))
+    print(
+        json.dumps(
+            {"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}
+        )
+    )
     return 0
 
 
@@ -294,8 +409,8 @@ def _cmd_record(args) -> int:
     from .babble import BabbleSchedule
     from .io import atomic_write_json
     from .rig.collect import babbling_limits_deg, camera_model_of, open_rig
-    from .robots import load_robot
     from .rig.video import record_session
+    from .robots import load_robot
 
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
     setup = _rig_setup(args)
@@ -305,7 +420,16 @@ def _cmd_record(args) -> int:
         cam = camera_model_of(backend, setup)
         rec = record_session(backend, commands, args.out, args.fps, args.hold_s, progress=not args.no_progress)
     atomic_write_json(args.out / "camera.json", cam.to_dict())
-    print(json.dumps({"video": str(rec.video), "frames": rec.frames, "commands": rec.commands, "camera_model": str(args.out / "camera.json")}))
+    print(
+        json.dumps(
+            {
+                "video": str(rec.video),
+                "frames": rec.frames,
+                "commands": rec.commands,
+                "camera_model": str(args.out / "camera.json"),
+            }
+        )
+    )
     return 0
 
 
@@ -318,10 +442,28 @@ def _cmd_ingest(args) -> int:
     cfg = from_options(IngestConfig, args)
     robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
     transform = _frame_transform(args)
-    ds = ingest_video(args.video, args.joints, load_camera_model(args.camera_model), robot, args.out,
-                      cfg, args.frame_times, args.fps, args.start_s, transform)
-    print(json.dumps({"dataset": str(ds.path), "samples": len(ds), "splits": ds.manifest["splits"],
-                      "frames": ds.manifest["collection"]["ingest_stats"]}))
+    ds = ingest_video(
+        args.video,
+        args.joints,
+        load_camera_model(args.camera_model),
+        robot,
+        args.out,
+        cfg,
+        args.frame_times,
+        args.fps,
+        args.start_s,
+        transform,
+    )
+    print(
+        json.dumps(
+            {
+                "dataset": str(ds.path),
+                "samples": len(ds),
+                "splits": ds.manifest["splits"],
+                "frames": ds.manifest["collection"]["ingest_stats"],
+            }
+        )
+    )
     return 0
 
 
@@ -348,8 +490,15 @@ def _cmd_train(args) -> int:
 
     cfg, model_cfg = from_options(TrainConfig, args), from_options(ModelConfig, args)  # checked before any work
     log.info("train %s -> %s: %s", args.dataset, args.out, json.dumps(cfg.to_dict()))
-    train(load_dataset(args.dataset), args.out, cfg, model_cfg, init_from=args.init_from, progress=not args.no_progress,
-          allow_mismatch=tuple(args.allow_mismatch))
+    train(
+        load_dataset(args.dataset),
+        args.out,
+        cfg,
+        model_cfg,
+        init_from=args.init_from,
+        progress=not args.no_progress,
+        allow_mismatch=tuple(args.allow_mismatch),
+    )
     import torch.distributed as dist
 
     if dist.is_initialized():  # under torchrun: wait for every rank, then leave the group
@@ -370,9 +519,16 @@ def _cmd_evaluate(args) -> int:
 
     test = load_dataset(args.dataset)
     train_ds = load_dataset(args.train_dataset) if args.train_dataset else test
-    ev = evaluate_model(load_checkpoint(args.checkpoint), train_ds, test, args.target, args.images,
-                        split=None if args.split == "all" else args.split, allow_overlap=args.allow_overlap,
-                        allow_mismatch=tuple(args.allow_mismatch))
+    ev = evaluate_model(
+        load_checkpoint(args.checkpoint),
+        train_ds,
+        test,
+        args.target,
+        args.images,
+        split=None if args.split == "all" else args.split,
+        allow_overlap=args.allow_overlap,
+        allow_mismatch=tuple(args.allow_mismatch),
+    )
     summary = {"checkpoint": str(args.checkpoint), "dataset": str(args.dataset), "target": args.target, **ev.summary()}
     if args.out:
         atomic_write_json(args.out, summary)
@@ -387,9 +543,20 @@ def _cmd_ship(args) -> int:
         m = score_shipped(args.name, args.out, args.cache, progress=not args.no_progress)
     else:
         m = ship(args.name, args.out, args.cache, args.runs, progress=not args.no_progress)
-    print(json.dumps({"name": args.name, "OM": m["mse"]["OM"], "NN": m["mse"]["NN"], "OM_over_NN": m["mse"]["OM_over_NN"],
-                      "exact": {k: m["mse"]["exact"][k] for k in ("OM", "NN", "OM_over_NN")} if "exact" in m["mse"] else None,
-                      "overlap": m["test_set"]["overlap"], "3d": m["3d"], "ee_error_mm": m.get("ee_error_mm")}))
+    print(
+        json.dumps(
+            {
+                "name": args.name,
+                "OM": m["mse"]["OM"],
+                "NN": m["mse"]["NN"],
+                "OM_over_NN": m["mse"]["OM_over_NN"],
+                "exact": {k: m["mse"]["exact"][k] for k in ("OM", "NN", "OM_over_NN")} if "exact" in m["mse"] else None,
+                "overlap": m["test_set"]["overlap"],
+                "3d": m["3d"],
+                "ee_error_mm": m.get("ee_error_mm"),
+            }
+        )
+    )
     return 0
 
 
@@ -413,8 +580,14 @@ def _cmd_plan(args) -> int:
     from .shipped import data_dir
 
     scene = args.scene or data_dir() / "scenes" / "rrt_scene.json"
-    res = planning_experiment(scene, _scale(args, "problems", "plan_problems"), _scale(args, "check_configs", "plan_check_configs"),
-                              margin_m=args.margin_m, seed=args.seed, progress=not args.no_progress)
+    res = planning_experiment(
+        scene,
+        _scale(args, "problems", "plan_problems"),
+        _scale(args, "check_configs", "plan_check_configs"),
+        margin_m=args.margin_m,
+        seed=args.seed,
+        progress=not args.no_progress,
+    )
     out = {**res.to_dict(), "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, out)
@@ -427,14 +600,27 @@ def _cmd_damage(args) -> int:
     from .io import atomic_write_json
     from .machine import machine_info
 
-    res = damage_experiment(args.work, tuple(_scale(args, "sizes", "damage_sizes")), _scale(args, "steps", "damage_steps"),
-                            _scale(args, "damaged_samples", "damage_samples"), _scale(args, "stream_frames", "damage_stream"),
-                            _scale(args, "spiral_points", "spiral_points"), progress=not args.no_progress)
+    res = damage_experiment(
+        args.work,
+        tuple(_scale(args, "sizes", "damage_sizes")),
+        _scale(args, "steps", "damage_steps"),
+        _scale(args, "damaged_samples", "damage_samples"),
+        _scale(args, "stream_frames", "damage_stream"),
+        _scale(args, "spiral_points", "spiral_points"),
+        progress=not args.no_progress,
+    )
     out = {**res.to_dict(), "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, out)
-    print(json.dumps({"detection": res.detection.to_dict(), "recovery": {str(n): r.test_mse for n, r in res.recovery.items()},
-                      "undamaged_mse": res.undamaged_mse}))
+    print(
+        json.dumps(
+            {
+                "detection": res.detection.to_dict(),
+                "recovery": {str(n): r.test_mse for n, r in res.recovery.items()},
+                "undamaged_mse": res.undamaged_mse,
+            }
+        )
+    )
     return 0
 
 
@@ -451,8 +637,10 @@ def _cmd_book(args) -> int:
 
     run = args.run or latest_run()
     build = build_html_book(run, args.out)
-    print(f"{build.out_dir}: {len(build.pages)} pages, {len(build.figures)} figures from {run}"
-          + (f"; not executed in that run: {', '.join(build.missing)}" if build.missing else ""))
+    print(
+        f"{build.out_dir}: {len(build.pages)} pages, {len(build.figures)} figures from {run}"
+        + (f"; not executed in that run: {', '.join(build.missing)}" if build.missing else "")
+    )
     print(f"open {build.out_dir / 'index.html'}")
     return 0
 
@@ -470,8 +658,10 @@ def _cmd_reproduce(args) -> int:
     summary = run_book(args.profile, out, only=args.only, force=args.force)
     for n in summary["notebooks"]:
         missed = f"; targets missed: {', '.join(n['targets_missed'])}" if n.get("targets_missed") else ""
-        print(f"{n['notebook']}: {'ran' if n.get('ran_now') else 'unchanged, skipped'}, {n['seconds']:.0f} s, "
-              f"{n.get('floors_asserted', 0)} floors held, {n.get('targets_met', 0)} of {n.get('targets_checked', 0)} targets met{missed}")
+        print(
+            f"{n['notebook']}: {'ran' if n.get('ran_now') else 'unchanged, skipped'}, {n['seconds']:.0f} s, "
+            f"{n.get('floors_asserted', 0)} floors held, {n.get('targets_met', 0)} of {n.get('targets_checked', 0)} targets met{missed}"
+        )
     if summary["failure"]:
         print(f"FAILED {summary['failure']['notebook']}:\n{summary['failure']['error']}", file=sys.stderr)
     print(f"summary: {out / 'summary.json'}")
@@ -479,32 +669,55 @@ def _cmd_reproduce(args) -> int:
         from .htmlbook import build_html_book
 
         build = build_html_book(out)
-        print(f"HTML book: {build.out_dir / 'index.html'}" + (f" (not executed: {', '.join(build.missing)})" if build.missing else ""))
+        print(
+            f"HTML book: {build.out_dir / 'index.html'}"
+            + (f" (not executed: {', '.join(build.missing)})" if build.missing else "")
+        )
     return 0 if summary["ok"] else 1
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .rig.cameras import CameraError
     from .dataset import DatasetNotFinishedError
     from .htmlbook import BookBuildError
-    from .rig.bus import ServoBusError
     from .records import CorruptFileError
+    from .rig.bus import ServoBusError
+    from .rig.cameras import CameraError
     from .runlock import RunFolderBusyError
     from .urdf import RobotDescriptionError
 
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    handlers = {"collect": _cmd_collect, "record": _cmd_record, "ingest": _cmd_ingest, "segment": _cmd_segment, "train": _cmd_train, "evaluate": _cmd_evaluate,
-                "export-urdf": _cmd_export_urdf, "reproduce": _cmd_reproduce, "ship": _cmd_ship, "ik": _cmd_ik, "plan": _cmd_plan, "damage": _cmd_damage, "servo": _cmd_servo,
-                "book": _cmd_book}
+    handlers = {
+        "collect": _cmd_collect,
+        "record": _cmd_record,
+        "ingest": _cmd_ingest,
+        "segment": _cmd_segment,
+        "train": _cmd_train,
+        "evaluate": _cmd_evaluate,
+        "export-urdf": _cmd_export_urdf,
+        "reproduce": _cmd_reproduce,
+        "ship": _cmd_ship,
+        "ik": _cmd_ik,
+        "plan": _cmd_plan,
+        "damage": _cmd_damage,
+        "servo": _cmd_servo,
+        "book": _cmd_book,
+    }
     try:
         return handlers[args.verb](args)
     except (ServoBusError, CameraError) as exc:
         hint = "; what was collected so far is kept, run the same command again to resume" if args.verb == "collect" else ""
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
-    except (RobotDescriptionError, CorruptFileError, DatasetNotFinishedError, BookBuildError, RunFolderBusyError, ValueError,
-            FileNotFoundError) as exc:
+    except (
+        RobotDescriptionError,
+        CorruptFileError,
+        DatasetNotFinishedError,
+        BookBuildError,
+        RunFolderBusyError,
+        ValueError,
+        FileNotFoundError,
+    ) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:

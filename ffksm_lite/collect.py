@@ -28,10 +28,10 @@ import shutil
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -76,11 +76,17 @@ class CollectConfig:
     val_fraction: float = option(0.2, "share of the rest for validation")
     block_size: int = option(100, "commands per block; workers take every W-th block")
     fsync_every: int = option(64, "records between fsyncs of the record log")
-    workers: int = option(1, "simulator processes babbling in parallel, each its own share of the blocks; part of the "
-                          "dataset's identity, so keep it to resume")
-    schedule: str = option("grid", "grid: the paper's 9 degree babbling; offgrid: commands drawn uniformly at least 2 deg "
-                           "(on some joint) from every grid point, a test set no grid-babbled training set shares a pose with",
-                           choices=SCHEDULES)
+    workers: int = option(
+        1,
+        "simulator processes babbling in parallel, each its own share of the blocks; part of the "
+        "dataset's identity, so keep it to resume",
+    )
+    schedule: str = option(
+        "grid",
+        "grid: the paper's 9 degree babbling; offgrid: commands drawn uniformly at least 2 deg "
+        "(on some joint) from every grid point, a test set no grid-babbled training set shares a pose with",
+        choices=SCHEDULES,
+    )
     segmentation: SegmentConfig = option(default_factory=SegmentConfig, help="how the finished dataset is segmented")
 
     def __post_init__(self):
@@ -95,11 +101,15 @@ class CollectConfig:
         if self.schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
         if not (0 <= self.test_fraction < 1 and 0 <= self.val_fraction < 1):
-            raise ValueError(f"test_fraction and val_fraction must be in [0, 1), got {self.test_fraction:g} and {self.val_fraction:g}")
+            raise ValueError(
+                f"test_fraction and val_fraction must be in [0, 1), got {self.test_fraction:g} and {self.val_fraction:g}"
+            )
         n_test = int(round(self.n_samples * self.test_fraction))
         if self.n_samples - n_test - int(round((self.n_samples - n_test) * self.val_fraction)) < 1:
-            raise ValueError(f"test_fraction={self.test_fraction:g} and val_fraction={self.val_fraction:g} leave no training "
-                             f"sample of {self.n_samples}")
+            raise ValueError(
+                f"test_fraction={self.test_fraction:g} and val_fraction={self.val_fraction:g} leave no training "
+                f"sample of {self.n_samples}"
+            )
         if not self.step_deg > 0 or self.fsync_every < 1:
             raise ValueError("step_deg must be positive and fsync_every >= 1")
 
@@ -167,8 +177,9 @@ def collect(
                 if on_sample is not None:
                     on_sample(n_done)
 
-            babble_worker(backend, robot, _log_path(out, 0, 1), layout, cfg, schedule, worker=0, quota=cfg.n_samples,
-                          on_sample=counted)
+            babble_worker(
+                backend, robot, _log_path(out, 0, 1), layout, cfg, schedule, worker=0, quota=cfg.n_samples, on_sample=counted
+            )
         return _finalize(out, robot, cfg, header, layout)
 
 
@@ -216,8 +227,14 @@ def babble_worker(
                 gt = cap.ground_truth
                 writer.append(
                     Record(
-                        KIND_SAMPLE, k, cmd, cap.angles_deg, cap.time_s, cap.rgb,
-                        gt.body_mask if gt else None, gt.ee_mask if gt else None,
+                        KIND_SAMPLE,
+                        k,
+                        cmd,
+                        cap.angles_deg,
+                        cap.time_s,
+                        cap.rgb,
+                        gt.body_mask if gt else None,
+                        gt.ee_mask if gt else None,
                         gt.ee_position_world_m if gt else None,
                     )
                 )
@@ -279,8 +296,10 @@ def _begin(out: Path, header: dict, backend: RobotBackend, cfg: CollectConfig) -
         return done, None
     held = [p.name for p in sorted((out / "collection").glob("*.rec")) if file_is_held(p)]
     if held:
-        raise RunFolderBusyError(f"{out / 'collection'}: {', '.join(held)} still held by a live process (a worker of an "
-                                 "earlier collection?); stop it before collecting again")
+        raise RunFolderBusyError(
+            f"{out / 'collection'}: {', '.join(held)} still held by a live process (a worker of an "
+            "earlier collection?); stop it before collecting again"
+        )
     first = backend.capture()
     layout = RecordLayout(first.rgb.shape[0], first.rgb.shape[1], first.ground_truth is not None)
     atomic_write_json(out / "collection" / "collect.json", header | {"layout": layout.to_dict()})
@@ -330,8 +349,12 @@ def _identity(header: dict, with_splits: bool = False) -> str:
     if not with_splits:
         for k in SPLIT_FIELDS:
             config.pop(k, None)
-    keep = {"config": config, "robot": (header.get("robot") or {}).get("urdf_sha256"),
-            "scene": header.get("scene"), "camera": header.get("camera")}
+    keep = {
+        "config": config,
+        "robot": (header.get("robot") or {}).get("urdf_sha256"),
+        "scene": header.get("scene"),
+        "camera": header.get("camera"),
+    }
     return json.dumps(keep, sort_keys=True)
 
 
@@ -340,8 +363,11 @@ def _differences(have: str, want: str) -> str:
     diffs = []
     for section in a:
         if isinstance(a[section], dict) and isinstance(b.get(section), dict):
-            diffs += [f"{section}.{k}: {a[section].get(k)!r} there, {b[section].get(k)!r} asked"
-                      for k in sorted(set(a[section]) | set(b[section])) if a[section].get(k) != b[section].get(k)]
+            diffs += [
+                f"{section}.{k}: {a[section].get(k)!r} there, {b[section].get(k)!r} asked"
+                for k in sorted(set(a[section]) | set(b[section]))
+                if a[section].get(k) != b[section].get(k)
+            ]
         elif a[section] != b.get(section):
             diffs.append(f"{section} differs")
     return "; ".join(diffs[:4]) or "unknown difference"
@@ -355,8 +381,11 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
     indices = np.array([r.command_index for r in records], dtype=np.int64)
     if len(indices) and np.any(np.diff(indices) == 0):
         dup = sorted(set(indices[1:][np.diff(indices) == 0].tolist()))
-        raise CorruptFileError(out / "collection", f"{len(dup)} commands were recorded twice (e.g. {dup[:5]}): two runs "
-                               "wrote this collection at once; it cannot be finished safely, collect it again in a new folder")
+        raise CorruptFileError(
+            out / "collection",
+            f"{len(dup)} commands were recorded twice (e.g. {dup[:5]}): two runs "
+            "wrote this collection at once; it cannot be finished safely, collect it again in a new folder",
+        )
     samples = [r for r in records if r.kind == KIND_SAMPLE]
     collisions = [r for r in records if r.kind == KIND_COLLISION]
     n = len(samples)
@@ -383,7 +412,8 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
             "n_commands": int(n_commands),
             "n_collisions": len(collisions),
             "grid_size": int(np.prod([len(v) for v in BabbleSchedule(robot.limits_deg, cfg.step_deg).values]))
-            if cfg.schedule == "grid" else None,
+            if cfg.schedule == "grid"
+            else None,
         },
         "splits_seed": cfg.seed + 1,
     }
@@ -465,8 +495,18 @@ def _sim_worker(robot, scene, out, cfg, layout, worker, quota, queue, parent_pid
     try:
         schedule = cfg.make_schedule(robot.limits_deg)
         with SimBackend(robot, scene) as sim:
-            n = babble_worker(sim, robot, _log_path(out, worker, cfg.workers), layout, cfg, schedule, worker, quota,
-                              on_sample=lambda n: queue.put(("progress", worker, n)), should_stop=orphaned.is_set)
+            n = babble_worker(
+                sim,
+                robot,
+                _log_path(out, worker, cfg.workers),
+                layout,
+                cfg,
+                schedule,
+                worker,
+                quota,
+                on_sample=lambda n: queue.put(("progress", worker, n)),
+                should_stop=orphaned.is_set,
+            )
         queue.put(("done", worker, n))
     except BaseException as exc:  # the parent reports it; the log keeps what was collected
         queue.put(("error", worker, f"{type(exc).__name__}: {exc}"))
@@ -479,13 +519,17 @@ def _run_sim_workers(robot, scene, out, cfg, layout, progress) -> None:
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     quotas = _quotas(cfg.n_samples, cfg.workers)
-    procs = [ctx.Process(target=_sim_worker, args=(robot, scene, out, cfg, layout, w, quotas[w], q, os.getpid()), daemon=True)
-             for w in range(cfg.workers)]
+    procs = [
+        ctx.Process(target=_sim_worker, args=(robot, scene, out, cfg, layout, w, quotas[w], q, os.getpid()), daemon=True)
+        for w in range(cfg.workers)
+    ]
     counts, finished, errors = [0] * cfg.workers, set(), []
     try:
         for p in procs:
             p.start()
-        with tqdm(total=cfg.n_samples, desc=f"collect {robot.name} ({cfg.workers} workers)", unit="sample", disable=not progress) as bar:
+        with tqdm(
+            total=cfg.n_samples, desc=f"collect {robot.name} ({cfg.workers} workers)", unit="sample", disable=not progress
+        ) as bar:
             while len(finished) < cfg.workers:
                 try:
                     kind, w, payload = q.get(timeout=1.0)
@@ -511,7 +555,9 @@ def _run_sim_workers(robot, scene, out, cfg, layout, progress) -> None:
         raise RuntimeError(f"{out}: collection failed ({'; '.join(errors)}); what was collected is kept, run again to resume")
 
 
-def book_dataset(robot_name: str, n_samples: int, root: str | Path, seed: int = 0, progress: bool = True, workers: int = 2) -> Dataset:
+def book_dataset(
+    robot_name: str, n_samples: int, root: str | Path, seed: int = 0, progress: bool = True, workers: int = 2
+) -> Dataset:
     """The simulated dataset of a book arm that the notebooks share, under ``root``.
 
     Its folder name says what it holds (``arm2_n3000_s0_w2``); the first notebook that needs it

@@ -84,11 +84,19 @@ class DetectionResult:
         return None if self.detected_frame is None else self.detected_frame - self.damage_frame
 
     def to_dict(self) -> dict:
-        return {"threshold": self.threshold, "damage_frame": self.damage_frame, "detected_frame": self.detected_frame,
-                "delay_frames": self.delay_frames, "false_alarms_before": self.false_alarms_before, "auc": self.auc}
+        return {
+            "threshold": self.threshold,
+            "damage_frame": self.damage_frame,
+            "detected_frame": self.detected_frame,
+            "delay_frames": self.delay_frames,
+            "false_alarms_before": self.false_alarms_before,
+            "auc": self.auc,
+        }
 
 
-def detect(stream_divergence: np.ndarray, damage_frame: int, validation_divergence: np.ndarray, quantile: float = 0.995) -> DetectionResult:
+def detect(
+    stream_divergence: np.ndarray, damage_frame: int, validation_divergence: np.ndarray, quantile: float = 0.995
+) -> DetectionResult:
     """Declare damage at the first frame whose divergence exceeds the ``quantile`` of undamaged validation frames."""
     d = np.asarray(stream_divergence, float)
     if not 0 < damage_frame < len(d):
@@ -96,5 +104,10 @@ def detect(stream_divergence: np.ndarray, damage_frame: int, validation_divergen
     threshold = float(np.quantile(np.asarray(validation_divergence, float), quantile))
     above = d > threshold
     after = np.flatnonzero(above[damage_frame:])
-    return DetectionResult(threshold, damage_frame, int(damage_frame + after[0]) if len(after) else None,
-                           int(above[:damage_frame].sum()), roc_auc(d[:damage_frame], d[damage_frame:]))
+    return DetectionResult(
+        threshold,
+        damage_frame,
+        int(damage_frame + after[0]) if len(after) else None,
+        int(above[:damage_frame].sum()),
+        roc_auc(d[:damage_frame], d[damage_frame:]),
+    )

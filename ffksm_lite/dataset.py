@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .pinhole import PinholeCamera
 from .io import atomic_write_bytes, atomic_write_json, atomic_write_text, read_json, sha256_file
+from .pinhole import PinholeCamera
 from .records import CorruptFileError
 from .segment import SegmentConfig, segment_frames
 from .urdf import RobotModel, parse_urdf, portable_urdf
@@ -170,7 +170,7 @@ def write_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: d
     man.update(
         format=FORMAT,
         package_version=__version__,
-        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        created_utc=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         robot=robot_manifest(robot),
         image={"height": int(arrays["rgb"].shape[1]), "width": int(arrays["rgb"].shape[2])},
         n_samples=int(len(arrays["angles_deg"])),
@@ -185,8 +185,9 @@ def write_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: d
     return path
 
 
-def finish_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: dict[str, np.ndarray],
-                   segmentation: SegmentConfig) -> Dataset:
+def finish_dataset(
+    path: str | Path, manifest: dict, robot: RobotModel, arrays: dict[str, np.ndarray], segmentation: SegmentConfig
+) -> Dataset:
     """The one way a dataset is finished: write it, segment its frames with the paper's rule
     (:mod:`ffksm_lite.segment`), write the segmentation, and load it back (checking everything)."""
     write_dataset(path, manifest, robot, arrays)
@@ -234,14 +235,20 @@ def _read_manifest(path: Path) -> dict:
     if not path.exists():
         raise DatasetNotFinishedError(f"{path}: no such dataset folder")
     if not mpath.exists():
-        hint = " (a collection is in progress or was interrupted: run collect again to resume)" if (path / "collection").exists() else ""
+        hint = (
+            " (a collection is in progress or was interrupted: run collect again to resume)"
+            if (path / "collection").exists()
+            else ""
+        )
         raise DatasetNotFinishedError(f"{mpath}: missing, so {path} holds no finished dataset{hint}")
     try:
         man = read_json(mpath)
     except ValueError as exc:
         raise CorruptFileError(mpath, str(exc)) from exc
     if not isinstance(man, dict) or man.get("format") != FORMAT:
-        raise CorruptFileError(mpath, f"not an {FORMAT} manifest (format={man.get('format') if isinstance(man, dict) else None!r})")
+        raise CorruptFileError(
+            mpath, f"not an {FORMAT} manifest (format={man.get('format') if isinstance(man, dict) else None!r})"
+        )
     _check_manifest(man, mpath)
     return man
 
@@ -274,7 +281,9 @@ def _check_manifest(man: dict, mpath: Path) -> None:
         raise CorruptFileError(mpath, f"n_samples is {man['n_samples']!r}, expected a positive integer")
     cam, img = man["camera"], man["image"]
     if (cam["height"], cam["width"]) != (img["height"], img["width"]):
-        raise CorruptFileError(mpath, f"the camera is {cam['width']}x{cam['height']} but the images are {img['width']}x{img['height']}")
+        raise CorruptFileError(
+            mpath, f"the camera is {cam['width']}x{cam['height']} but the images are {img['width']}x{img['height']}"
+        )
     if man.get("segmentation") is not None and "segmentation.npz" not in man["files"]:
         raise CorruptFileError(mpath, "lacks the checksum of files.segmentation.npz (the dataset is segmented)")
     limits = np.asarray(man["robot"]["limits_deg"], dtype=float)
@@ -297,8 +306,11 @@ def _check_angle_range(angles_deg: np.ndarray, man: dict, where: Path) -> None:
     bad = np.flatnonzero((below | above).any(axis=1))
     if len(bad):
         k = bad[0]
-        raise CorruptFileError(where, f"{len(bad)} samples hold angles outside the robot's limits plus {margin:.2g} deg "
-                               f"(sample {k}: {np.round(angles_deg[k], 2).tolist()} deg, limits {limits.tolist()})")
+        raise CorruptFileError(
+            where,
+            f"{len(bad)} samples hold angles outside the robot's limits plus {margin:.2g} deg "
+            f"(sample {k}: {np.round(angles_deg[k], 2).tolist()} deg, limits {limits.tolist()})",
+        )
 
 
 def _load_npz(path: Path, expected_sha: str, verify: bool) -> dict[str, np.ndarray]:
@@ -358,8 +370,11 @@ def load_dataset(path: str | Path, verify: bool = True) -> Dataset:
     if len(a["angles_deg"]) != man["n_samples"]:
         raise CorruptFileError(path / "arrays.npz", f"holds {len(a['angles_deg'])} samples, the manifest says {man['n_samples']}")
     if a["rgb"].shape[1:3] != (man["image"]["height"], man["image"]["width"]):
-        raise CorruptFileError(path / "arrays.npz", f"images are {a['rgb'].shape[2]}x{a['rgb'].shape[1]}, the manifest says "
-                               f"{man['image']['width']}x{man['image']['height']}")
+        raise CorruptFileError(
+            path / "arrays.npz",
+            f"images are {a['rgb'].shape[2]}x{a['rgb'].shape[1]}, the manifest says "
+            f"{man['image']['width']}x{man['image']['height']}",
+        )
     _check_angle_range(a["angles_deg"], man, path / "arrays.npz")
     ds = Dataset(
         path=path,

@@ -38,9 +38,22 @@ from .query import EndEffectorConfig, EndEffectorModel, VolumeConfig, chamfer_mm
 from .segment import mask_iou
 from .selfmodel import require_same_setup
 
-__all__ = ["nearest_neighbour_images", "nearest_neighbour_rendered", "nearest_pose_distance_deg", "training_overlap", "OverlappingTestSetError", "baseline_mse",
-           "summarise", "evaluate_model", "Evaluation", "Evaluation3D", "evaluate_3d", "choose_occupancy_threshold",
-           "end_effector_errors_mm", "OVERLAP_TOL_DEG"]
+__all__ = [
+    "nearest_neighbour_images",
+    "nearest_neighbour_rendered",
+    "nearest_pose_distance_deg",
+    "training_overlap",
+    "OverlappingTestSetError",
+    "baseline_mse",
+    "summarise",
+    "evaluate_model",
+    "Evaluation",
+    "Evaluation3D",
+    "evaluate_3d",
+    "choose_occupancy_threshold",
+    "end_effector_errors_mm",
+    "OVERLAP_TOL_DEG",
+]
 
 OVERLAP_TOL_DEG = 0.5  # the paper's capture tolerance: two captures of one command differ by up to this per joint
 
@@ -84,14 +97,21 @@ def training_overlap(train_angles_deg: np.ndarray, test_angles_deg: np.ndarray, 
     (for a headline figure it must be 0).
     """
     d = nearest_pose_distance_deg(train_angles_deg, test_angles_deg)
-    return {"distance": "largest joint difference (deg) to the nearest training pose", "n_test": int(len(d)),
-            "n_train": int(len(train_angles_deg)), "min_deg": float(d.min()) if len(d) else None,
-            "median_deg": float(np.median(d)) if len(d) else None, "tol_deg": float(tol_deg),
-            "within_tol": int((d <= tol_deg).sum()), "share_within_tol": float((d <= tol_deg).mean()) if len(d) else 0.0}
+    return {
+        "distance": "largest joint difference (deg) to the nearest training pose",
+        "n_test": int(len(d)),
+        "n_train": int(len(train_angles_deg)),
+        "min_deg": float(d.min()) if len(d) else None,
+        "median_deg": float(np.median(d)) if len(d) else None,
+        "tol_deg": float(tol_deg),
+        "within_tol": int((d <= tol_deg).sum()),
+        "share_within_tol": float((d <= tol_deg).mean()) if len(d) else 0.0,
+    }
 
 
-def nearest_neighbour_rendered(robot, train_angles_deg: np.ndarray, test_angles_deg: np.ndarray, target: str = "body",
-                               scene=None) -> np.ndarray:
+def nearest_neighbour_rendered(
+    robot, train_angles_deg: np.ndarray, test_angles_deg: np.ndarray, target: str = "body", scene=None
+) -> np.ndarray:
     """The Nearest Neighbour baseline without the training images: the simulator's exact
     silhouettes (N, H, W) at each test pose's nearest training pose (L2 in degrees, as
     :func:`nearest_neighbour_images`), so that a shipped model's NN can be scored from its recorded
@@ -160,9 +180,18 @@ def _scores(per_image: dict[str, np.ndarray], iou: np.ndarray) -> dict:
     return s
 
 
-def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body", n_images: int | None = None,
-                   n_samples: int = 64, seed: int = 0, split: str | None = "test", allow_overlap: bool = False,
-                   allow_mismatch: tuple[str, ...] = ()) -> Evaluation:
+def evaluate_model(
+    sm,
+    train_ds: Dataset,
+    test_ds: Dataset,
+    target: str = "body",
+    n_images: int | None = None,
+    n_samples: int = 64,
+    seed: int = 0,
+    split: str | None = "test",
+    allow_overlap: bool = False,
+    allow_mismatch: tuple[str, ...] = (),
+) -> Evaluation:
     """OM and the baselines on ``test_ds``'s ``split`` (all its frames if None or if it has none that split).
 
     The baselines draw from ``train_ds``'s train split (its segmented masks, what the model learns
@@ -199,8 +228,9 @@ def evaluate_model(sm, train_ds: Dataset, test_ds: Dataset, target: str = "body"
         raise OverlappingTestSetError(
             f"{test_ds.path}: {overlap['within_tol']} of {len(test_idx)} test poses lie within {OVERLAP_TOL_DEG} deg (every joint) "
             f"of a pose of the training set {train_ds.path}; collect the test set off the grid "
-            "(collect --schedule offgrid) or pass allow_overlap=True (--allow-overlap) to score it anyway")
-    segmented = (test_ds.body_mask if target == "body" else test_ds.ee_mask)
+            "(collect --schedule offgrid) or pass allow_overlap=True (--allow-overlap) to score it anyway"
+        )
+    segmented = test_ds.body_mask if target == "body" else test_ds.ee_mask
     exact = test_ds.gt_body if target == "body" else test_ds.gt_ee
     train_masks = (train_ds.body_mask if target == "body" else train_ds.ee_mask)[tr]
     preds = []
@@ -228,15 +258,25 @@ class Evaluation3D:
 
     def summary(self) -> dict:
         finite = self.chamfer_mm[np.isfinite(self.chamfer_mm)]
-        return {"voxel_iou": {"mean": float(self.iou.mean()), "sd": float(self.iou.std()), "n": int(len(self.iou))},
-                "chamfer_mm": {"median": float(np.median(finite)) if len(finite) else float("inf"),
-                               "mean": float(finite.mean()) if len(finite) else float("inf"),
-                               "n_empty": int((~np.isfinite(self.chamfer_mm)).sum())},
-                "threshold": self.threshold}
+        return {
+            "voxel_iou": {"mean": float(self.iou.mean()), "sd": float(self.iou.std()), "n": int(len(self.iou))},
+            "chamfer_mm": {
+                "median": float(np.median(finite)) if len(finite) else float("inf"),
+                "mean": float(finite.mean()) if len(finite) else float("inf"),
+                "n_empty": int((~np.isfinite(self.chamfer_mm)).sum()),
+            },
+            "threshold": self.threshold,
+        }
 
 
-def evaluate_3d(sm, ds: Dataset, indices: np.ndarray, threshold: float, links: tuple[str, ...] | None = None,
-                config: VolumeConfig | None = None) -> Evaluation3D:
+def evaluate_3d(
+    sm,
+    ds: Dataset,
+    indices: np.ndarray,
+    threshold: float,
+    links: tuple[str, ...] | None = None,
+    config: VolumeConfig | None = None,
+) -> Evaluation3D:
     """Voxel IoU and Chamfer distance of the predicted body at the poses ``ds.angles_deg[indices]``.
 
     The true body is the simulator's solid geometry of ``links`` (default: the links the
@@ -255,8 +295,13 @@ def evaluate_3d(sm, ds: Dataset, indices: np.ndarray, threshold: float, links: t
     return Evaluation3D(np.array(ious), np.array(chamfers), threshold)
 
 
-def choose_occupancy_threshold(sm, ds: Dataset, indices: np.ndarray, candidates=(0.02, 0.03, 0.05, 0.07, 0.1, 0.14, 0.2, 0.3, 0.5),
-                               links: tuple[str, ...] | None = None) -> tuple[float, dict]:
+def choose_occupancy_threshold(
+    sm,
+    ds: Dataset,
+    indices: np.ndarray,
+    candidates=(0.02, 0.03, 0.05, 0.07, 0.1, 0.14, 0.2, 0.3, 0.5),
+    links: tuple[str, ...] | None = None,
+) -> tuple[float, dict]:
     """The occupancy threshold with the best mean voxel IoU on ``indices`` (validation poses, never test ones).
 
     The product visibility * density sums to about 1 along a ray through the body, so a point's

@@ -32,8 +32,20 @@ from .shipped import load_shipped, shipped_dir
 from .sim import SimBackend
 from .train import TrainConfig, load_checkpoint, train
 
-__all__ = ["ErrorStats", "SpiralResult", "spiral_experiment", "run_spiral", "CollisionTestScore", "PlanningProblem",
-           "PlanningResult", "planning_experiment", "RecoveryRun", "DamageResult", "damage_experiment", "load_json_history"]
+__all__ = [
+    "ErrorStats",
+    "SpiralResult",
+    "spiral_experiment",
+    "run_spiral",
+    "CollisionTestScore",
+    "PlanningProblem",
+    "PlanningResult",
+    "planning_experiment",
+    "RecoveryRun",
+    "DamageResult",
+    "damage_experiment",
+    "load_json_history",
+]
 
 
 @dataclass(frozen=True)
@@ -101,8 +113,9 @@ class SpiralResult:
         return _to_dict(self, self.ARRAYS)
 
 
-def spiral_experiment(model: str, n_points: int, config: IKConfig | None = None,
-                      start_deg=(0.0, 30.0, 45.0, 45.0), progress: bool = True) -> SpiralResult:
+def spiral_experiment(
+    model: str, n_points: int, config: IKConfig | None = None, start_deg=(0.0, 30.0, 45.0, 45.0), progress: bool = True
+) -> SpiralResult:
     """The book's spiral experiment with a shipped end-effector model on its own (simulated) arm."""
     sm, meta = load_shipped(model)
     ee = EndEffectorModel(sm, EndEffectorConfig(threshold=meta["occupancy_threshold"]["chosen"]))
@@ -111,8 +124,14 @@ def spiral_experiment(model: str, n_points: int, config: IKConfig | None = None,
     return out
 
 
-def run_spiral(ee: EndEffectorModel, robot, n_points: int, config: IKConfig | None = None,
-               start_deg=(0.0, 30.0, 45.0, 45.0), progress: bool = True) -> SpiralResult:
+def run_spiral(
+    ee: EndEffectorModel,
+    robot,
+    n_points: int,
+    config: IKConfig | None = None,
+    start_deg=(0.0, 30.0, 45.0, 45.0),
+    progress: bool = True,
+) -> SpiralResult:
     """IK for the spiral through ``ee``, executed on ``robot`` in the simulator (which may differ:
     a damaged arm). Returns the targets, the solution, the self-model's belief and the true path,
     the true error in mm (median, 90th percentile, max) and the solve time.
@@ -126,12 +145,22 @@ def run_spiral(ee: EndEffectorModel, robot, n_points: int, config: IKConfig | No
     err_belief = 1000 * np.linalg.norm(sol["predicted_world"] - targets, axis=1)
     model_vs_truth = 1000 * np.linalg.norm(sol["predicted_world"] - run["true_world"], axis=1)
     return SpiralResult(
-        robot=robot.name, points=n_points, ik=config or IKConfig(), solve_seconds=sol["seconds"],
-        converged_fraction=float(sol["converged"].mean()), iterations_mean=float(sol["iterations"].mean()),
-        retried_points=int(sol["retried"]), waypoints_reached_fraction=float(run["reached"].mean()),
-        true_error_mm=ErrorStats.of(err_true), belief_error_mm=ErrorStats.of(err_belief),
-        belief_vs_truth_mm=ErrorStats.of(model_vs_truth), targets_world_m=targets, believed_world_m=sol["predicted_world"],
-        true_world_m=run["true_world"], measured_deg=run["measured_deg"], true_error_per_point_mm=err_true,
+        robot=robot.name,
+        points=n_points,
+        ik=config or IKConfig(),
+        solve_seconds=sol["seconds"],
+        converged_fraction=float(sol["converged"].mean()),
+        iterations_mean=float(sol["iterations"].mean()),
+        retried_points=int(sol["retried"]),
+        waypoints_reached_fraction=float(run["reached"].mean()),
+        true_error_mm=ErrorStats.of(err_true),
+        belief_error_mm=ErrorStats.of(err_belief),
+        belief_vs_truth_mm=ErrorStats.of(model_vs_truth),
+        targets_world_m=targets,
+        believed_world_m=sol["predicted_world"],
+        true_world_m=run["true_world"],
+        measured_deg=run["measured_deg"],
+        true_error_per_point_mm=err_true,
     )
 
 
@@ -199,9 +228,16 @@ class PlanningResult:
         return _to_dict(self, ())
 
 
-def planning_experiment(scene_path: str | Path, n_problems: int, n_check_configs: int, margin_m: float = 0.02, seed: int = 0,
-                        config: PlannerConfig | None = None, progress: bool = True,
-                        goal_tol_m: float = 0.02) -> PlanningResult:
+def planning_experiment(
+    scene_path: str | Path,
+    n_problems: int,
+    n_check_configs: int,
+    margin_m: float = 0.02,
+    seed: int = 0,
+    config: PlannerConfig | None = None,
+    progress: bool = True,
+    goal_tol_m: float = 0.02,
+) -> PlanningResult:
     """The book's planning experiment on Arm 2 with the shipped models; every plan verified in pybullet.
 
     A problem is solved (``success``) when its plan is collision-free on the true robot **and** the
@@ -240,10 +276,16 @@ def planning_experiment(scene_path: str | Path, n_problems: int, n_check_configs
         check_rate = n_check_configs / (time.perf_counter() - t)
         truth = np.array([not truly_free(q) for q in qs])
         false_alarms, misses = int((believed & ~truth).sum()), int((~believed & truth).sum())
-        agreement = CollisionTestScore(configs=n_check_configs, checks_per_s=check_rate, false_alarms=false_alarms, misses=misses,
-                                       true_collisions=int(truth.sum()), free=int((~truth).sum()),
-                                       false_alarm_rate=false_alarms / max(1, int((~truth).sum())),
-                                       miss_rate=misses / max(1, int(truth.sum())))
+        agreement = CollisionTestScore(
+            configs=n_check_configs,
+            checks_per_s=check_rate,
+            false_alarms=false_alarms,
+            misses=misses,
+            true_collisions=int(truth.sum()),
+            free=int((~truth).sum()),
+            false_alarm_rate=false_alarms / max(1, int((~truth).sum())),
+            miss_rate=misses / max(1, int(truth.sum())),
+        )
 
         problems = []
         while len(problems) < n_problems:
@@ -258,19 +300,42 @@ def planning_experiment(scene_path: str | Path, n_problems: int, n_check_configs
                 sim.set_joints_deg(p.path_deg[-1])
                 end = robot.ee_position_world(np.radians(sim.read_joints_deg()))
                 error_mm = 1000 * float(np.linalg.norm(end - goal))
-                rows.append(PlanningProblem(k, True, p.reason, p.seconds, p.nodes, p.checks, free, why, free,
-                                            free and error_mm <= 1000 * goal_tol_m, path_length_deg(p.path_deg), error_mm))
+                rows.append(
+                    PlanningProblem(
+                        k,
+                        True,
+                        p.reason,
+                        p.seconds,
+                        p.nodes,
+                        p.checks,
+                        free,
+                        why,
+                        free,
+                        free and error_mm <= 1000 * goal_tol_m,
+                        path_length_deg(p.path_deg),
+                        error_mm,
+                    )
+                )
             else:
                 rows.append(PlanningProblem(k, False, p.reason, p.seconds, p.nodes, p.checks, False, "not planned", False, False))
     free = [r for r in rows if r.free]
     return PlanningResult(
-        scene=str(scene_path), problems=n_problems, margin_m=margin_m, planner=cfg, seed=seed, goal_tol_mm=1000 * goal_tol_m,
-        success_rate=sum(r.success for r in rows) / n_problems, free_rate=len(free) / n_problems,
-        planned=sum(r.planned for r in rows), true_goal_error_mm=ErrorStats.of([r.true_goal_error_mm for r in free]),
+        scene=str(scene_path),
+        problems=n_problems,
+        margin_m=margin_m,
+        planner=cfg,
+        seed=seed,
+        goal_tol_mm=1000 * goal_tol_m,
+        success_rate=sum(r.success for r in rows) / n_problems,
+        free_rate=len(free) / n_problems,
+        planned=sum(r.planned for r in rows),
+        true_goal_error_mm=ErrorStats.of([r.true_goal_error_mm for r in free]),
         planned_but_collided_on_robot=sum(1 for r in rows if r.planned and not r.verified),
-        seconds_median=float(np.median([r.seconds for r in rows])), seconds_max=float(max(r.seconds for r in rows)),
+        seconds_median=float(np.median([r.seconds for r in rows])),
+        seconds_max=float(max(r.seconds for r in rows)),
         path_length_deg_median=float(np.median([r.path_length_deg for r in free])) if free else None,
-        collision_test=agreement, rows=rows,
+        collision_test=agreement,
+        rows=rows,
     )
 
 
@@ -313,8 +378,16 @@ class DamageResult:
         return _to_dict(self, ("stream_scores",))
 
 
-def damage_experiment(work_dir, sizes: tuple[int, ...], steps: int, damaged_samples: int, stream_frames: int,
-                      spiral_points: int, seed: int = 0, progress: bool = True) -> DamageResult:
+def damage_experiment(
+    work_dir,
+    sizes: tuple[int, ...],
+    steps: int,
+    damaged_samples: int,
+    stream_frames: int,
+    spiral_points: int,
+    seed: int = 0,
+    progress: bool = True,
+) -> DamageResult:
     """Detection and recovery of the bent link with the shipped Arm 2 models (see the module docstring).
 
     Collects (under ``work_dir/datasets``) fresh undamaged Arm 2 frames and a damaged-arm dataset,
@@ -325,23 +398,35 @@ def damage_experiment(work_dir, sizes: tuple[int, ...], steps: int, damaged_samp
     Every setting is checked before anything is collected.
     """
     if min(steps, stream_frames, spiral_points) < 1 or not sizes or min(sizes) < 1:
-        raise ValueError(f"steps, stream_frames, spiral_points and every size must be >= 1 (got steps={steps}, "
-                         f"stream_frames={stream_frames}, spiral_points={spiral_points}, sizes={tuple(sizes)})")
+        raise ValueError(
+            f"steps, stream_frames, spiral_points and every size must be >= 1 (got steps={steps}, "
+            f"stream_frames={stream_frames}, spiral_points={spiral_points}, sizes={tuple(sizes)})"
+        )
     probe = CollectConfig(n_samples=damaged_samples, seed=22 + seed, workers=2)  # checks the counts and splits
     n_test = int(round(damaged_samples * probe.test_fraction))
     n_train = damaged_samples - n_test - int(round((damaged_samples - n_test) * probe.val_fraction))
     if n_test < stream_frames or max(sizes) > n_train:
-        raise ValueError(f"damaged_samples={damaged_samples} gives {n_train} training and {n_test} test frames: too few for "
-                         f"sizes up to {max(sizes)} and stream_frames={stream_frames}")
+        raise ValueError(
+            f"damaged_samples={damaged_samples} gives {n_train} training and {n_test} test frames: too few for "
+            f"sizes up to {max(sizes)} and stream_frames={stream_frames}"
+        )
     work = Path(work_dir)
     body, body_meta = load_shipped("arm2_body")
     ee_sm, ee_meta = load_shipped("arm2_ee")
     arm2, arm3 = load_robot("arm2"), load_robot("arm3")
     n_undamaged = 2 * stream_frames
-    undamaged = collect_in_sim(arm2, work / "datasets" / f"arm2_n{n_undamaged}_s{21 + seed}",
-                               CollectConfig(n_samples=n_undamaged, seed=21 + seed, workers=2), progress=progress)
-    damaged = collect_in_sim(arm3, work / "datasets" / f"arm3_n{damaged_samples}_s{22 + seed}",
-                             CollectConfig(n_samples=damaged_samples, seed=22 + seed, workers=2), progress=progress)
+    undamaged = collect_in_sim(
+        arm2,
+        work / "datasets" / f"arm2_n{n_undamaged}_s{21 + seed}",
+        CollectConfig(n_samples=n_undamaged, seed=21 + seed, workers=2),
+        progress=progress,
+    )
+    damaged = collect_in_sim(
+        arm3,
+        work / "datasets" / f"arm3_n{damaged_samples}_s{22 + seed}",
+        CollectConfig(n_samples=damaged_samples, seed=22 + seed, workers=2),
+        progress=progress,
+    )
     # the camera must be the models' own; the robot differs on purpose (that is the damage)
     for ds, allowed in ((undamaged, ()), (damaged, ("robot",))):
         for sm in (body, ee_sm):
@@ -360,7 +445,7 @@ def damage_experiment(work_dir, sizes: tuple[int, ...], steps: int, damaged_samp
     selection_auc = {k: roc_auc(val_s[k], sel_s[k]) for k in val_s}
     score = max(selection_auc, key=selection_auc.get)
     stream_auc = {k: roc_auc(before_s[k], after_s[k]) for k in before_s}
-    before, after = before_s["mse"], after_s["mse"]
+    before = before_s["mse"]
     stream = {k: np.concatenate([before_s[k], after_s[k]]) for k in before_s}
     detection = detect(stream["mse"], len(before), val_s["mse"])
     detection_selected = detect(stream[score], len(before), val_s[score])
@@ -371,10 +456,19 @@ def damage_experiment(work_dir, sizes: tuple[int, ...], steps: int, damaged_samp
     undamaged_mse = float(before.mean())
     recovery = {}
     for n in sizes:
-        cfg = TrainConfig(steps=steps, eval_every=max(steps // 8, 10), eval_images=32, restart_check_step=0, warmup_steps=min(100, steps // 4))
+        cfg = TrainConfig(
+            steps=steps, eval_every=max(steps // 8, 10), eval_images=32, restart_check_step=0, warmup_steps=min(100, steps // 4)
+        )
         folder = work / "recovery" / f"body_n{n}"
-        sm = train(damaged, folder, cfg, init_from=shipped_dir() / "arm2_body" / "model.pt", progress=progress, train_images=n,
-                   allow_mismatch=("robot",))
+        sm = train(
+            damaged,
+            folder,
+            cfg,
+            init_from=shipped_dir() / "arm2_body" / "model.pt",
+            progress=progress,
+            train_images=n,
+            allow_mismatch=("robot",),
+        )
         hist = load_json_history(folder)
         mse = float(divergence(sm, damaged.angles_deg[scored], damaged.body_mask[scored]).mean())
         recovery[n] = RecoveryRun(n, mse, mse / undamaged_mse, hist, str(folder))
@@ -382,18 +476,40 @@ def damage_experiment(work_dir, sizes: tuple[int, ...], steps: int, damaged_samp
     # the end effector on the damaged arm, before and after its own fine-tuning
     n_ee = max([n for n in sizes if n <= 1000] or [min(sizes)])
     threshold_ee = ee_meta["occupancy_threshold"]["chosen"]
-    cfg = TrainConfig(steps=steps, target="ee", eval_every=max(steps // 4, 10), eval_images=32, restart_check_step=0,
-                      warmup_steps=min(100, steps // 4))
+    cfg = TrainConfig(
+        steps=steps,
+        target="ee",
+        eval_every=max(steps // 4, 10),
+        eval_images=32,
+        restart_check_step=0,
+        warmup_steps=min(100, steps // 4),
+    )
     ee_folder = work / "recovery" / f"ee_n{n_ee}"
-    train(damaged, ee_folder, cfg, init_from=shipped_dir() / "arm2_ee" / "model.pt", progress=progress, train_images=n_ee,
-          allow_mismatch=("robot",))
+    train(
+        damaged,
+        ee_folder,
+        cfg,
+        init_from=shipped_dir() / "arm2_ee" / "model.pt",
+        progress=progress,
+        train_images=n_ee,
+        allow_mismatch=("robot",),
+    )
     ee_after = load_checkpoint(ee_folder)
     spiral_before = run_spiral(EndEffectorModel(ee_sm, EndEffectorConfig(threshold_ee)), arm3, spiral_points, progress=progress)
     spiral_after = run_spiral(EndEffectorModel(ee_after, EndEffectorConfig(threshold_ee)), arm3, spiral_points, progress=progress)
     return DamageResult(
-        detection=detection, detection_selected=detection_selected, selected_score=score, selection_auc=selection_auc,
-        stream_auc_by_score=stream_auc, stream_scores=stream, undamaged_mse=undamaged_mse, pre_damage_model_on_damaged_mse=pre_mse,
-        recovery=recovery, ee_finetune_samples=n_ee, spiral_before=spiral_before, spiral_after=spiral_after,
+        detection=detection,
+        detection_selected=detection_selected,
+        selected_score=score,
+        selection_auc=selection_auc,
+        stream_auc_by_score=stream_auc,
+        stream_scores=stream,
+        undamaged_mse=undamaged_mse,
+        pre_damage_model_on_damaged_mse=pre_mse,
+        recovery=recovery,
+        ee_finetune_samples=n_ee,
+        spiral_before=spiral_before,
+        spiral_after=spiral_after,
         scored_damaged_frames=int(len(scored)),
     )
 

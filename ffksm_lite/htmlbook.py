@@ -97,9 +97,11 @@ def _pager(pages: list[tuple[str, str]], current: str) -> str:
 
 
 def _standalone(title: str, body: str, pages, current: str) -> str:
-    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
-            f"<style>{_CSS}</style></head><body>{_nav(pages, current)}<main class=\"ffksm-page\">{body}</main>"
-            f"{_pager(pages, current)}</body></html>\n")
+    return (
+        f'<!DOCTYPE html>\n<html><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+        f'<style>{_CSS}</style></head><body>{_nav(pages, current)}<main class="ffksm-page">{body}</main>'
+        f"{_pager(pages, current)}</body></html>\n"
+    )
 
 
 def _markdown(text: str) -> str:
@@ -116,8 +118,13 @@ def _link_sources(table_html: str, stems: list[str]) -> str:
 
 
 def _error_outputs(nb) -> list[str]:
-    return [f"cell {k} raised {o.get('ename')}: {o.get('evalue')}" for k, c in enumerate(nb.cells) if c.cell_type == "code"
-            for o in c.get("outputs", []) if o.get("output_type") == "error"]
+    return [
+        f"cell {k} raised {o.get('ename')}: {o.get('evalue')}"
+        for k, c in enumerate(nb.cells)
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
+        if o.get("output_type") == "error"
+    ]
 
 
 def _note_parameters(nb) -> None:
@@ -155,8 +162,9 @@ def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, 
     exporter.register_preprocessor(ExtractOutputPreprocessor(config=cfg), enabled=True)
     _static_widgets(nb)
     _note_parameters(nb)
-    body, res = exporter.from_notebook_node(nb, resources={"output_files_dir": f"_images/{stem}", "unique_key": stem,
-                                                           "metadata": {"name": title}})
+    body, res = exporter.from_notebook_node(
+        nb, resources={"output_files_dir": f"_images/{stem}", "unique_key": stem, "metadata": {"name": title}}
+    )
     for pattern in (_EXTERNAL_SCRIPT, _MODULE_SCRIPT, _WIDGET_LOADER, _MATHJAX_CONFIG):
         body = pattern.sub("", body)
     body = _BODY.sub(lambda m: f"{m.group(0)}<style>{_CSS}</style>{_nav(pages, current)}", body, count=1)
@@ -186,14 +194,24 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
             if errors:
                 raise BookBuildError(f"{p}: {'; '.join(errors)}: the book is built only from runs whose cells all succeeded")
             notebooks[c["file"]] = nb
-    pages = [("index.html", "Introduction")] + [(f"{c['file']}.html", c.get("title", c["file"])) for c in chapters] + [("results.html", "Results")]
+    pages = (
+        [("index.html", "Introduction")]
+        + [(f"{c['file']}.html", c.get("title", c["file"])) for c in chapters]
+        + [("results.html", "Results")]
+    )
     tmp = out.with_name(out.name + ".part")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     build = BookBuild(out)
     intro = root / "book" / "intro.md"
-    intro_html = _markdown(intro.read_text(encoding="utf-8")) if intro.exists() else f"<h1>{html.escape(toc.get('title', 'ffksm-book'))}</h1>"
-    intro_html += "<h2>Chapters</h2><ol>" + "".join(f'<li><a href="{h}">{html.escape(t)}</a></li>' for h, t in pages[1:-1]) + "</ol>"
+    intro_html = (
+        _markdown(intro.read_text(encoding="utf-8"))
+        if intro.exists()
+        else f"<h1>{html.escape(toc.get('title', 'ffksm-book'))}</h1>"
+    )
+    intro_html += (
+        "<h2>Chapters</h2><ol>" + "".join(f'<li><a href="{h}">{html.escape(t)}</a></li>' for h, t in pages[1:-1]) + "</ol>"
+    )
     intro_html += f"<p>Built from the run folder <code>{html.escape(str(run_dir))}</code>.</p>"
     atomic_write_text(tmp / "index.html", _standalone(toc.get("title", "ffksm-book"), intro_html, pages, "index.html"))
     for c in chapters:
@@ -207,15 +225,22 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
                 build.figures.append(out / name)
         else:
             build.missing.append(stem)
-            page = _standalone(c.get("title", stem), f"<h1>{html.escape(c.get('title', stem))}</h1><p>This run ({html.escape(str(run_dir))}) "
-                               "has not executed this chapter: run <code>./dev book</code>.</p>", pages, href)
+            page = _standalone(
+                c.get("title", stem),
+                f"<h1>{html.escape(c.get('title', stem))}</h1><p>This run ({html.escape(str(run_dir))}) "
+                "has not executed this chapter: run <code>./dev book</code>.</p>",
+                pages,
+                href,
+            )
         atomic_write_text(tmp / href, page)
-    results = ("<h1>Results: the paper's claims beside this book's figures</h1>"
-               "<p>Every figure below comes from a metrics file of the run (or of the shipped checkpoints and the "
-               "benchmarks); none is typed by hand. Each row is a claim of the book's registry: <em>floor held?</em> says "
-               "whether the figure holds the floor its chapter asserts, <em>target met?</em> whether it reaches the claim's "
-               "target (the paper's figure or an issue's); <em>stale</em> marks a figure measured with older code.</p>"
-               + _link_sources(_markdown(table(run_dir)), [c["file"] for c in chapters]))
+    results = (
+        "<h1>Results: the paper's claims beside this book's figures</h1>"
+        "<p>Every figure below comes from a metrics file of the run (or of the shipped checkpoints and the "
+        "benchmarks); none is typed by hand. Each row is a claim of the book's registry: <em>floor held?</em> says "
+        "whether the figure holds the floor its chapter asserts, <em>target met?</em> whether it reaches the claim's "
+        "target (the paper's figure or an issue's); <em>stale</em> marks a figure measured with older code.</p>"
+        + _link_sources(_markdown(table(run_dir)), [c["file"] for c in chapters])
+    )
     atomic_write_text(tmp / "results.html", _standalone("Results", results, pages, "results.html"))
     shutil.rmtree(out, ignore_errors=True)
     out.parent.mkdir(parents=True, exist_ok=True)

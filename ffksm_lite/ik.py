@@ -54,8 +54,17 @@ from tqdm.auto import tqdm
 from .options import option
 from .query import EndEffectorModel
 
-__all__ = ["spiral_paper_frame", "SPIRAL_OFFSET_M", "spiral_world", "IKConfig", "IKResult", "solve_ik", "map_starts", "solve_trajectory",
-           "execute_trajectory"]
+__all__ = [
+    "spiral_paper_frame",
+    "SPIRAL_OFFSET_M",
+    "spiral_world",
+    "IKConfig",
+    "IKResult",
+    "solve_ik",
+    "map_starts",
+    "solve_trajectory",
+    "execute_trajectory",
+]
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +119,9 @@ def solve_ik(ee: EndEffectorModel, target_world, start_deg, config: IKConfig | N
     target = torch.as_tensor(np.asarray(target_world, dtype=np.float64), dtype=torch.float32, device=ee.sm.device)
     start = np.asarray(start_deg, dtype=np.float64)
     if start.shape != (4,) or not np.all(np.isfinite(start)) or not np.all(np.isfinite(target_world)):
-        raise ValueError(f"IK needs 4 finite start angles and a finite 3D target, got {start.tolist()} and {np.asarray(target_world).tolist()}")
+        raise ValueError(
+            f"IK needs 4 finite start angles and a finite 3D target, got {start.tolist()} and {np.asarray(target_world).tolist()}"
+        )
     lo, hi = np.radians(cfg.limits_deg)
     a = torch.tensor(np.radians(np.clip(start, *cfg.limits_deg)), dtype=torch.float32, device=ee.sm.device, requires_grad=True)
     opt = torch.optim.Adam([a], lr=cfg.lr)
@@ -145,7 +156,9 @@ def solve_ik(ee: EndEffectorModel, target_world, start_deg, config: IKConfig | N
     return IKResult(angles, loss_v, it, loss_v < cfg.loss_threshold_m2, pred)
 
 
-def map_starts(ee: EndEffectorModel, target_world, n: int, config: IKConfig | None = None, min_separation_deg: float = 30.0) -> np.ndarray:
+def map_starts(
+    ee: EndEffectorModel, target_world, n: int, config: IKConfig | None = None, min_separation_deg: float = 30.0
+) -> np.ndarray:
     """Up to ``n`` configurations (n, 4) degrees whose end effector the model puts nearest to the target.
 
     Every (A0, A1) and (A2, A3) of a ``map_step_deg`` grid in the limits is scored by
@@ -174,8 +187,9 @@ def map_starts(ee: EndEffectorModel, target_world, n: int, config: IKConfig | No
     return np.array(chosen).reshape(-1, 4)
 
 
-def solve_trajectory(ee: EndEffectorModel, targets_world: np.ndarray, start_deg, config: IKConfig | None = None,
-                     progress: bool = True) -> dict:
+def solve_trajectory(
+    ee: EndEffectorModel, targets_world: np.ndarray, start_deg, config: IKConfig | None = None, progress: bool = True
+) -> dict:
     """IK for every target (N, 3) in order, each warm-started from the previous solution.
 
     Returns a dict of arrays: ``angles_deg`` (N, 4), ``predicted_world`` (N, 3), ``loss_m2``,
@@ -217,8 +231,15 @@ def solve_trajectory(ee: EndEffectorModel, targets_world: np.ndarray, start_deg,
     }
 
 
-def execute_trajectory(backend, robot, angles_deg: np.ndarray, tol_deg: float = 0.1, timeout_s: float = 1.0,
-                       poll_s: float = 1.0 / 240.0, progress: bool = True) -> dict:
+def execute_trajectory(
+    backend,
+    robot,
+    angles_deg: np.ndarray,
+    tol_deg: float = 0.1,
+    timeout_s: float = 1.0,
+    poll_s: float = 1.0 / 240.0,
+    progress: bool = True,
+) -> dict:
     """Drive ``backend`` through the joint trajectory (N, 4); the true end effector at each waypoint.
 
     Each waypoint is commanded and held until every joint is within ``tol_deg`` (or ``timeout_s``

@@ -16,8 +16,18 @@ from pathlib import Path
 
 from .io import sha256_file
 
-__all__ = ["machine_info", "code_version", "package_code_sha256", "loaded_modules_sha256", "modules_changed",
-           "modules_edited_during_run", "process_start_epoch", "package_versions", "provenance", "repository_root"]
+__all__ = [
+    "machine_info",
+    "code_version",
+    "package_code_sha256",
+    "loaded_modules_sha256",
+    "modules_changed",
+    "modules_edited_during_run",
+    "process_start_epoch",
+    "package_versions",
+    "provenance",
+    "repository_root",
+]
 
 _VERSIONED = ("torch", "numpy", "pybullet", "trimesh", "scipy")
 
@@ -56,8 +66,13 @@ def code_version(root: Path | None = None) -> dict:
     commit = git("rev-parse", "HEAD")
     status = git("status", "--porcelain", "--untracked-files=no") if commit else None
     modules = loaded_modules_sha256(root)
-    return {"commit": commit, "dirty": bool(status) if status is not None else None, "package_sha256": package_code_sha256(root),
-            "modules": modules, "edited_during_run": modules_edited_during_run(modules, root)}
+    return {
+        "commit": commit,
+        "dirty": bool(status) if status is not None else None,
+        "package_sha256": package_code_sha256(root),
+        "modules": modules,
+        "edited_during_run": modules_edited_during_run(modules, root),
+    }
 
 
 def package_code_sha256(root: Path | None = None) -> str:
@@ -110,7 +125,7 @@ def modules_changed(modules: dict[str, str] | None, root: Path | None = None) ->
     if not modules:
         return ["(no code recorded)"]
     root = root or repository_root()
-    return [p for p, sha in modules.items() if not (root / p).exists() or _sha256(root / p) != sha]
+    return [p for p, sha in modules.items() if not (root / p).exists() or sha256_file(root / p) != sha]
 
 
 def package_versions(names: tuple[str, ...] = _VERSIONED) -> dict:

@@ -56,7 +56,7 @@ class ModelConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ModelConfig":
+    def from_dict(cls, d: dict) -> ModelConfig:
         return cls(**{**d, "head_widths": tuple(d["head_widths"])})
 
 
@@ -92,8 +92,12 @@ class FFKSM(nn.Module):
         self.config = cfg = config or ModelConfig()
         d_coord = 3 * (1 + 2 * cfg.n_frequencies)
         d_kin = 2 * (1 + 2 * cfg.n_frequencies)
-        self.coord_encoder = nn.Sequential(nn.Linear(d_coord, cfg.coord_width), nn.ReLU(), nn.Linear(cfg.coord_width, cfg.coord_width), nn.ReLU())
-        self.kin_encoder = nn.Sequential(nn.Linear(d_kin, cfg.kin_width), nn.ReLU(), nn.Linear(cfg.kin_width, cfg.kin_width), nn.ReLU())
+        self.coord_encoder = nn.Sequential(
+            nn.Linear(d_coord, cfg.coord_width), nn.ReLU(), nn.Linear(cfg.coord_width, cfg.coord_width), nn.ReLU()
+        )
+        self.kin_encoder = nn.Sequential(
+            nn.Linear(d_kin, cfg.kin_width), nn.ReLU(), nn.Linear(cfg.kin_width, cfg.kin_width), nn.ReLU()
+        )
         widths = (cfg.coord_width + cfg.kin_width, *cfg.head_widths)
         self.head_in = nn.Linear(widths[0], widths[1])
         layers = []

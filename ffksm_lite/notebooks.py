@@ -22,8 +22,17 @@ from tqdm.auto import tqdm
 from .io import atomic_write_json, read_json
 from .machine import repository_root
 
-__all__ = ["headless", "NotebookFailed", "notebooks_dir", "list_notebooks", "execute_notebook", "run_book", "save_metrics", "code_fingerprint",
-           "notebook_key"]
+__all__ = [
+    "headless",
+    "NotebookFailed",
+    "notebooks_dir",
+    "list_notebooks",
+    "execute_notebook",
+    "run_book",
+    "save_metrics",
+    "code_fingerprint",
+    "notebook_key",
+]
 
 log = logging.getLogger(__name__)
 
@@ -86,8 +95,13 @@ def execute_notebook(source: Path, output: Path, parameters: dict, cwd: Path | N
     os.environ[HEADLESS_ENV] = "1"
     try:
         papermill.execute_notebook(
-            str(tmp_in), str(output), parameters=parameters, cwd=str(cwd or source.parent),
-            kernel_name="python3", progress_bar=False, execution_timeout=timeout_s,
+            str(tmp_in),
+            str(output),
+            parameters=parameters,
+            cwd=str(cwd or source.parent),
+            kernel_name="python3",
+            progress_bar=False,
+            execution_timeout=timeout_s,
         )
     except papermill.PapermillExecutionError as exc:
         raise NotebookFailed(_describe_failure(output, exc)) from None
@@ -137,9 +151,15 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
         start = process_start_epoch()
         if start is not None and source.stat().st_mtime > start:
             prov["code"]["edited_during_run"].append(f"notebooks/{chapter}.py")
-    record = {"chapter": chapter, "machine": prov["machine"], "code": prov["code"], "versions": prov["versions"],
-              "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "metrics": metrics,
-              "claims": claims.to_list() if claims is not None else []}
+    record = {
+        "chapter": chapter,
+        "machine": prov["machine"],
+        "code": prov["code"],
+        "versions": prov["versions"],
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "metrics": metrics,
+        "claims": claims.to_list() if claims is not None else [],
+    }
     return atomic_write_json(Path(run_dir) / "metrics" / f"{chapter}.json", record)
 
 
@@ -173,9 +193,13 @@ def _claims_summary(run_dir: Path, chapter: str) -> dict:
     verdicts = read_json(path).get("claims", []) if path.exists() else []
     with_target = [v for v in verdicts if v.get("target_met") is not None]
     name = lambda v: v["claim"] + (f" [{v['label']}]" if v.get("label") else "")  # noqa: E731
-    return {"floors_held": all(v.get("floor_held") is not False for v in verdicts), "floors_asserted": sum(v.get("floor_held") is not None for v in verdicts),
-            "targets_met": sum(bool(v["target_met"]) for v in with_target), "targets_checked": len(with_target),
-            "targets_missed": [name(v) for v in with_target if not v["target_met"]]}
+    return {
+        "floors_held": all(v.get("floor_held") is not False for v in verdicts),
+        "floors_asserted": sum(v.get("floor_held") is not None for v in verdicts),
+        "targets_met": sum(bool(v["target_met"]) for v in with_target),
+        "targets_checked": len(with_target),
+        "targets_missed": [name(v) for v in with_target if not v["target_met"]],
+    }
 
 
 def run_book(profile: str, out: Path, only: list[str] | None = None, force: bool = False) -> dict:
@@ -223,15 +247,33 @@ def run_book(profile: str, out: Path, only: list[str] | None = None, force: bool
             failure = {"notebook": nb.stem, "error": str(exc)}
             log.error("%s failed:\n%s", nb.stem, exc)
             break
-        records[nb.stem] = {"key": key, "seconds": round(r.seconds, 1), "output": r.output, "ran_now": True,
-                            "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        records[nb.stem] = {
+            "key": key,
+            "seconds": round(r.seconds, 1),
+            "output": r.output,
+            "ran_now": True,
+            "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
         atomic_write_json(state_path, {"profile": profile, "notebooks": records})
         log.info("%s done in %.1f s", nb.stem, r.seconds)
     table = all_rows(out)
-    notebooks = [{"notebook": stem, **_claims_summary(out, stem), **{k: v for k, v in rec.items() if k != "key"},
-                  "results": [row.to_dict() for row in table if row.source == stem]}
-                 for stem, rec in sorted(records.items())]
-    summary = {"profile": profile, "run_dir": str(out), "ok": failure is None, "machine": machine_info(),
-               "seconds_total": round(sum(n["seconds"] for n in notebooks), 1), "notebooks": notebooks, "failure": failure}
+    notebooks = [
+        {
+            "notebook": stem,
+            **_claims_summary(out, stem),
+            **{k: v for k, v in rec.items() if k != "key"},
+            "results": [row.to_dict() for row in table if row.source == stem],
+        }
+        for stem, rec in sorted(records.items())
+    ]
+    summary = {
+        "profile": profile,
+        "run_dir": str(out),
+        "ok": failure is None,
+        "machine": machine_info(),
+        "seconds_total": round(sum(n["seconds"] for n in notebooks), 1),
+        "notebooks": notebooks,
+        "failure": failure,
+    }
     atomic_write_json(out / "summary.json", summary)
     return summary

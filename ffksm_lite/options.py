@@ -20,8 +20,14 @@ from typing import Any
 __all__ = ["option", "help_of", "add_options", "from_options"]
 
 
-def option(default: Any = dataclasses.MISSING, help: str = "", *, choices: tuple | None = None, metavar: str | None = None,
-           default_factory: Any = dataclasses.MISSING) -> Any:
+def option(
+    default: Any = dataclasses.MISSING,
+    help: str = "",
+    *,
+    choices: tuple | None = None,
+    metavar: str | None = None,
+    default_factory: Any = dataclasses.MISSING,
+) -> Any:
     """A dataclass field with its help text (and, for the command line, its choices)."""
     meta = {"help": help, "choices": choices, "metavar": metavar}
     if default_factory is not dataclasses.MISSING:
@@ -59,8 +65,14 @@ def _unoptional(kind):
     return kind
 
 
-def add_options(parser: argparse.ArgumentParser, cls, only: tuple[str, ...] | None = None, skip: tuple[str, ...] = (),
-                names: dict[str, str] | None = None, defaults: dict[str, Any] | None = None) -> None:
+def add_options(
+    parser: argparse.ArgumentParser,
+    cls,
+    only: tuple[str, ...] | None = None,
+    skip: tuple[str, ...] = (),
+    names: dict[str, str] | None = None,
+    defaults: dict[str, Any] | None = None,
+) -> None:
     """Add one option per field of ``cls`` (those in ``only``, less ``skip``) to ``parser``.
 
     ``names`` renames options (field -> option name without dashes); ``defaults`` replaces field

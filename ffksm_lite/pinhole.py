@@ -123,7 +123,7 @@ class PinholeCamera:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PinholeCamera":
+    def from_dict(cls, d: dict) -> PinholeCamera:
         keys = ("width", "height", "fx", "fy", "cx", "cy", "T_world_cam", "near_m", "far_m", "fov_deg")
         missing = [k for k in keys if k not in d]
         if missing:

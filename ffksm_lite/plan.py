@@ -31,13 +31,23 @@ import numpy as np
 import torch
 
 from .ik import IKConfig, map_starts, solve_ik
+from .model import occupancy
 from .options import option
 from .precision import use_bf16
 from .query import EndEffectorModel
 from .rays import world_to_virtual_torch
-from .model import occupancy
 
-__all__ = ["Box", "Scene", "load_scene", "CollisionChecker", "PlannerConfig", "Plan", "plan_rrt", "verify_on_robot", "path_length_deg"]
+__all__ = [
+    "Box",
+    "Scene",
+    "load_scene",
+    "CollisionChecker",
+    "PlannerConfig",
+    "Plan",
+    "plan_rrt",
+    "verify_on_robot",
+    "path_length_deg",
+]
 
 log = logging.getLogger(__name__)
 
@@ -86,8 +96,17 @@ class CollisionChecker:
     reference); ``benchmarks/collision_check.py`` measures the speed-up and the disagreements.
     """
 
-    def __init__(self, sm, scene: Scene, threshold: float, margin_m: float = 0.02, spacing_m: float = 0.01,
-                 ground_z_m: float = 0.0, bf16: str = "auto", coarse_floor: float | None = 0.25):
+    def __init__(
+        self,
+        sm,
+        scene: Scene,
+        threshold: float,
+        margin_m: float = 0.02,
+        spacing_m: float = 0.01,
+        ground_z_m: float = 0.0,
+        bf16: str = "auto",
+        coarse_floor: float | None = 0.25,
+    ):
         self.sm, self.threshold, self.margin_m = sm, threshold, margin_m
         self.bf16 = use_bf16(bf16, sm.device)  # the policy (ffksm_lite.precision), resolved for this device
         J = np.asarray(sm.geometry.J_world)
@@ -96,9 +115,16 @@ class CollisionChecker:
         # moving links hang from J above the ground, so a link that reaches below the ground
         # crosses that layer first (a slab grown below the ground too had 2.3x the points, which
         # were 80% of all points and of the test's time)
-        grown = [(np.asarray(b.center_m) - np.asarray(b.size_m) / 2 - margin_m, np.asarray(b.center_m) + np.asarray(b.size_m) / 2 + margin_m)
-                 for b in scene.boxes]
-        grown.append((np.array([J[0] - reach, J[1] - reach, ground_z_m]), np.array([J[0] + reach, J[1] + reach, ground_z_m + margin_m])))
+        grown = [
+            (
+                np.asarray(b.center_m) - np.asarray(b.size_m) / 2 - margin_m,
+                np.asarray(b.center_m) + np.asarray(b.size_m) / 2 + margin_m,
+            )
+            for b in scene.boxes
+        ]
+        grown.append(
+            (np.array([J[0] - reach, J[1] - reach, ground_z_m]), np.array([J[0] + reach, J[1] + reach, ground_z_m + margin_m]))
+        )
         pts, coarse = [], []
         for lo, hi in grown:
             axes = [np.arange(lo[k], hi[k] + 1e-9, spacing_m) for k in range(3)]
@@ -277,7 +303,9 @@ def _smooth(checker: CollisionChecker, path: np.ndarray, cfg: PlannerConfig) -> 
     for _ in range(cfg.smooth_passes):
         for i in range(1, len(path) - 1):
             moved = path[i] + 0.5 * (0.5 * (path[i - 1] + path[i + 1]) - path[i])
-            if _edge_free(checker, path[i - 1], moved, cfg.edge_step_deg) and _edge_free(checker, moved, path[i + 1], cfg.edge_step_deg):
+            if _edge_free(checker, path[i - 1], moved, cfg.edge_step_deg) and _edge_free(
+                checker, moved, path[i + 1], cfg.edge_step_deg
+            ):
                 path[i] = moved
     return path
 

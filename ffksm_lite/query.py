@@ -36,13 +36,22 @@ import torch
 
 from .body import RobotBody
 from .model import occupancy
-from .rays import first_two_joints_rotation, sample_along, world_to_virtual_torch
 from .options import option
 from .precision import BF16_POLICIES, use_bf16
+from .rays import first_two_joints_rotation, sample_along, world_to_virtual_torch
 from .selfmodel import SelfModel
 
-__all__ = ["VolumeConfig", "Volume", "EndEffectorConfig", "EndEffectorModel", "volume_query", "end_effector_world", "true_occupancy",
-           "voxel_iou", "chamfer_mm"]
+__all__ = [
+    "VolumeConfig",
+    "Volume",
+    "EndEffectorConfig",
+    "EndEffectorModel",
+    "volume_query",
+    "end_effector_world",
+    "true_occupancy",
+    "voxel_iou",
+    "chamfer_mm",
+]
 
 
 @dataclass(frozen=True)
@@ -56,8 +65,11 @@ class VolumeConfig:
     coarse_threshold: float = option(0.02, "coarse pass: rendered pixel value above which a pixel is robot")
     dilate_px: int = option(3, "pixels around a coarse robot pixel that are queried in full")
     chunk_points: int = option(1 << 17, "points per network call (memory, not results)")
-    bf16: str = option("off", "the bfloat16 policy (ffksm_lite.precision); off keeps the fast query identical to the plain one",
-                       choices=BF16_POLICIES)
+    bf16: str = option(
+        "off",
+        "the bfloat16 policy (ffksm_lite.precision); off keeps the fast query identical to the plain one",
+        choices=BF16_POLICIES,
+    )
 
     def __post_init__(self):
         if self.n_samples < 1 or self.coarse_stride < 1 or self.coarse_samples < 1 or self.dilate_px < 0:
@@ -226,7 +238,9 @@ class EndEffectorModel:
         return est
 
     @torch.no_grad()
-    def virtual_table(self, step_deg: float = 10.0, limits_deg: tuple[float, float] = (-90.0, 90.0)) -> tuple[np.ndarray, np.ndarray]:
+    def virtual_table(
+        self, step_deg: float = 10.0, limits_deg: tuple[float, float] = (-90.0, 90.0)
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The end effector in X' on a grid of (A2, A3): angles (M, 2) degrees and positions (M, 3) metres.
 
         From the coarse grid only (spacing ``coarse_spacing_m``): a map for choosing IK starts,

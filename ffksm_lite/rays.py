@@ -43,7 +43,9 @@ def first_two_joints_rotation(angles_rad: torch.Tensor, yaw_axis: torch.Tensor, 
     return rotation_about(yaw_axis, angles_rad[:, 0]) @ rotation_about(pitch_axis, angles_rad[:, 1])
 
 
-def world_to_virtual_torch(X_world: torch.Tensor, angles_rad: torch.Tensor, J: torch.Tensor, yaw_axis, pitch_axis) -> torch.Tensor:
+def world_to_virtual_torch(
+    X_world: torch.Tensor, angles_rad: torch.Tensor, J: torch.Tensor, yaw_axis, pitch_axis
+) -> torch.Tensor:
     """X' = R^T (X - J) for points (B, P, 3) of B images with angles (B, 4); returns (B, P, 3)."""
     R = first_two_joints_rotation(angles_rad, yaw_axis, pitch_axis)
     return torch.einsum("bpi,bij->bpj", X_world - J, R)
@@ -67,7 +69,7 @@ class RayGrid:
     reach_m: float
 
     @classmethod
-    def from_camera(cls, camera: PinholeCamera, J_world, reach_m: float, dtype=torch.float32) -> "RayGrid":
+    def from_camera(cls, camera: PinholeCamera, J_world, reach_m: float, dtype=torch.float32) -> RayGrid:
         o, d = camera.pixel_rays()
         oc = o[0] - np.asarray(J_world, float)
         b = d @ oc

@@ -187,9 +187,16 @@ class RecordWriter:
                 with open(self.path, "rb") as r:
                     r.seek(good_bytes)
                     cut = atomic_write_bytes(self.path.with_name(f"{self.path.name}.damaged-at-{good_bytes}"), r.read())
-                log.warning("%s: record %d at byte %d is damaged; the log is cut there: the %d records before it are kept, "
-                            "the %d bytes from it on are saved in %s, and the commands after the cut are babbled again",
-                            self.path, len(records), good_bytes, len(records), cut.stat().st_size, cut.name)
+                log.warning(
+                    "%s: record %d at byte %d is damaged; the log is cut there: the %d records before it are kept, "
+                    "the %d bytes from it on are saved in %s, and the commands after the cut are babbled again",
+                    self.path,
+                    len(records),
+                    good_bytes,
+                    len(records),
+                    cut.stat().st_size,
+                    cut.name,
+                )
             f.truncate(good_bytes)
             f.seek(good_bytes)
         except BaseException:
@@ -213,7 +220,7 @@ class RecordWriter:
             self._f.close()
             self._f = None
 
-    def __enter__(self) -> "RecordWriter":
+    def __enter__(self) -> RecordWriter:
         self.open()
         return self
 

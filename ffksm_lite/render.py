@@ -35,8 +35,8 @@ def render_vr(visibility: torch.Tensor, raw_density: torch.Tensor, dt: torch.Ten
 def render_vr_at(visibility: torch.Tensor, raw_density: torch.Tensor, dt: torch.Tensor, dt_ref: float) -> torch.Tensor:
     """NeRF's volume rendering with accumulated transmittance (VR+AT).
 
-        alpha_k = 1 - exp(-ReLU(B_k) * dt / dt_ref),   T_k = prod_{j<k} (1 - alpha_j),
-        pixel   = sum_k T_k * alpha_k  (= 1 - prod_k (1 - alpha_k), the ray's opacity)
+    alpha_k = 1 - exp(-ReLU(B_k) * dt / dt_ref),   T_k = prod_{j<k} (1 - alpha_j),
+    pixel   = sum_k T_k * alpha_k  (= 1 - prod_k (1 - alpha_k), the ray's opacity)
     """
     del visibility
     alpha = 1.0 - torch.exp(-torch.relu(raw_density) * (dt / dt_ref)[..., None])

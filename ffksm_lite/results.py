@@ -57,17 +57,40 @@ class Row:
         c = claim(self.claim)
         shown = c.paper_source and c.paper != "(not reported)" and c.paper_source not in c.paper
         paper = c.paper + (f" ({c.paper_source})" if shown else "")
-        bars = "; ".join(claim(k).bar_text() or "reported only" for k in self.values) if len(self.values) > 1 else (c.bar_text() or "reported only")
+        bars = (
+            "; ".join(claim(k).bar_text() or "reported only" for k in self.values)
+            if len(self.values) > 1
+            else (c.bar_text() or "reported only")
+        )
         floor, target = self.verdicts()
         book = ("**stale** (older code): " if self.stale else "") + self.text
-        cells = [c.text + (f", {self.label}" if self.label else ""), paper, bars, book, _status(floor), _status(target),
-                 self.scale, self.where, self.source]
+        cells = [
+            c.text + (f", {self.label}" if self.label else ""),
+            paper,
+            bars,
+            book,
+            _status(floor),
+            _status(target),
+            self.scale,
+            self.where,
+            self.source,
+        ]
         return [x.replace("|", "\\|") for x in cells]  # a bare | would split a Markdown table cell
 
     def to_dict(self) -> dict:
         floor, target = self.verdicts()
-        return {"claim": self.claim, "label": self.label, "values": self.values, "text": self.text, "floor_held": floor,
-                "target_met": target, "scale": self.scale, "where": self.where, "source": self.source, "stale": self.stale}
+        return {
+            "claim": self.claim,
+            "label": self.label,
+            "values": self.values,
+            "text": self.text,
+            "floor_held": floor,
+            "target_met": target,
+            "scale": self.scale,
+            "where": self.where,
+            "source": self.source,
+            "stale": self.stale,
+        }
 
 
 def _stale(code: dict | None, root: Path) -> bool:
@@ -89,8 +112,13 @@ def rows(run: Path | list[Path], root: Path = ROOT) -> list[list[str]]:
 
 def all_rows(run: Path | list[Path], root: Path = ROOT) -> list[Row]:
     runs = [Path(r) for r in run] if isinstance(run, list) else [Path(run)]
-    return [*chapter_rows(runs, ("01", "02"), root), *shipped_rows(root), *benchmark_rows(root),
-            *chapter_rows(runs, ("03", "04", "05", "06", "07", "08", "09"), root), *collect_speed_rows(root)]
+    return [
+        *chapter_rows(runs, ("01", "02"), root),
+        *shipped_rows(root),
+        *benchmark_rows(root),
+        *chapter_rows(runs, ("03", "04", "05", "06", "07", "08", "09"), root),
+        *collect_speed_rows(root),
+    ]
 
 
 def _chapter_records(runs: list[Path], prefixes: tuple[str, ...]) -> list[dict]:
@@ -118,8 +146,18 @@ def chapter_rows(runs: list[Path], prefixes: tuple[str, ...], root: Path = ROOT)
         stale = _stale(rec.get("code"), root)
         profile = rec["metrics"].get("profile", "?")
         for v in rec.get("claims", []):
-            out.append(Row(v["claim"], _fmt(v["value"]), {v["claim"]: v["value"]}, v.get("scale") or profile, where, rec["chapter"],
-                           v.get("label", ""), stale))
+            out.append(
+                Row(
+                    v["claim"],
+                    _fmt(v["value"]),
+                    {v["claim"]: v["value"]},
+                    v.get("scale") or profile,
+                    where,
+                    rec["chapter"],
+                    v.get("label", ""),
+                    stale,
+                )
+            )
     return out
 
 
@@ -134,20 +172,27 @@ def shipped_rows(root: Path = ROOT) -> list[Row]:
         where, src = f"{scored['machine']['cpu']}, {scored['date_utc'][:10]}", f"data/checkpoints/{name}/metrics.json"
         stale = _stale(scored.get("code"), root)
         ov = m["test_set"]["overlap"]
-        trained = (f"trained on {int(round(r['train_samples'] * 5 / 6 * 0.8))} images, {r['steps']} steps in "
-                   f"{m['train_minutes']:.0f} min")
-        fresh = (f"{mse['OM']['n']} off-grid poses (nearest training pose {ov['min_deg']:.1f} deg at least, median "
-                 f"{ov['median_deg']:.1f} deg); {trained}")
+        trained = (
+            f"trained on {int(round(r['train_samples'] * 5 / 6 * 0.8))} images, {r['steps']} steps in "
+            f"{m['train_minutes']:.0f} min"
+        )
+        fresh = (
+            f"{mse['OM']['n']} off-grid poses (nearest training pose {ov['min_deg']:.1f} deg at least, median "
+            f"{ov['median_deg']:.1f} deg); {trained}"
+        )
 
-        def row(cid, text, value, scale=fresh, label=name, values=None):
+        def row(cid, text, value, scale=fresh, label=name, values=None, where=where, src=src, stale=stale):
             out.append(Row(cid, text, values or {cid: value}, scale, where, src, label, stale))
 
         row("test_overlap", f"{ov['within_tol']} of {ov['n_test']}", ov["within_tol"])
         if r["target"] == "body":
             ex = mse["exact"]
             own = "" if name == "arm2_body" else "_other_arm"  # the paper's 0.0046 is Arm 2's
-            row("om_mse_exact" + own, f"{ex['OM']['mean']:.5f} +- {ex['OM']['sd']:.4f} ({ex['OM_over_NN']:.2f} x NN {ex['NN']['mean']:.4f})",
-                ex["OM"]["mean"])
+            row(
+                "om_mse_exact" + own,
+                f"{ex['OM']['mean']:.5f} +- {ex['OM']['sd']:.4f} ({ex['OM_over_NN']:.2f} x NN {ex['NN']['mean']:.4f})",
+                ex["OM"]["mean"],
+            )
             row("om_mse" + own, f"{mse['OM']['mean']:.5f} +- {mse['OM']['sd']:.4f}", mse["OM"]["mean"])
             row("om_over_nn", f"{mse['OM_over_NN']:.2f} (NN {mse['NN']['mean']:.4f})", mse["OM_over_NN"])
             row("om_over_nn_exact", f"{ex['OM_over_NN']:.2f}", ex["OM_over_NN"])
@@ -158,21 +203,44 @@ def shipped_rows(root: Path = ROOT) -> list[Row]:
             ps = m.get("mse_paper_split")
             if ps:
                 split = f"the paper's protocol: {ps['OM']['n']} test-split poses of the training run; {trained}"
-                row("om_mse" + own, f"{ps['OM']['mean']:.5f} +- {ps['OM']['sd']:.4f} (exact masks {ps['exact']['OM']['mean']:.5f})",
-                    ps["OM"]["mean"], split, f"{name}, paper's split")
-                row("om_over_nn", f"{ps['OM_over_NN']:.2f} (NN {ps['NN']['mean']:.4f})", ps["OM_over_NN"], split, f"{name}, paper's split")
+                row(
+                    "om_mse" + own,
+                    f"{ps['OM']['mean']:.5f} +- {ps['OM']['sd']:.4f} (exact masks {ps['exact']['OM']['mean']:.5f})",
+                    ps["OM"]["mean"],
+                    split,
+                    f"{name}, paper's split",
+                )
+                row(
+                    "om_over_nn",
+                    f"{ps['OM_over_NN']:.2f} (NN {ps['NN']['mean']:.4f})",
+                    ps["OM_over_NN"],
+                    split,
+                    f"{name}, paper's split",
+                )
         else:
-            row("ee_mse", f"{mse['OM']['mean']:.5f} (NN {mse['NN']['mean']:.5f}; exact masks {mse['exact']['OM']['mean']:.5f})",
-                mse["OM"]["mean"])
+            row(
+                "ee_mse",
+                f"{mse['OM']['mean']:.5f} (NN {mse['NN']['mean']:.5f}; exact masks {mse['exact']['OM']['mean']:.5f})",
+                mse["OM"]["mean"],
+            )
         d3 = m["3d"]
-        row("voxel_iou" if r["target"] == "body" else "voxel_iou_ee", f"{d3['voxel_iou']['mean']:.3f} +- {d3['voxel_iou']['sd']:.3f}; Chamfer median {d3['chamfer_mm']['median']:.1f} mm",
-            d3["voxel_iou"]["mean"], f"{d3['voxel_iou']['n']} off-grid poses, threshold {d3['threshold']:g} (chosen on validation)")
+        row(
+            "voxel_iou" if r["target"] == "body" else "voxel_iou_ee",
+            f"{d3['voxel_iou']['mean']:.3f} +- {d3['voxel_iou']['sd']:.3f}; Chamfer median {d3['chamfer_mm']['median']:.1f} mm",
+            d3["voxel_iou"]["mean"],
+            f"{d3['voxel_iou']['n']} off-grid poses, threshold {d3['threshold']:g} (chosen on validation)",
+        )
         e = m.get("ee_error_mm")
         if e and e["median"] is not None:
             row("ee_error_median_mm", f"{e['median']:.1f} mm", e["median"], f"{e['n']} off-grid poses")
             row("ee_error_p90_mm", f"{e['p90']:.1f} mm", e["p90"], f"{e['n']} off-grid poses")
         if name == "arm2_body":
-            row("model_size_kb", f"{m['size_bytes'] / 1000:.0f} KB ({m['n_parameters']} float32 parameters)", m["size_bytes"] / 1000, "")
+            row(
+                "model_size_kb",
+                f"{m['size_bytes'] / 1000:.0f} KB ({m['n_parameters']} float32 parameters)",
+                m["size_bytes"] / 1000,
+                "",
+            )
     return out
 
 
@@ -191,23 +259,50 @@ def benchmark_rows(root: Path = ROOT) -> list[Row]:
         total = vq["poses"] * vq["occupied_points_mean"]
         for variant, sec in vq["seconds_median"].items():
             bad = vq["occupied_mismatch_points_total"][variant]
-            out.append(Row("volume_query_s", f"{sec:.3f} s; {bad} of {total:.0f} occupied points differ from plain fp32",
-                           {"volume_query_s": sec, "volume_query_mismatch": bad}, f"{vq['poses']} random poses, {vq['model']}",
-                           where, "benchmarks/volume_query.py", variant.replace("_", " "), stale))
+            out.append(
+                Row(
+                    "volume_query_s",
+                    f"{sec:.3f} s; {bad} of {total:.0f} occupied points differ from plain fp32",
+                    {"volume_query_s": sec, "volume_query_mismatch": bad},
+                    f"{vq['poses']} random poses, {vq['model']}",
+                    where,
+                    "benchmarks/volume_query.py",
+                    variant.replace("_", " "),
+                    stale,
+                )
+            )
     cc = _load(res / "collision_check.json")
     if cc:
         stale, where = _stale(cc.get("code"), root), _bench_where(cc)
         for variant, v in cc["variants"].items():
-            out.append(Row("collision_check_rate", f"{v['configs_per_s']:.0f}/s; {v.get('disagree_with_reference', 0)} disagree with every point fp32",
-                           {"collision_check_rate": v["configs_per_s"]}, f"{cc['configs']} random configurations, book scene", where,
-                           "benchmarks/collision_check.py", variant.replace("_", " "), stale))
+            out.append(
+                Row(
+                    "collision_check_rate",
+                    f"{v['configs_per_s']:.0f}/s; {v.get('disagree_with_reference', 0)} disagree with every point fp32",
+                    {"collision_check_rate": v["configs_per_s"]},
+                    f"{cc['configs']} random configurations, book scene",
+                    where,
+                    "benchmarks/collision_check.py",
+                    variant.replace("_", " "),
+                    stale,
+                )
+            )
     vw = _load(res / "viewer_update.json")
     if vw:
         med = vw["seconds_median"]
-        out.append(Row("viewer_update_ms", f"{1000 * med['view']:.0f} ms view + {1000 * med['draw']:.0f} ms redraw = "
-                       f"{1000 * med['total']:.0f} ms median, max {1000 * vw['seconds_max']['total']:.0f} ms",
-                       {"viewer_update_ms": 1000 * med["total"]}, f"{vw['poses']} random poses, {vw['model']}", _bench_where(vw),
-                       "benchmarks/viewer_update.py", "", _stale(vw.get("code"), root)))
+        out.append(
+            Row(
+                "viewer_update_ms",
+                f"{1000 * med['view']:.0f} ms view + {1000 * med['draw']:.0f} ms redraw = "
+                f"{1000 * med['total']:.0f} ms median, max {1000 * vw['seconds_max']['total']:.0f} ms",
+                {"viewer_update_ms": 1000 * med["total"]},
+                f"{vw['poses']} random poses, {vw['model']}",
+                _bench_where(vw),
+                "benchmarks/viewer_update.py",
+                "",
+                _stale(vw.get("code"), root),
+            )
+        )
     return out
 
 
@@ -215,9 +310,19 @@ def collect_speed_rows(root: Path = ROOT) -> list[Row]:
     b = _load(root / "benchmarks" / "results" / "collect_speed.json")
     if not b:
         return []
-    return [Row("collect_speed", f"{e['samples_per_s']:.0f} samples/s", {"collect_speed": e["samples_per_s"]}, f"{e['samples']} samples",
-                f"{b['machine']['cpu']} ({b['machine']['cores']} cores), {b['date_utc'][:10]}", "benchmarks/collect_speed.py",
-                f"{e['workers']} worker(s)", _stale(b.get("code"), root)) for e in b["end_to_end"]]
+    return [
+        Row(
+            "collect_speed",
+            f"{e['samples_per_s']:.0f} samples/s",
+            {"collect_speed": e["samples_per_s"]},
+            f"{e['samples']} samples",
+            f"{b['machine']['cpu']} ({b['machine']['cores']} cores), {b['date_utc'][:10]}",
+            "benchmarks/collect_speed.py",
+            f"{e['workers']} worker(s)",
+            _stale(b.get("code"), root),
+        )
+        for e in b["end_to_end"]
+    ]
 
 
 def _status(met) -> str:

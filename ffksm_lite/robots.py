@@ -314,7 +314,6 @@ def replace_dims(dims: ArmDimensions, **changes) -> ArmDimensions:
     return dataclasses.replace(dims, **changes)
 
 
-
 def load_robot(name: str | None = None, urdf: str | Path | None = None, ee_link: str | None = None):
     """The :class:`~ffksm_lite.urdf.RobotModel` of a book arm (``name``) or of a URDF file.
 

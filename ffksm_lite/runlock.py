@@ -47,8 +47,9 @@ class RunFolderBusyError(RuntimeError):
 def _holder_text(info: dict) -> str:
     if not info:
         return "another process"
-    return (f"`{info.get('verb', '?')}` (pid {info.get('pid', '?')} on {info.get('host', '?')}, "
-            f"since {info.get('started_utc', '?')})")
+    return (
+        f"`{info.get('verb', '?')}` (pid {info.get('pid', '?')} on {info.get('host', '?')}, since {info.get('started_utc', '?')})"
+    )
 
 
 def _read_info(path: Path) -> dict:
@@ -72,8 +73,12 @@ def _pid_alive(pid: int) -> bool:
 
 
 def _my_info(verb: str) -> dict:
-    return {"pid": os.getpid(), "host": socket.gethostname(), "verb": verb,
-            "started_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    return {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "verb": verb,
+        "started_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
 
 
 @contextmanager
@@ -93,7 +98,8 @@ def run_lock(folder: str | Path, verb: str):
         except BlockingIOError:
             raise RunFolderBusyError(
                 f"{folder} is being written by {_holder_text(_read_info(path))}; one run per folder: wait for it to end "
-                "or stop it, or choose another folder") from None
+                "or stop it, or choose another folder"
+            ) from None
         old = _read_info(path)
         if old.get("pid") and old.get("pid") != os.getpid():
             log.info("%s: taking over the lock of %s, which is no longer running", folder, _holder_text(old))
@@ -137,8 +143,9 @@ def hold_file(f, what: str) -> None:
     try:
         fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        raise RunFolderBusyError(f"{what} is held by another live process (a worker of an earlier run still writing?); "
-                                 "stop it before running again") from None
+        raise RunFolderBusyError(
+            f"{what} is held by another live process (a worker of an earlier run still writing?); stop it before running again"
+        ) from None
 
 
 def file_is_held(path: str | Path) -> bool:

@@ -50,8 +50,11 @@ class SegmentConfig:
     ee_threshold: float = option(0.4, "end effector where the RGB distance to --ee-color is below this")
     ee_color_rgb: tuple[float, float, float] = option((0.0, 0.0, 1.0), "end-effector colour in [0, 1]", metavar="C")
     background_frames: int = option(500, "frames used for the median background (spread evenly over the collection)")
-    background: str = option("median_unpainted", "median: the paper's rule as written; median_unpainted: leave frames "
-                             "where a pixel shows robot paint out of its median", choices=("median", "median_unpainted"))
+    background: str = option(
+        "median_unpainted",
+        "median: the paper's rule as written; median_unpainted: leave frames where a pixel shows robot paint out of its median",
+        choices=("median", "median_unpainted"),
+    )
 
     def __post_init__(self):
         if self.background not in ("median", "median_unpainted"):
@@ -105,7 +108,7 @@ def median_background(frames: np.ndarray, max_frames: int = 500) -> np.ndarray:
     return (np.median(_even_subset(frames, max_frames), axis=0) / 255.0).astype(np.float32)
 
 
-def painted(frames: np.ndarray, config: "SegmentConfig") -> np.ndarray:
+def painted(frames: np.ndarray, config: SegmentConfig) -> np.ndarray:
     """Pixels showing robot paint (N, H, W) bool: black (every channel below the body threshold)
     or end-effector blue (closer than the end-effector threshold to its colour)."""
     u8 = to_uint8(frames)
@@ -113,7 +116,7 @@ def painted(frames: np.ndarray, config: "SegmentConfig") -> np.ndarray:
     return dark | segment_ee(u8, config.ee_threshold, config.ee_color_rgb)
 
 
-def median_unpainted_background(frames: np.ndarray, config: "SegmentConfig", min_fraction: float = 0.05) -> np.ndarray:
+def median_unpainted_background(frames: np.ndarray, config: SegmentConfig, min_fraction: float = 0.05) -> np.ndarray:
     """Per-pixel median over the frames in which that pixel does not show robot paint.
 
     The paper's median, made robust where the robot is present more than half of the time: the
@@ -185,7 +188,11 @@ def segment_frames(frames: np.ndarray, config: SegmentConfig | None = None, back
             background = median_background(frames, cfg.background_frames)
         else:
             background = median_unpainted_background(frames, cfg)
-    return background, segment_body(frames, background, cfg.body_threshold), segment_ee(frames, cfg.ee_threshold, cfg.ee_color_rgb)
+    return (
+        background,
+        segment_body(frames, background, cfg.body_threshold),
+        segment_ee(frames, cfg.ee_threshold, cfg.ee_color_rgb),
+    )
 
 
 def mask_iou(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .pinhole import PinholeCamera
 from .model import FFKSM, occupancy
+from .pinhole import PinholeCamera
 from .rays import RayGrid, sample_along, world_to_virtual_torch
 from .render import RENDERERS
 
@@ -35,18 +35,26 @@ class ViewGeometry:
     pitch_axis_world: np.ndarray
 
     @classmethod
-    def from_dataset(cls, ds) -> "ViewGeometry":
+    def from_dataset(cls, ds) -> ViewGeometry:
         r = ds.manifest["robot"]
         return cls(ds.camera, np.asarray(r["J_world"]), np.asarray(r["yaw_axis_world"]), np.asarray(r["pitch_axis_world"]))
 
     def to_dict(self) -> dict:
-        return {"camera": self.camera.to_dict(), "J_world": self.J_world.tolist(),
-                "yaw_axis_world": self.yaw_axis_world.tolist(), "pitch_axis_world": self.pitch_axis_world.tolist()}
+        return {
+            "camera": self.camera.to_dict(),
+            "J_world": self.J_world.tolist(),
+            "yaw_axis_world": self.yaw_axis_world.tolist(),
+            "pitch_axis_world": self.pitch_axis_world.tolist(),
+        }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ViewGeometry":
-        return cls(PinholeCamera.from_dict(d["camera"]), np.asarray(d["J_world"]), np.asarray(d["yaw_axis_world"]),
-                   np.asarray(d["pitch_axis_world"]))
+    def from_dict(cls, d: dict) -> ViewGeometry:
+        return cls(
+            PinholeCamera.from_dict(d["camera"]),
+            np.asarray(d["J_world"]),
+            np.asarray(d["yaw_axis_world"]),
+            np.asarray(d["pitch_axis_world"]),
+        )
 
 
 class SelfModel:
@@ -72,8 +80,9 @@ class SelfModel:
     def image_shape(self) -> tuple[int, int]:
         return self.grid.height, self.grid.width
 
-    def render_rays(self, angles_rad: torch.Tensor, pixel_index: torch.Tensor, n_samples: int,
-                    jitter: torch.Tensor | None = None) -> torch.Tensor:
+    def render_rays(
+        self, angles_rad: torch.Tensor, pixel_index: torch.Tensor, n_samples: int, jitter: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Pixels (B, R) of the rays ``pixel_index`` (B, R) in B images with angles (B, 4).
 
         ``jitter`` (B, R, n_samples): stratified sample positions (see :func:`~ffksm_lite.rays.sample_along`).
@@ -112,8 +121,9 @@ class SelfModel:
         return out.view(-1, H, W)
 
     @torch.no_grad()
-    def active_pixels(self, angles_rad: torch.Tensor, stride: int = 3, n_samples: int = 32, threshold: float = 0.02,
-                      dilate_px: int = 3) -> list[torch.Tensor]:
+    def active_pixels(
+        self, angles_rad: torch.Tensor, stride: int = 3, n_samples: int = 32, threshold: float = 0.02, dilate_px: int = 3
+    ) -> list[torch.Tensor]:
         """The coarse pass: for each pose (B, 4) in radians, the pixel indices worth rendering in full.
 
         Every ``stride``-th pixel is rendered with ``n_samples`` samples; the pixels within
@@ -176,7 +186,9 @@ def setup_differences(sm: SelfModel, ds) -> dict[str, str]:
         out["image"] = f"images of {mine['width']}x{mine['height']} in training, {theirs['width']}x{theirs['height']} here"
     keys = [k for k in ("fx", "fy", "cx", "cy", "T_world_cam") if _numbers_differ(mine[k], theirs[k])]
     if keys:
-        out["camera"] = f"camera {', '.join(keys)} differ from the training camera's (e.g. {keys[0]}: {mine[keys[0]]} there, {theirs[keys[0]]} here)"
+        out["camera"] = (
+            f"camera {', '.join(keys)} differ from the training camera's (e.g. {keys[0]}: {mine[keys[0]]} there, {theirs[keys[0]]} here)"
+        )
     r = ds.manifest["robot"]
     geo = [k for k in ("J_world", "yaw_axis_world", "pitch_axis_world") if _numbers_differ(getattr(sm.geometry, k), r[k])]
     robot = (sm.trained_on or {}).get("robot") or {}
@@ -201,7 +213,9 @@ def require_same_setup(sm: SelfModel, ds, where: str, allow: tuple[str, ...] = (
         if k in allow:
             log.warning("%s: %s differs from the model's training data (allowed): %s", where, k, v)
     if refused:
-        raise SetupMismatchError(f"{where}: the dataset {ds.path} was not taken with the setup the model was trained with "
-                                 f"({'; '.join(refused.values())}); its figures would be wrong. Use data from the same "
-                                 f"setup, or allow it (--allow-mismatch {','.join(refused)})")
+        raise SetupMismatchError(
+            f"{where}: the dataset {ds.path} was not taken with the setup the model was trained with "
+            f"({'; '.join(refused.values())}); its figures would be wrong. Use data from the same "
+            f"setup, or allow it (--allow-mismatch {','.join(refused)})"
+        )
     return diffs

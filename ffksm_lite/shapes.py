@@ -30,7 +30,6 @@ class LinkShape:
     mesh_path: str | None = None
 
 
-
 def shape_mesh(g: LinkShape, sections: int = 32) -> trimesh.Trimesh:
     """A trimesh of one link shape, in the link frame."""
     if g.kind == "box":

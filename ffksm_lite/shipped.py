@@ -36,8 +36,18 @@ from .checkpoint import read_checkpoint, save_checkpoint
 from .io import atomic_write_json, read_json
 from .machine import repository_root
 
-__all__ = ["Recipe", "RECIPES", "ship", "score_shipped", "load_shipped", "shipped_dir", "data_dir", "export_model",
-           "write_train_poses", "load_train_poses"]
+__all__ = [
+    "Recipe",
+    "RECIPES",
+    "ship",
+    "score_shipped",
+    "load_shipped",
+    "shipped_dir",
+    "data_dir",
+    "export_model",
+    "write_train_poses",
+    "load_train_poses",
+]
 
 log = logging.getLogger(__name__)
 
@@ -107,8 +117,13 @@ def _dataset(robot: str, n: int, seed: int, cache: Path, progress: bool, schedul
 
 def export_model(sm, path: Path, extra: dict) -> Path:
     """Write a self-model's weights, model config and geometry (no optimiser) atomically to ``path``."""
-    state = {"model": sm.model.state_dict(), "model_config": sm.model.config.to_dict(), "geometry": sm.geometry.to_dict(),
-             "renderer": sm.renderer, **extra}
+    state = {
+        "model": sm.model.state_dict(),
+        "model_config": sm.model.config.to_dict(),
+        "geometry": sm.geometry.to_dict(),
+        "renderer": sm.renderer,
+        **extra,
+    }
     return save_checkpoint(path, state)
 
 
@@ -118,8 +133,11 @@ def write_train_poses(folder: Path, ds) -> Path:
     import io
 
     buf = io.BytesIO()
-    np.savez_compressed(buf, train_deg=ds.angles_deg[ds.indices("train")].astype(np.float32),
-                        val_deg=ds.angles_deg[ds.indices("val")].astype(np.float32))
+    np.savez_compressed(
+        buf,
+        train_deg=ds.angles_deg[ds.indices("train")].astype(np.float32),
+        val_deg=ds.angles_deg[ds.indices("val")].astype(np.float32),
+    )
     from .io import atomic_write_bytes
 
     return atomic_write_bytes(Path(folder) / "train_poses.npz", buf.getvalue())
@@ -129,8 +147,10 @@ def load_train_poses(name: str, root: str | Path | None = None) -> dict[str, np.
     """The training and validation poses (degrees) of the shipped ``name``: ``{"train_deg", "val_deg"}``."""
     path = (Path(root) if root else shipped_dir()) / name / "train_poses.npz"
     if not path.exists():
-        raise FileNotFoundError(f"{path}: the shipped {name} has no record of its training poses; "
-                                f"`python -m ffksm_lite ship {name} --rescore` writes it")
+        raise FileNotFoundError(
+            f"{path}: the shipped {name} has no record of its training poses; "
+            f"`python -m ffksm_lite ship {name} --rescore` writes it"
+        )
     with np.load(path, allow_pickle=False) as z:
         return {k: z[k].astype(np.float64) for k in ("train_deg", "val_deg")}
 
@@ -143,14 +163,20 @@ def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu")
     path = folder / name / "model.pt"
     if not path.exists():
         known = ", ".join(RECIPES)
-        raise FileNotFoundError(f"{path}: no shipped checkpoint {name!r} (known: {known}); make it with "
-                                f"`python -m ffksm_lite ship {name}`")
+        raise FileNotFoundError(
+            f"{path}: no shipped checkpoint {name!r} (known: {known}); make it with `python -m ffksm_lite ship {name}`"
+        )
     state = read_checkpoint(path, device, required=("model", "model_config", "geometry", "renderer"))
     return self_model_from_state(state, path, device), read_json(folder / name / "metrics.json")
 
 
-def ship(name: str, out_root: str | Path | None = None, cache: str | Path = "data/cache", runs: str | Path = "runs/ship",
-         progress: bool = True) -> dict:
+def ship(
+    name: str,
+    out_root: str | Path | None = None,
+    cache: str | Path = "data/cache",
+    runs: str | Path = "runs/ship",
+    progress: bool = True,
+) -> dict:
     """Make the shipped checkpoint ``name`` from its recipe (resumes an interrupted run); returns its metrics."""
     from .io import sha256_file
     from .machine import provenance
@@ -161,25 +187,44 @@ def ship(name: str, out_root: str | Path | None = None, cache: str | Path = "dat
     ds = _dataset(r.robot, r.train_samples, r.train_seed, cache, progress)
     init = out_root / r.init_from / "model.pt" if r.init_from else None
     if init is not None and not init.exists():
-        raise FileNotFoundError(f"{init}: {name} fine-tunes the shipped {r.init_from}; run `python -m ffksm_lite ship {r.init_from}` first")
+        raise FileNotFoundError(
+            f"{init}: {name} fine-tunes the shipped {r.init_from}; run `python -m ffksm_lite ship {r.init_from}` first"
+        )
     run_dir = runs / name
     train(ds, run_dir, r.train_config(), init_from=init, progress=progress)
     run_metrics = read_json(run_dir / "metrics.json")
     history = run_metrics["history"]
     sm = load_checkpoint(run_dir)
     threshold, by_threshold, val = _choose_threshold(sm, ds, r)
-    trained = {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance(),
-               "restarts": run_metrics.get("restarts"),
-               "init_from": {"shipped": r.init_from, "model_sha256": sha256_file(init)} if init else None}
-    metrics = {"recipe": r.to_dict(), "train_minutes": history[-1]["train_s"] / 60, "train_wall_minutes": history[-1]["wall_s"] / 60,
-               "history": history, "n_parameters": sm.model.n_parameters(), "size_bytes": sm.model.size_bytes(), "trained": trained,
-               "occupancy_threshold": {"chosen": threshold, "val_voxel_iou": by_threshold, "val_poses": len(val)}}
+    trained = {
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **provenance(),
+        "restarts": run_metrics.get("restarts"),
+        "init_from": {"shipped": r.init_from, "model_sha256": sha256_file(init)} if init else None,
+    }
+    metrics = {
+        "recipe": r.to_dict(),
+        "train_minutes": history[-1]["train_s"] / 60,
+        "train_wall_minutes": history[-1]["wall_s"] / 60,
+        "history": history,
+        "n_parameters": sm.model.n_parameters(),
+        "size_bytes": sm.model.size_bytes(),
+        "trained": trained,
+        "occupancy_threshold": {"chosen": threshold, "val_voxel_iou": by_threshold, "val_poses": len(val)},
+    }
     folder = out_root / name
     folder.mkdir(parents=True, exist_ok=True)
     export_model(sm, folder / "model.pt", {"occupancy_threshold": threshold, "target": r.target, "robot": r.robot})
     train_meta = read_json(run_dir / "config.json")
-    atomic_write_json(folder / "config.json", {"recipe": r.to_dict(), "command": r.command, "train": train_meta,
-                                               "dataset_manifest_sha256": ds.manifest["files"]["arrays.npz"]})
+    atomic_write_json(
+        folder / "config.json",
+        {
+            "recipe": r.to_dict(),
+            "command": r.command,
+            "train": train_meta,
+            "dataset_manifest_sha256": ds.manifest["files"]["arrays.npz"],
+        },
+    )
     atomic_write_json(folder / "metrics.json", metrics)
     return score_shipped(name, out_root, cache, progress)
 
@@ -217,8 +262,10 @@ def score_shipped(name: str, root: str | Path | None = None, cache: str | Path =
     ds = _dataset(r.robot, r.train_samples, r.train_seed, cache, progress)
     config = read_json(folder / "config.json")
     if config.get("dataset_manifest_sha256") != ds.manifest["files"]["arrays.npz"]:
-        raise ValueError(f"{ds.path}: not the dataset {name} was trained on (its arrays' hash differs from config.json's); "
-                         "its baselines and overlap would be measured against other poses")
+        raise ValueError(
+            f"{ds.path}: not the dataset {name} was trained on (its arrays' hash differs from config.json's); "
+            "its baselines and overlap would be measured against other poses"
+        )
     test = _dataset(r.robot, r.test_samples, r.test_seed, cache, progress, schedule=r.test_schedule)
     write_train_poses(folder, ds)
 
@@ -227,29 +274,54 @@ def score_shipped(name: str, root: str | Path | None = None, cache: str | Path =
     paper = evaluate_model(sm, ds, ds, r.target, split="test")
     all_test = np.arange(len(test))
     links = ds.robot.moving_links if r.target == "body" else (ds.robot.ee_link,)
-    metrics = {k: v for k, v in old.items() if k not in ("test_set", "mse", "mse_paper_split", "3d", "ee_error_mm", "eval_minutes",
-                                                          "machine", "date_utc", "scored")}
+    metrics = {
+        k: v
+        for k, v in old.items()
+        if k not in ("test_set", "mse", "mse_paper_split", "3d", "ee_error_mm", "eval_minutes", "machine", "date_utc", "scored")
+    }
     metrics["recipe"] = r.to_dict()
-    metrics["test_set"] = {"path": str(test.path), "samples": len(test), "seed": r.test_seed, "schedule": r.test_schedule,
-                           "sha256": test.manifest["files"]["arrays.npz"], "overlap": ev.overlap}
+    metrics["test_set"] = {
+        "path": str(test.path),
+        "samples": len(test),
+        "seed": r.test_seed,
+        "schedule": r.test_schedule,
+        "sha256": test.manifest["files"]["arrays.npz"],
+        "overlap": ev.overlap,
+    }
     metrics["mse"] = ev.summary()
-    metrics["mse_paper_split"] = {"protocol": "the test split of the training run (a random split of one babbling run, the paper's)",
-                                  **paper.summary()}
+    metrics["mse_paper_split"] = {
+        "protocol": "the test split of the training run (a random split of one babbling run, the paper's)",
+        **paper.summary(),
+    }
     metrics["3d"] = evaluate_3d(sm, test, all_test[: r.poses_3d], threshold, links).summary()
     if r.target == "ee":
         err = end_effector_errors_mm(sm, test, all_test[: r.ee_poses], threshold)
         ok = err[np.isfinite(err)]  # NaN: the model saw no end effector at that pose
-        stats = {"median": float(np.median(ok)), "p90": float(np.percentile(ok, 90)), "mean": float(ok.mean())} if len(ok) else \
-            {"median": None, "p90": None, "mean": None}
+        stats = (
+            {"median": float(np.median(ok)), "p90": float(np.percentile(ok, 90)), "mean": float(ok.mean())}
+            if len(ok)
+            else {"median": None, "p90": None, "mean": None}
+        )
         metrics["ee_error_mm"] = {**stats, "n": int(len(err)), "n_nothing_occupied": int(len(err) - len(ok))}
     metrics["eval_minutes"] = (time.perf_counter() - t0) / 60
     metrics["scored"] = {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance()}
     if "trained" not in metrics:  # a checkpoint trained before the book recorded provenance
-        metrics["trained"] = {"date_utc": old.get("date_utc"), "machine": old.get("machine"), "code": None, "restarts": None,
-                              "init_from": {"shipped": r.init_from} if r.init_from else None,
-                              "note": "trained before the book recorded code and restarts; they are unknown"}
+        metrics["trained"] = {
+            "date_utc": old.get("date_utc"),
+            "machine": old.get("machine"),
+            "code": None,
+            "restarts": None,
+            "init_from": {"shipped": r.init_from} if r.init_from else None,
+            "note": "trained before the book recorded code and restarts; they are unknown",
+        }
     atomic_write_json(folder / "config.json", {**config, "recipe": r.to_dict(), "test_set_sha256": metrics["test_set"]["sha256"]})
     atomic_write_json(folder / "metrics.json", metrics)
-    log.info("%s: off-grid test MSE %.5f (NN %.5f) segmented, %.5f exact; written to %s", name, metrics["mse"]["OM"]["mean"],
-             metrics["mse"]["NN"]["mean"], metrics["mse"]["exact"]["OM"]["mean"], folder)
+    log.info(
+        "%s: off-grid test MSE %.5f (NN %.5f) segmented, %.5f exact; written to %s",
+        name,
+        metrics["mse"]["OM"]["mean"],
+        metrics["mse"]["NN"]["mean"],
+        metrics["mse"]["exact"]["OM"]["mean"],
+        folder,
+    )
     return metrics

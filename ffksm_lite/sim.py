@@ -158,7 +158,7 @@ class SimBackend:
             self._tmpdir.cleanup()
             self._tmpdir = None
 
-    def __enter__(self) -> "SimBackend":
+    def __enter__(self) -> SimBackend:
         self.connect()
         return self
 

@@ -60,7 +60,7 @@ from .model import FFKSM, ModelConfig
 from .options import option
 from .precision import BF16_POLICIES, check_bf16, use_bf16
 from .runlock import run_lock
-from .selfmodel import ViewGeometry, SelfModel, require_same_setup, setup_of_dataset
+from .selfmodel import SelfModel, ViewGeometry, require_same_setup, setup_of_dataset
 
 __all__ = ["TrainConfig", "TrainingInterrupted", "train", "load_checkpoint", "evaluate_mse", "choose_device"]
 
@@ -84,7 +84,9 @@ class TrainConfig:
     warmup_steps: int = option(200, "linear learning-rate warm-up, in steps")
     crop_steps: int = option(200, "the paper's trick: the first N steps draw rays from the central crop only (0 disables)")
     crop_fraction: float = option(0.5, "side of that central crop as a share of the image (50x50 of 100x100)")
-    restart_check_step: int = option(500, "the paper's trick: re-initialise a model that predicts only black at this step (0 disables)")
+    restart_check_step: int = option(
+        500, "the paper's trick: re-initialise a model that predicts only black at this step (0 disables)"
+    )
     black_threshold: float = option(0.05, "a model whose brightest validation pixel is below this predicts only black")
     max_restarts: int = option(3, "re-initialisations allowed by that check")
     target: str = option("body", "masks to learn: the whole robot, or the end effector (fine-tuning)", choices=("body", "ee"))
@@ -93,8 +95,9 @@ class TrainConfig:
     eval_every: int = option(500, "validation MSE every N steps")
     eval_images: int = option(64, "validation images scored each time")
     checkpoint_every: int = option(500, "save a checkpoint every N steps ...")
-    checkpoint_every_s: float = option(300.0, "... and at least every this many seconds; Ctrl-C or SIGTERM also saves one, "
-                                       "after the step in flight")
+    checkpoint_every_s: float = option(
+        300.0, "... and at least every this many seconds; Ctrl-C or SIGTERM also saves one, after the step in flight"
+    )
     bf16: str = option("auto", "bfloat16 matmuls: auto = on CPUs with AMX units, float32 elsewhere", choices=BF16_POLICIES)
     device: str = option("auto", "cpu, cuda, cuda:N or auto (CUDA when present)")
 
@@ -111,8 +114,10 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not self.checkpoint_every_s > 0:
             raise ValueError(f"checkpoint_every_s must be positive, got {self.checkpoint_every_s}")
-        if not (self.lr > 0 and self.lr_final >= 0) or min(self.crop_steps, self.restart_check_step, self.max_restarts,
-                                                            self.warmup_steps) < 0:
+        if (
+            not (self.lr > 0 and self.lr_final >= 0)
+            or min(self.crop_steps, self.restart_check_step, self.max_restarts, self.warmup_steps) < 0
+        ):
             raise ValueError("lr must be positive; lr_final, warmup_steps, crop_steps, restart_check_step and max_restarts >= 0")
         if not 0 < self.crop_fraction <= 1:
             raise ValueError(f"crop_fraction must be in (0, 1], got {self.crop_fraction}")
@@ -129,8 +134,10 @@ class TrainingInterrupted(KeyboardInterrupt):
 
     def __init__(self, run_dir: Path, step: int, steps: int, signal_name: str):
         self.run_dir, self.step, self.signal_name = run_dir, step, signal_name
-        super().__init__(f"training interrupted by {signal_name} at step {step} of {steps}; the checkpoint of step {step} "
-                         f"is saved in {run_dir}: run the same command again to resume there")
+        super().__init__(
+            f"training interrupted by {signal_name} at step {step} of {steps}; the checkpoint of step {step} "
+            f"is saved in {run_dir}: run the same command again to resume there"
+        )
 
 
 @contextmanager
@@ -255,7 +262,9 @@ class RaySampler:
             idx = [np.flatnonzero(f & allowed) for f in flat]
             self.sil[crop] = (np.concatenate(idx), np.cumsum([0] + [len(i) for i in idx]))
 
-    def draw(self, images: np.ndarray, n_rays: int, silhouette_fraction: float, crop: bool, rng: np.random.Generator) -> np.ndarray:
+    def draw(
+        self, images: np.ndarray, n_rays: int, silhouette_fraction: float, crop: bool, rng: np.random.Generator
+    ) -> np.ndarray:
         """Pixel indices (len(images), n_rays)."""
         pool = self.pool[crop]
         out = pool[rng.integers(0, len(pool), (len(images), n_rays))]
@@ -287,7 +296,9 @@ def evaluate_mse(sm: SelfModel, angles_deg: np.ndarray, masks: np.ndarray, n_sam
     return np.concatenate(errs) if errs else np.zeros(0)
 
 
-def _save(run_dir: Path, sm: SelfModel, opt, step: int, restarts: int, history: list, cfg: TrainConfig, rng_state, extra: dict) -> None:
+def _save(
+    run_dir: Path, sm: SelfModel, opt, step: int, restarts: int, history: list, cfg: TrainConfig, rng_state, extra: dict
+) -> None:
     state = {
         "trained_on": sm.trained_on,
         "model": sm.model.state_dict(),
@@ -331,13 +342,23 @@ def self_model_from_state(state: dict, path: Path, device: str | torch.device = 
         sm = SelfModel(model, geometry, renderer, device)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise CheckpointError(path, f"its model does not load ({type(exc).__name__}: {str(exc).splitlines()[0]})") from exc
-    sm.trained_on = state.get("trained_on") or ({"robot": {"name": state["robot"]}} if isinstance(state.get("robot"), str) else None)
+    sm.trained_on = state.get("trained_on") or (
+        {"robot": {"name": state["robot"]}} if isinstance(state.get("robot"), str) else None
+    )
     return sm
 
 
-def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, model_config: ModelConfig | None = None,
-          init_from: str | Path | None = None, progress: bool = True, callback=None, train_images: int | None = None,
-          allow_mismatch: tuple[str, ...] = ()) -> SelfModel:
+def train(
+    ds: Dataset,
+    run_dir: str | Path,
+    config: TrainConfig | None = None,
+    model_config: ModelConfig | None = None,
+    init_from: str | Path | None = None,
+    progress: bool = True,
+    callback=None,
+    train_images: int | None = None,
+    allow_mismatch: tuple[str, ...] = (),
+) -> SelfModel:
     """Train (or resume training) a self-model on ``ds``'s train split; returns it.
 
     ``init_from``: a checkpoint to start from (fine-tuning, e.g. the end-effector model from the
@@ -354,23 +375,41 @@ def train(ds: Dataset, run_dir: str | Path, config: TrainConfig | None = None, m
     run_dir.mkdir(parents=True, exist_ok=True)
     dist, device = _join_process_group(cfg.device)
     if not dist.main:
-            return _train(ds, run_dir, cfg, dist, device, model_config, init_from, False, callback, train_images, allow_mismatch)
+        return _train(ds, run_dir, cfg, dist, device, model_config, init_from, False, callback, train_images, allow_mismatch)
     with run_lock(run_dir, "train"):
         return _train(ds, run_dir, cfg, dist, device, model_config, init_from, progress, callback, train_images, allow_mismatch)
 
 
-def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: torch.device, model_config, init_from,
-           progress: bool, callback, train_images, allow_mismatch) -> SelfModel:
+def _train(
+    ds: Dataset,
+    run_dir: Path,
+    cfg: TrainConfig,
+    dist: _Dist,
+    device: torch.device,
+    model_config,
+    init_from,
+    progress: bool,
+    callback,
+    train_images,
+    allow_mismatch,
+) -> SelfModel:
     bf16 = use_bf16(cfg.bf16, device)
-    meta = {"dataset": str(ds.path), "dataset_sha256": ds.manifest["files"]["arrays.npz"], "train_config": cfg.to_dict(),
-            "model_config": (model_config or ModelConfig()).to_dict(), "init_from": str(init_from) if init_from else None}
+    meta = {
+        "dataset": str(ds.path),
+        "dataset_sha256": ds.manifest["files"]["arrays.npz"],
+        "train_config": cfg.to_dict(),
+        "model_config": (model_config or ModelConfig()).to_dict(),
+        "init_from": str(init_from) if init_from else None,
+    }
     if train_images is not None:
         meta["train_images"] = int(train_images)
     if (run_dir / "config.json").exists():
         diffs = _config_differences(read_json(run_dir / "config.json"), meta)
         if diffs:
-            raise ValueError(f"{run_dir} holds a training run with another configuration or dataset ({'; '.join(diffs[:4])}"
-                             f"{'; ...' if len(diffs) > 4 else ''}); run it with its own settings, or use another folder")
+            raise ValueError(
+                f"{run_dir} holds a training run with another configuration or dataset ({'; '.join(diffs[:4])}"
+                f"{'; ...' if len(diffs) > 4 else ''}); run it with its own settings, or use another folder"
+            )
     masks = _targets(ds, cfg.target)
     if init_from is not None:
         require_same_setup(load_checkpoint(init_from), ds, f"--init-from {init_from}", allow=allow_mismatch)
@@ -416,8 +455,9 @@ def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: to
             rng.bit_generator.state = state["rng"]["numpy"]
             gen.set_state(state["rng"]["torch"])
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-            raise CheckpointError(ckpt, f"does not fit this run ({type(exc).__name__}: {str(exc).splitlines()[0]}); "
-                                  "move it away to start afresh") from exc
+            raise CheckpointError(
+                ckpt, f"does not fit this run ({type(exc).__name__}: {str(exc).splitlines()[0]}); move it away to start afresh"
+            ) from exc
         step, history = state["step"], state["history"]
         elapsed_s = state.get("elapsed_s", history[-1]["wall_s"] if history else 0.0)
         eval_s = state.get("eval_s", history[-1].get("eval_s", 0.0) if history else 0.0)
@@ -434,9 +474,24 @@ def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: to
     last_save = time.perf_counter()
 
     def save() -> None:
-        _save(run_dir, sm, opt, step, restarts, history, cfg, {"numpy": rng.bit_generator.state, "torch": gen.get_state()},
-              {"n_parameters": sm.model.n_parameters(), "size_bytes": sm.model.size_bytes(), "bf16": bf16,
-               "device": str(device), "elapsed_s": time.perf_counter() - t_start, "eval_s": eval_s})
+        _save(
+            run_dir,
+            sm,
+            opt,
+            step,
+            restarts,
+            history,
+            cfg,
+            {"numpy": rng.bit_generator.state, "torch": gen.get_state()},
+            {
+                "n_parameters": sm.model.n_parameters(),
+                "size_bytes": sm.model.size_bytes(),
+                "bf16": bf16,
+                "device": str(device),
+                "elapsed_s": time.perf_counter() - t_start,
+                "eval_s": eval_s,
+            },
+        )
 
     with _stop_requests() as stop, bar:
         while step < cfg.steps:
@@ -478,11 +533,21 @@ def _train(ds: Dataset, run_dir: Path, cfg: TrainConfig, dist: _Dist, device: to
                 mse = float(evaluate_mse(sm, ds.angles_deg[val_idx], masks[val_idx], cfg.eval_samples).mean())
                 eval_s += time.perf_counter() - t_eval
                 wall_s = time.perf_counter() - t_start
-                history.append({"step": step, "wall_s": wall_s, "train_s": wall_s - eval_s, "eval_s": eval_s,
-                                "train_loss": loss_ema, "val_mse": mse})
+                history.append(
+                    {
+                        "step": step,
+                        "wall_s": wall_s,
+                        "train_s": wall_s - eval_s,
+                        "eval_s": eval_s,
+                        "train_loss": loss_ema,
+                        "val_mse": mse,
+                    }
+                )
                 log.info("step %d: val MSE %.5f", step, mse)
             stopping = _agree(stop["signal"] is not None, dist, device)
-            due = step % cfg.checkpoint_every == 0 or step == cfg.steps or time.perf_counter() - last_save >= cfg.checkpoint_every_s
+            due = (
+                step % cfg.checkpoint_every == 0 or step == cfg.steps or time.perf_counter() - last_save >= cfg.checkpoint_every_s
+            )
             if dist.main and (due or stopping):
                 save()
                 last_save = time.perf_counter()

@@ -304,8 +304,10 @@ def _check_tree(links: dict, joints, fail) -> str:
     twice = {c: names for c, names in parents.items() if len(names) > 1}
     if twice:
         c, names = next(iter(twice.items()))
-        raise fail(f"link {c!r} is the child of {len(names)} joints ({', '.join(map(repr, names))}); a robot description "
-                   "must be a tree, every link with at most one parent joint")
+        raise fail(
+            f"link {c!r} is the child of {len(names)} joints ({', '.join(map(repr, names))}); a robot description "
+            "must be a tree, every link with at most one parent joint"
+        )
     self_loops = [j.name for j in joints if j.parent == j.child]
     if self_loops:
         raise fail(f"joint {self_loops[0]!r} joins link {next(j.parent for j in joints if j.name == self_loops[0])!r} to itself")

@@ -34,8 +34,16 @@ class ViewerFrame:
 class PoseViewer:
     """A shipped whole-body model (or any :class:`~ffksm_lite.selfmodel.SelfModel` with its robot)."""
 
-    def __init__(self, model: str = "arm2_body", sm=None, robot=None, threshold: float | None = None, bf16: str = "auto",
-                 true_points: int = 2500, seed: int = 0):
+    def __init__(
+        self,
+        model: str = "arm2_body",
+        sm=None,
+        robot=None,
+        threshold: float | None = None,
+        bf16: str = "auto",
+        true_points: int = 2500,
+        seed: int = 0,
+    ):
         from .body import RobotBody
         from .robots import load_robot
         from .shipped import load_shipped
@@ -57,7 +65,7 @@ class PoseViewer:
     def close(self) -> None:
         self.sim.disconnect()
 
-    def __enter__(self) -> "PoseViewer":
+    def __enter__(self) -> PoseViewer:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -79,8 +87,14 @@ class PoseViewer:
         t2 = time.perf_counter()
         surface = self.body.sample_surface(np.radians(q), self.true_points, self._rng, self.robot.moving_links)
         t3 = time.perf_counter()
-        return ViewerFrame(q, truth, pred, v.occupied_points(), surface,
-                           {"true_silhouette": t1 - t0, "volume_query_and_rendering": t2 - t1, "true_body": t3 - t2, "total": t3 - t0})
+        return ViewerFrame(
+            q,
+            truth,
+            pred,
+            v.occupied_points(),
+            surface,
+            {"true_silhouette": t1 - t0, "volume_query_and_rendering": t2 - t1, "true_body": t3 - t2, "total": t3 - t0},
+        )
 
     def figure(self, f: ViewerFrame, fig=None):
         """Draw a view; a new figure is a plain matplotlib Figure (not pyplot's, so a notebook shows
@@ -110,9 +124,18 @@ class PoseViewer:
         from IPython.display import display
 
         lo, hi = self.robot.limits_deg[:, 0], self.robot.limits_deg[:, 1]
-        sliders = [w.FloatSlider(value=float(v), min=float(a), max=float(b), step=1.0, description=f"A{k} (deg)",
-                                 continuous_update=True, readout_format=".0f")
-                   for k, (v, a, b) in enumerate(zip(q0_deg, lo, hi, strict=True))]
+        sliders = [
+            w.FloatSlider(
+                value=float(v),
+                min=float(a),
+                max=float(b),
+                step=1.0,
+                description=f"A{k} (deg)",
+                continuous_update=True,
+                readout_format=".0f",
+            )
+            for k, (v, a, b) in enumerate(zip(q0_deg, lo, hi, strict=True))
+        ]
         out = w.Output()
         fig = self.figure(self.frame(q0_deg))
 

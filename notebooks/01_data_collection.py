@@ -46,8 +46,8 @@ import numpy as np
 
 from ffksm_lite import viz
 from ffksm_lite.babble import BabbleSchedule, move_with_feedback
-from ffksm_lite.collect import book_dataset
 from ffksm_lite.claims import ClaimChecks
+from ffksm_lite.collect import book_dataset
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.robots import ARM_NAMES, ArmDimensions, load_robot
@@ -166,8 +166,12 @@ print("manifest keys:", sorted(m))
 
 # %%
 idx = np.random.default_rng(0).choice(len(ds), 12, replace=False)
-fig = viz.show_images(ds.rgb[idx], [str(np.round(ds.angles_deg[i]).astype(int)) for i in idx], ncols=6,
-                      suptitle="Frames and the joint angles read when they were captured")
+fig = viz.show_images(
+    ds.rgb[idx],
+    [str(np.round(ds.angles_deg[i]).astype(int)) for i in idx],
+    ncols=6,
+    suptitle="Frames and the joint angles read when they were captured",
+)
 
 # %% [markdown]
 # ## Checks: the dataset's angles and images agree
@@ -205,10 +209,21 @@ claims.check("dropped_in_samples", sum(tuple(c) in sample_set for c in ds.collis
 n_test, n_val, n_train = m["splits"]["test"], m["splits"]["val"], m["splits"]["train"]
 claims.check("splits_as_paper", abs(n_test - len(ds) / 6) <= 1 and abs(n_val / (n_val + n_train) - 0.2) < 0.01)
 claims.check("collision_share", m["collection"]["n_collisions"] / m["collection"]["n_commands"])
-save_metrics(run, "01_data_collection", {
-    "profile": profile, "robot": "arm2", "samples": len(ds), "commands": m["collection"]["n_commands"],
-    "collisions": m["collection"]["n_collisions"], "splits": m["splits"],
-    "max_reading_error_deg": float(err), "ee_gap_px_median": float(np.median(gap_px)), "ee_gap_px_max": float(np.max(gap_px)),
-}, claims)
+save_metrics(
+    run,
+    "01_data_collection",
+    {
+        "profile": profile,
+        "robot": "arm2",
+        "samples": len(ds),
+        "commands": m["collection"]["n_commands"],
+        "collisions": m["collection"]["n_collisions"],
+        "splits": m["splits"],
+        "max_reading_error_deg": float(err),
+        "ee_gap_px_median": float(np.median(gap_px)),
+        "ee_gap_px_max": float(np.max(gap_px)),
+    },
+    claims,
+)
 print(claims.summary())
 claims.assert_floors()

@@ -45,8 +45,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ffksm_lite import viz
-from ffksm_lite.collect import book_dataset
 from ffksm_lite.claims import ClaimChecks
+from ffksm_lite.collect import book_dataset
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.segment import SegmentConfig, mask_iou, segment_frames
@@ -68,9 +68,16 @@ bg_literal, body_literal, ee_literal = segment_frames(frames, literal)
 i = int(np.argmax(ds.gt_ee[: len(frames)].sum(axis=(1, 2))))  # a frame where the end effector shows well
 fig = viz.show_images(
     [frames[i], bg_literal, body_literal[i], ee_literal[i], viz.mask_comparison(body_literal[i], ds.gt_body[i])],
-    ["raw frame", "median background", "body mask (> 0.15 from background)", "end effector (< 0.4 from blue)",
-     "body vs exact: white both, red extra, blue missed"],
-    ncols=5, size=2.6, cmap="gray",
+    [
+        "raw frame",
+        "median background",
+        "body mask (> 0.15 from background)",
+        "end effector (< 0.4 from blue)",
+        "body vs exact: white both, red extra, blue missed",
+    ],
+    ncols=5,
+    size=2.6,
+    cmap="gray",
 )
 
 # %% [markdown]
@@ -104,10 +111,17 @@ fig.tight_layout()
 robust = SegmentConfig()
 bg_robust, body_robust, ee_robust = segment_frames(frames, robust)
 fig = viz.show_images(
-    [bg_robust, body_robust[i], viz.mask_comparison(body_robust[i], ds.gt_body[i]), ee_robust[i],
-     viz.mask_comparison(ee_robust[i], ds.gt_ee[i])],
+    [
+        bg_robust,
+        body_robust[i],
+        viz.mask_comparison(body_robust[i], ds.gt_body[i]),
+        ee_robust[i],
+        viz.mask_comparison(ee_robust[i], ds.gt_ee[i]),
+    ],
     ["robust median background", "body mask", "body vs exact", "end-effector mask", "end effector vs exact"],
-    ncols=5, size=2.6, cmap="gray",
+    ncols=5,
+    size=2.6,
+    cmap="gray",
 )
 
 # %% [markdown]
@@ -117,13 +131,19 @@ fig = viz.show_images(
 # (no blue end effector, so only its body is scored). The end-effector score counts the frames in
 # which the end effector is visible in either mask.
 
+
 # %%
 def iou_row(name, ds_frames, gt_body, gt_ee, cfg):
     _, body, ee = segment_frames(ds_frames, cfg)
     seen = gt_ee.any(axis=(1, 2)) | ee.any(axis=(1, 2))
     ee_iou = float(mask_iou(ee[seen], gt_ee[seen]).mean()) if name != "arm1" else float("nan")
-    return {"robot": name, "background": cfg.background, "body IoU": float(mask_iou(body, gt_body).mean()),
-            "body IoU 5th pct": float(np.percentile(mask_iou(body, gt_body), 5)), "end-effector IoU": ee_iou}
+    return {
+        "robot": name,
+        "background": cfg.background,
+        "body IoU": float(mask_iou(body, gt_body).mean()),
+        "body IoU 5th pct": float(np.percentile(mask_iou(body, gt_body), 5)),
+        "end-effector IoU": ee_iou,
+    }
 
 
 rows = []

@@ -42,10 +42,10 @@ import torch
 
 from ffksm_lite import viz
 from ffksm_lite.body import RobotBody
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.collect import book_dataset
 from ffksm_lite.evaluate import evaluate_model
 from ffksm_lite.model import FFKSM
-from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.render import render_om
@@ -88,8 +88,16 @@ for k, frame in enumerate(("world", "X'")):
     ax.set_box_aspect((1, 1, 1))
     ax.legend(fontsize=7)
 fig.tight_layout()
-same_points = [world_to_virtual(body.sample_surface(np.radians(q), 200, np.random.default_rng(1), links=robot.moving_links),
-                                *np.radians(q[:2]), robot.J_world, robot.yaw_axis_world, robot.pitch_axis_world) for q in poses]
+same_points = [
+    world_to_virtual(
+        body.sample_surface(np.radians(q), 200, np.random.default_rng(1), links=robot.moving_links),
+        *np.radians(q[:2]),
+        robot.J_world,
+        robot.yaw_axis_world,
+        robot.pitch_axis_world,
+    )
+    for q in poses
+]
 spread_m = np.ptp(same_points, axis=0).max()
 print(f"the same surface points of the three poses differ in X' by at most {spread_m:.1e} m")
 claims = ClaimChecks("03_self_model")  # every figure this chapter claims, checked against the registry's bars
@@ -149,7 +157,9 @@ if losses:
     ax[0].plot(np.convolve(losses, np.ones(25) / 25, mode="valid"))
 ax[0].set(xlabel="step", ylabel="training loss (ray MSE, smoothed)", yscale="log")
 ax[1].plot([h["train_s"] / 60 for h in history], [h["val_mse"] for h in history], "o-")
-ax[1].set(xlabel="training minutes (evaluation excluded)", ylabel=f"validation MSE ({cfg.eval_images} images, 64 samples)", yscale="log")
+ax[1].set(
+    xlabel="training minutes (evaluation excluded)", ylabel=f"validation MSE ({cfg.eval_images} images, 64 samples)", yscale="log"
+)
 fig.tight_layout()
 restarts = json.loads((run / "train_arm2" / "metrics.json").read_text())["restarts"]
 print(f"restarts after an all-black model: {restarts}")
@@ -168,17 +178,29 @@ rows = []
 val_idx = ds.indices("val")[:8]
 for crop_steps in (200, 0):
     for seed in range(P.ablation_seeds):
-        c = TrainConfig(steps=P.ablation_steps, crop_steps=min(crop_steps, P.ablation_steps // 2), restart_check_step=0,
-                        seed=seed, eval_every=P.ablation_steps, eval_images=16)
+        c = TrainConfig(
+            steps=P.ablation_steps,
+            crop_steps=min(crop_steps, P.ablation_steps // 2),
+            restart_check_step=0,
+            seed=seed,
+            eval_every=P.ablation_steps,
+            eval_images=16,
+        )
         m = train(ds, run / "tricks" / f"crop{crop_steps}_seed{seed}", c, progress=False)
         with torch.no_grad():
             peak = float(m.render_images(ds.angles_deg[val_idx]).max())
-        val_mse = json.loads((run / "tricks" / f"crop{crop_steps}_seed{seed}" / "metrics.json").read_text())["history"][-1]["val_mse"]
-        rows.append({"crop_steps": c.crop_steps, "seed": seed, "peak": peak, "collapsed": peak < c.black_threshold, "val_mse": val_mse})
+        val_mse = json.loads((run / "tricks" / f"crop{crop_steps}_seed{seed}" / "metrics.json").read_text())["history"][-1][
+            "val_mse"
+        ]
+        rows.append(
+            {"crop_steps": c.crop_steps, "seed": seed, "peak": peak, "collapsed": peak < c.black_threshold, "val_mse": val_mse}
+        )
 print(f"{P.ablation_steps} steps each, no restart:")
 for r in rows:
-    print(f"  crop start {r['crop_steps']:3d} steps, seed {r['seed']}: peak pixel {r['peak']:.3f}, "
-          f"{'COLLAPSED' if r['collapsed'] else 'learning '}  val MSE {r['val_mse']:.4f}")
+    print(
+        f"  crop start {r['crop_steps']:3d} steps, seed {r['seed']}: peak pixel {r['peak']:.3f}, "
+        f"{'COLLAPSED' if r['collapsed'] else 'learning '}  val MSE {r['val_mse']:.4f}"
+    )
 
 # %% [markdown]
 # ## Predicted and true silhouettes, and the baselines
@@ -198,17 +220,34 @@ show = np.arange(min(6, len(test_idx)))
 fig = viz.show_images(
     [*np.clip(ev.predictions[show], 0, 1), *ds.body_mask[test_idx[show]]],
     [f"OM {np.round(ds.angles_deg[test_idx[i]]).astype(int)}" for i in show] + ["truth"] * len(show),
-    ncols=len(show), size=2.0, cmap="gray",
+    ncols=len(show),
+    size=2.0,
+    cmap="gray",
 )
-scale = (f"{profile}, {len(ds.indices('train'))} train images, {P.train_steps} steps in {history[-1]['train_s'] / 60:.1f} min, "
-         f"{s['OM']['n']} test-split images")
+scale = (
+    f"{profile}, {len(ds.indices('train'))} train images, {P.train_steps} steps in {history[-1]['train_s'] / 60:.1f} min, "
+    f"{s['OM']['n']} test-split images"
+)
 claims.check("ch3_om_over_black", s["OM"]["mean"] / s["black"]["mean"], scale=scale)
 claims.check("ch3_om_over_nn", s["OM_over_NN"], scale=scale)
 claims.check("om_mse_exact", s["exact"]["OM"]["mean"], "chapter 3 run", scale)
-claims.check("ch3_collapses", sum(r["collapsed"] for r in rows), f"of {len(rows)} short runs", f"{profile}, {P.ablation_steps} steps each")
-save_metrics(run, "03_self_model", {"profile": profile, "steps": P.train_steps, "train_minutes": history[-1]["train_s"] / 60,
-                                    "restarts": restarts, "train_images": int(len(ds.indices("train"))), "tricks_ablation": rows, **s},
-             claims)
+claims.check(
+    "ch3_collapses", sum(r["collapsed"] for r in rows), f"of {len(rows)} short runs", f"{profile}, {P.ablation_steps} steps each"
+)
+save_metrics(
+    run,
+    "03_self_model",
+    {
+        "profile": profile,
+        "steps": P.train_steps,
+        "train_minutes": history[-1]["train_s"] / 60,
+        "restarts": restarts,
+        "train_images": int(len(ds.indices("train"))),
+        "tricks_ablation": rows,
+        **s,
+    },
+    claims,
+)
 
 # %% [markdown]
 # ## The claim

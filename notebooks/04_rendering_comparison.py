@@ -42,9 +42,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ffksm_lite import viz
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.collect import book_dataset
 from ffksm_lite.evaluate import evaluate_model
-from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.render import RENDERERS
@@ -72,15 +72,23 @@ for name in RENDERERS:
     metrics = json.loads((folder / "metrics.json").read_text())
     ev = evaluate_model(sm, ds, ds, n_images=P.compare_images)
     s = ev.summary()
-    results[name] = {"mse": s["OM"], "iou": s["OM_iou"], "restarts": metrics["restarts"], "history": metrics["history"],
-                     "peak_pixel": float(ev.predictions.max()), "train_minutes": metrics["history"][-1]["train_s"] / 60}
+    results[name] = {
+        "mse": s["OM"],
+        "iou": s["OM_iou"],
+        "restarts": metrics["restarts"],
+        "history": metrics["history"],
+        "peak_pixel": float(ev.predictions.max()),
+        "train_minutes": metrics["history"][-1]["train_s"] / 60,
+    }
     predictions[name] = ev.predictions
 baselines = {k: s[k] for k in ("NN", "RS", "black")}
 
 # %%
 for name, r in results.items():
-    print(f"{name:6s} test MSE {r['mse']['mean']:.4f} +- {r['mse']['sd']:.4f}   IoU {r['iou']['mean']:.3f}   "
-          f"brightest pixel {r['peak_pixel']:.2f}   restarts {r['restarts']}   {r['train_minutes']:.1f} min")
+    print(
+        f"{name:6s} test MSE {r['mse']['mean']:.4f} +- {r['mse']['sd']:.4f}   IoU {r['iou']['mean']:.3f}   "
+        f"brightest pixel {r['peak_pixel']:.2f}   restarts {r['restarts']}   {r['train_minutes']:.1f} min"
+    )
 for k, v in baselines.items():
     print(f"{k:6s} test MSE {v['mean']:.4f}")
 
@@ -134,8 +142,18 @@ claims = ClaimChecks("04_rendering_comparison")
 scale = f"{profile}, {P.compare_steps} steps each, {len(test_idx)} test-split images"
 claims.check("ch4_om_over_black", results["om"]["mse"]["mean"] / black, scale=scale)
 claims.check("ch4_vr_over_black", min(results["vr"]["mse"]["mean"], results["vr_at"]["mse"]["mean"]) / black, scale=scale)
-save_metrics(run, "04_rendering_comparison", {"profile": profile, "steps": P.compare_steps, "test_images": int(len(test_idx)),
-                                              "renderers": {k: {kk: vv for kk, vv in v.items() if kk != "history"} for k, v in results.items()},
-                                              "baselines": baselines, "ranking": ranking}, claims)
+save_metrics(
+    run,
+    "04_rendering_comparison",
+    {
+        "profile": profile,
+        "steps": P.compare_steps,
+        "test_images": int(len(test_idx)),
+        "renderers": {k: {kk: vv for kk, vv in v.items() if kk != "history"} for k, v in results.items()},
+        "baselines": baselines,
+        "ranking": ranking,
+    },
+    claims,
+)
 print(claims.summary())
 claims.assert_floors()

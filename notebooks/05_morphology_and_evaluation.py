@@ -44,8 +44,8 @@ import numpy as np
 
 from ffksm_lite import viz
 from ffksm_lite.body import RobotBody
-from ffksm_lite.collect import CollectConfig, collect_in_sim
 from ffksm_lite.claims import ClaimChecks
+from ffksm_lite.collect import CollectConfig, collect_in_sim
 from ffksm_lite.evaluate import end_effector_errors_mm, evaluate_3d, nearest_neighbour_rendered, training_overlap
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
@@ -58,8 +58,10 @@ run = Path(run_dir)
 models = {name: load_shipped(name) for name in ("arm1_body", "arm2_body", "arm2_ee")}
 for name, (_, m) in models.items():
     r = m["recipe"]
-    print(f"{name}: {r['robot']} {r['target']}, {r['steps']} steps in {m['train_minutes']:.1f} min "
-          f"on {m['trained']['machine'].get('cpu', '?')}, {m['n_parameters']} parameters ({m['size_bytes'] / 1000:.0f} KB)")
+    print(
+        f"{name}: {r['robot']} {r['target']}, {r['steps']} steps in {m['train_minutes']:.1f} min "
+        f"on {m['trained']['machine'].get('cpu', '?')}, {m['n_parameters']} parameters ({m['size_bytes'] / 1000:.0f} KB)"
+    )
 
 # %% [markdown]
 # ## Fig. 5: test error against the baselines (as recorded when the models were scored)
@@ -78,9 +80,11 @@ for ax, name in zip(axes, ("arm1_body", "arm2_body"), strict=True):
     ax.bar(keys, [s[k]["mean"] for k in keys], yerr=[s[k]["sd"] for k in keys], capsize=4, color=["C2", "C0", "C1", "k"])
     ax.set(title=f"{name}: {s['OM']['n']} off-grid test poses", ylabel="per-pixel MSE")
     ov = models[name][1]["test_set"]["overlap"]
-    print(f"{name}: OM {s['OM']['mean']:.4f} +- {s['OM']['sd']:.4f}, NN {s['NN']['mean']:.4f}, RS {s['RS']['mean']:.4f}, "
-          f"black {s['black']['mean']:.4f}; OM / NN = {s['OM_over_NN']:.2f}; against the exact masks OM {s['exact']['OM']['mean']:.4f}; "
-          f"nearest training pose: min {ov['min_deg']:.1f} deg, median {ov['median_deg']:.1f} deg")
+    print(
+        f"{name}: OM {s['OM']['mean']:.4f} +- {s['OM']['sd']:.4f}, NN {s['NN']['mean']:.4f}, RS {s['RS']['mean']:.4f}, "
+        f"black {s['black']['mean']:.4f}; OM / NN = {s['OM_over_NN']:.2f}; against the exact masks OM {s['exact']['OM']['mean']:.4f}; "
+        f"nearest training pose: min {ov['min_deg']:.1f} deg, median {ov['median_deg']:.1f} deg"
+    )
 fig.tight_layout()
 
 # %% [markdown]
@@ -95,9 +99,14 @@ fig.tight_layout()
 
 # %%
 claims = ClaimChecks("05_morphology_and_evaluation")
-fresh = {robot: collect_in_sim(load_robot(robot), run / "datasets" / f"{robot}_offgrid_n{P.fresh_poses}_s13",
-                               CollectConfig(n_samples=P.fresh_poses, seed=13, workers=2, schedule="offgrid"))
-         for robot in ("arm1", "arm2")}
+fresh = {
+    robot: collect_in_sim(
+        load_robot(robot),
+        run / "datasets" / f"{robot}_offgrid_n{P.fresh_poses}_s13",
+        CollectConfig(n_samples=P.fresh_poses, seed=13, workers=2, schedule="offgrid"),
+    )
+    for robot in ("arm1", "arm2")
+}
 fresh_2d = {}
 for name, (sm, m) in models.items():
     ds, target = fresh[m["recipe"]["robot"]], m["recipe"]["target"]
@@ -109,20 +118,27 @@ for name, (sm, m) in models.items():
     nn = ((nearest_neighbour_rendered(ds.robot, poses["train_deg"], ds.angles_deg, target) - exact) ** 2).mean(axis=(1, 2))
     black = float((exact**2).mean())
     rec = m["mse"]["exact"]["OM"]
-    fresh_2d[name] = {"mse_exact": float(om.mean()), "nn_rendered": float(nn.mean()), "black": black, "n": int(len(om)),
-                      "recorded_exact": rec["mean"],  # z: the difference over the standard error of a difference of two means
-                      "z": float(abs(om.mean() - rec["mean"]) / (rec["sd"] * np.sqrt(1 / len(om) + 1 / rec["n"]))),
-                      "overlap": overlap}
+    fresh_2d[name] = {
+        "mse_exact": float(om.mean()),
+        "nn_rendered": float(nn.mean()),
+        "black": black,
+        "n": int(len(om)),
+        "recorded_exact": rec["mean"],  # z: the difference over the standard error of a difference of two means
+        "z": float(abs(om.mean() - rec["mean"]) / (rec["sd"] * np.sqrt(1 / len(om) + 1 / rec["n"]))),
+        "overlap": overlap,
+    }
     scale = f"{profile}, {len(om)} off-grid poses (nearest training pose: median {overlap['median_deg']:.1f} deg)"
     claims.check("test_overlap", overlap["within_tol"], name, scale)
     claims.check("rescore_z", fresh_2d[name]["z"], name, scale)
     if target == "body":  # the paper's 0.0046 is Arm 2's figure; Arm 1's bar is only plotted in Fig. 5
         claims.check("om_mse_exact" if m["recipe"]["robot"] == "arm2" else "om_mse_exact_other_arm", om.mean(), name, scale)
         claims.check("om_over_nn_exact", om.mean() / nn.mean(), f"{name}, NN re-rendered", scale)
-    print(f"{name}: exact-mask MSE {om.mean():.4f} (recorded {rec['mean']:.4f}, z = {fresh_2d[name]['z']:.1f}); "
-          f"NN re-rendered {nn.mean():.4f}, OM / NN {om.mean() / nn.mean():.2f}; all-black {black:.4f}; "
-          f"nearest training pose: min {overlap['min_deg']:.1f}, median {overlap['median_deg']:.1f} deg, "
-          f"{overlap['within_tol']} within 0.5 deg")
+    print(
+        f"{name}: exact-mask MSE {om.mean():.4f} (recorded {rec['mean']:.4f}, z = {fresh_2d[name]['z']:.1f}); "
+        f"NN re-rendered {nn.mean():.4f}, OM / NN {om.mean() / nn.mean():.2f}; all-black {black:.4f}; "
+        f"nearest training pose: min {overlap['min_deg']:.1f}, median {overlap['median_deg']:.1f} deg, "
+        f"{overlap['within_tol']} within 0.5 deg"
+    )
 
 # %% [markdown]
 # ## Fig. 2B: the predicted body in 3D
@@ -164,9 +180,11 @@ for name in ("arm1_body", "arm2_body"):
     e = evaluate_3d(sm, ds, np.arange(min(P.poses_3d, len(ds))), m["occupancy_threshold"]["chosen"]).summary()
     metrics_3d[name] = {"fresh": e, "recorded": m["3d"]}
     claims.check("voxel_iou", e["voxel_iou"]["mean"], name, f"{profile}, {e['voxel_iou']['n']} off-grid poses")
-    print(f"{name}: voxel IoU {e['voxel_iou']['mean']:.3f} +- {e['voxel_iou']['sd']:.3f}, "
-          f"Chamfer median {e['chamfer_mm']['median']:.1f} mm over {e['voxel_iou']['n']} fresh poses "
-          f"(recorded: IoU {m['3d']['voxel_iou']['mean']:.3f}, Chamfer {m['3d']['chamfer_mm']['median']:.1f} mm)")
+    print(
+        f"{name}: voxel IoU {e['voxel_iou']['mean']:.3f} +- {e['voxel_iou']['sd']:.3f}, "
+        f"Chamfer median {e['chamfer_mm']['median']:.1f} mm over {e['voxel_iou']['n']} fresh poses "
+        f"(recorded: IoU {m['3d']['voxel_iou']['mean']:.3f}, Chamfer {m['3d']['chamfer_mm']['median']:.1f} mm)"
+    )
 
 # %% [markdown]
 # ## The end effector
@@ -180,18 +198,35 @@ sm_ee, m_ee = models["arm2_ee"]
 ds = fresh["arm2"]
 err = end_effector_errors_mm(sm_ee, ds, np.arange(min(P.ee_poses, len(ds))), m_ee["occupancy_threshold"]["chosen"])
 ok = err[np.isfinite(err)]
-ee = {"median_mm": float(np.median(ok)), "p90_mm": float(np.percentile(ok, 90)), "n": int(len(err)),
-      "nothing_occupied": int((~np.isfinite(err)).sum()), "recorded": m_ee["ee_error_mm"]}
-print(f"end-effector error over {len(err)} fresh poses: median {ee['median_mm']:.1f} mm, 90th percentile {ee['p90_mm']:.1f} mm "
-      f"(recorded over {m_ee['ee_error_mm']['n']}: median {m_ee['ee_error_mm']['median']:.1f}, p90 {m_ee['ee_error_mm']['p90']:.1f})")
+ee = {
+    "median_mm": float(np.median(ok)),
+    "p90_mm": float(np.percentile(ok, 90)),
+    "n": int(len(err)),
+    "nothing_occupied": int((~np.isfinite(err)).sum()),
+    "recorded": m_ee["ee_error_mm"],
+}
+print(
+    f"end-effector error over {len(err)} fresh poses: median {ee['median_mm']:.1f} mm, 90th percentile {ee['p90_mm']:.1f} mm "
+    f"(recorded over {m_ee['ee_error_mm']['n']}: median {m_ee['ee_error_mm']['median']:.1f}, p90 {m_ee['ee_error_mm']['p90']:.1f})"
+)
 claims.check("ee_error_median_mm", ee["median_mm"], "arm2_ee", f"{profile}, {ee['n']} off-grid poses")
 claims.check("ee_error_p90_mm", ee["p90_mm"], "arm2_ee", f"{profile}, {ee['n']} off-grid poses")
 fig, ax = plt.subplots(figsize=(5, 3))
 ax.hist(ok, bins=30)
 ax.set(xlabel="end-effector error (mm)", ylabel="poses")
 fig.tight_layout()
-save_metrics(run, "05_morphology_and_evaluation", {"profile": profile, "recorded_2d": {n: m["mse"] for n, (_, m) in models.items()},
-                                                   "fresh_2d": fresh_2d, "3d": metrics_3d, "end_effector": ee}, claims)
+save_metrics(
+    run,
+    "05_morphology_and_evaluation",
+    {
+        "profile": profile,
+        "recorded_2d": {n: m["mse"] for n, (_, m) in models.items()},
+        "fresh_2d": fresh_2d,
+        "3d": metrics_3d,
+        "end_effector": ee,
+    },
+    claims,
+)
 
 # %% [markdown]
 # ## The claims

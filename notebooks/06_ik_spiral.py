@@ -42,9 +42,9 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
+from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.experiments import spiral_experiment
 from ffksm_lite.ik import SPIRAL_OFFSET_M, spiral_paper_frame
-from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 
@@ -74,11 +74,15 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 n_points = P.spiral_points
 result = spiral_experiment("arm2_ee", n_points)
 err = result.true_error_mm
-print(f"{n_points} points solved in {result.solve_seconds:.1f} s ({result.iterations_mean:.1f} iterations per point, "
-      f"{100 * result.converged_fraction:.0f}% below the loss threshold, {result.retried_points} retried from map starts)")
+print(
+    f"{n_points} points solved in {result.solve_seconds:.1f} s ({result.iterations_mean:.1f} iterations per point, "
+    f"{100 * result.converged_fraction:.0f}% below the loss threshold, {result.retried_points} retried from map starts)"
+)
 print(f"true end-effector error: median {err.median:.1f} mm, 90th percentile {err.p90:.1f} mm, max {err.max:.1f} mm")
-print(f"what the self-model believed: median {result.belief_error_mm.median:.1f} mm from the target; "
-      f"belief vs truth median {result.belief_vs_truth_mm.median:.1f} mm")
+print(
+    f"what the self-model believed: median {result.belief_error_mm.median:.1f} mm from the target; "
+    f"belief vs truth median {result.belief_vs_truth_mm.median:.1f} mm"
+)
 
 # %%
 targets, belief, true = result.targets_world_m, result.believed_world_m, result.true_world_m

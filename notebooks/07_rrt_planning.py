@@ -35,8 +35,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.experiments import planning_experiment
+from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.plan import PlannerConfig, load_scene
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.shipped import data_dir
@@ -63,18 +63,30 @@ for b in scene.boxes:
 # self-model *believes* it is within 1 cm).
 
 # %%
-result = planning_experiment(scene_path, n_problems=P.plan_problems, n_check_configs=P.plan_check_configs, margin_m=0.02,
-                             seed=0, config=PlannerConfig(time_limit_s=30.0))
+result = planning_experiment(
+    scene_path,
+    n_problems=P.plan_problems,
+    n_check_configs=P.plan_check_configs,
+    margin_m=0.02,
+    seed=0,
+    config=PlannerConfig(time_limit_s=30.0),
+)
 c = result.collision_test
-print(f"collision test: {c.checks_per_s:.0f} configurations/s; on {c.configs} random configurations "
-      f"{c.false_alarms} false alarms ({100 * c.false_alarm_rate:.1f}% of the free ones), "
-      f"{c.misses} misses ({100 * c.miss_rate:.1f}% of the colliding ones)")
-print(f"{result.problems} problems: {result.planned} planned, {round(result.free_rate * result.problems)} verified free on the "
-      f"true robot, {result.planned_but_collided_on_robot} planned paths touched something on the true robot, "
-      f"{round(result.success_rate * result.problems)} solved (free and within {result.goal_tol_mm:.0f} mm of the goal)")
+print(
+    f"collision test: {c.checks_per_s:.0f} configurations/s; on {c.configs} random configurations "
+    f"{c.false_alarms} false alarms ({100 * c.false_alarm_rate:.1f}% of the free ones), "
+    f"{c.misses} misses ({100 * c.miss_rate:.1f}% of the colliding ones)"
+)
+print(
+    f"{result.problems} problems: {result.planned} planned, {round(result.free_rate * result.problems)} verified free on the "
+    f"true robot, {result.planned_but_collided_on_robot} planned paths touched something on the true robot, "
+    f"{round(result.success_rate * result.problems)} solved (free and within {result.goal_tol_mm:.0f} mm of the goal)"
+)
 e = result.true_goal_error_mm
-print(f"planning time median {result.seconds_median:.1f} s (max {result.seconds_max:.1f} s); "
-      f"path length median {result.path_length_deg_median} deg")
+print(
+    f"planning time median {result.seconds_median:.1f} s (max {result.seconds_max:.1f} s); "
+    f"path length median {result.path_length_deg_median} deg"
+)
 if e:
     print(f"true end-effector error at the goal: median {e.median:.1f} mm, p90 {e.p90:.1f} mm, max {e.max:.1f} mm")
 for r in result.rows:
@@ -85,9 +97,16 @@ for r in result.rows:
 # %%
 rows = result.rows
 fig, ax = plt.subplots(1, 2, figsize=(10, 3))
-ax[0].bar(["solved", "free, goal\nmissed", "planned,\ncollided", "not planned"],
-          [sum(r.success for r in rows), sum(r.free and not r.success for r in rows), result.planned_but_collided_on_robot,
-           sum(not r.planned for r in rows)], color=["C2", "C1", "C3", "grey"])
+ax[0].bar(
+    ["solved", "free, goal\nmissed", "planned,\ncollided", "not planned"],
+    [
+        sum(r.success for r in rows),
+        sum(r.free and not r.success for r in rows),
+        result.planned_but_collided_on_robot,
+        sum(not r.planned for r in rows),
+    ],
+    color=["C2", "C1", "C3", "grey"],
+)
 ax[0].set(ylabel="problems")
 ax[1].hist([r.seconds for r in rows], bins=15)
 ax[1].set(xlabel="planning time (s)", ylabel="problems")

@@ -35,8 +35,8 @@ import numpy as np
 
 from ffksm_lite import viz
 from ffksm_lite.body import RobotBody
-from ffksm_lite.experiments import damage_experiment
 from ffksm_lite.claims import ClaimChecks
+from ffksm_lite.experiments import damage_experiment
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.query import VolumeConfig, true_occupancy, volume_query
@@ -46,8 +46,14 @@ from ffksm_lite.train import load_checkpoint
 
 P = get_profile(profile)
 run = Path(run_dir)
-res = damage_experiment(run / "damage", sizes=P.damage_sizes, steps=P.damage_steps, damaged_samples=P.damage_samples,
-                        stream_frames=P.damage_stream, spiral_points=P.spiral_points)
+res = damage_experiment(
+    run / "damage",
+    sizes=P.damage_sizes,
+    steps=P.damage_steps,
+    damaged_samples=P.damage_samples,
+    stream_frames=P.damage_stream,
+    spiral_points=P.spiral_points,
+)
 
 # %% [markdown]
 # ## Detection
@@ -67,15 +73,23 @@ for ax, det, score in zip(axes, (d, dsel), (res.detection_score, res.selected_sc
     ax.plot(res.stream_scores[score], ".-", lw=0.8)
     ax.axvline(det.damage_frame - 0.5, color="k", ls="--", label="link bent")
     ax.axhline(det.threshold, color="r", lw=0.8, label="threshold")
-    ax.set(xlabel="frame", ylabel=f"score ({score})", yscale="log",
-           title=("the paper's score" if det is d else "selected on the selection set") + f": AUC {det.auc:.3f}")
+    ax.set(
+        xlabel="frame",
+        ylabel=f"score ({score})",
+        yscale="log",
+        title=("the paper's score" if det is d else "selected on the selection set") + f": AUC {det.auc:.3f}",
+    )
 axes[0].legend()
 fig.tight_layout()
-print("selection-set AUC: " + ", ".join(f"{k} {v:.3f}" for k, v in res.selection_auc.items()) + f"; selected: {res.selected_score}")
+print(
+    "selection-set AUC: " + ", ".join(f"{k} {v:.3f}" for k, v in res.selection_auc.items()) + f"; selected: {res.selected_score}"
+)
 print("stream AUC: " + ", ".join(f"{k} {v:.3f}" for k, v in res.stream_auc_by_score.items()))
 for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected_score})", dsel)):
-    print(f"{name}: detected {det.delay_frames} frames after the damage; {det.false_alarms_before} false alarms before it; "
-          f"ROC AUC {det.auc:.3f}")
+    print(
+        f"{name}: detected {det.delay_frames} frames after the damage; {det.false_alarms_before} false alarms before it; "
+        f"ROC AUC {det.auc:.3f}"
+    )
 
 # %% [markdown]
 # ## Recovery (Fig. 4B): divergence on held-out damaged frames while fine-tuning
@@ -90,8 +104,10 @@ ax.set(xlabel="fine-tuning step", ylabel="divergence", yscale="log")
 ax.legend(fontsize=7)
 fig.tight_layout()
 for n, r in res.recovery.items():
-    print(f"{n:6d} samples: test MSE on the damaged arm {r.test_mse:.4f} = {r.ratio_to_undamaged:.2f} x the undamaged level "
-          f"({res.undamaged_mse:.4f}); before fine-tuning {res.pre_damage_model_on_damaged_mse:.4f}")
+    print(
+        f"{n:6d} samples: test MSE on the damaged arm {r.test_mse:.4f} = {r.ratio_to_undamaged:.2f} x the undamaged level "
+        f"({res.undamaged_mse:.4f}); before fine-tuning {res.pre_damage_model_on_damaged_mse:.4f}"
+    )
 
 # %% [markdown]
 # ## Fig. 4C: the believed body over the damaged one, before and after
@@ -122,8 +138,10 @@ ax.plot(*before.true_world_m.T, "r-", lw=1, label="old end-effector model")
 ax.plot(*after.true_world_m.T, "g-", lw=1, label=f"fine-tuned ({res.ee_finetune_samples} samples)")
 ax.legend(fontsize=7)
 for k, sp in (("before", before), ("after", after)):
-    print(f"spiral on the damaged arm, {k} recovery: true error median {sp.true_error_mm.median:.1f} mm, "
-          f"90th percentile {sp.true_error_mm.p90:.1f} mm")
+    print(
+        f"spiral on the damaged arm, {k} recovery: true error median {sp.true_error_mm.median:.1f} mm, "
+        f"90th percentile {sp.true_error_mm.p90:.1f} mm"
+    )
 summary = res.to_dict()
 summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r in summary["recovery"].items()}
 
@@ -141,13 +159,25 @@ stream_scale = f"{profile}, {P.damage_stream} + {P.damage_stream} stream frames"
 claims.check("damage_detected", d.detected_frame is not None, "per-pixel MSE", stream_scale)
 claims.check("damage_auc_mse", d.auc, scale=stream_scale)
 claims.check("damage_auc_selected", dsel.auc, res.selected_score, stream_scale)
-claims.check("damage_recovery_vs_pre", res.recovery[largest].test_mse / res.pre_damage_model_on_damaged_mse,
-             f"{largest} samples", f"{profile}, {P.damage_steps} steps")
+claims.check(
+    "damage_recovery_vs_pre",
+    res.recovery[largest].test_mse / res.pre_damage_model_on_damaged_mse,
+    f"{largest} samples",
+    f"{profile}, {P.damage_steps} steps",
+)
 for n, r in res.recovery.items():
-    claims.check("damage_recovery_ratio" if n == 100 else "damage_recovery_ratio_n", r.ratio_to_undamaged, f"{n} samples",
-                 f"{profile}, {P.damage_steps} steps")
-claims.check("damage_spiral_after_over_before", after.true_error_mm.median / before.true_error_mm.median,
-             f"end-effector model fine-tuned on {res.ee_finetune_samples} samples", f"{profile}, {P.spiral_points} points")
+    claims.check(
+        "damage_recovery_ratio" if n == 100 else "damage_recovery_ratio_n",
+        r.ratio_to_undamaged,
+        f"{n} samples",
+        f"{profile}, {P.damage_steps} steps",
+    )
+claims.check(
+    "damage_spiral_after_over_before",
+    after.true_error_mm.median / before.true_error_mm.median,
+    f"end-effector model fine-tuned on {res.ee_finetune_samples} samples",
+    f"{profile}, {P.spiral_points} points",
+)
 save_metrics(run, "08_damage_recovery", {"profile": profile, **summary}, claims)
 print(claims.summary())
 claims.assert_floors()

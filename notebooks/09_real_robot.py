@@ -56,16 +56,16 @@ from ffksm_lite.babble import UniformSchedule
 from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.collect import CollectConfig
 from ffksm_lite.evaluate import evaluate_model
-from ffksm_lite.rig.bus import LXBus
-from ffksm_lite.rig.calibration import calibrate_at_zero, load_calibration
-from ffksm_lite.rig.protocol import Command, PacketReader, encode, pack_u16
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
+from ffksm_lite.rig.bus import LXBus
+from ffksm_lite.rig.calibration import calibrate_at_zero, load_calibration
 from ffksm_lite.rig.collect import RigSetup, collect_on_rig, load_camera_model, open_rig, simulator_truth
+from ffksm_lite.rig.protocol import Command, PacketReader, encode, pack_u16
+from ffksm_lite.rig.video import IngestConfig, ingest_video, record_session
 from ffksm_lite.robots import load_robot
 from ffksm_lite.segment import mask_iou
 from ffksm_lite.train import TrainConfig, train
-from ffksm_lite.rig.video import IngestConfig, ingest_video, record_session
 from ffksm_lite.viz import show_images
 
 logging.getLogger("ffksm_lite").setLevel(logging.WARNING)
@@ -108,20 +108,26 @@ with LXBus(bus_url) as bus:
     print("servos answering:", ids)
     if calibration_file is None:
         if not emulated:
-            raise ValueError("a real rig needs its calibration_file (`servo calibrate` writes one with the arm posed at zero by hand)")
+            raise ValueError(
+                "a real rig needs its calibration_file (`servo calibrate` writes one with the arm posed at zero by hand)"
+            )
         calibration = calibrate_at_zero(bus, robot.joint_names)  # the emulated arm powers up at its zero pose
         calibration.save(work / "rig_calibration.json")
     else:
         calibration = load_calibration(calibration_file)
     for j in calibration.joints:
-        print(f"  {j.joint}: servo {j.servo_id}, zero at {j.center_ticks:.0f} ticks, sign {j.sign:+d}, "
-              f"limits [{j.min_deg:g}, {j.max_deg:g}] deg, {bus.read_voltage_v(j.servo_id):.2f} V, {bus.read_temperature_c(j.servo_id)} C")
+        print(
+            f"  {j.joint}: servo {j.servo_id}, zero at {j.center_ticks:.0f} ticks, sign {j.sign:+d}, "
+            f"limits [{j.min_deg:g}, {j.max_deg:g}] deg, {bus.read_voltage_v(j.servo_id):.2f} V, {bus.read_temperature_c(j.servo_id)} C"
+        )
     if emulated:
         packets = bus.port.emulator.log[-4:]
 for direction, data in packets if emulated else []:
     for p in PacketReader().feed(data):
-        print(f"{'host -> bus' if direction == 'rx' else 'bus -> host'}: {' '.join(f'{b:02X}' for b in data)}  "
-              f"= servo {p.servo_id}, {Command(p.command).name}, params {p.params.hex(' ') or '-'}")
+        print(
+            f"{'host -> bus' if direction == 'rx' else 'bus -> host'}: {' '.join(f'{b:02X}' for b in data)}  "
+            f"= servo {p.servo_id}, {Command(p.command).name}, params {p.params.hex(' ') or '-'}"
+        )
 
 # %% [markdown]
 # ## Babbling on the rig
@@ -139,20 +145,37 @@ t0 = time.perf_counter()
 rig_ds = collect_on_rig(setup, robot, work / f"rig_n{P.rig_samples}", CollectConfig(n_samples=P.rig_samples, seed=11))
 collect_s = time.perf_counter() - t0
 c = rig_ds.manifest["collection"]
-print(f"{len(rig_ds)} samples, {c['n_collisions']} of {c['n_commands']} commands dropped as collisions, "
-      f"{collect_s:.0f} s ({len(rig_ds) / collect_s:.1f} samples/s on this bus)")
+print(
+    f"{len(rig_ds)} samples, {c['n_collisions']} of {c['n_commands']} commands dropped as collisions, "
+    f"{collect_s:.0f} s ({len(rig_ds) / collect_s:.1f} samples/s on this bus)"
+)
 
 # %%
 idx = np.arange(6)
-show_images(list(rig_ds.rgb[idx]) + list(rig_ds.body_mask[idx]), ncols=6,
-            suptitle="frames from the rig's camera (clutter, lighting drift, noise) and their segmentation")
-metrics = {"profile": profile, "emulated": emulated, "rig_samples": len(rig_ds), "rig_collisions": c["n_collisions"],
-           "rig_commands": c["n_commands"], "collect_samples_per_s": len(rig_ds) / collect_s}
+show_images(
+    list(rig_ds.rgb[idx]) + list(rig_ds.body_mask[idx]),
+    ncols=6,
+    suptitle="frames from the rig's camera (clutter, lighting drift, noise) and their segmentation",
+)
+metrics = {
+    "profile": profile,
+    "emulated": emulated,
+    "rig_samples": len(rig_ds),
+    "rig_collisions": c["n_collisions"],
+    "rig_commands": c["n_commands"],
+    "collect_samples_per_s": len(rig_ds) / collect_s,
+}
 if emulated:
     true_body, true_ee = simulator_truth(robot, rig_ds.angles_deg)
-    metrics["rig_segmentation_iou"] = {"body": float(mask_iou(rig_ds.body_mask, true_body).mean()),
-                                       "ee": float(mask_iou(rig_ds.ee_mask, true_ee).mean())}
-    print("segmentation against the simulator's truth: body IoU {body:.3f}, end effector {ee:.3f}".format(**metrics["rig_segmentation_iou"]))
+    metrics["rig_segmentation_iou"] = {
+        "body": float(mask_iou(rig_ds.body_mask, true_body).mean()),
+        "ee": float(mask_iou(rig_ds.ee_mask, true_ee).mean()),
+    }
+    print(
+        "segmentation against the simulator's truth: body IoU {body:.3f}, end effector {ee:.3f}".format(
+            **metrics["rig_segmentation_iou"]
+        )
+    )
 
 # %% [markdown]
 # ## Brief raw video: film the babbling, then ingest
@@ -173,11 +196,20 @@ with open_rig(setup) as arm:
     camera_model = setup.camera_model or arm.camera.emulator().sim.camera
     if not (video_dir / "video.avi").exists():
         record_session(arm, commands, video_dir, fps=15)
-video_ds = ingest_video(video_dir / "video.avi", video_dir / "joints.csv", camera_model, robot, work / f"video_ds_c{P.rig_video_commands}",
-                        IngestConfig(seed=12), frame_times=video_dir / "frames.csv")
+video_ds = ingest_video(
+    video_dir / "video.avi",
+    video_dir / "joints.csv",
+    camera_model,
+    robot,
+    work / f"video_ds_c{P.rig_video_commands}",
+    IngestConfig(seed=12),
+    frame_times=video_dir / "frames.csv",
+)
 st = video_ds.manifest["collection"]["ingest_stats"]
-print(f"{st['frames']} frames: {st['moving']} while moving, {st['unaligned']} unaligned, {st['still']} still in "
-      f"{st['still_periods']} poses -> {len(video_ds)} samples")
+print(
+    f"{st['frames']} frames: {st['moving']} while moving, {st['unaligned']} unaligned, {st['still']} still in "
+    f"{st['still_periods']} poses -> {len(video_ds)} samples"
+)
 metrics["video"] = st
 
 # %%
@@ -218,18 +250,31 @@ train_s = time.perf_counter() - t0
 ev = evaluate_model(sm, rig_ds, video_ds, split=None)
 s = ev.summary()
 restarts = json.loads((work / f"train_rig_s{P.rig_train_steps}" / "metrics.json").read_text())["restarts"]
-print(f"trained {P.rig_train_steps} steps on {len(rig_ds.indices('train'))} rig images in {train_s / 60:.1f} min ({restarts} restarts)")
-print(f"on the {len(video_ds)} video poses: OM {s['OM']['mean']:.4f}, NN {s['NN']['mean']:.4f}, RS {s['RS']['mean']:.4f}, "
-      f"black {s['black']['mean']:.4f}; silhouette IoU {s['OM_iou']['mean']:.2f}")
-metrics["self_model"] = {"steps": P.rig_train_steps, "restarts": restarts, "train_images": int(len(rig_ds.indices("train"))), "train_minutes": train_s / 60, **s}
+print(
+    f"trained {P.rig_train_steps} steps on {len(rig_ds.indices('train'))} rig images in {train_s / 60:.1f} min ({restarts} restarts)"
+)
+print(
+    f"on the {len(video_ds)} video poses: OM {s['OM']['mean']:.4f}, NN {s['NN']['mean']:.4f}, RS {s['RS']['mean']:.4f}, "
+    f"black {s['black']['mean']:.4f}; silhouette IoU {s['OM_iou']['mean']:.2f}"
+)
+metrics["self_model"] = {
+    "steps": P.rig_train_steps,
+    "restarts": restarts,
+    "train_images": int(len(rig_ds.indices("train"))),
+    "train_minutes": train_s / 60,
+    **s,
+}
 if emulated:
     metrics["self_model"]["iou_vs_truth"] = float(mask_iou(ev.predictions > 0.5, vb).mean())
     print(f"rendered silhouettes against the simulator's truth: IoU {metrics['self_model']['iou_vs_truth']:.2f}")
 
 # %%
 k = np.arange(min(6, len(video_ds)))
-show_images(list(video_ds.body_mask[k]) + list(ev.predictions[k]), ncols=6,
-            suptitle="video poses: segmented silhouette (top), the rig-trained self-model's rendering (bottom)")
+show_images(
+    list(video_ds.body_mask[k]) + list(ev.predictions[k]),
+    ncols=6,
+    suptitle="video poses: segmented silhouette (top), the rig-trained self-model's rendering (bottom)",
+)
 
 # %% [markdown]
 # ## The claims

@@ -17,8 +17,12 @@ def client():
 
 def _render_seg(cam: PinholeCamera, cid: int) -> np.ndarray:
     _, _, _, _, seg = pybullet.getCameraImage(
-        cam.width, cam.height, cam.pybullet_view_matrix(), cam.pybullet_projection_matrix(),
-        renderer=pybullet.ER_TINY_RENDERER, physicsClientId=cid,
+        cam.width,
+        cam.height,
+        cam.pybullet_view_matrix(),
+        cam.pybullet_projection_matrix(),
+        renderer=pybullet.ER_TINY_RENDERER,
+        physicsClientId=cid,
     )
     return np.asarray(seg).reshape(cam.height, cam.width)
 

@@ -100,9 +100,14 @@ def test_a_row_measured_with_other_code_is_stale(tmp_path):
     sha = hashlib.sha256(mod.read_bytes()).hexdigest()
     metrics = tmp_path / "run" / "metrics"
     metrics.mkdir(parents=True)
-    record = {"chapter": "05_x", "machine": {"cpu": "cpu"}, "date_utc": "2026-12-15T00:00:00Z", "metrics": {"profile": "ci"},
-              "code": {"modules": {"ffksm_lite/evaluate.py": sha}},
-              "claims": [{"claim": "voxel_iou", "value": 0.6, "label": "arm2", "scale": "ci, 8 poses"}]}
+    record = {
+        "chapter": "05_x",
+        "machine": {"cpu": "cpu"},
+        "date_utc": "2026-12-15T00:00:00Z",
+        "metrics": {"profile": "ci"},
+        "code": {"modules": {"ffksm_lite/evaluate.py": sha}},
+        "claims": [{"claim": "voxel_iou", "value": 0.6, "label": "arm2", "scale": "ci, 8 poses"}],
+    }
     (metrics / "05_x.json").write_text(json.dumps(record))
     (row,) = chapter_rows([tmp_path / "run"], ("05",), tmp_path)
     assert not row.stale and row.verdicts() == (True, False) and row.scale == "ci, 8 poses"

@@ -9,8 +9,24 @@ import pytest
 from ffksm_lite.cli import main
 
 
-@pytest.mark.parametrize("verb", ["collect", "record", "ingest", "segment", "train", "evaluate", "ship", "ik", "plan", "damage", "export-urdf",
-                                  "reproduce", "book"])
+@pytest.mark.parametrize(
+    "verb",
+    [
+        "collect",
+        "record",
+        "ingest",
+        "segment",
+        "train",
+        "evaluate",
+        "ship",
+        "ik",
+        "plan",
+        "damage",
+        "export-urdf",
+        "reproduce",
+        "book",
+    ],
+)
 def test_help_explains_every_option(verb, capsys):
     from ffksm_lite.cli import build_parser
 
@@ -24,7 +40,25 @@ def test_help_explains_every_option(verb, capsys):
 
 def test_collect_then_segment(tmp_path, capsys):
     out = tmp_path / "ds"
-    assert main(["collect", "--robot", "arm3", "--out", str(out), "--samples", "12", "--width", "64", "--height", "48", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "collect",
+                "--robot",
+                "arm3",
+                "--out",
+                str(out),
+                "--samples",
+                "12",
+                "--width",
+                "64",
+                "--height",
+                "48",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["samples"] == 12
     man = json.loads((out / "manifest.json").read_text())

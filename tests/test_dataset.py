@@ -109,7 +109,10 @@ def test_damage_inside_the_record_log_is_cut_off_and_the_collection_resumes(tmp_
     k = next(i for i, r in enumerate(records) if r.kind == KIND_SAMPLE and i >= 4)
     sizes = {KIND_SAMPLE: layout.sample_payload_bytes, KIND_COLLISION: COLLISION_PAYLOAD_BYTES}
     offset = sum(RECORD_HEADER_BYTES + sizes[r.kind] for r in records[:k])
-    for flip, message in ((RECORD_HEADER_BYTES + 5000, f"checksum mismatch in record {k}"), (6, f"bad record header at byte {offset}")):
+    for flip, message in (
+        (RECORD_HEADER_BYTES + 5000, f"checksum mismatch in record {k}"),
+        (6, f"bad record header at byte {offset}"),
+    ):
         data = bytearray(good)
         data[offset + flip] ^= 0x10 if flip == 6 else 0xFF  # a pixel of record k / its length field, records after it
         rec.write_bytes(bytes(data))

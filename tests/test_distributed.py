@@ -1,9 +1,8 @@
 """``train`` under torchrun: two gloo processes follow the one-process run."""
 
+import json
 import subprocess
 import sys
-
-import json
 
 import torch
 
@@ -11,17 +10,45 @@ from ffksm_lite.model import FFKSM
 
 
 def _train(cmd_prefix, dataset, out):
-    args = ["-m", "ffksm_lite", "train", "--dataset", str(dataset), "--out", str(out), "--steps", "12",
-            "--images-per-batch", "4", "--rays-per-image", "16", "--samples-per-ray", "8", "--eval-every", "12",
-            "--bf16", "off", "--device", "cpu", "--restart-check-step", "0", "--warmup-steps", "0", "--no-progress"]
+    args = [
+        "-m",
+        "ffksm_lite",
+        "train",
+        "--dataset",
+        str(dataset),
+        "--out",
+        str(out),
+        "--steps",
+        "12",
+        "--images-per-batch",
+        "4",
+        "--rays-per-image",
+        "16",
+        "--samples-per-ray",
+        "8",
+        "--eval-every",
+        "12",
+        "--bf16",
+        "off",
+        "--device",
+        "cpu",
+        "--restart-check-step",
+        "0",
+        "--warmup-steps",
+        "0",
+        "--no-progress",
+    ]
     subprocess.run([*cmd_prefix, *args], check=True, capture_output=True, text=True, timeout=300)
     return torch.load(out / "checkpoint.pt", weights_only=False)
 
 
 def test_two_gloo_processes_follow_one_process(tmp_path, small_dataset):
     one = _train([sys.executable], small_dataset.path, tmp_path / "one")
-    two = _train([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2"],
-                 small_dataset.path, tmp_path / "two")
+    two = _train(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2"],
+        small_dataset.path,
+        tmp_path / "two",
+    )
     assert two["step"] == one["step"] == 12
     torch.manual_seed(0)
     start = FFKSM().state_dict()  # what seed 0 starts from

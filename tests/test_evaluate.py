@@ -66,10 +66,18 @@ class _Fixed:
 
 def _dataset(angles_deg, split, segmented, exact=None, cls=Dataset) -> Dataset:
     n = len(angles_deg)
-    return cls(path=Path(f"/virtual/{n}"), manifest={}, angles_deg=np.asarray(angles_deg, float),
-                   angles_cmd_deg=np.asarray(angles_deg, float), rgb=np.zeros((n, 2, 2, 3), np.uint8),
-                   split=np.array([SPLITS[s] for s in split]), command_index=np.arange(n), collisions_cmd_deg=np.zeros((0, 4)),
-                   gt_body=exact, body_mask=segmented)
+    return cls(
+        path=Path(f"/virtual/{n}"),
+        manifest={},
+        angles_deg=np.asarray(angles_deg, float),
+        angles_cmd_deg=np.asarray(angles_deg, float),
+        rgb=np.zeros((n, 2, 2, 3), np.uint8),
+        split=np.array([SPLITS[s] for s in split]),
+        command_index=np.arange(n),
+        collisions_cmd_deg=np.zeros((0, 4)),
+        gt_body=exact,
+        body_mask=segmented,
+    )
 
 
 def test_evaluate_model_scores_both_truths_and_refuses_an_overlapping_test_set():

@@ -46,8 +46,16 @@ def test_a_commanded_self_collision_is_detected_and_dropped(tmp_path):
             return self.commands[k]
 
     with SimBackend(folding) as sim:
-        ds = collect(sim, folding, tmp_path / "ds", CollectConfig(n_samples=3, test_fraction=0.0, val_fraction=0.0),
-                     sim.camera.to_dict(), sim.scene.to_dict(), progress=False, schedule=Schedule())
+        ds = collect(
+            sim,
+            folding,
+            tmp_path / "ds",
+            CollectConfig(n_samples=3, test_fraction=0.0, val_fraction=0.0),
+            sim.camera.to_dict(),
+            sim.scene.to_dict(),
+            progress=False,
+            schedule=Schedule(),
+        )
     np.testing.assert_allclose(ds.angles_cmd_deg, [Schedule.commands[i] for i in (0, 2, 3)])
     np.testing.assert_allclose(ds.collisions_cmd_deg, [[0, 0, 90, 90]])
     assert ds.manifest["collection"]["n_collisions"] == 1
@@ -58,7 +66,10 @@ def test_collected_angles_are_within_tolerance_of_their_commands(small_dataset):
     assert np.abs(small_dataset.angles_deg - small_dataset.angles_cmd_deg).max() <= 0.5
 
 
-@pytest.mark.parametrize("bad, match", [([0, np.nan, 0, 0], "A1_pitch .* not a finite angle"), ([0, 0, 95, 0], "outside its limits"), ([0, 0], "needs 4 angles")])
+@pytest.mark.parametrize(
+    "bad, match",
+    [([0, np.nan, 0, 0], "A1_pitch .* not a finite angle"), ([0, 0, 95, 0], "outside its limits"), ([0, 0], "needs 4 angles")],
+)
 def test_bad_commands_are_refused_before_anything_moves(arm2, bad, match):
     with SimBackend(arm2) as sim:
         with pytest.raises(ValueError, match=match):

@@ -9,7 +9,7 @@ from scipy.optimize import least_squares
 from ffksm_lite.ik import IKConfig, map_starts, solve_ik, solve_trajectory, spiral_paper_frame, spiral_world
 from ffksm_lite.model import FFKSM
 from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
-from ffksm_lite.selfmodel import ViewGeometry, SelfModel
+from ffksm_lite.selfmodel import SelfModel, ViewGeometry
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "scenes" / "spiral_paper_frame.csv"
 

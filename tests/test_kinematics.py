@@ -50,7 +50,9 @@ def test_exported_urdf_loads_with_the_same_kinematics(tmp_path, rng):
         np.testing.assert_allclose(from_file.ee_position_world(q), builtin.ee_position_world(q), atol=1e-9)
     with SimBackend(from_file) as sim:  # pybullet loads the exported file itself
         sim.set_joints_deg([10, 20, 30, 40])
-        np.testing.assert_allclose(sim.link_world_pose("end_effector"), from_file.link_poses(np.radians([10, 20, 30, 40]))["end_effector"], atol=1e-6)
+        np.testing.assert_allclose(
+            sim.link_world_pose("end_effector"), from_file.link_poses(np.radians([10, 20, 30, 40]))["end_effector"], atol=1e-6
+        )
 
 
 def test_ee_position_projects_onto_the_rendered_end_effector(small_dataset):

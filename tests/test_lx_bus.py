@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from ffksm_lite.babble import move_with_feedback
-from ffksm_lite.rig.cameras import EmulatorCamera
 from ffksm_lite.rig.arm import ServoArmBackend
 from ffksm_lite.rig.bus import BusConfig, LXBus, ServoBusError
 from ffksm_lite.rig.calibration import JointCalibration, RigCalibration, load_calibration, paper_calibration
+from ffksm_lite.rig.cameras import EmulatorCamera
 from ffksm_lite.rig.emulator import Mounting
 from ffksm_lite.rig.protocol import Command, encode
 from ffksm_lite.robots import load_robot
@@ -20,7 +20,9 @@ def _rig_calibration():
     """The calibration that matches the emulator's default mounting."""
     m = Mounting()
     names = load_robot("arm2").joint_names
-    return RigCalibration(tuple(JointCalibration(n, k + 1, m.center_ticks[k], m.sign[k], 1000 / 240) for k, n in enumerate(names)))
+    return RigCalibration(
+        tuple(JointCalibration(n, k + 1, m.center_ticks[k], m.sign[k], 1000 / 240) for k, n in enumerate(names))
+    )
 
 
 def test_scan_read_and_identify_on_the_emulated_bus():

@@ -5,18 +5,20 @@ import pytest
 import torch
 
 from ffksm_lite import transforms as tf
-from ffksm_lite.pinhole import look_at
 from ffksm_lite.model import FFKSM, ModelConfig, positional_encoding
+from ffksm_lite.pinhole import look_at
 from ffksm_lite.rays import RayGrid, sample_along, world_to_virtual_torch
 from ffksm_lite.render import render_om, render_vr, render_vr_at
-from ffksm_lite.selfmodel import ViewGeometry, SelfModel
+from ffksm_lite.selfmodel import SelfModel, ViewGeometry
 
 
 def test_positional_encoding_dimensions_as_in_the_paper():
     assert positional_encoding(torch.zeros(7, 3), 5).shape == (7, 33)
     assert positional_encoding(torch.zeros(7, 2), 5).shape == (7, 22)
     e = positional_encoding(torch.tensor([[0.25]]), 2)
-    np.testing.assert_allclose(e.numpy(), [[0.25, np.sin(np.pi / 4), np.sin(np.pi / 2), np.cos(np.pi / 4), np.cos(np.pi / 2)]], atol=1e-6)
+    np.testing.assert_allclose(
+        e.numpy(), [[0.25, np.sin(np.pi / 4), np.sin(np.pi / 2), np.cos(np.pi / 4), np.cos(np.pi / 2)]], atol=1e-6
+    )
 
 
 def test_model_size_is_within_the_papers_333_kb():
@@ -41,7 +43,9 @@ def test_torch_virtual_frame_equals_the_numpy_reference(rng):
     J = np.array([0.0, 0.0, 0.1])
     angles = rng.uniform(-1.5, 1.5, (4, 4))
     X = rng.normal(size=(4, 20, 3)) * 0.3
-    got = world_to_virtual_torch(torch.tensor(X), torch.tensor(angles), torch.tensor(J), torch.tensor(yaw_axis), torch.tensor(pitch_axis))
+    got = world_to_virtual_torch(
+        torch.tensor(X), torch.tensor(angles), torch.tensor(J), torch.tensor(yaw_axis), torch.tensor(pitch_axis)
+    )
     for b in range(4):
         ref = tf.world_to_virtual(X[b], angles[b, 0], angles[b, 1], J, yaw_axis, pitch_axis)
         np.testing.assert_allclose(got[b].numpy(), ref, atol=1e-12)
@@ -111,8 +115,19 @@ def test_rendering_is_differentiable_in_the_joint_angles(small_dataset):
 def test_training_runs_checkpoints_and_resumes_to_the_same_weights(tmp_path, small_dataset):
     from ffksm_lite.train import TrainConfig, load_checkpoint, train
 
-    cfg = TrainConfig(steps=12, images_per_batch=4, rays_per_image=16, samples_per_ray=8, eval_every=6, eval_images=2,
-                      checkpoint_every=4, crop_steps=3, restart_check_step=0, warmup_steps=2, bf16="off")
+    cfg = TrainConfig(
+        steps=12,
+        images_per_batch=4,
+        rays_per_image=16,
+        samples_per_ray=8,
+        eval_every=6,
+        eval_images=2,
+        checkpoint_every=4,
+        crop_steps=3,
+        restart_check_step=0,
+        warmup_steps=2,
+        bf16="off",
+    )
     full = train(small_dataset, tmp_path / "full", cfg, progress=False)
 
     class Crash(Exception):

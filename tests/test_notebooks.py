@@ -83,7 +83,9 @@ def test_the_html_book_builds_from_the_ci_run(run_dir, tmp_path):
         page = tmp_path / "html" / f"{stem}.html"
         assert page.exists(), stem
         text = page.read_text(encoding="utf-8")
-        assert not re.search(r"<(script|link|img)[^>]+(src|href)=\"https?://", text), f"{stem}.html loads something from the network"
+        assert not re.search(r"<(script|link|img)[^>]+(src|href)=\"https?://", text), (
+            f"{stem}.html loads something from the network"
+        )
         for src in re.findall(r"<img[^>]+src=\"([^\"]+)\"", text):
             assert src.startswith("data:") or (tmp_path / "html" / src).exists(), f"{stem}.html shows a missing figure {src}"
     assert len(build.figures) >= len(chapters)  # every chapter plots

@@ -9,7 +9,7 @@ import torch
 from ffksm_lite.model import FFKSM
 from ffksm_lite.plan import Box, CollisionChecker, PlannerConfig, Scene, load_scene, path_length_deg, plan_rrt, verify_on_robot
 from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
-from ffksm_lite.selfmodel import ViewGeometry, SelfModel
+from ffksm_lite.selfmodel import SelfModel, ViewGeometry
 
 BALL_VIRTUAL = torch.tensor([0.0, 0.0, 0.25])  # a 4 cm ball 25 cm above J, in X'
 

@@ -6,7 +6,7 @@ import torch
 
 from ffksm_lite.model import FFKSM
 from ffksm_lite.query import VolumeConfig, chamfer_mm, end_effector_world, true_occupancy, volume_query, voxel_iou
-from ffksm_lite.selfmodel import ViewGeometry, SelfModel
+from ffksm_lite.selfmodel import SelfModel, ViewGeometry
 
 
 def _ball_model(small_dataset, centre_virtual, radius_m=0.04):
@@ -16,7 +16,9 @@ def _ball_model(small_dataset, centre_virtual, radius_m=0.04):
 
     def ball_points(X_virtual, image_bias):
         inside = ((X_virtual - centre).norm(dim=-1) < radius_m).float()
-        return 0.25 * inside + 0.0 * image_bias[:, None, :1].sum(-1), torch.where(inside > 0, torch.tensor(30.0), torch.tensor(-1.0))
+        return 0.25 * inside + 0.0 * image_bias[:, None, :1].sum(-1), torch.where(
+            inside > 0, torch.tensor(30.0), torch.tensor(-1.0)
+        )
 
     sm.model.points = ball_points
     return sm

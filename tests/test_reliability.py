@@ -24,8 +24,16 @@ from ffksm_lite.records import CorruptFileError
 from ffksm_lite.runlock import LOCK_NAME, RunFolderBusyError, run_lock
 from ffksm_lite.train import TrainConfig, TrainingInterrupted, load_checkpoint, train
 
-TINY = dict(images_per_batch=4, rays_per_image=16, samples_per_ray=8, eval_images=2, crop_steps=0, restart_check_step=0,
-            warmup_steps=2, bf16="off")
+TINY = dict(
+    images_per_batch=4,
+    rays_per_image=16,
+    samples_per_ray=8,
+    eval_images=2,
+    crop_steps=0,
+    restart_check_step=0,
+    warmup_steps=2,
+    bf16="off",
+)
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +77,23 @@ def test_a_crafted_checkpoint_runs_no_code_anywhere(tmp_path, small_dataset, tin
     with pytest.raises(CheckpointError, match=r"evil\.pt: holds objects other than tensors and plain data"):
         load_checkpoint(evil)
     assert main(["evaluate", "--checkpoint", str(evil), "--dataset", str(small_dataset.path), "--split", "val"]) == 2
-    assert main(["train", "--dataset", str(small_dataset.path), "--out", str(tmp_path / "ft"), "--init-from", str(evil),
-                 "--steps", "2", "--no-progress"]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--dataset",
+                str(small_dataset.path),
+                "--out",
+                str(tmp_path / "ft"),
+                "--init-from",
+                str(evil),
+                "--steps",
+                "2",
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     resumed = tmp_path / "resume"
     resumed.mkdir()
     shutil.copy(evil, resumed / "checkpoint.pt")
@@ -116,10 +139,12 @@ def _gone(pid: int) -> bool:
 def test_a_second_collection_is_refused_and_orphaned_workers_stop(tmp_path, arm2, capsys):
     cfg = CollectConfig(n_samples=240, seed=4, workers=2)
     out = tmp_path / "ds"
-    code = ("from ffksm_lite.collect import CollectConfig, collect_in_sim\n"
-            "from ffksm_lite.robots import load_robot\n"
-            "if __name__ == '__main__':\n"
-            f"    collect_in_sim(load_robot('arm2'), {str(out)!r}, CollectConfig(n_samples=240, seed=4, workers=2), progress=False)\n")
+    code = (
+        "from ffksm_lite.collect import CollectConfig, collect_in_sim\n"
+        "from ffksm_lite.robots import load_robot\n"
+        "if __name__ == '__main__':\n"
+        f"    collect_in_sim(load_robot('arm2'), {str(out)!r}, CollectConfig(n_samples=240, seed=4, workers=2), progress=False)\n"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
     try:
         logs = [out / "collection" / f"samples_w{w}.rec" for w in (0, 1)]
@@ -152,8 +177,11 @@ def test_a_stale_lock_is_taken_over_and_a_live_one_refused(tmp_path, caplog):
     (folder / LOCK_NAME).write_text(json.dumps({"pid": 999999999, "host": "elsewhere", "verb": "train"}))
     with caplog.at_level("INFO"), run_lock(folder, "train"):
         assert "which is no longer running" in caplog.text
-        holder = subprocess.run([sys.executable, "-c", "from ffksm_lite.runlock import run_lock\n"
-                                 f"with run_lock({str(folder)!r}, 'collect'): pass\n"], capture_output=True, text=True)
+        holder = subprocess.run(
+            [sys.executable, "-c", f"from ffksm_lite.runlock import run_lock\nwith run_lock({str(folder)!r}, 'collect'): pass\n"],
+            capture_output=True,
+            text=True,
+        )
         assert holder.returncode != 0 and f"being written by `train` (pid {os.getpid()}" in holder.stderr
     with run_lock(folder, "collect"):  # released at the end of the block
         pass
@@ -192,9 +220,31 @@ def test_checkpoints_come_by_wall_time_too(tmp_path, small_dataset):
 
 def test_sigterm_to_the_train_command_saves_and_says_how_to_resume(tmp_path, small_dataset):
     run = tmp_path / "run"
-    cmd = [sys.executable, "-m", "ffksm_lite", "train", "--dataset", str(small_dataset.path), "--out", str(run),
-           "--steps", "100000", "--images-per-batch", "4", "--rays-per-image", "16", "--samples-per-ray", "8",
-           "--eval-every", "100000", "--checkpoint-every", "100000", "--restart-check-step", "0", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "ffksm_lite",
+        "train",
+        "--dataset",
+        str(small_dataset.path),
+        "--out",
+        str(run),
+        "--steps",
+        "100000",
+        "--images-per-batch",
+        "4",
+        "--rays-per-image",
+        "16",
+        "--samples-per-ray",
+        "8",
+        "--eval-every",
+        "100000",
+        "--checkpoint-every",
+        "100000",
+        "--restart-check-step",
+        "0",
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline and not (run / "config.json").exists():
@@ -262,14 +312,24 @@ def other_setups(tmp_path_factory, arm2):
 
     root = tmp_path_factory.mktemp("setups")
     cfg = CollectConfig(n_samples=12, seed=3)
-    return {"camera": collect_in_sim(arm2, root / "far", cfg, SceneConfig(camera_distance_m=1.2), progress=False),
-            "image": collect_in_sim(arm2, root / "small", cfg, SceneConfig(width=64, height=64), progress=False),
-            "robot": collect_in_sim(load_robot("arm1"), root / "arm1", cfg, progress=False)}
+    return {
+        "camera": collect_in_sim(arm2, root / "far", cfg, SceneConfig(camera_distance_m=1.2), progress=False),
+        "image": collect_in_sim(arm2, root / "small", cfg, SceneConfig(width=64, height=64), progress=False),
+        "robot": collect_in_sim(load_robot("arm1"), root / "arm1", cfg, progress=False),
+    }
 
 
-@pytest.mark.parametrize("what, says", [("camera", "T_world_cam"), ("image", "images of 100x100 in training, 64x64 here"),
-                                        ("robot", "trained on 'arm2', this is 'arm1'")])
-def test_a_dataset_from_another_setup_is_refused_or_warned(tmp_path, small_dataset, tiny_model, other_setups, what, says, capsys, caplog):
+@pytest.mark.parametrize(
+    "what, says",
+    [
+        ("camera", "T_world_cam"),
+        ("image", "images of 100x100 in training, 64x64 here"),
+        ("robot", "trained on 'arm2', this is 'arm1'"),
+    ],
+)
+def test_a_dataset_from_another_setup_is_refused_or_warned(
+    tmp_path, small_dataset, tiny_model, other_setups, what, says, capsys, caplog
+):
     from ffksm_lite.evaluate import evaluate_model
     from ffksm_lite.selfmodel import SetupMismatchError
 
@@ -278,7 +338,10 @@ def test_a_dataset_from_another_setup_is_refused_or_warned(tmp_path, small_datas
         evaluate_model(sm, small_dataset, other, split=None, allow_overlap=True)
     with pytest.raises(SetupMismatchError, match=f"--init-from .*{says}"):
         train(other, tmp_path / "ft", TrainConfig(steps=2, eval_every=2, **TINY), init_from=tiny_model, progress=False)
-    assert main(["evaluate", "--checkpoint", str(tiny_model), "--dataset", str(other.path), "--split", "all", "--allow-overlap"]) == 2
+    assert (
+        main(["evaluate", "--checkpoint", str(tiny_model), "--dataset", str(other.path), "--split", "all", "--allow-overlap"])
+        == 2
+    )
     assert f"--allow-mismatch {what}" in capsys.readouterr().err
     if what != "image":  # a model cannot render another image size at all; a camera or robot change can be allowed
         with caplog.at_level("WARNING"):
@@ -292,13 +355,15 @@ def test_a_link_with_two_parents_or_a_cycle_is_refused_at_once(arm2):
 
     text = arm2.urdf_text
     pitch = next(j for j in arm2.joints if j.name == arm2.joint_names[1])
-    extra = (f'<joint name="loop" type="fixed"><parent link="{arm2.ee_link}"/><child link="{pitch.child}"/></joint>')
+    extra = f'<joint name="loop" type="fixed"><parent link="{arm2.ee_link}"/><child link="{pitch.child}"/></joint>'
     t0 = time.perf_counter()
     with pytest.raises(RobotDescriptionError, match=rf"link '{pitch.child}' is the child of 2 joints"):
         parse_urdf(text.replace("</robot>", extra + "</robot>"))
     assert time.perf_counter() - t0 < 5
-    loop = (f'<link name="a"/><link name="b"/><joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>'
-            f'<joint name="ba" type="fixed"><parent link="b"/><child link="a"/></joint>')
+    loop = (
+        '<link name="a"/><link name="b"/><joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>'
+        '<joint name="ba" type="fixed"><parent link="b"/><child link="a"/></joint>'
+    )
     with pytest.raises(RobotDescriptionError, match=r"links \['a', 'b'\] are not reachable from the root link"):
         parse_urdf(text.replace("</robot>", loop + "</robot>"))
 

@@ -6,7 +6,7 @@ import pytest
 
 from ffksm_lite import notebooks
 
-HEAD = '''# ---
+HEAD = """# ---
 # jupyter:
 #   kernelspec:
 #     display_name: Python 3 (ipykernel)
@@ -20,15 +20,16 @@ run_dir = "."
 
 # %%
 from pathlib import Path
-'''
+"""
 
 
 @pytest.fixture()
 def book(tmp_path, monkeypatch):
     src = tmp_path / "notebooks"
     src.mkdir()
-    (src / "01_first.py").write_text(HEAD + 'from ffksm_lite.notebooks import headless\nassert headless()\n'
-                                     'Path(run_dir, "first.txt").write_text(profile)\n')
+    (src / "01_first.py").write_text(
+        HEAD + 'from ffksm_lite.notebooks import headless\nassert headless()\nPath(run_dir, "first.txt").write_text(profile)\n'
+    )
     (src / "02_second.py").write_text(HEAD + 'assert Path(run_dir, "first.txt").read_text() == profile\n')
     monkeypatch.setattr(notebooks, "notebooks_dir", lambda: src)
     return src, tmp_path / "run"
@@ -60,7 +61,7 @@ def test_a_failing_notebook_stops_the_run_with_its_cell_and_keeps_the_earlier_on
     (src / "02_second.py").write_text(HEAD + 'raise RuntimeError("the claim does not hold")\n')
     s = notebooks.run_book("ci", out)
     assert not s["ok"] and s["failure"]["notebook"] == "02_second"
-    assert "the claim does not hold" in s["failure"]["error"] and 'raise RuntimeError' in s["failure"]["error"]
+    assert "the claim does not hold" in s["failure"]["error"] and "raise RuntimeError" in s["failure"]["error"]
     assert [n["notebook"] for n in s["notebooks"]] == ["01_first"] and (out / "first.txt").exists()
     (src / "02_second.py").write_text(HEAD + "z = 3\n")
     assert _ran(notebooks.run_book("ci", out)) == {"01_first": False, "02_second": True}

@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.rig.cameras import Camera, CameraBase, CameraError, EmulatorCamera
 from ffksm_lite.collect import CollectConfig, collect
+from ffksm_lite.records import KIND_SAMPLE, RecordLayout, scan
 from ffksm_lite.rig.arm import ServoArmBackend
 from ffksm_lite.rig.bus import ServoBusError
 from ffksm_lite.rig.calibration import load_calibration
-from ffksm_lite.records import KIND_SAMPLE, RecordLayout, scan
+from ffksm_lite.rig.cameras import Camera, CameraBase, CameraError, EmulatorCamera
 from ffksm_lite.rig.collect import RigSetup, collect_on_rig, open_rig, simulator_truth
+from ffksm_lite.rig.video import IngestConfig, JointLog, ingest_video, read_joint_log, record_session, still_frames
 from ffksm_lite.robots import load_robot
 from ffksm_lite.segment import mask_iou
-from ffksm_lite.rig.video import IngestConfig, JointLog, ingest_video, read_joint_log, record_session, still_frames
 
 ROOM = "emulated://arm2?speed=4&clutter=1&lighting=0.05"
 

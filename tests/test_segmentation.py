@@ -37,7 +37,7 @@ def test_the_literal_median_loses_the_pixels_the_arm_covers_most_of_the_time(sma
 
 
 def _reference_body(frames, background, thr):
-    return (np.abs(frames.astype(np.float64) / 255 - background).max(-1) > thr)
+    return np.abs(frames.astype(np.float64) / 255 - background).max(-1) > thr
 
 
 def test_integer_rules_equal_the_float_formulas(rng):

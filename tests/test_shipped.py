@@ -60,7 +60,9 @@ def test_shipped_checkpoint_scores_its_recorded_mse_on_fresh_off_grid_poses(name
     black = (exact.astype(np.float32) ** 2).mean(axis=(1, 2))
     rec = recorded["mse"]["exact"]["OM"]
     se = rec["sd"] * np.sqrt(1 / len(mse) + 1 / rec["n"])  # of the difference between the two means
-    assert abs(mse.mean() - rec["mean"]) < 4 * se, f"{name}: fresh MSE {mse.mean():.5f}, recorded {rec['mean']:.5f} +- {se:.5f} (SE)"
+    assert abs(mse.mean() - rec["mean"]) < 4 * se, (
+        f"{name}: fresh MSE {mse.mean():.5f}, recorded {rec['mean']:.5f} +- {se:.5f} (SE)"
+    )
     assert mse.mean() < black.mean()
 
 

@@ -10,7 +10,12 @@ from ffksm_lite.sim import SimBackend
 
 def test_rotations_are_orthonormal_and_right_handed(rng):
     for _ in range(20):
-        for R in (tf.rot_x(rng.normal()), tf.rot_y(rng.normal()), tf.rot_z(rng.normal()), tf.rot_axis(rng.normal(size=3), rng.normal())):
+        for R in (
+            tf.rot_x(rng.normal()),
+            tf.rot_y(rng.normal()),
+            tf.rot_z(rng.normal()),
+            tf.rot_axis(rng.normal(size=3), rng.normal()),
+        ):
             np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
             assert np.linalg.det(R) == pytest.approx(1.0)
     np.testing.assert_allclose(tf.rot_z(np.pi / 2) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
@@ -54,7 +59,9 @@ def test_virtual_frame_undoes_the_first_two_joints_in_pybullet(arm, rng):
             X_virtual = tf.world_to_virtual(X_world, a0, a1, robot.J_world, robot.yaw_axis_world, robot.pitch_axis_world)
             np.testing.assert_allclose(X_virtual, X_ref, atol=1e-6)
             np.testing.assert_allclose(
-                tf.virtual_to_world(X_virtual, a0, a1, robot.J_world, robot.yaw_axis_world, robot.pitch_axis_world), X_world, atol=1e-6
+                tf.virtual_to_world(X_virtual, a0, a1, robot.J_world, robot.yaw_axis_world, robot.pitch_axis_world),
+                X_world,
+                atol=1e-6,
             )
 
 

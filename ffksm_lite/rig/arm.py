@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -78,7 +78,7 @@ class ServoArmBackend:
             if self.camera is not None:
                 self.camera.disconnect()
 
-    def __enter__(self) -> "ServoArmBackend":
+    def __enter__(self) -> ServoArmBackend:
         self.connect()
         return self
 
@@ -115,4 +115,3 @@ class ServoArmBackend:
 
     def wait_s(self, dt_s: float) -> None:
         time.sleep(max(0.0, dt_s))
-

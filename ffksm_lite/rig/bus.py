@@ -72,7 +72,7 @@ class LXBus:
         if self.port is not None and self.port.is_open:
             self.port.close()
 
-    def __enter__(self) -> "LXBus":
+    def __enter__(self) -> LXBus:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -186,7 +186,7 @@ class LXBus:
         """The ids that answer an id read (see :meth:`scan_report`)."""
         return self.scan_report(ids, retries).found
 
-    def scan_report(self, ids=range(0, BROADCAST_ID), retries: int | None = None) -> "ScanReport":
+    def scan_report(self, ids=range(0, BROADCAST_ID), retries: int | None = None) -> ScanReport:
         """Which ids answer an id read, each tried up to ``retries`` + 1 times (default: the bus's
         retries), so that a reply lost on a noisy bus is asked again; a silent id costs that many
         timeouts. Bad replies (checksum errors, garbled packets, the wrong id) are counted per id."""

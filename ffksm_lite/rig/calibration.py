@@ -102,12 +102,22 @@ def load_calibration(path: str | Path) -> RigCalibration:
 
 def paper_calibration(joint_names, servo_ids=(1, 2, 3, 4), signs=(1, -1, -1, -1)) -> RigCalibration:
     """The paper's nominal mapping (500 +- 380 ticks = +-90 deg, three joints flipped), before any rig calibration."""
-    return RigCalibration(tuple(JointCalibration(n, i, sign=s, ticks_per_deg=380.0 / 90.0)
-                                for n, i, s in zip(joint_names, servo_ids, signs, strict=True)))
+    return RigCalibration(
+        tuple(
+            JointCalibration(n, i, sign=s, ticks_per_deg=380.0 / 90.0)
+            for n, i, s in zip(joint_names, servo_ids, signs, strict=True)
+        )
+    )
 
 
-def calibrate_at_zero(bus, joint_names, servo_ids=(1, 2, 3, 4), signs=(1, -1, -1, -1), limits_deg=(-90.0, 90.0),
-                      ticks_per_deg: float = TICKS_PER_DEG) -> RigCalibration:
+def calibrate_at_zero(
+    bus,
+    joint_names,
+    servo_ids=(1, 2, 3, 4),
+    signs=(1, -1, -1, -1),
+    limits_deg=(-90.0, 90.0),
+    ticks_per_deg: float = TICKS_PER_DEG,
+) -> RigCalibration:
     """Read each servo's position with the arm standing at its zero pose: that is its centre.
 
     ``bus`` is an open :class:`~ffksm_lite.rig.bus.LXBus`; the caller poses the arm first (``servo
@@ -115,5 +125,9 @@ def calibrate_at_zero(bus, joint_names, servo_ids=(1, 2, 3, 4), signs=(1, -1, -1
     """
     lo, hi = limits_deg
     centers = [bus.read_position(i) for i in servo_ids]
-    return RigCalibration(tuple(JointCalibration(n, i, float(c), s, ticks_per_deg, min_deg=lo, max_deg=hi)
-                                for n, i, c, s in zip(joint_names, servo_ids, centers, signs, strict=True)))
+    return RigCalibration(
+        tuple(
+            JointCalibration(n, i, float(c), s, ticks_per_deg, min_deg=lo, max_deg=hi)
+            for n, i, c, s in zip(joint_names, servo_ids, centers, signs, strict=True)
+        )
+    )

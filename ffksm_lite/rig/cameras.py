@@ -15,12 +15,21 @@ Explained in chapter 9 (``notebooks/09_real_robot``).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Protocol, runtime_checkable
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Camera", "CameraBase", "CameraError", "FrameTransform", "OpenCVCamera", "ImageFolderCamera", "EmulatorCamera", "open_camera"]
+__all__ = [
+    "Camera",
+    "CameraBase",
+    "CameraError",
+    "FrameTransform",
+    "OpenCVCamera",
+    "ImageFolderCamera",
+    "EmulatorCamera",
+    "open_camera",
+]
 
 
 class CameraError(RuntimeError):
@@ -65,8 +74,10 @@ class FrameTransform:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "FrameTransform":
-        return cls(tuple(d["crop"]) if d.get("crop") else None, int(d.get("rotate_deg", 0)), tuple(d["size"]) if d.get("size") else None)
+    def from_dict(cls, d: dict) -> FrameTransform:
+        return cls(
+            tuple(d["crop"]) if d.get("crop") else None, int(d.get("rotate_deg", 0)), tuple(d["size"]) if d.get("size") else None
+        )
 
 
 @runtime_checkable
@@ -76,13 +87,13 @@ class Camera(Protocol):
     context manager that connects and disconnects. ``read`` raises :class:`CameraError` (naming the
     camera) when no frame comes after its retries."""
 
-    def connect(self) -> "Camera": ...
+    def connect(self) -> Camera: ...
 
     def read(self) -> np.ndarray: ...
 
     def disconnect(self) -> None: ...
 
-    def __enter__(self) -> "Camera": ...
+    def __enter__(self) -> Camera: ...
 
     def __exit__(self, *exc) -> None: ...
 
@@ -124,9 +135,11 @@ class OpenCVCamera(CameraBase):
             if ok and bgr is not None:
                 self.frames_read += 1
                 return self.transform.apply(self._cv2.cvtColor(bgr, self._cv2.COLOR_BGR2RGB))
-        raise CameraError(f"camera {self.source!r}: no frame after {self.retries + 1} tries ({self.frames_read} frames read before)")
+        raise CameraError(
+            f"camera {self.source!r}: no frame after {self.retries + 1} tries ({self.frames_read} frames read before)"
+        )
 
-    def connect(self) -> "OpenCVCamera":
+    def connect(self) -> OpenCVCamera:
         if not self._cap.isOpened() and not self._cap.open(self.source):
             raise CameraError(f"camera {self.source!r}: cannot open it")
         return self
@@ -140,7 +153,11 @@ class ImageFolderCamera(CameraBase):
 
     def __init__(self, folder: str | Path, transform: FrameTransform | None = None):
         self.folder = Path(folder)
-        self.paths = sorted(p for p in self.folder.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg")) if self.folder.is_dir() else []
+        self.paths = (
+            sorted(p for p in self.folder.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg"))
+            if self.folder.is_dir()
+            else []
+        )
         if not self.paths:
             raise CameraError(f"{self.folder}: no .png or .jpg images there")
         self.transform = transform or FrameTransform()
@@ -160,7 +177,6 @@ class ImageFolderCamera(CameraBase):
         return self.transform.apply(rgb)
 
 
-
 class EmulatorCamera(CameraBase):
     """The emulated rig's camera: renders the emulator's arm (``backend.bus.port.emulator``) in its room.
 
@@ -169,8 +185,15 @@ class EmulatorCamera(CameraBase):
     options of its URL) unless given here.
     """
 
-    def __init__(self, backend, noise_sd: float | None = None, fail: float | None = None, retries: int = 2, seed: int = 0,
-                 transform: FrameTransform | None = None):
+    def __init__(
+        self,
+        backend,
+        noise_sd: float | None = None,
+        fail: float | None = None,
+        retries: int = 2,
+        seed: int = 0,
+        transform: FrameTransform | None = None,
+    ):
         self.backend, self.noise_sd, self.fail, self.retries = backend, noise_sd, fail, retries
         self.transform = transform or FrameTransform()
         self._rng = np.random.default_rng(seed)
@@ -193,7 +216,6 @@ class EmulatorCamera(CameraBase):
                 rgb += self._rng.normal(0.0, noise_sd, rgb.shape)
                 return self.transform.apply(np.clip(np.round(rgb), 0, 255).astype(np.uint8))
         raise CameraError(f"emulated camera: no frame after {self.retries + 1} tries")
-
 
 
 def open_camera(spec: str, transform: FrameTransform | None = None):

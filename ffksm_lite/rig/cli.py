@@ -24,8 +24,11 @@ __all__ = ["add_servo_parser", "run_servo"]
 
 
 def add_servo_parser(sub) -> None:
-    p = sub.add_parser("servo", help="bring-up tools for an LX bus-servo rig (scan, read, move, set-id, calibrate)",
-                       description=__doc__.split("\n\n")[0])
+    p = sub.add_parser(
+        "servo",
+        help="bring-up tools for an LX bus-servo rig (scan, read, move, set-id, calibrate)",
+        description=__doc__.split("\n\n")[0],
+    )
     verbs = p.add_subparsers(dest="servo_verb", required=True, metavar="SERVO_VERB")
 
     def common(q):
@@ -57,11 +60,17 @@ def add_servo_parser(sub) -> None:
     common(q)
     q.add_argument("--out", type=Path, required=True, help="calibration file to write")
     q.add_argument("--id", type=int, nargs=4, default=[1, 2, 3, 4], help="servo ids of joints 0..3 (default 1 2 3 4)")
-    q.add_argument("--sign", type=int, nargs=4, default=[1, -1, -1, -1], help="+1/-1 per joint (default: the paper's, 1 -1 -1 -1)")
+    q.add_argument(
+        "--sign", type=int, nargs=4, default=[1, -1, -1, -1], help="+1/-1 per joint (default: the paper's, 1 -1 -1 -1)"
+    )
     q.add_argument("--joint-names", nargs=4, default=None, help="joint names (default: the book arm's)")
     q.add_argument("--limits-deg", type=float, nargs=2, default=[-90.0, 90.0])
-    q.add_argument("--ticks-per-deg", type=float, default=1000.0 / 240.0,
-                   help="servo scale (default the LX datasheet's 1000 ticks over 240 deg; the paper's nominal 500+-380 = +-90 deg is 4.222)")
+    q.add_argument(
+        "--ticks-per-deg",
+        type=float,
+        default=1000.0 / 240.0,
+        help="servo scale (default the LX datasheet's 1000 ticks over 240 deg; the paper's nominal 500+-380 = +-90 deg is 4.222)",
+    )
     q.add_argument("--yes", action="store_true", help="do not wait for Enter (the arm already stands at zero)")
 
 
@@ -89,11 +98,17 @@ def run_servo(args: argparse.Namespace) -> int:
             rep = bus.scan_report(range(0, args.max_id + 1), args.retries)
             print(" ".join(map(str, rep.found)) if rep.found else "no servo answered")
             where = ", ".join(f"id {i}: {n}" for i, n in sorted(rep.bad_replies.items()))
-            print(f"scanned ids 0..{args.max_id}, up to {rep.tries_per_id} tries each: {len(rep.found)} answered, "
-                  f"{rep.n_bad} bad replies{f' ({where})' if where else ''}", file=sys.stderr)
+            print(
+                f"scanned ids 0..{args.max_id}, up to {rep.tries_per_id} tries each: {len(rep.found)} answered, "
+                f"{rep.n_bad} bad replies{f' ({where})' if where else ''}",
+                file=sys.stderr,
+            )
             if rep.n_bad:
-                print("error: the bus gave bad replies, so a servo may have been missed: check the wiring, the power and the "
-                      "baud rate, or scan again with more --retries", file=sys.stderr)
+                print(
+                    "error: the bus gave bad replies, so a servo may have been missed: check the wiring, the power and the "
+                    "baud rate, or scan again with more --retries",
+                    file=sys.stderr,
+                )
                 return 1
             return 0 if rep.found else 1
         if args.servo_verb == "read":
@@ -101,8 +116,10 @@ def run_servo(args: argparse.Namespace) -> int:
             for i in args.id:
                 pos = bus.read_position(i)
                 angle = f"  {cal[i].joint} {cal[i].to_deg(pos):+.1f} deg" if i in cal else ""
-                print(f"servo {i}: {pos} ticks{angle}  {bus.read_voltage_v(i):.2f} V  {bus.read_temperature_c(i)} C  "
-                      f"torque {'on' if bus.torque_on(i) else 'off'}")
+                print(
+                    f"servo {i}: {pos} ticks{angle}  {bus.read_voltage_v(i):.2f} V  {bus.read_temperature_c(i)} C  "
+                    f"torque {'on' if bus.torque_on(i) else 'off'}"
+                )
             return 0
         if args.servo_verb == "move":
             ticks = args.ticks

@@ -20,22 +20,30 @@ Explained in chapter 9 (``notebooks/09_real_robot``).
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from ..pinhole import PinholeCamera
-from .cameras import EmulatorCamera, FrameTransform, open_camera
 from ..collect import CollectConfig, collect
 from ..dataset import Dataset
 from ..io import read_json
+from ..pinhole import PinholeCamera
+from ..urdf import RobotModel
 from .arm import ServoArmBackend, ServoArmConfig
 from .calibration import RigCalibration
-from ..urdf import RobotModel
+from .cameras import EmulatorCamera, FrameTransform, open_camera
 
-__all__ = ["RigSetup", "babbling_limits_deg", "open_rig", "camera_model_of", "collect_on_rig", "simulator_truth", "load_camera_model"]
+__all__ = [
+    "RigSetup",
+    "babbling_limits_deg",
+    "open_rig",
+    "camera_model_of",
+    "collect_on_rig",
+    "simulator_truth",
+    "load_camera_model",
+]
 
 log = logging.getLogger(__name__)
 
@@ -75,7 +83,11 @@ def open_rig(setup: RigSetup) -> ServoArmBackend:
     backend = ServoArmBackend(setup.port, setup.calibration, None, setup.arm)
     backend.connect()
     try:
-        backend.camera = EmulatorCamera(backend, transform=setup.transform) if setup.camera == "emulated" else open_camera(setup.camera, setup.transform)
+        backend.camera = (
+            EmulatorCamera(backend, transform=setup.transform)
+            if setup.camera == "emulated"
+            else open_camera(setup.camera, setup.transform)
+        )
     except BaseException:
         backend.disconnect()
         raise
@@ -88,10 +100,14 @@ def camera_model_of(backend: ServoArmBackend, setup: RigSetup) -> PinholeCamera:
     if cam is None:
         cam = backend.camera.emulator().sim.camera
         if setup.transform != FrameTransform():
-            raise ValueError("the emulator's camera model holds for its raw frames; give a camera model with a crop/rotate/resize")
+            raise ValueError(
+                "the emulator's camera model holds for its raw frames; give a camera model with a crop/rotate/resize"
+            )
     h, w = backend.camera.read().shape[:2]
     if (cam.width, cam.height) != (w, h):
-        raise ValueError(f"the camera model is {cam.width}x{cam.height} but the camera gives {w}x{h} frames (after the rig's transform)")
+        raise ValueError(
+            f"the camera model is {cam.width}x{cam.height} but the camera gives {w}x{h} frames (after the rig's transform)"
+        )
     return cam
 
 
@@ -100,7 +116,9 @@ def babbling_limits_deg(robot: RobotModel, calibration: RigCalibration) -> np.nd
     cal = calibration.limits_deg
     limits = np.stack([np.maximum(robot.limits_deg[:, 0], cal[:, 0]), np.minimum(robot.limits_deg[:, 1], cal[:, 1])], axis=1)
     if np.any(limits[:, 0] >= limits[:, 1]):
-        raise ValueError(f"the calibration's joint limits {cal.tolist()} leave no range of the robot's {robot.limits_deg.tolist()}")
+        raise ValueError(
+            f"the calibration's joint limits {cal.tolist()} leave no range of the robot's {robot.limits_deg.tolist()}"
+        )
     return limits
 
 
@@ -122,13 +140,22 @@ def collect_on_rig(
     cfg = replace(config or CollectConfig(), fsync_every=1)
     limits = babbling_limits_deg(robot, setup.calibration)
     if not np.allclose(limits, robot.limits_deg, atol=1e-4):
-        log.warning("babbling inside the calibration's limits %s (the robot model allows %s)", limits.tolist(), robot.limits_deg.tolist())
+        log.warning(
+            "babbling inside the calibration's limits %s (the robot model allows %s)", limits.tolist(), robot.limits_deg.tolist()
+        )
     schedule = cfg.make_schedule(limits)
-    scene = {"kind": "rig", "emulated": setup.emulated, "calibration": [asdict(j) for j in setup.calibration.joints],
-             "frame_transform": setup.transform.to_dict(), "camera_source": "emulated" if setup.camera == "emulated" else "device"}
+    scene = {
+        "kind": "rig",
+        "emulated": setup.emulated,
+        "calibration": [asdict(j) for j in setup.calibration.joints],
+        "frame_transform": setup.transform.to_dict(),
+        "camera_source": "emulated" if setup.camera == "emulated" else "device",
+    }
     with open_rig(setup) as backend:
         cam = camera_model_of(backend, setup)
-        return collect(backend, robot, out_dir, cfg, cam.to_dict(), scene, progress=progress, on_sample=on_sample, schedule=schedule)
+        return collect(
+            backend, robot, out_dir, cfg, cam.to_dict(), scene, progress=progress, on_sample=on_sample, schedule=schedule
+        )
 
 
 def simulator_truth(robot: RobotModel, angles_deg: np.ndarray, scene=None) -> tuple[np.ndarray, np.ndarray]:

@@ -24,7 +24,7 @@ Explained in chapter 9 (``notebooks/09_real_robot``).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -175,12 +175,20 @@ class EmulatedServoBus:
             self.packets_received += 1
             if self.config.kill is not None and self.packets_received > self.config.kill[1]:
                 self.dead.add(self.config.kill[0])
-            targets = list(self.servos.values()) if p.servo_id == BROADCAST_ID else [self.servos[p.servo_id]] if p.servo_id in self.servos else []
+            targets = (
+                list(self.servos.values())
+                if p.servo_id == BROADCAST_ID
+                else [self.servos[p.servo_id]]
+                if p.servo_id in self.servos
+                else []
+            )
             targets = [s for s in targets if s.servo_id not in self.dead]
             replies = [r for s in targets if (r := self._execute(s, p.command, p.params)) is not None]
             if not replies:
                 continue
-            reply = replies[0] if len(replies) == 1 else bytes(a ^ b for a, b in zip(replies[0], replies[1], strict=False))  # two talk at once
+            reply = (
+                replies[0] if len(replies) == 1 else bytes(a ^ b for a, b in zip(replies[0], replies[1], strict=False))
+            )  # two talk at once
             if self._rng.random() < self.config.drop:
                 continue
             if self._rng.random() < self.config.corrupt:

@@ -24,8 +24,22 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
-__all__ = ["HEADER", "BROADCAST_ID", "TICKS_PER_DEG", "Command", "REPLY_PARAMS", "ProtocolError", "Packet", "checksum",
-           "encode", "decode", "PacketReader", "u16", "s16", "pack_u16"]
+__all__ = [
+    "HEADER",
+    "BROADCAST_ID",
+    "TICKS_PER_DEG",
+    "Command",
+    "REPLY_PARAMS",
+    "ProtocolError",
+    "Packet",
+    "checksum",
+    "encode",
+    "decode",
+    "PacketReader",
+    "u16",
+    "s16",
+    "pack_u16",
+]
 
 HEADER = b"\x55\x55"
 BROADCAST_ID = 254

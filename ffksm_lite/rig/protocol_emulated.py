@@ -44,7 +44,9 @@ def parse_url(url: str) -> EmulatorConfig:
             else:
                 raise ValueError(f"unknown option {key!r}")
     except ValueError as exc:
-        raise SerialException(f"{url!r}: {exc} (options: speed, drop, corrupt, dead, kill, echo, seed, clutter, lighting, noise, nofr)") from exc
+        raise SerialException(
+            f"{url!r}: {exc} (options: speed, drop, corrupt, dead, kill, echo, seed, clutter, lighting, noise, nofr)"
+        ) from exc
     try:
         return EmulatorConfig(**kw)
     except ValueError as exc:

@@ -31,22 +31,32 @@ from __future__ import annotations
 import csv
 import json
 import logging
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..pinhole import PinholeCamera
-from .cameras import CameraError, FrameTransform
 from ..dataset import Dataset, assign_splits, finish_dataset, load_dataset
 from ..io import atomic_write_text, sha256_file
 from ..options import option
+from ..pinhole import PinholeCamera
 from ..segment import SegmentConfig
 from ..urdf import RobotModel
+from .cameras import CameraError, FrameTransform
 
-__all__ = ["JOINT_LOG_HEADER", "JointLog", "read_joint_log", "joint_log_text", "read_frame_times", "IngestConfig",
-           "still_frames", "ingest_video", "record_session", "RecordedSession"]
+__all__ = [
+    "JOINT_LOG_HEADER",
+    "JointLog",
+    "read_joint_log",
+    "joint_log_text",
+    "read_frame_times",
+    "IngestConfig",
+    "still_frames",
+    "ingest_video",
+    "record_session",
+    "RecordedSession",
+]
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +104,9 @@ def read_joint_log(path: str | Path) -> JointLog:
 
 def joint_log_text(time_s, angles_deg) -> str:
     lines = [",".join(JOINT_LOG_HEADER)]
-    lines += [f"{t:.6f}," + ",".join(f"{x:.4f}" for x in q) for t, q in zip(time_s, np.asarray(angles_deg).reshape(-1, 4), strict=True)]
+    lines += [
+        f"{t:.6f}," + ",".join(f"{x:.4f}" for x in q) for t, q in zip(time_s, np.asarray(angles_deg).reshape(-1, 4), strict=True)
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -160,7 +172,7 @@ def still_frames(frame_times_s: np.ndarray, joints: JointLog, cfg: IngestConfig)
     ends_lo, ends_hi = joints.at(t - w), joints.at(t + w)
     motion = np.zeros(len(t))
     for i in np.flatnonzero(aligned):
-        q = np.vstack([ends_lo[i], joints.angles_deg[lo[i]:hi[i]], ends_hi[i]])
+        q = np.vstack([ends_lo[i], joints.angles_deg[lo[i] : hi[i]], ends_hi[i]])
         motion[i] = (q.max(axis=0) - q.min(axis=0)).max()
     still = aligned & (motion <= cfg.tol_deg)
     # still periods: runs of consecutive still frames at one pose
@@ -181,8 +193,15 @@ def still_frames(frame_times_s: np.ndarray, joints: JointLog, cfg: IngestConfig)
         k = min(cfg.per_still, len(members))
         keep += list(members[np.round((np.arange(k) + 0.5) * len(members) / k - 0.5).astype(int)])
     keep = np.array(sorted(keep), dtype=int)
-    stats = {"frames": int(len(t)), "unaligned": int((~aligned).sum()), "moving": int((aligned & ~still).sum()),
-             "still": int(still.sum()), "still_periods": int(current + 1), "kept": int(len(keep)), "window_s": w}
+    stats = {
+        "frames": int(len(t)),
+        "unaligned": int((~aligned).sum()),
+        "moving": int((aligned & ~still).sum()),
+        "still": int(still.sum()),
+        "still_periods": int(current + 1),
+        "kept": int(len(keep)),
+        "window_s": w,
+    }
     return keep, period_id[keep], stats
 
 
@@ -231,9 +250,18 @@ def ingest_video(
     if not video.exists():
         raise FileNotFoundError(f"{video}: no such video")
     joints = read_joint_log(joint_log)
-    source = {"kind": "video", "video": video.name, "video_sha256": sha256_file(video), "joint_log": joint_log.name,
-              "joint_log_sha256": sha256_file(joint_log), "frame_times_sha256": sha256_file(frame_times) if frame_times else None,
-              "fps": fps, "start_s": start_s, "frame_transform": transform.to_dict(), "ingest": cfg.to_dict()}
+    source = {
+        "kind": "video",
+        "video": video.name,
+        "video_sha256": sha256_file(video),
+        "joint_log": joint_log.name,
+        "joint_log_sha256": sha256_file(joint_log),
+        "frame_times_sha256": sha256_file(frame_times) if frame_times else None,
+        "fps": fps,
+        "start_s": start_s,
+        "frame_transform": transform.to_dict(),
+        "ingest": cfg.to_dict(),
+    }
     source = json.loads(json.dumps(source))  # as the manifest will hold it (tuples become lists)
     if (out / "manifest.json").exists():
         ds = load_dataset(out)
@@ -253,8 +281,10 @@ def ingest_video(
     for i, frame in enumerate(frames):  # one pass; with frame times only the kept frames stay in memory
         n_frames += 1
         if (frame.shape[1], frame.shape[0]) != (camera.width, camera.height):
-            raise ValueError(f"{video}: frame {i} is {frame.shape[1]}x{frame.shape[0]} after the transform, "
-                             f"the camera model is {camera.width}x{camera.height}")
+            raise ValueError(
+                f"{video}: frame {i} is {frame.shape[1]}x{frame.shape[0]} after the transform, "
+                f"the camera model is {camera.width}x{camera.height}"
+            )
         if keep_set is None or i in keep_set:
             rgb_by_index[i] = frame
     if times is None:
@@ -275,10 +305,18 @@ def ingest_video(
         "collisions_cmd_deg": np.zeros((0, 4)),
         "split": assign_splits(n, cfg.test_fraction, cfg.val_fraction, cfg.seed + 1),
     }
-    manifest = {"camera": camera.to_dict(), "scene": source,
-                "collection": {"config": {"source": "video"}, "n_commands": stats["still_periods"], "n_collisions": 0,
-                               "grid_size": None, "ingest_stats": stats},
-                "splits_seed": cfg.seed + 1}
+    manifest = {
+        "camera": camera.to_dict(),
+        "scene": source,
+        "collection": {
+            "config": {"source": "video"},
+            "n_commands": stats["still_periods"],
+            "n_collisions": 0,
+            "grid_size": None,
+            "ingest_stats": stats,
+        },
+        "splits_seed": cfg.seed + 1,
+    }
     return finish_dataset(out, manifest, robot, arrays, cfg.segmentation)
 
 
@@ -291,8 +329,16 @@ class RecordedSession:
     commands: int
 
 
-def record_session(backend, commands_deg, out_dir: str | Path, fps: float = 15.0, hold_s: float = 0.4, timeout_s: float = 1.0,
-                   tol_deg: float = 0.5, progress: bool = True) -> RecordedSession:
+def record_session(
+    backend,
+    commands_deg,
+    out_dir: str | Path,
+    fps: float = 15.0,
+    hold_s: float = 0.4,
+    timeout_s: float = 1.0,
+    tol_deg: float = 0.5,
+    progress: bool = True,
+) -> RecordedSession:
     """Babble through ``commands_deg`` (K, 4) while filming at ``fps``; write video.avi, frames.csv, joints.csv.
 
     Each command is held ``hold_s`` after every joint is within ``tol_deg`` of it, or given up after
