@@ -62,7 +62,12 @@ def _configs():
             continue
         mod = importlib.import_module(_name(path))
         for name, obj in vars(mod).items():
-            if isinstance(obj, type) and dataclasses.is_dataclass(obj) and name.endswith("Config") and obj.__module__ == mod.__name__:
+            if (
+                isinstance(obj, type)
+                and dataclasses.is_dataclass(obj)
+                and name.endswith("Config")
+                and obj.__module__ == mod.__name__
+            ):
                 yield obj
 
 
@@ -91,7 +96,9 @@ def test_the_readme_package_table_matches_the_tree():
         else:
             listed.update(re.findall(r"`([a-z_]+)`", first))
     tree = {_name(p).removeprefix("ffksm_lite.") for p in MODULES} - {"ffksm_lite", "__main__", "rig"}
-    assert listed == tree, f"in the tree, not the README: {sorted(tree - listed)}; in the README, not the tree: {sorted(listed - tree)}"
+    assert listed == tree, (
+        f"in the tree, not the README: {sorted(tree - listed)}; in the README, not the tree: {sorted(listed - tree)}"
+    )
 
 
 def test_the_command_line_is_made_from_the_configs():
