@@ -12,18 +12,17 @@ set, 0.52 x NN required, 0.45 x NN and 0.0046 targets). Writes benchmarks/result
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+from ffksm_lite.machine import repository_root  # noqa: E402
 
 
 def main() -> None:
-    m = json.loads((ROOT / "data" / "checkpoints" / "arm2_body" / "metrics.json").read_text())
+    m = json.loads((repository_root() / "data" / "checkpoints" / "arm2_body" / "metrics.json").read_text())
     h = m["history"]
     nn = m["mse"]["NN"]["mean"]
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
@@ -46,7 +45,7 @@ def main() -> None:
     )
     ax.legend(fontsize=7)
     fig.tight_layout()
-    out = ROOT / "benchmarks" / "results" / "learning_curve_arm2.png"
+    out = repository_root() / "benchmarks" / "results" / "learning_curve_arm2.png"
     fig.savefig(out, dpi=120)
     print(out)
 

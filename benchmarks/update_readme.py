@@ -14,7 +14,8 @@ import json
 from pathlib import Path
 
 from ffksm_lite.io import atomic_write_text
-from ffksm_lite.results import ROOT, table
+from ffksm_lite.machine import repository_root
+from ffksm_lite.results import table
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 TIMES_BEGIN, TIMES_END = "<!-- times:begin -->", "<!-- times:end -->"
@@ -48,11 +49,11 @@ def main() -> None:
         "--run",
         type=Path,
         nargs="+",
-        default=[ROOT / "runs" / "book"],
+        default=[repository_root() / "runs" / "book"],
         help="run folders; each chapter's metrics come from the first that has them",
     )
     args = ap.parse_args()
-    readme = ROOT / "README.md"
+    readme = repository_root() / "README.md"
     body = table(args.run)
     text = _replace(readme.read_text(), BEGIN, END, body)
     text = _replace(text, TIMES_BEGIN, TIMES_END, times_table(Path(args.run[0])))

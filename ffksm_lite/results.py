@@ -22,10 +22,10 @@ from pathlib import Path
 
 from .claims import claim
 from .machine import modules_changed, repository_root
+from .shipped import ShippedMetrics
 
 __all__ = ["Row", "rows", "table", "HEADER"]
 
-ROOT = repository_root()
 HEADER = ("claim", "paper (source)", "bars", "this book", "floor held?", "target met?", "scale", "machine, date", "source")
 
 
@@ -104,13 +104,14 @@ def _load(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def rows(run: Path | list[Path], root: Path = ROOT) -> list[list[str]]:
+def rows(run: Path | list[Path], root: Path | None = None) -> list[list[str]]:
     """Every row's cells, in the table's column order (:data:`HEADER`); a chapter's metrics come
     from the first of the run folders ``run`` that has them."""
     return [r.cells() for r in all_rows(run, root)]
 
 
-def all_rows(run: Path | list[Path], root: Path = ROOT) -> list[Row]:
+def all_rows(run: Path | list[Path], root: Path | None = None) -> list[Row]:
+    root = root or repository_root()
     runs = [Path(r) for r in run] if isinstance(run, list) else [Path(run)]
     return [
         *chapter_rows(runs, ("01", "02"), root),
@@ -138,8 +139,9 @@ def _fmt(value: float | None) -> str:
     return f"{value:.4g}" if abs(value) < 1000 else f"{value:.0f}"
 
 
-def chapter_rows(runs: list[Path], prefixes: tuple[str, ...], root: Path = ROOT) -> list[Row]:
+def chapter_rows(runs: list[Path], prefixes: tuple[str, ...], root: Path | None = None) -> list[Row]:
     """One row per claim a chapter checked (its metrics' ``claims``), in the order it checked them."""
+    root = root or repository_root()
     out = []
     for rec in _chapter_records(runs, prefixes):
         where = f"{rec['machine']['cpu']}, {rec['date_utc'][:10]}"
@@ -161,86 +163,74 @@ def chapter_rows(runs: list[Path], prefixes: tuple[str, ...], root: Path = ROOT)
     return out
 
 
-def shipped_rows(root: Path = ROOT) -> list[Row]:
-    """Rows from the shipped checkpoints' metrics.json (``python -m ffksm_lite ship NAME [--rescore]``)."""
+def shipped_rows(root: Path | None = None) -> list[Row]:
+    """Rows from the shipped checkpoints' metrics.json (``python -m ffksm_lite ship NAME [--rescore]``),
+    read into fields (:class:`~ffksm_lite.shipped.ShippedMetrics`): a missing entry fails here, naming it."""
+    root = root or repository_root()
     out = []
     for name in ("arm2_body", "arm1_body", "arm2_ee"):
-        m = _load(root / "data" / "checkpoints" / name / "metrics.json")
-        if not m or "scored" not in m:
+        path = root / "data" / "checkpoints" / name / "metrics.json"
+        if not path.exists():
             continue
-        r, mse, scored = m["recipe"], m["mse"], m["scored"]
+        m = ShippedMetrics.read(path)
+        if m.scored is None:
+            continue
+        r, mse, scored, ov = m.recipe, m.mse, m.scored, m.overlap
         where, src = f"{scored['machine']['cpu']}, {scored['date_utc'][:10]}", f"data/checkpoints/{name}/metrics.json"
         stale = _stale(scored.get("code"), root)
-        ov = m["test_set"]["overlap"]
-        trained = (
-            f"trained on {int(round(r['train_samples'] * 5 / 6 * 0.8))} images, {r['steps']} steps in "
-            f"{m['train_minutes']:.0f} min"
-        )
+        trained = f"trained on {int(round(r.train_samples * 5 / 6 * 0.8))} images, {r.steps} steps in {m.train_minutes:.0f} min"
         fresh = (
-            f"{mse['OM']['n']} off-grid poses (nearest training pose {ov['min_deg']:.1f} deg at least, median "
-            f"{ov['median_deg']:.1f} deg); {trained}"
+            f"{mse.OM.n} off-grid poses (nearest training pose {ov.min_deg:.1f} deg at least, median "
+            f"{ov.median_deg:.1f} deg); {trained}"
         )
 
         def row(cid, text, value, scale=fresh, label=name, values=None, where=where, src=src, stale=stale):
             out.append(Row(cid, text, values or {cid: value}, scale, where, src, label, stale))
 
-        row("test_overlap", f"{ov['within_tol']} of {ov['n_test']}", ov["within_tol"])
-        if r["target"] == "body":
-            ex = mse["exact"]
+        row("test_overlap", f"{ov.within_tol} of {ov.n_test}", ov.within_tol)
+        if r.target == "body":
+            ex = mse.exact
             own = "" if name == "arm2_body" else "_other_arm"  # the paper's 0.0046 is Arm 2's
             row(
                 "om_mse_exact" + own,
-                f"{ex['OM']['mean']:.5f} +- {ex['OM']['sd']:.4f} ({ex['OM_over_NN']:.2f} x NN {ex['NN']['mean']:.4f})",
-                ex["OM"]["mean"],
+                f"{ex.OM.mean:.5f} +- {ex.OM.sd:.4f} ({ex.OM_over_NN:.2f} x NN {ex.NN.mean:.4f})",
+                ex.OM.mean,
             )
-            row("om_mse" + own, f"{mse['OM']['mean']:.5f} +- {mse['OM']['sd']:.4f}", mse["OM"]["mean"])
-            row("om_over_nn", f"{mse['OM_over_NN']:.2f} (NN {mse['NN']['mean']:.4f})", mse["OM_over_NN"])
-            row("om_over_nn_exact", f"{ex['OM_over_NN']:.2f}", ex["OM_over_NN"])
+            row("om_mse" + own, f"{mse.OM.mean:.5f} +- {mse.OM.sd:.4f}", mse.OM.mean)
+            row("om_over_nn", f"{mse.OM_over_NN:.2f} (NN {mse.NN.mean:.4f})", mse.OM_over_NN)
+            row("om_over_nn_exact", f"{ex.OM_over_NN:.2f}", ex.OM_over_NN)
             if name == "arm2_body":
                 for cid, k in (("nn_mse", "NN"), ("rs_mse", "RS"), ("black_mse", "black")):
-                    row(cid, f"{mse[k]['mean']:.4f} +- {mse[k]['sd']:.4f} (exact masks {ex[k]['mean']:.4f})", mse[k]["mean"])
-            row("silhouette_iou", f"{mse['OM_iou']['mean']:.3f} (exact masks {ex['OM_iou']['mean']:.3f})", mse["OM_iou"]["mean"])
-            ps = m.get("mse_paper_split")
+                    seg, exact = getattr(mse, k), getattr(ex, k)
+                    row(cid, f"{seg.mean:.4f} +- {seg.sd:.4f} (exact masks {exact.mean:.4f})", seg.mean)
+            row("silhouette_iou", f"{mse.OM_iou.mean:.3f} (exact masks {ex.OM_iou.mean:.3f})", mse.OM_iou.mean)
+            ps = m.mse_paper_split
             if ps:
-                split = f"the paper's protocol: {ps['OM']['n']} test-split poses of the training run; {trained}"
+                split = f"the paper's protocol: {ps.OM.n} test-split poses of the training run; {trained}"
+                label = f"{name}, paper's split"
                 row(
                     "om_mse" + own,
-                    f"{ps['OM']['mean']:.5f} +- {ps['OM']['sd']:.4f} (exact masks {ps['exact']['OM']['mean']:.5f})",
-                    ps["OM"]["mean"],
+                    f"{ps.OM.mean:.5f} +- {ps.OM.sd:.4f} (exact masks {ps.exact.OM.mean:.5f})",
+                    ps.OM.mean,
                     split,
-                    f"{name}, paper's split",
+                    label,
                 )
-                row(
-                    "om_over_nn",
-                    f"{ps['OM_over_NN']:.2f} (NN {ps['NN']['mean']:.4f})",
-                    ps["OM_over_NN"],
-                    split,
-                    f"{name}, paper's split",
-                )
+                row("om_over_nn", f"{ps.OM_over_NN:.2f} (NN {ps.NN.mean:.4f})", ps.OM_over_NN, split, label)
         else:
-            row(
-                "ee_mse",
-                f"{mse['OM']['mean']:.5f} (NN {mse['NN']['mean']:.5f}; exact masks {mse['exact']['OM']['mean']:.5f})",
-                mse["OM"]["mean"],
-            )
-        d3 = m["3d"]
+            row("ee_mse", f"{mse.OM.mean:.5f} (NN {mse.NN.mean:.5f}; exact masks {mse.exact.OM.mean:.5f})", mse.OM.mean)
+        d3 = m.body_3d
         row(
-            "voxel_iou" if r["target"] == "body" else "voxel_iou_ee",
-            f"{d3['voxel_iou']['mean']:.3f} +- {d3['voxel_iou']['sd']:.3f}; Chamfer median {d3['chamfer_mm']['median']:.1f} mm",
-            d3["voxel_iou"]["mean"],
-            f"{d3['voxel_iou']['n']} off-grid poses, threshold {d3['threshold']:g} (chosen on validation)",
+            "voxel_iou" if r.target == "body" else "voxel_iou_ee",
+            f"{d3.voxel_iou.mean:.3f} +- {d3.voxel_iou.sd:.3f}; Chamfer median {d3.chamfer_median_mm:.1f} mm",
+            d3.voxel_iou.mean,
+            f"{d3.voxel_iou.n} off-grid poses, threshold {d3.threshold:g} (chosen on validation)",
         )
-        e = m.get("ee_error_mm")
-        if e and e["median"] is not None:
-            row("ee_error_median_mm", f"{e['median']:.1f} mm", e["median"], f"{e['n']} off-grid poses")
-            row("ee_error_p90_mm", f"{e['p90']:.1f} mm", e["p90"], f"{e['n']} off-grid poses")
+        e = m.ee_error_mm
+        if e and e.median is not None:
+            row("ee_error_median_mm", f"{e.median:.1f} mm", e.median, f"{e.n} off-grid poses")
+            row("ee_error_p90_mm", f"{e.p90:.1f} mm", e.p90, f"{e.n} off-grid poses")
         if name == "arm2_body":
-            row(
-                "model_size_kb",
-                f"{m['size_bytes'] / 1000:.0f} KB ({m['n_parameters']} float32 parameters)",
-                m["size_bytes"] / 1000,
-                "",
-            )
+            row("model_size_kb", f"{m.size_bytes / 1000:.0f} KB ({m.n_parameters} float32 parameters)", m.size_bytes / 1000, "")
     return out
 
 
@@ -248,9 +238,10 @@ def _bench_where(b: dict) -> str:
     return f"{b['machine']['cpu']} ({b['machine']['cores']} cores, {b.get('torch_threads', '?')} threads), {b['date_utc'][:10]}"
 
 
-def benchmark_rows(root: Path = ROOT) -> list[Row]:
+def benchmark_rows(root: Path | None = None) -> list[Row]:
     """The volume query (one row per variant: its time and its disagreement with the plain query),
     the collision test and the viewer."""
+    root = root or repository_root()
     out = []
     res = root / "benchmarks" / "results"
     vq = _load(res / "volume_query.json")
@@ -306,7 +297,8 @@ def benchmark_rows(root: Path = ROOT) -> list[Row]:
     return out
 
 
-def collect_speed_rows(root: Path = ROOT) -> list[Row]:
+def collect_speed_rows(root: Path | None = None) -> list[Row]:
+    root = root or repository_root()
     b = _load(root / "benchmarks" / "results" / "collect_speed.json")
     if not b:
         return []
@@ -331,7 +323,7 @@ def _status(met) -> str:
     return "yes" if met else "**no**"
 
 
-def table(run, root: Path = ROOT) -> str:
+def table(run, root: Path | None = None) -> str:
     """The rows as a Markdown table."""
     lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     lines += ["| " + " | ".join(r) + " |" for r in rows(run, root)]

@@ -37,6 +37,9 @@ from .io import atomic_write_json, read_json
 from .machine import repository_root
 
 __all__ = [
+    "ShippedMetrics",
+    "Scores",
+    "Stat",
     "Recipe",
     "RECIPES",
     "ship",
@@ -90,6 +93,120 @@ RECIPES = {
         Recipe("arm1_body", "arm1", "body", 12000, 0, 12000, 500, 7),
     )
 }
+
+
+# --- the metrics.json of a shipped checkpoint, read into fields ----------------------------------
+@dataclass(frozen=True)
+class Stat:
+    """Mean, standard deviation and count of a per-image figure."""
+
+    mean: float | None
+    sd: float | None
+    n: int
+
+
+@dataclass(frozen=True)
+class Scores:
+    """The per-pixel MSE of the model (OM) and of the baselines on one test set, against one truth."""
+
+    OM: Stat
+    NN: Stat
+    RS: Stat
+    black: Stat
+    OM_iou: Stat
+    OM_over_NN: float
+    exact: Scores | None = None  # the same against the simulator's exact masks
+
+
+@dataclass(frozen=True)
+class Overlap:
+    """How far the test poses lie from the training poses (largest joint difference, degrees)."""
+
+    n_test: int
+    within_tol: int
+    min_deg: float
+    median_deg: float
+
+
+@dataclass(frozen=True)
+class Body3D:
+    """The 3D body against the true one on test poses: voxel IoU and Chamfer distance."""
+
+    threshold: float
+    voxel_iou: Stat
+    chamfer_median_mm: float
+
+
+@dataclass(frozen=True)
+class EndEffectorErrors:
+    """The end-effector estimate against forward kinematics on test poses, mm."""
+
+    median: float | None
+    p90: float | None
+    n: int
+
+
+@dataclass(frozen=True)
+class ShippedMetrics:
+    """A shipped checkpoint's ``metrics.json`` as fields (what the results table reads), checked on
+    reading: a missing entry is one error naming the file and the entry."""
+
+    name: str
+    recipe: Recipe
+    mse: Scores
+    mse_paper_split: Scores | None
+    overlap: Overlap
+    body_3d: Body3D
+    ee_error_mm: EndEffectorErrors | None
+    train_minutes: float
+    size_bytes: int
+    n_parameters: int
+    occupancy_threshold: float
+    scored: dict | None  # provenance of the scoring (code, machine, date); None before the book re-scored it
+
+    @classmethod
+    def from_dict(cls, m: dict, source: str = "metrics.json") -> ShippedMetrics:
+        def need(d: dict, *path: str, at: tuple[str, ...] = ()):
+            for i, k in enumerate(path):
+                if not isinstance(d, dict) or k not in d:
+                    raise ValueError(f"{source}: lacks the entry {'.'.join(at + path[: i + 1])}")
+                d = d[k]
+            return d
+
+        def stat(d: dict, key: str, at: tuple[str, ...]) -> Stat:
+            s = need(d, key, at=at)
+            return Stat(need(s, "mean", at=(*at, key)), s.get("sd"), need(s, "n", at=(*at, key)))
+
+        def scores(d: dict, at: tuple[str, ...], with_exact: bool = True) -> Scores:
+            exact = scores(d["exact"], (*at, "exact"), False) if with_exact and "exact" in d else None
+            stats = (stat(d, k, at) for k in ("OM", "NN", "RS", "black", "OM_iou"))
+            return Scores(*stats, need(d, "OM_over_NN", at=at), exact)
+
+        ov = need(m, "test_set", "overlap")
+        d3 = need(m, "3d")
+        ee = m.get("ee_error_mm")
+        return cls(
+            name=need(m, "recipe", "name"),
+            recipe=Recipe(**need(m, "recipe")),
+            mse=scores(need(m, "mse"), ("mse",)),
+            mse_paper_split=scores(m["mse_paper_split"], ("mse_paper_split",)) if "mse_paper_split" in m else None,
+            overlap=Overlap(
+                *(need(ov, k, at=("test_set", "overlap")) for k in ("n_test", "within_tol", "min_deg", "median_deg"))
+            ),
+            body_3d=Body3D(
+                need(d3, "threshold", at=("3d",)), stat(d3, "voxel_iou", ("3d",)), need(d3, "chamfer_mm", "median", at=("3d",))
+            ),
+            ee_error_mm=EndEffectorErrors(ee.get("median"), ee.get("p90"), need(ee, "n", at=("ee_error_mm",))) if ee else None,
+            train_minutes=need(m, "train_minutes"),
+            size_bytes=need(m, "size_bytes"),
+            n_parameters=need(m, "n_parameters"),
+            occupancy_threshold=need(m, "occupancy_threshold", "chosen"),
+            scored=m.get("scored"),
+        )
+
+    @classmethod
+    def read(cls, path: str | Path) -> ShippedMetrics:
+        return cls.from_dict(read_json(path), str(path))
 
 
 def data_dir() -> Path:
@@ -315,6 +432,7 @@ def score_shipped(name: str, root: str | Path | None = None, cache: str | Path =
             "note": "trained before the book recorded code and restarts; they are unknown",
         }
     atomic_write_json(folder / "config.json", {**config, "recipe": r.to_dict(), "test_set_sha256": metrics["test_set"]["sha256"]})
+    ShippedMetrics.from_dict(metrics, str(folder / "metrics.json"))  # every entry the results table reads is there
     atomic_write_json(folder / "metrics.json", metrics)
     log.info(
         "%s: off-grid test MSE %.5f (NN %.5f) segmented, %.5f exact; written to %s",

@@ -71,3 +71,17 @@ def test_shipped_end_effector_model_finds_the_end_effector(fresh_sets):
     ds = fresh_sets["arm2"]
     err = end_effector_errors_mm(sm, ds, np.arange(20), recorded["occupancy_threshold"]["chosen"])
     assert np.median(err) <= recorded["ee_error_mm"]["p90"], f"median {np.median(err):.1f} mm on fresh poses"
+
+
+def test_shipped_metrics_read_into_fields_and_a_missing_entry_is_named(tmp_path):
+    import json
+
+    from ffksm_lite.shipped import ShippedMetrics, shipped_dir
+
+    m = ShippedMetrics.read(shipped_dir() / "arm2_body" / "metrics.json")
+    assert m.recipe.name == "arm2_body" and m.mse.exact is not None and 0 < m.mse.exact.OM.mean < m.mse.exact.NN.mean
+    assert m.overlap.within_tol == 0 and m.body_3d.voxel_iou.n > 0
+    raw = json.loads((shipped_dir() / "arm2_body" / "metrics.json").read_text())
+    del raw["mse"]["exact"]["NN"]
+    with pytest.raises(ValueError, match=r"metrics\.json: lacks the entry mse\.exact\.NN"):
+        ShippedMetrics.from_dict(raw, "metrics.json")
