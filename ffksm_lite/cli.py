@@ -537,26 +537,26 @@ def _cmd_evaluate(args) -> int:
 
 
 def _cmd_ship(args) -> int:
-    from .shipped import score_shipped, ship
+    from dataclasses import asdict
+
+    from .experiments import score_shipped, ship
 
     if args.rescore:
         m = score_shipped(args.name, args.out, args.cache, progress=not args.no_progress)
     else:
         m = ship(args.name, args.out, args.cache, args.runs, progress=not args.no_progress)
-    print(
-        json.dumps(
-            {
-                "name": args.name,
-                "OM": m["mse"]["OM"],
-                "NN": m["mse"]["NN"],
-                "OM_over_NN": m["mse"]["OM_over_NN"],
-                "exact": {k: m["mse"]["exact"][k] for k in ("OM", "NN", "OM_over_NN")} if "exact" in m["mse"] else None,
-                "overlap": m["test_set"]["overlap"],
-                "3d": m["3d"],
-                "ee_error_mm": m.get("ee_error_mm"),
-            }
-        )
-    )
+    ex = m.mse.exact
+    summary = {
+        "name": m.name,
+        "OM": asdict(m.mse.OM),
+        "NN": asdict(m.mse.NN),
+        "OM_over_NN": m.mse.OM_over_NN,
+        "exact": {"OM": asdict(ex.OM), "NN": asdict(ex.NN), "OM_over_NN": ex.OM_over_NN} if ex else None,
+        "overlap": asdict(m.overlap),
+        "3d": asdict(m.body_3d),
+        "ee_error_mm": asdict(m.ee_error_mm) if m.ee_error_mm else None,
+    }
+    print(json.dumps(summary))
     return 0
 
 

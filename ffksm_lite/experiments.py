@@ -1,6 +1,7 @@
-"""The book's experiments (chapters 6, 7 and 8): each sets up the simulator and the shipped
-self-models, runs its chapter's protocol on the algorithms of :mod:`ffksm_lite.ik`,
-:mod:`ffksm_lite.plan` and :mod:`ffksm_lite.damage`, and returns a typed result.
+"""The book's experiments: making and scoring the shipped self-models (``ship``, chapter 5's
+models) and the experiments of chapters 6, 7 and 8. Each sets up the simulator and the models,
+runs its protocol on the package's algorithms (:mod:`ffksm_lite.train`, :mod:`ffksm_lite.evaluate`,
+:mod:`ffksm_lite.ik`, :mod:`ffksm_lite.plan`, :mod:`ffksm_lite.damage`), and returns a typed result.
 
 The algorithms stay in those modules (IK, RRT and the collision test, detection scores); what
 lives here is the protocol around them: which models, which robot, which problems, what is
@@ -8,11 +9,12 @@ measured against the truth. Each result is a dataclass with the figures as field
 ``to_dict()`` for the JSON a chapter or ``python -m ffksm_lite ik | plan | damage`` writes, so a
 chapter reads ``result.true_error_mm.median``, not nested keys that only fail during a book run.
 
-Explained in chapters 6, 7 and 8 (``notebooks/06_ik_spiral``, ``07_rrt_planning``, ``08_damage_recovery``).
+Explained in chapters 5 to 8 (``notebooks/05_morphology_and_evaluation`` to ``08_damage_recovery``).
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -22,13 +24,15 @@ from tqdm.auto import tqdm
 
 from .collect import CollectConfig, collect_in_sim
 from .damage import DetectionResult, detect, divergence, frame_scores, roc_auc
+from .evaluate import choose_occupancy_threshold, end_effector_errors_mm, evaluate_3d, evaluate_model
 from .ik import SPIRAL_OFFSET_M, IKConfig, execute_trajectory, solve_trajectory, spiral_world
-from .io import read_json
+from .io import atomic_write_json, read_json, sha256_file
+from .machine import provenance
 from .plan import CollisionChecker, PlannerConfig, load_scene, path_length_deg, plan_rrt, verify_on_robot
 from .query import EndEffectorConfig, EndEffectorModel
 from .robots import load_robot
 from .selfmodel import require_same_setup
-from .shipped import load_shipped, shipped_dir
+from .shipped import Recipe, ShippedMetrics, export_model, load_shipped, recipe, shipped_dir, write_train_poses
 from .sim import SimBackend
 from .train import TrainConfig, load_checkpoint, train
 
@@ -46,6 +50,9 @@ __all__ = [
     "damage_experiment",
     "load_json_history",
 ]
+
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -81,6 +88,162 @@ def _plain(value):
 
 def _to_dict(result, arrays: tuple[str, ...]) -> dict:
     return {f: _plain(getattr(result, f)) for f in result.__dataclass_fields__ if f not in arrays}
+
+
+# --- the shipped self-models (chapter 5) ------------------------------------------------------
+def _dataset(robot: str, n: int, seed: int, cache: Path, progress: bool, schedule: str = "grid"):
+    """A simulated dataset (collected and segmented on first use, two simulator processes)."""
+    if schedule == "grid":
+        out = cache / (f"{robot}_paper" if (n, seed) == (12000, 0) else f"{robot}_n{n}_s{seed}")
+    else:
+        out = cache / f"{robot}_{schedule}_n{n}_s{seed}"
+    cfg = CollectConfig(n_samples=n, seed=seed, workers=2, schedule=schedule)
+    return collect_in_sim(load_robot(robot), out, cfg, progress=progress)
+
+
+def ship(
+    name: str,
+    out_root: str | Path | None = None,
+    cache: str | Path = "data/cache",
+    runs: str | Path = "runs/ship",
+    progress: bool = True,
+) -> ShippedMetrics:
+    """Make the shipped checkpoint ``name`` from its recipe (resumes an interrupted run); returns its metrics."""
+    r = recipe(name)
+    out_root, cache, runs = Path(out_root) if out_root else shipped_dir(), Path(cache), Path(runs)
+    ds = _dataset(r.robot, r.train_samples, r.train_seed, cache, progress)
+    init = out_root / r.init_from / "model.pt" if r.init_from else None
+    if init is not None and not init.exists():
+        raise FileNotFoundError(
+            f"{init}: {name} fine-tunes the shipped {r.init_from}; run `python -m ffksm_lite ship {r.init_from}` first"
+        )
+    run_dir = runs / name
+    train(ds, run_dir, r.train_config(), init_from=init, progress=progress)
+    run_metrics = read_json(run_dir / "metrics.json")
+    history = run_metrics["history"]
+    sm = load_checkpoint(run_dir)
+    threshold, by_threshold, val = _choose_threshold(sm, ds, r)
+    trained = {
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **provenance(),
+        "restarts": run_metrics.get("restarts"),
+        "init_from": {"shipped": r.init_from, "model_sha256": sha256_file(init)} if init else None,
+    }
+    metrics = {
+        "recipe": r.to_dict(),
+        "train_minutes": history[-1]["train_s"] / 60,
+        "train_wall_minutes": history[-1]["wall_s"] / 60,
+        "history": history,
+        "n_parameters": sm.model.n_parameters(),
+        "size_bytes": sm.model.size_bytes(),
+        "trained": trained,
+        "occupancy_threshold": {"chosen": threshold, "val_voxel_iou": by_threshold, "val_poses": len(val)},
+    }
+    folder = out_root / name
+    folder.mkdir(parents=True, exist_ok=True)
+    export_model(sm, folder / "model.pt", {"occupancy_threshold": threshold, "target": r.target, "robot": r.robot})
+    train_meta = read_json(run_dir / "config.json")
+    atomic_write_json(
+        folder / "config.json",
+        {
+            "recipe": r.to_dict(),
+            "command": r.command,
+            "train": train_meta,
+            "dataset_manifest_sha256": ds.manifest["files"]["arrays.npz"],
+        },
+    )
+    atomic_write_json(folder / "metrics.json", metrics)
+    return score_shipped(name, out_root, cache, progress)
+
+
+def _choose_threshold(sm, ds, r: Recipe) -> tuple[float, dict, np.ndarray]:
+    """The occupancy threshold with the best voxel IoU on 10 validation poses of the training set."""
+    links = ds.robot.moving_links if r.target == "body" else (ds.robot.ee_link,)
+    val = ds.indices("val")[:10]
+    threshold, by_threshold = choose_occupancy_threshold(sm, ds, val, links=links)
+    return threshold, by_threshold, val
+
+
+def score_shipped(
+    name: str, root: str | Path | None = None, cache: str | Path = "data/cache", progress: bool = True
+) -> ShippedMetrics:
+    """Score the shipped checkpoint ``name`` on its recipe's off-grid test set and on the paper's
+    split; rewrites its metrics.json (what training recorded is kept) and returns it, read into fields.
+
+    The occupancy threshold is the one shipped with the model (chosen on validation poses).
+    """
+    r = recipe(name)
+    folder = (Path(root) if root else shipped_dir()) / name
+    cache = Path(cache)
+    sm, old = load_shipped(name, folder.parent)
+    threshold = float(old["occupancy_threshold"]["chosen"])
+    ds = _dataset(r.robot, r.train_samples, r.train_seed, cache, progress)
+    config = read_json(folder / "config.json")
+    if config.get("dataset_manifest_sha256") != ds.manifest["files"]["arrays.npz"]:
+        raise ValueError(
+            f"{ds.path}: not the dataset {name} was trained on (its arrays' hash differs from config.json's); "
+            "its baselines and overlap would be measured against other poses"
+        )
+    test = _dataset(r.robot, r.test_samples, r.test_seed, cache, progress, schedule=r.test_schedule)
+    write_train_poses(folder, ds)
+
+    t0 = time.perf_counter()
+    ev = evaluate_model(sm, ds, test, r.target, split=None)
+    paper = evaluate_model(sm, ds, ds, r.target, split="test")
+    all_test = np.arange(len(test))
+    links = ds.robot.moving_links if r.target == "body" else (ds.robot.ee_link,)
+    metrics = {
+        k: v
+        for k, v in old.items()
+        if k not in ("test_set", "mse", "mse_paper_split", "3d", "ee_error_mm", "eval_minutes", "machine", "date_utc", "scored")
+    }
+    metrics["recipe"] = r.to_dict()
+    metrics["test_set"] = {
+        "path": str(test.path),
+        "samples": len(test),
+        "seed": r.test_seed,
+        "schedule": r.test_schedule,
+        "sha256": test.manifest["files"]["arrays.npz"],
+        "overlap": ev.overlap,
+    }
+    metrics["mse"] = ev.summary()
+    metrics["mse_paper_split"] = {
+        "protocol": "the test split of the training run (a random split of one babbling run, the paper's)",
+        **paper.summary(),
+    }
+    metrics["3d"] = evaluate_3d(sm, test, all_test[: r.poses_3d], threshold, links).summary()
+    if r.target == "ee":
+        err = end_effector_errors_mm(sm, test, all_test[: r.ee_poses], threshold)
+        ok = err[np.isfinite(err)]  # NaN: the model saw no end effector at that pose
+        stats = (
+            {"median": float(np.median(ok)), "p90": float(np.percentile(ok, 90)), "mean": float(ok.mean())}
+            if len(ok)
+            else {"median": None, "p90": None, "mean": None}
+        )
+        metrics["ee_error_mm"] = {**stats, "n": int(len(err)), "n_nothing_occupied": int(len(err) - len(ok))}
+    metrics["eval_minutes"] = (time.perf_counter() - t0) / 60
+    metrics["scored"] = {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance()}
+    if "trained" not in metrics:  # a checkpoint trained before the book recorded provenance
+        metrics["trained"] = {
+            "date_utc": old.get("date_utc"),
+            "machine": old.get("machine"),
+            "code": None,
+            "restarts": None,
+            "init_from": {"shipped": r.init_from} if r.init_from else None,
+            "note": "trained before the book recorded code and restarts; they are unknown",
+        }
+    atomic_write_json(folder / "config.json", {**config, "recipe": r.to_dict(), "test_set_sha256": metrics["test_set"]["sha256"]})
+    typed = ShippedMetrics.from_dict(metrics, str(folder / "metrics.json"))  # every entry the results table reads is there
+    atomic_write_json(folder / "metrics.json", metrics)
+    log.info(
+        "%s: off-grid test MSE %.5f (NN %.5f) segmented, %.5f exact; written to %s",
+        name,
+        metrics["mse"]["OM"]["mean"],
+        metrics["mse"]["NN"]["mean"],
+        metrics["mse"]["exact"]["OM"]["mean"],
+        folder,
+    )
+    return typed
 
 
 # --- chapter 6: the spiral ---------------------------------------------------------------------

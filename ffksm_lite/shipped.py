@@ -14,8 +14,10 @@ angles, the feedback rule, colliding commands dropped), so it shares no pose wit
 data; its distance to the training poses is recorded and a set with any pose within 0.5 degree
 is refused. Scores are given against the segmented masks (what the model learns from) and the
 simulator's exact masks. The paper's own protocol, the test split of the training run, is scored
-too (``mse_paper_split``). ``ship NAME --rescore`` repeats only the scoring of a shipped model
-(:func:`score_shipped`), keeping what its training recorded.
+too (``mse_paper_split``). ``ship NAME --rescore`` repeats only the scoring of a shipped model,
+keeping what its training recorded. Making and scoring them are experiments
+(:func:`ffksm_lite.experiments.ship`, :func:`~ffksm_lite.experiments.score_shipped`); this module
+holds the recipes, the files' formats and loading.
 
 Later chapters open them with :func:`load_shipped`, so a reader can start at any chapter without
 training; ``tests/test_shipped.py`` re-scores each on an off-grid test set generated afresh.
@@ -26,14 +28,13 @@ Explained in chapter 5 (``notebooks/05_morphology_and_evaluation``).
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .checkpoint import read_checkpoint, save_checkpoint
-from .io import atomic_write_json, read_json
+from .io import read_json
 from .machine import repository_root
 
 __all__ = [
@@ -42,8 +43,7 @@ __all__ = [
     "Stat",
     "Recipe",
     "RECIPES",
-    "ship",
-    "score_shipped",
+    "recipe",
     "load_shipped",
     "shipped_dir",
     "data_dir",
@@ -219,19 +219,6 @@ def shipped_dir() -> Path:
     return data_dir() / "checkpoints"
 
 
-def _dataset(robot: str, n: int, seed: int, cache: Path, progress: bool, schedule: str = "grid"):
-    """A simulated dataset (collected and segmented on first use, two simulator processes)."""
-    from .collect import CollectConfig, collect_in_sim
-    from .robots import load_robot
-
-    if schedule == "grid":
-        out = cache / (f"{robot}_paper" if (n, seed) == (12000, 0) else f"{robot}_n{n}_s{seed}")
-    else:
-        out = cache / f"{robot}_{schedule}_n{n}_s{seed}"
-    cfg = CollectConfig(n_samples=n, seed=seed, workers=2, schedule=schedule)
-    return collect_in_sim(load_robot(robot), out, cfg, progress=progress)
-
-
 def export_model(sm, path: Path, extra: dict) -> Path:
     """Write a self-model's weights, model config and geometry (no optimiser) atomically to ``path``."""
     state = {
@@ -287,159 +274,8 @@ def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu")
     return self_model_from_state(state, path, device), read_json(folder / name / "metrics.json")
 
 
-def ship(
-    name: str,
-    out_root: str | Path | None = None,
-    cache: str | Path = "data/cache",
-    runs: str | Path = "runs/ship",
-    progress: bool = True,
-) -> dict:
-    """Make the shipped checkpoint ``name`` from its recipe (resumes an interrupted run); returns its metrics."""
-    from .io import sha256_file
-    from .machine import provenance
-    from .train import load_checkpoint, train
-
-    r = _recipe(name)
-    out_root, cache, runs = Path(out_root) if out_root else shipped_dir(), Path(cache), Path(runs)
-    ds = _dataset(r.robot, r.train_samples, r.train_seed, cache, progress)
-    init = out_root / r.init_from / "model.pt" if r.init_from else None
-    if init is not None and not init.exists():
-        raise FileNotFoundError(
-            f"{init}: {name} fine-tunes the shipped {r.init_from}; run `python -m ffksm_lite ship {r.init_from}` first"
-        )
-    run_dir = runs / name
-    train(ds, run_dir, r.train_config(), init_from=init, progress=progress)
-    run_metrics = read_json(run_dir / "metrics.json")
-    history = run_metrics["history"]
-    sm = load_checkpoint(run_dir)
-    threshold, by_threshold, val = _choose_threshold(sm, ds, r)
-    trained = {
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        **provenance(),
-        "restarts": run_metrics.get("restarts"),
-        "init_from": {"shipped": r.init_from, "model_sha256": sha256_file(init)} if init else None,
-    }
-    metrics = {
-        "recipe": r.to_dict(),
-        "train_minutes": history[-1]["train_s"] / 60,
-        "train_wall_minutes": history[-1]["wall_s"] / 60,
-        "history": history,
-        "n_parameters": sm.model.n_parameters(),
-        "size_bytes": sm.model.size_bytes(),
-        "trained": trained,
-        "occupancy_threshold": {"chosen": threshold, "val_voxel_iou": by_threshold, "val_poses": len(val)},
-    }
-    folder = out_root / name
-    folder.mkdir(parents=True, exist_ok=True)
-    export_model(sm, folder / "model.pt", {"occupancy_threshold": threshold, "target": r.target, "robot": r.robot})
-    train_meta = read_json(run_dir / "config.json")
-    atomic_write_json(
-        folder / "config.json",
-        {
-            "recipe": r.to_dict(),
-            "command": r.command,
-            "train": train_meta,
-            "dataset_manifest_sha256": ds.manifest["files"]["arrays.npz"],
-        },
-    )
-    atomic_write_json(folder / "metrics.json", metrics)
-    return score_shipped(name, out_root, cache, progress)
-
-
-def _recipe(name: str) -> Recipe:
+def recipe(name: str) -> Recipe:
+    """The recipe of the shipped model ``name``; ValueError naming the known ones otherwise."""
     if name not in RECIPES:
         raise ValueError(f"unknown recipe {name!r}; choose one of {', '.join(RECIPES)}")
     return RECIPES[name]
-
-
-def _choose_threshold(sm, ds, r: Recipe) -> tuple[float, dict, np.ndarray]:
-    """The occupancy threshold with the best voxel IoU on 10 validation poses of the training set."""
-    from .evaluate import choose_occupancy_threshold
-
-    links = ds.robot.moving_links if r.target == "body" else (ds.robot.ee_link,)
-    val = ds.indices("val")[:10]
-    threshold, by_threshold = choose_occupancy_threshold(sm, ds, val, links=links)
-    return threshold, by_threshold, val
-
-
-def score_shipped(name: str, root: str | Path | None = None, cache: str | Path = "data/cache", progress: bool = True) -> dict:
-    """Score the shipped checkpoint ``name`` on its recipe's off-grid test set and on the paper's
-    split; rewrites its metrics.json (what training recorded is kept) and returns it.
-
-    The occupancy threshold is the one shipped with the model (chosen on validation poses).
-    """
-    from .evaluate import end_effector_errors_mm, evaluate_3d, evaluate_model
-    from .machine import provenance
-
-    r = _recipe(name)
-    folder = (Path(root) if root else shipped_dir()) / name
-    cache = Path(cache)
-    sm, old = load_shipped(name, folder.parent)
-    threshold = float(old["occupancy_threshold"]["chosen"])
-    ds = _dataset(r.robot, r.train_samples, r.train_seed, cache, progress)
-    config = read_json(folder / "config.json")
-    if config.get("dataset_manifest_sha256") != ds.manifest["files"]["arrays.npz"]:
-        raise ValueError(
-            f"{ds.path}: not the dataset {name} was trained on (its arrays' hash differs from config.json's); "
-            "its baselines and overlap would be measured against other poses"
-        )
-    test = _dataset(r.robot, r.test_samples, r.test_seed, cache, progress, schedule=r.test_schedule)
-    write_train_poses(folder, ds)
-
-    t0 = time.perf_counter()
-    ev = evaluate_model(sm, ds, test, r.target, split=None)
-    paper = evaluate_model(sm, ds, ds, r.target, split="test")
-    all_test = np.arange(len(test))
-    links = ds.robot.moving_links if r.target == "body" else (ds.robot.ee_link,)
-    metrics = {
-        k: v
-        for k, v in old.items()
-        if k not in ("test_set", "mse", "mse_paper_split", "3d", "ee_error_mm", "eval_minutes", "machine", "date_utc", "scored")
-    }
-    metrics["recipe"] = r.to_dict()
-    metrics["test_set"] = {
-        "path": str(test.path),
-        "samples": len(test),
-        "seed": r.test_seed,
-        "schedule": r.test_schedule,
-        "sha256": test.manifest["files"]["arrays.npz"],
-        "overlap": ev.overlap,
-    }
-    metrics["mse"] = ev.summary()
-    metrics["mse_paper_split"] = {
-        "protocol": "the test split of the training run (a random split of one babbling run, the paper's)",
-        **paper.summary(),
-    }
-    metrics["3d"] = evaluate_3d(sm, test, all_test[: r.poses_3d], threshold, links).summary()
-    if r.target == "ee":
-        err = end_effector_errors_mm(sm, test, all_test[: r.ee_poses], threshold)
-        ok = err[np.isfinite(err)]  # NaN: the model saw no end effector at that pose
-        stats = (
-            {"median": float(np.median(ok)), "p90": float(np.percentile(ok, 90)), "mean": float(ok.mean())}
-            if len(ok)
-            else {"median": None, "p90": None, "mean": None}
-        )
-        metrics["ee_error_mm"] = {**stats, "n": int(len(err)), "n_nothing_occupied": int(len(err) - len(ok))}
-    metrics["eval_minutes"] = (time.perf_counter() - t0) / 60
-    metrics["scored"] = {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance()}
-    if "trained" not in metrics:  # a checkpoint trained before the book recorded provenance
-        metrics["trained"] = {
-            "date_utc": old.get("date_utc"),
-            "machine": old.get("machine"),
-            "code": None,
-            "restarts": None,
-            "init_from": {"shipped": r.init_from} if r.init_from else None,
-            "note": "trained before the book recorded code and restarts; they are unknown",
-        }
-    atomic_write_json(folder / "config.json", {**config, "recipe": r.to_dict(), "test_set_sha256": metrics["test_set"]["sha256"]})
-    ShippedMetrics.from_dict(metrics, str(folder / "metrics.json"))  # every entry the results table reads is there
-    atomic_write_json(folder / "metrics.json", metrics)
-    log.info(
-        "%s: off-grid test MSE %.5f (NN %.5f) segmented, %.5f exact; written to %s",
-        name,
-        metrics["mse"]["OM"]["mean"],
-        metrics["mse"]["NN"]["mean"],
-        metrics["mse"]["exact"]["OM"]["mean"],
-        folder,
-    )
-    return metrics

@@ -84,3 +84,16 @@ def test_export_urdf(tmp_path):
 def test_python_dash_m_entry_point():
     r = subprocess.run([sys.executable, "-m", "ffksm_lite", "--version"], capture_output=True, text=True, check=True)
     assert r.stdout.startswith("ffksm_lite ")
+
+
+def test_ship_prints_the_fields_of_its_typed_metrics(monkeypatch, capsys):
+    """`ship NAME --rescore` prints what score_shipped returns (a ShippedMetrics); the scoring itself
+    takes minutes and is exercised by `python -m ffksm_lite ship NAME --rescore`, not here."""
+    from ffksm_lite import experiments
+    from ffksm_lite.shipped import ShippedMetrics, shipped_dir
+
+    metrics = ShippedMetrics.read(shipped_dir() / "arm2_ee" / "metrics.json")
+    monkeypatch.setattr(experiments, "score_shipped", lambda *a, **k: metrics)
+    assert main(["ship", "arm2_ee", "--rescore", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["name"] == "arm2_ee" and out["OM"]["mean"] == metrics.mse.OM.mean and out["ee_error_mm"]["median"] > 0
