@@ -127,7 +127,7 @@ def test_voxel_iou_and_chamfer_on_known_shapes():
 
 
 def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
-    from ffksm_lite import evaluate, shipped
+    from ffksm_lite import experiments, shipped
 
     seen = {}
 
@@ -135,7 +135,7 @@ def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
         seen["indices"] = np.asarray(indices)
         return 0.1, {0.1: 0.5}
 
-    monkeypatch.setattr(evaluate, "choose_occupancy_threshold", spy)
+    monkeypatch.setattr(experiments, "choose_occupancy_threshold", spy)
 
     class _Robot:
         moving_links, ee_link = ("a", "b"), "b"
@@ -144,7 +144,7 @@ def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
         robot = _Robot()
 
     ds = _dataset(np.zeros((30, 4)), ["train"] * 10 + ["val"] * 10 + ["test"] * 10, np.zeros((30, 2, 2), bool), cls=_WithRobot)
-    shipped._choose_threshold(None, ds, shipped.RECIPES["arm2_body"])
+    experiments._choose_threshold(None, ds, shipped.RECIPES["arm2_body"])
     assert len(seen["indices"]) and set(seen["indices"]) <= set(ds.indices("val"))
 
 
