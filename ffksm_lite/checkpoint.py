@@ -18,6 +18,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from .io import atomic_write_with
@@ -38,10 +39,10 @@ class CheckpointError(ValueError):
 def plain(obj: Any, where: str = "checkpoint") -> Any:
     """``obj`` with numpy scalars turned into Python numbers; TypeError naming the key for anything
     that is not a tensor, a number, a string, None, or a list, tuple or dict of those."""
+    if isinstance(obj, np.generic):  # before the plain types: np.float64 is a float subclass, pickled as numpy
+        return obj.item()
     if isinstance(obj, torch.Tensor) or isinstance(obj, _PLAIN):
         return obj
-    if hasattr(obj, "item") and getattr(obj, "shape", None) == ():  # a numpy scalar
-        return obj.item()
     if isinstance(obj, dict):
         out = {}
         for k, v in obj.items():

@@ -677,6 +677,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .collect import CollectionError
     from .dataset import DatasetNotFinishedError
     from .htmlbook import BookBuildError
     from .records import CorruptFileError
@@ -705,7 +706,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     try:
         return handlers[args.verb](args)
-    except (ServoBusError, CameraError) as exc:
+    except (ServoBusError, CameraError, CollectionError) as exc:
         hint = "; what was collected so far is kept, run the same command again to resume" if args.verb == "collect" else ""
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2

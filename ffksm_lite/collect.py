@@ -46,13 +46,25 @@ from .runlock import RunFolderBusyError, file_is_held, run_lock
 from .segment import SegmentConfig
 from .urdf import RobotModel
 
-__all__ = ["CollectConfig", "CollectionMismatchError", "collect", "collect_in_sim", "book_dataset", "segment_dataset"]
+__all__ = [
+    "CollectConfig",
+    "CollectionError",
+    "CollectionMismatchError",
+    "collect",
+    "collect_in_sim",
+    "book_dataset",
+    "segment_dataset",
+]
 
 log = logging.getLogger(__name__)
 
 
 class CollectionMismatchError(ValueError):
     """The output folder already holds a collection made with another configuration or robot."""
+
+
+class CollectionError(RuntimeError):
+    """A collection could not finish (its workers failed, nothing was captured); what was collected is kept."""
 
 
 @dataclass(frozen=True)
@@ -224,6 +236,14 @@ def babble_worker(
             res = move_with_feedback(backend, cmd, cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
             if res.reached:
                 cap = backend.capture()
+                if not _within_limits(cap.angles_deg, robot.limits_deg, cfg.tol_deg):
+                    # the reading taken with the frame left the limits (a servo settling, noise): a
+                    # dataset refuses such angles, so the command is dropped here, not at the end
+                    log.warning(
+                        "command %d: the angles read with the frame, %s, lie outside the limits; dropped", k, cap.angles_deg
+                    )
+                    writer.append(Record(KIND_COLLISION, k, cmd, cap.angles_deg, backend.now_s()))
+                    continue
                 gt = cap.ground_truth
                 writer.append(
                     Record(
@@ -251,6 +271,12 @@ def babble_worker(
     if n_done < quota and not (should_stop is not None and should_stop()):
         log.warning("worker %d ran out of grid after %d of %d samples", worker, n_done, quota)
     return n_done
+
+
+def _within_limits(angles_deg: np.ndarray, limits_deg: np.ndarray, tol_deg: float) -> bool:
+    """Whether every angle lies within its joint's limits widened by the capture tolerance (what a dataset accepts)."""
+    a = np.asarray(angles_deg, float)
+    return bool(np.all(a >= limits_deg[:, 0] - tol_deg) and np.all(a <= limits_deg[:, 1] + tol_deg))
 
 
 def _worker_commands(n_commands: int, block_size: int, worker: int, workers: int, start: int):
@@ -390,7 +416,7 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
     collisions = [r for r in records if r.kind == KIND_COLLISION]
     n = len(samples)
     if n == 0:
-        raise RuntimeError(f"{out}: no sample was captured (every command collided?)")
+        raise CollectionError(f"{out}: no sample was captured (every command collided?)")
     arrays = {
         "angles_deg": np.stack([r.reached_deg for r in samples]),
         "angles_cmd_deg": np.stack([r.commanded_deg for r in samples]),
@@ -552,7 +578,7 @@ def _run_sim_workers(robot, scene, out, cfg, layout, progress) -> None:
                 p.terminate()
             p.join()
     if errors:
-        raise RuntimeError(f"{out}: collection failed ({'; '.join(errors)}); what was collected is kept, run again to resume")
+        raise CollectionError(f"{out}: collection failed ({'; '.join(errors)}); what was collected is kept, run again to resume")
 
 
 def book_dataset(

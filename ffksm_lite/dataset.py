@@ -25,8 +25,10 @@ Explained in chapter 1 (``notebooks/01_data_collection``).
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import io
 import logging
+import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +39,7 @@ from . import __version__
 from .io import atomic_write_bytes, atomic_write_json, atomic_write_text, read_json, sha256_file
 from .pinhole import PinholeCamera
 from .records import CorruptFileError
+from .runlock import folder_is_held
 from .segment import SegmentConfig, segment_frames
 from .urdf import RobotModel, parse_urdf, portable_urdf
 
@@ -57,6 +60,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 FORMAT = "ffksm-dataset/1"
+PENDING = "manifest.pending.json"  # a manifest written before the file it describes (see _replace_file)
 SPLITS = {"train": 0, "val": 1, "test": 2}
 
 
@@ -158,14 +162,14 @@ def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     return buf.getvalue()
 
 
-def write_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: dict[str, np.ndarray]) -> Path:
-    """Write a finished dataset folder: robot.urdf and arrays.npz first, manifest.json last."""
+def write_dataset(
+    path: str | Path, manifest: dict, robot: RobotModel, arrays: dict[str, np.ndarray], segmentation: SegmentConfig | None = None
+) -> Path:
+    """Write a finished dataset folder: robot.urdf (and its meshes), arrays.npz and, with
+    ``segmentation``, segmentation.npz first; manifest.json last, so that a folder with a manifest
+    is always complete. Everything is checked before anything is written."""
     path = Path(path)
-    path.mkdir(parents=True, exist_ok=True)
     _check_arrays(arrays, path / "arrays.npz")
-    urdf_text, mesh_files = portable_urdf(robot, path)
-    atomic_write_text(path / "robot.urdf", urdf_text)
-    atomic_write_bytes(path / "arrays.npz", _npz_bytes(arrays))
     man = dict(manifest)
     man.update(
         format=FORMAT,
@@ -176,11 +180,24 @@ def write_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: d
         n_samples=int(len(arrays["angles_deg"])),
         splits={k: int((arrays["split"] == v).sum()) for k, v in SPLITS.items()} | {"seed": manifest.get("splits_seed")},
         ground_truth="gt_body" in arrays,
-        files={"robot.urdf": sha256_file(path / "robot.urdf"), "arrays.npz": sha256_file(path / "arrays.npz")}
-        | {f: sha256_file(path / f) for f in mesh_files},
         segmentation=None,
     )
     _check_angle_range(arrays["angles_deg"], man, path / "arrays.npz")
+    seg = segment_frames(arrays["rgb"], segmentation) if segmentation is not None else None
+    path.mkdir(parents=True, exist_ok=True)
+    urdf_text, mesh_files = portable_urdf(robot, path)
+    atomic_write_text(path / "robot.urdf", urdf_text)
+    atomic_write_bytes(path / "arrays.npz", _npz_bytes(arrays))
+    man["files"] = {"robot.urdf": sha256_file(path / "robot.urdf"), "arrays.npz": sha256_file(path / "arrays.npz")} | {
+        f: sha256_file(path / f) for f in mesh_files
+    }
+    if seg is not None:
+        background, body, ee = seg
+        atomic_write_bytes(
+            path / "segmentation.npz", _npz_bytes({"background": background.astype(np.float32), "body": body, "ee": ee})
+        )
+        man["files"]["segmentation.npz"] = sha256_file(path / "segmentation.npz")
+        man["segmentation"] = segmentation.to_dict()
     atomic_write_json(path / "manifest.json", man)
     return path
 
@@ -188,10 +205,10 @@ def write_dataset(path: str | Path, manifest: dict, robot: RobotModel, arrays: d
 def finish_dataset(
     path: str | Path, manifest: dict, robot: RobotModel, arrays: dict[str, np.ndarray], segmentation: SegmentConfig
 ) -> Dataset:
-    """The one way a dataset is finished: write it, segment its frames with the paper's rule
-    (:mod:`ffksm_lite.segment`), write the segmentation, and load it back (checking everything)."""
-    write_dataset(path, manifest, robot, arrays)
-    segment_dataset_frames(path, arrays["rgb"], segmentation)
+    """The one way a dataset is finished: segment its frames with the paper's rule
+    (:mod:`ffksm_lite.segment`), write everything with the manifest last, and load it back
+    (checking everything)."""
+    write_dataset(path, manifest, robot, arrays, segmentation)
     return load_dataset(path)
 
 
@@ -201,36 +218,67 @@ def segment_dataset_frames(path: str | Path, rgb: np.ndarray, segmentation: Segm
     write_segmentation(path, background, body, ee, segmentation.to_dict())
 
 
+def _replace_file(path: Path, man: dict, name: str, data: bytes) -> None:
+    """Replace the dataset file ``name`` by ``data`` and publish ``man`` (which lists its new
+    checksum) so that an interruption at any point leaves a consistent dataset: the new manifest is
+    written aside first (``manifest.pending.json``), then the file, then the manifest is renamed
+    into place; :func:`_read_manifest` completes or drops a pending manifest it finds."""
+    man["files"][name] = hashlib.sha256(data).hexdigest()
+    atomic_write_json(path / PENDING, man)
+    atomic_write_bytes(path / name, data)
+    os.replace(path / PENDING, path / "manifest.json")
+
+
+def _recover_pending(path: Path) -> None:
+    """Finish (or drop) an interrupted :func:`_replace_file`: the pending manifest wins if every
+    file it lists already holds its checksum, else the file was not replaced and it is dropped."""
+    pending = path / PENDING
+    if not pending.exists() or folder_is_held(path):  # a live writer is in the middle of it
+        return
+    try:
+        man = read_json(pending)
+        done = all((path / f).is_file() and sha256_file(path / f) == sha for f, sha in man["files"].items())
+    except (ValueError, KeyError, TypeError, AttributeError):
+        done = False
+    if done:
+        os.replace(pending, path / "manifest.json")
+        log.warning("%s: finished an interrupted update of the dataset (its new manifest was pending)", path)
+    else:
+        pending.unlink()
+        log.warning("%s: dropped an interrupted update of the dataset; the dataset is as it was before it", path)
+
+
 def resplit_dataset(path: str | Path, test_fraction: float, val_fraction: float) -> Dataset:
-    """Assign a finished dataset's samples to train / val / test anew (same seed, other fractions)."""
+    """Assign a finished dataset's samples to train / val / test anew (same seed, other fractions).
+
+    The samples do not change, their split does: a training run on the dataset then counts as
+    made on other data (its checksum changes). Call it holding the folder's lock (``collect`` does).
+    """
     path = Path(path)
     man = _read_manifest(path)
     a = _load_npz(path / "arrays.npz", man["files"]["arrays.npz"], True)
     a["split"] = assign_splits(len(a["angles_deg"]), test_fraction, val_fraction, man["splits"].get("seed"))
-    atomic_write_bytes(path / "arrays.npz", _npz_bytes(a))
-    man["files"]["arrays.npz"] = sha256_file(path / "arrays.npz")
     man["splits"] = {k: int((a["split"] == v).sum()) for k, v in SPLITS.items()} | {"seed": man["splits"].get("seed")}
     man["collection"]["config"] |= {"test_fraction": test_fraction, "val_fraction": val_fraction}
-    atomic_write_json(path / "manifest.json", man)
+    _replace_file(path, man, "arrays.npz", _npz_bytes(a))
     return load_dataset(path)
 
 
 def write_segmentation(path: str | Path, background: np.ndarray, body: np.ndarray, ee: np.ndarray, config: dict) -> None:
-    """Add (or replace) the segmentation of a finished dataset, then update its manifest."""
+    """Add (or replace) the segmentation of a finished dataset, and its manifest entry, consistently."""
     path = Path(path)
     man = _read_manifest(path)
     n, H, W = man["n_samples"], man["image"]["height"], man["image"]["width"]
     if body.shape != (n, H, W) or ee.shape != (n, H, W) or background.shape != (H, W, 3):
         raise ValueError(f"segmentation shapes {body.shape}, {ee.shape}, {background.shape} do not fit {n} frames of {H}x{W}")
-    atomic_write_bytes(
-        path / "segmentation.npz", _npz_bytes({"background": background.astype(np.float32), "body": body, "ee": ee})
-    )
-    man["files"]["segmentation.npz"] = sha256_file(path / "segmentation.npz")
     man["segmentation"] = config
-    atomic_write_json(path / "manifest.json", man)
+    _replace_file(
+        path, man, "segmentation.npz", _npz_bytes({"background": background.astype(np.float32), "body": body, "ee": ee})
+    )
 
 
 def _read_manifest(path: Path) -> dict:
+    _recover_pending(path)
     mpath = path / "manifest.json"
     if not path.exists():
         raise DatasetNotFinishedError(f"{path}: no such dataset folder")

@@ -33,7 +33,7 @@ try:
 except ImportError:  # Windows
     fcntl = None
 
-__all__ = ["LOCK_NAME", "RunFolderBusyError", "run_lock", "hold_file", "file_is_held"]
+__all__ = ["LOCK_NAME", "RunFolderBusyError", "run_lock", "hold_file", "file_is_held", "folder_is_held"]
 
 log = logging.getLogger(__name__)
 
@@ -159,3 +159,8 @@ def file_is_held(path: str | Path) -> bool:
             return True
         fcntl.flock(f.fileno(), fcntl.LOCK_UN)
     return False
+
+
+def folder_is_held(folder: str | Path) -> bool:
+    """Whether a live process holds ``folder``'s :func:`run_lock` now."""
+    return file_is_held(Path(folder) / LOCK_NAME)

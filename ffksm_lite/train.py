@@ -168,10 +168,10 @@ def _config_differences(old: dict, new: dict) -> list[str]:
     a setting the old file lacks counts as its default."""
     defaults = {"train_config": TrainConfig().to_dict(), "model_config": ModelConfig().to_dict()}
     diffs = []
-    for key, value in new.items():
+    for key in sorted((set(old) | set(new)) - {"processes"}):  # a setting dropped on the rerun counts too
+        value = new.get(key)
         if key == "dataset" and old.get("dataset_sha256") == new.get("dataset_sha256"):
             continue  # the same data, moved: datasets are self-contained
-
         if isinstance(value, dict) and isinstance(old.get(key), dict):
             for k in value:
                 if key == "train_config" and k in TrainConfig.NOT_IDENTITY:
@@ -411,8 +411,6 @@ def _train(
                 f"{'; ...' if len(diffs) > 4 else ''}); run it with its own settings, or use another folder"
             )
     masks = _targets(ds, cfg.target)
-    if init_from is not None:
-        require_same_setup(load_checkpoint(init_from), ds, f"--init-from {init_from}", allow=allow_mismatch)
     if dist.main:
         atomic_write_json(run_dir / "config.json", {**meta, "processes": dist.world})
 
@@ -426,13 +424,17 @@ def _train(
     val_idx = val_idx[: cfg.eval_images] if len(val_idx) else train_idx[: cfg.eval_images]
     geometry = ViewGeometry.from_dataset(ds)
 
-    def fresh(seed: int) -> tuple[SelfModel, nn.Module, torch.optim.Optimizer]:
+    def fresh(seed: int, resumed: dict | None = None) -> tuple[SelfModel, nn.Module, torch.optim.Optimizer]:
+        """A model to train in the dataset's own geometry: the run's own architecture when resuming
+        (``resumed``: its checkpoint), else the ``init_from`` model, else a new one."""
         torch.manual_seed(seed)
-        if init_from is not None:
-            sm = load_checkpoint(init_from, device=str(device))
-            sm.renderer = cfg.renderer
+        if resumed is not None:
+            model = FFKSM(ModelConfig.from_dict(resumed["model_config"]))
+        elif init_from is not None:
+            model = load_checkpoint(init_from, device=str(device)).model
         else:
-            sm = SelfModel(FFKSM(model_config), geometry, cfg.renderer, device)
+            model = FFKSM(model_config)
+        sm = SelfModel(model, geometry, cfg.renderer, device)
         sm.trained_on = setup_of_dataset(ds)
         renderer = _BatchRenderer(sm)
         if dist.world > 1:
@@ -441,14 +443,21 @@ def _train(
 
     ckpt = run_dir / "checkpoint.pt"
     step, restarts, history = 0, 0, []
-    sm, renderer, opt = fresh(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     elapsed_s, eval_s = 0.0, 0.0
-    if ckpt.exists():
-        state = read_checkpoint(ckpt, device, required=("model", "optimizer", "step", "restarts", "history", "rng"))
+    state = None
+    if ckpt.exists():  # a resumed run needs nothing but its own checkpoint (not the init_from file)
+        state = read_checkpoint(
+            ckpt, device, required=("model", "model_config", "optimizer", "step", "restarts", "history", "rng")
+        )
+    elif init_from is not None:
+        require_same_setup(load_checkpoint(init_from), ds, f"--init-from {init_from}", allow=allow_mismatch)
+    if state is None:
+        sm, renderer, opt = fresh(cfg.seed)
+    else:
         restarts = state["restarts"]
-        sm, renderer, opt = fresh(cfg.seed + restarts)
+        sm, renderer, opt = fresh(cfg.seed + restarts, state)
         try:
             sm.model.load_state_dict(state["model"])
             opt.load_state_dict(state["optimizer"])

@@ -167,6 +167,8 @@ def parse_urdf(text: str, source: str = "<urdf>", ee_link: str | None = None, ba
         links[name] = tuple(_parse_visual(v, name, base_dir, fail) for v in le.findall("visual"))
     if not links:
         raise fail("no <link> elements")
+    for el in root.iter("mesh"):  # collision meshes too: pybullet loads them, and a dataset copies them
+        _resolve_mesh(el.get("filename") or "", base_dir, "a <mesh>", fail)
 
     joints = tuple(_parse_joint(je, links, fail) for je in root.findall("joint"))
     root_link = _check_tree(links, joints, fail)

@@ -457,7 +457,29 @@ def test_a_tick_move_outside_the_calibrated_limits_is_refused(tmp_path, capsys):
     capsys.readouterr()
     assert main(["servo", "move", "--port", "emulated://arm2", "--id", "2", "--ticks", "10", "--calibration", str(cal)]) == 2
     err = capsys.readouterr().err
-    assert "--ticks 10:" in err and "outside its limits [-90, 90] deg" in err
+    assert "--ticks 10: joint" in err and "outside its limits [-90, 90] deg" in err
+    from ffksm_lite.rig.calibration import load_calibration
+
+    edge = str(load_calibration(cal).joints[1].to_ticks(90.0))
+    assert (
+        main(
+            [
+                "servo",
+                "move",
+                "--port",
+                "emulated://arm2",
+                "--id",
+                "2",
+                "--ticks",
+                edge,
+                "--calibration",
+                str(cal),
+                "--time-ms",
+                "100",
+            ]
+        )
+        == 0
+    )  # the tick --deg 90 sends is accepted as ticks too
 
 
 # 11. Counts ---------------------------------------------------------------------------------------------
@@ -466,3 +488,65 @@ def test_evaluate_refuses_no_images(n, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["evaluate", "--checkpoint", "c", "--dataset", "d", "--images", n])
     assert exit_.value.code == 2 and "expected a whole number >= 1" in capsys.readouterr().err
+
+
+# Found by review: the cases around the fixes ------------------------------------------------------
+def test_an_interrupted_resplit_leaves_a_consistent_dataset(tmp_path, small_dataset, caplog):
+    from ffksm_lite.dataset import PENDING, resplit_dataset
+
+    ds_dir = _copy(small_dataset, tmp_path / "ds")
+    before = load_dataset(ds_dir)
+    resplit_dataset(ds_dir, 0.5, 0.0)
+    after = load_dataset(ds_dir)
+    assert after.manifest["splits"]["test"] == 30 and not (ds_dir / PENDING).exists()
+    # a crash after the pending manifest was written, before the file: dropped, the dataset as it was
+    (ds_dir / PENDING).write_text(json.dumps({**after.manifest, "files": {**after.manifest["files"], "arrays.npz": "0" * 64}}))
+    with caplog.at_level("WARNING"):
+        np.testing.assert_array_equal(load_dataset(ds_dir).split, after.split)
+    assert "dropped an interrupted update" in caplog.text and not (ds_dir / PENDING).exists()
+    assert len(before) == len(after)
+
+
+def test_dropping_a_setting_on_the_rerun_is_named(tmp_path, small_dataset):
+    cfg = TrainConfig(steps=2, eval_every=2, **TINY)
+    train(small_dataset, tmp_path / "run", cfg, progress=False, train_images=10)
+    with pytest.raises(ValueError, match=r"train_images: 10 there, None asked"):
+        train(small_dataset, tmp_path / "run", cfg, progress=False)
+
+
+def test_fine_tuning_uses_the_datasets_geometry_and_resumes_without_its_init_file(tmp_path, tiny_model, other_setups):
+    far = other_setups["camera"]
+    init = tmp_path / "init.pt"
+    shutil.copy(tiny_model / "checkpoint.pt", init)
+    cfg = TrainConfig(steps=4, eval_every=2, checkpoint_every=2, **TINY)
+
+    def stop(step, loss):
+        if step == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(far, tmp_path / "ft", cfg, init_from=init, progress=False, allow_mismatch=("camera",), callback=stop)
+    init.unlink()  # a resumed run needs only its own checkpoint
+    sm = train(far, tmp_path / "ft", cfg, init_from=init, progress=False, allow_mismatch=("camera",))
+    assert sm.geometry.camera.to_dict() == far.camera.to_dict()  # rays from the camera that took the images
+    assert load_checkpoint(tmp_path / "ft").trained_on["camera"] == far.manifest["camera"]
+
+
+def test_numpy_scalars_in_a_checkpoint_become_plain_numbers(tmp_path):
+    from ffksm_lite.checkpoint import save_checkpoint
+
+    save_checkpoint(tmp_path / "c.pt", {"model": {}, "model_config": {}, "loss": np.float64(0.5), "n": np.int64(3)})
+    state = read_checkpoint(tmp_path / "c.pt")
+    assert type(state["loss"]) is float and type(state["n"]) is int
+
+
+def test_a_missing_collision_mesh_is_refused_when_the_description_is_read(tmp_path):
+    from ffksm_lite.robots import make_arm
+    from ffksm_lite.urdf import RobotDescriptionError, load_urdf
+
+    text = make_arm("arm2").to_urdf()
+    marker = '<box size="0.039 0.039 0.039"/>'
+    i = text.index(marker, text.index(marker) + 1)  # the second: the end effector's collision shape
+    (tmp_path / "arm.urdf").write_text(text[:i] + '<mesh filename="gone.stl"/>' + text[i + len(marker) :])
+    with pytest.raises(RobotDescriptionError, match=r"mesh file 'gone.stl' not found"):
+        load_urdf(tmp_path / "arm.urdf", ee_link="end_effector")

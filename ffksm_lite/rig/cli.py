@@ -38,7 +38,14 @@ def add_servo_parser(sub) -> None:
 
     q = verbs.add_parser("scan", help="list the servo ids that answer")
     common(q)
-    q.add_argument("--max-id", type=int, default=253, help="scan ids 0..this (default 253)")
+    q.add_argument(
+        "--max-id",
+        type=int,
+        default=253,
+        choices=range(254),
+        metavar="0..253",
+        help="scan ids 0..this (default 253; 254 is the broadcast id, which every servo answers)",
+    )
     q = verbs.add_parser("read", help="position, voltage, temperature and torque of servos")
     common(q)
     q.add_argument("--id", type=int, nargs="+", default=[1, 2, 3, 4], help="servo ids (default 1 2 3 4)")
@@ -131,11 +138,14 @@ def run_servo(args: argparse.Namespace) -> int:
                     raise ValueError(f"{args.calibration}: no joint uses servo {args.id}")
                 if args.deg is not None:
                     ticks = joint.to_ticks(args.deg)
-                else:  # ticks with a calibration: its limits hold too
-                    try:
-                        joint.to_ticks(joint.to_deg(ticks))
-                    except ValueError as exc:
-                        raise ValueError(f"--ticks {ticks}: {exc} ({args.calibration})") from None
+                else:  # ticks with a calibration: its limits hold too, compared in ticks (--deg rounds to them)
+                    lo, hi = sorted((joint.to_ticks(joint.min_deg), joint.to_ticks(joint.max_deg)))
+                    if not lo <= ticks <= hi:
+                        raise ValueError(
+                            f"--ticks {ticks}: joint {joint.joint} is calibrated to {lo}..{hi} ticks "
+                            f"({joint.to_deg(ticks):.1f} deg outside its limits [{joint.min_deg:g}, {joint.max_deg:g}] deg; "
+                            f"{args.calibration})"
+                        )
             try:
                 bus.move(args.id, ticks, args.time_ms)
                 time.sleep(args.time_ms / 1000.0 + 0.3)
