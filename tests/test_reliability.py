@@ -550,3 +550,53 @@ def test_a_missing_collision_mesh_is_refused_when_the_description_is_read(tmp_pa
     (tmp_path / "arm.urdf").write_text(text[:i] + '<mesh filename="gone.stl"/>' + text[i + len(marker) :])
     with pytest.raises(RobotDescriptionError, match=r"mesh file 'gone.stl' not found"):
         load_urdf(tmp_path / "arm.urdf", ee_link="end_effector")
+
+
+def test_a_dataset_has_no_manifest_until_every_file_it_lists_is_written(tmp_path, small_dataset, monkeypatch):
+    from ffksm_lite import dataset as dataset_mod
+    from ffksm_lite.dataset import DatasetNotFinishedError, finish_dataset
+    from ffksm_lite.segment import SegmentConfig
+
+    with np.load(small_dataset.path / "arrays.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    manifest = {k: small_dataset.manifest[k] for k in ("camera", "scene", "collection", "splits_seed")}
+    written = []
+    real = dataset_mod.atomic_write_bytes
+
+    def crash_after_arrays(path, data):
+        written.append(Path(path).name)
+        if Path(path).name == "segmentation.npz":
+            raise KeyboardInterrupt  # interrupted after arrays.npz, before the segmentation and the manifest
+        return real(path, data)
+
+    monkeypatch.setattr(dataset_mod, "atomic_write_bytes", crash_after_arrays)
+    with pytest.raises(KeyboardInterrupt):
+        finish_dataset(tmp_path / "ds", manifest, small_dataset.robot, arrays, SegmentConfig())
+    assert written == ["arrays.npz", "segmentation.npz"]
+    with pytest.raises(DatasetNotFinishedError):
+        load_dataset(tmp_path / "ds")
+
+
+def test_a_capture_read_outside_the_limits_is_dropped_not_kept(tmp_path, arm2, caplog):
+    from ffksm_lite.collect import collect
+    from ffksm_lite.sim import SimBackend
+
+    class Drifting(SimBackend):
+        """The simulator, whose reading taken with the 3rd frame lies 5 deg past a joint limit."""
+
+        frames = 0
+
+        def capture(self):
+            cap = super().capture()
+            Drifting.frames += 1
+            if Drifting.frames == 4:  # the first capture sizes the layout
+                angles = cap.angles_deg.copy()
+                angles[0] = arm2.limits_deg[0, 1] + 5.0
+                cap = type(cap)(cap.rgb, angles, cap.time_s, cap.ground_truth)
+            return cap
+
+    cfg = CollectConfig(n_samples=8, seed=2)
+    with Drifting(arm2) as sim, caplog.at_level("WARNING"):
+        ds = collect(sim, arm2, tmp_path / "ds", cfg, sim.camera.to_dict(), sim.scene.to_dict(), progress=False)
+    assert len(ds) == 8 and "lie outside the limits; dropped" in caplog.text
+    assert np.all(ds.angles_deg <= arm2.limits_deg[:, 1] + cfg.tol_deg)
