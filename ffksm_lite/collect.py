@@ -38,12 +38,22 @@ from tqdm.auto import tqdm
 
 from .babble import SCHEDULES, BabbleSchedule, make_schedule, move_with_feedback, retreat
 from .backend import RobotBackend
-from .dataset import Dataset, assign_splits, finish_dataset, load_dataset, resplit_dataset, robot_manifest, segment_dataset_frames
+from .dataset import (
+    Dataset,
+    assign_splits,
+    finish_dataset,
+    load_dataset,
+    outside_limits,
+    read_manifest,
+    resplit_dataset,
+    robot_manifest,
+    write_segmentation,
+)
 from .io import atomic_write_json, read_json
 from .options import option
 from .records import KIND_COLLISION, KIND_SAMPLE, CorruptFileError, Record, RecordLayout, RecordWriter, scan
 from .runlock import RunFolderBusyError, file_is_held, run_lock
-from .segment import SegmentConfig
+from .segment import SegmentConfig, segment_frames
 from .urdf import RobotModel
 
 __all__ = [
@@ -236,7 +246,7 @@ def babble_worker(
             res = move_with_feedback(backend, cmd, cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
             if res.reached:
                 cap = backend.capture()
-                if not _within_limits(cap.angles_deg, robot.limits_deg, cfg.tol_deg):
+                if outside_limits(cap.angles_deg, robot.limits_deg, cfg.tol_deg)[0]:
                     # the reading taken with the frame left the limits (a servo settling, noise): a
                     # dataset refuses such angles, so the command is dropped here, not at the end
                     log.warning(
@@ -273,12 +283,6 @@ def babble_worker(
     return n_done
 
 
-def _within_limits(angles_deg: np.ndarray, limits_deg: np.ndarray, tol_deg: float) -> bool:
-    """Whether every angle lies within its joint's limits widened by the capture tolerance (what a dataset accepts)."""
-    a = np.asarray(angles_deg, float)
-    return bool(np.all(a >= limits_deg[:, 0] - tol_deg) and np.all(a <= limits_deg[:, 1] + tol_deg))
-
-
 def _worker_commands(n_commands: int, block_size: int, worker: int, workers: int, start: int):
     """Command indices of one worker, from ``start`` on: blocks worker, worker + workers, ..."""
     first_block = start // block_size
@@ -305,9 +309,9 @@ def _already_collected(out: Path, header: dict) -> Dataset | None:
     """The finished dataset in ``out`` if it was made with exactly these settings (no lock needed to read it)."""
     if not (out / "manifest.json").exists():
         return None
-    ds = load_dataset(out)
-    if _identity(_manifest_header(ds.manifest), with_splits=True) != _identity(header, with_splits=True):
+    if _identity(_manifest_header(read_manifest(out)), with_splits=True) != _identity(header, with_splits=True):
         return None
+    ds = load_dataset(out)
     log.info("%s: already collected (%d samples)", out, len(ds))
     return ds
 
@@ -344,15 +348,16 @@ def _finished_or_check(out: Path, header: dict, cfg: CollectConfig) -> Dataset |
     """
     want = _identity(header)
     if (out / "manifest.json").exists():
-        ds = load_dataset(out)
-        have = _identity(_manifest_header(ds.manifest))
+        man = read_manifest(out)
+        have = _identity(_manifest_header(man))
         if have != want:
             raise CollectionMismatchError(f"{out} already holds a finished dataset made differently ({_differences(have, want)})")
-        old = {k: ds.manifest["collection"]["config"].get(k) for k in SPLIT_FIELDS}
+        old = {k: man["collection"]["config"].get(k) for k in SPLIT_FIELDS}
         new = {k: getattr(cfg, k) for k in SPLIT_FIELDS}
         if old != new:
             log.warning("%s: re-splitting the finished dataset (%s there, %s asked)", out, old, new)
             return resplit_dataset(out, cfg.test_fraction, cfg.val_fraction)
+        ds = load_dataset(out)
         log.info("%s: already collected (%d samples)", out, len(ds))
         return ds
     head_path = out / "collection" / "collect.json"
@@ -455,7 +460,8 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
 def segment_dataset(path: str | Path, config: SegmentConfig | None = None) -> Dataset:
     """(Re-)segment a finished dataset with the paper's colour rule; returns the reloaded dataset."""
     cfg = config or SegmentConfig()
-    segment_dataset_frames(path, load_dataset(path).rgb, cfg)
+    background, body, ee = segment_frames(load_dataset(path).rgb, cfg)
+    write_segmentation(path, background, body, ee, cfg.to_dict())
     return load_dataset(path)
 
 

@@ -52,6 +52,8 @@ __all__ = [
     "write_dataset",
     "write_segmentation",
     "resplit_dataset",
+    "read_manifest",
+    "outside_limits",
     "finish_dataset",
     "assign_splits",
     "robot_manifest",
@@ -192,10 +194,7 @@ def write_dataset(
         f: sha256_file(path / f) for f in mesh_files
     }
     if seg is not None:
-        background, body, ee = seg
-        atomic_write_bytes(
-            path / "segmentation.npz", _npz_bytes({"background": background.astype(np.float32), "body": body, "ee": ee})
-        )
+        atomic_write_bytes(path / "segmentation.npz", _segmentation_bytes(*seg))
         man["files"]["segmentation.npz"] = sha256_file(path / "segmentation.npz")
         man["segmentation"] = segmentation.to_dict()
     atomic_write_json(path / "manifest.json", man)
@@ -212,17 +211,11 @@ def finish_dataset(
     return load_dataset(path)
 
 
-def segment_dataset_frames(path: str | Path, rgb: np.ndarray, segmentation: SegmentConfig) -> None:
-    """Segment the frames ``rgb`` of the finished dataset at ``path`` and write its segmentation."""
-    background, body, ee = segment_frames(rgb, segmentation)
-    write_segmentation(path, background, body, ee, segmentation.to_dict())
-
-
 def _replace_file(path: Path, man: dict, name: str, data: bytes) -> None:
     """Replace the dataset file ``name`` by ``data`` and publish ``man`` (which lists its new
     checksum) so that an interruption at any point leaves a consistent dataset: the new manifest is
     written aside first (``manifest.pending.json``), then the file, then the manifest is renamed
-    into place; :func:`_read_manifest` completes or drops a pending manifest it finds."""
+    into place; :func:`read_manifest` completes or drops a pending manifest it finds."""
     man["files"][name] = hashlib.sha256(data).hexdigest()
     atomic_write_json(path / PENDING, man)
     atomic_write_bytes(path / name, data)
@@ -255,7 +248,7 @@ def resplit_dataset(path: str | Path, test_fraction: float, val_fraction: float)
     made on other data (its checksum changes). Call it holding the folder's lock (``collect`` does).
     """
     path = Path(path)
-    man = _read_manifest(path)
+    man = read_manifest(path)
     a = _load_npz(path / "arrays.npz", man["files"]["arrays.npz"], True)
     a["split"] = assign_splits(len(a["angles_deg"]), test_fraction, val_fraction, man["splits"].get("seed"))
     man["splits"] = {k: int((a["split"] == v).sum()) for k, v in SPLITS.items()} | {"seed": man["splits"].get("seed")}
@@ -267,17 +260,19 @@ def resplit_dataset(path: str | Path, test_fraction: float, val_fraction: float)
 def write_segmentation(path: str | Path, background: np.ndarray, body: np.ndarray, ee: np.ndarray, config: dict) -> None:
     """Add (or replace) the segmentation of a finished dataset, and its manifest entry, consistently."""
     path = Path(path)
-    man = _read_manifest(path)
+    man = read_manifest(path)
     n, H, W = man["n_samples"], man["image"]["height"], man["image"]["width"]
     if body.shape != (n, H, W) or ee.shape != (n, H, W) or background.shape != (H, W, 3):
         raise ValueError(f"segmentation shapes {body.shape}, {ee.shape}, {background.shape} do not fit {n} frames of {H}x{W}")
     man["segmentation"] = config
-    _replace_file(
-        path, man, "segmentation.npz", _npz_bytes({"background": background.astype(np.float32), "body": body, "ee": ee})
-    )
+    _replace_file(path, man, "segmentation.npz", _segmentation_bytes(background, body, ee))
 
 
-def _read_manifest(path: Path) -> dict:
+def _segmentation_bytes(background: np.ndarray, body: np.ndarray, ee: np.ndarray) -> bytes:
+    return _npz_bytes({"background": background.astype(np.float32), "body": body, "ee": ee})
+
+
+def read_manifest(path: Path) -> dict:
     _recover_pending(path)
     mpath = path / "manifest.json"
     if not path.exists():
@@ -347,11 +342,18 @@ def _angle_margin_deg(man: dict) -> float:
     return float(tol) if isinstance(tol, (int, float)) else 1.0
 
 
+def outside_limits(angles_deg: np.ndarray, limits_deg: np.ndarray, margin_deg: float) -> np.ndarray:
+    """Which poses (N,) of ``angles_deg`` (N, 4) have a joint outside its limits (4, 2) widened by
+    ``margin_deg``: what a dataset refuses (and what a collection drops when it captures)."""
+    a, limits = np.atleast_2d(np.asarray(angles_deg, dtype=float)), np.asarray(limits_deg, dtype=float)
+    margin = margin_deg + 1e-6
+    return ((a < limits[:, 0] - margin) | (a > limits[:, 1] + margin)).any(axis=1)
+
+
 def _check_angle_range(angles_deg: np.ndarray, man: dict, where: Path) -> None:
     limits = np.asarray(man["robot"]["limits_deg"], dtype=float)
-    margin = _angle_margin_deg(man) + 1e-6
-    below, above = angles_deg < limits[:, 0] - margin, angles_deg > limits[:, 1] + margin
-    bad = np.flatnonzero((below | above).any(axis=1))
+    margin = _angle_margin_deg(man)
+    bad = np.flatnonzero(outside_limits(angles_deg, limits, margin))
     if len(bad):
         k = bad[0]
         raise CorruptFileError(
@@ -405,7 +407,7 @@ def load_dataset(path: str | Path, verify: bool = True) -> Dataset:
     :class:`~ffksm_lite.records.CorruptFileError` (naming the file) for anything damaged.
     """
     path = Path(path)
-    man = _read_manifest(path)
+    man = read_manifest(path)
     files = man["files"]
     for name in sorted(set(files) - {"arrays.npz", "segmentation.npz"}):  # robot.urdf and its meshes
         f = path / name

@@ -208,8 +208,7 @@ def evaluate_model(
     if n_images is not None and n_images < 1:
         raise ValueError(f"n_images must be >= 1 (or None for all), got {n_images}")
     for ds in {id(test_ds): test_ds, id(train_ds): train_ds}.values():
-        if hasattr(sm, "geometry"):  # a self-model (stand-ins in tests render given images and have no setup)
-            require_same_setup(sm, ds, "evaluate", allow=allow_mismatch)
+        require_same_setup(sm, ds, "evaluate", allow=allow_mismatch)
         if (ds.body_mask if target == "body" else ds.ee_mask) is None:
             raise ValueError(f"{ds.path}: not segmented; run `python -m ffksm_lite segment {ds.path}` first")
     if len(train_ds.indices("train")) == 0:

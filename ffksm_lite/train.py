@@ -430,8 +430,8 @@ def _train(
         torch.manual_seed(seed)
         if resumed is not None:
             model = FFKSM(ModelConfig.from_dict(resumed["model_config"]))
-        elif init_from is not None:
-            model = load_checkpoint(init_from, device=str(device)).model
+        elif init_from is not None:  # a fresh copy of the init_from model (also after a restart)
+            model = self_model_from_state(init_state(), init_path, device).model
         else:
             model = FFKSM(model_config)
         sm = SelfModel(model, geometry, cfg.renderer, device)
@@ -446,13 +446,24 @@ def _train(
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     elapsed_s, eval_s = 0.0, 0.0
+    init_path = Path(init_from) / "checkpoint.pt" if init_from is not None and Path(init_from).is_dir() else init_from
+    init_cache: dict = {}
+
+    def init_state() -> dict:
+        """The init_from checkpoint, read once, when first needed (a resumed run needs it only to restart)."""
+        if "state" not in init_cache:
+            init_cache["state"] = read_checkpoint(init_path, device, required=("model", "model_config", "geometry"))
+        return init_cache["state"]
+
     state = None
     if ckpt.exists():  # a resumed run needs nothing but its own checkpoint (not the init_from file)
         state = read_checkpoint(
             ckpt, device, required=("model", "model_config", "optimizer", "step", "restarts", "history", "rng")
         )
-    elif init_from is not None:
-        require_same_setup(load_checkpoint(init_from), ds, f"--init-from {init_from}", allow=allow_mismatch)
+    elif init_from is not None:  # its setup must be this dataset's (read once: init_state)
+        require_same_setup(
+            self_model_from_state(init_state(), init_path, device), ds, f"--init-from {init_from}", allow=allow_mismatch
+        )
     if state is None:
         sm, renderer, opt = fresh(cfg.seed)
     else:

@@ -1,6 +1,10 @@
-"""Shared fixtures: the book's arms and one small simulated dataset per test session."""
+"""Shared fixtures: the book's arms, one small simulated dataset per test session, and a collection
+running in another process."""
 
 import os
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -27,3 +31,26 @@ def small_dataset(tmp_path_factory, arm2):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def collection_in_another_process():
+    """``start(out, n_samples, seed, records)``: a 2-worker arm2 collection into ``out`` in a new
+    process (its own session), returned once both workers' logs hold ``records`` samples' worth."""
+
+    def start(out, n_samples: int, seed: int, records: int, timeout_s: float = 90.0) -> subprocess.Popen:
+        code = (
+            "from ffksm_lite.collect import CollectConfig, collect_in_sim\n"
+            "from ffksm_lite.robots import load_robot\n"
+            "if __name__ == '__main__':\n"
+            f"    collect_in_sim(load_robot('arm2'), {str(out)!r}, CollectConfig(n_samples={n_samples}, seed={seed}, workers=2), "
+            "progress=False)\n"
+        )
+        proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+        logs = [out / "collection" / f"samples_w{w}.rec" for w in (0, 1)]
+        deadline = time.time() + timeout_s
+        while time.time() < deadline and not all(p.exists() and p.stat().st_size > records * 30000 for p in logs):
+            time.sleep(0.05)
+        return proc
+
+    return start

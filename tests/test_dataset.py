@@ -207,28 +207,15 @@ def test_parallel_workers_are_deterministic(tmp_path, arm2):
     assert blocks == {0, 1}  # worker 0 took block 0, worker 1 block 1
 
 
-def test_a_killed_parallel_collection_resumes(tmp_path, arm2):
+def test_a_killed_parallel_collection_resumes(tmp_path, arm2, collection_in_another_process):
     """Kill the whole process group mid-collection (a crash), then resume to the same commands."""
     import os
     import signal
-    import subprocess
-    import sys
-    import time
 
     cfg = CollectConfig(n_samples=300, seed=4, workers=2)
     reference = collect_in_sim(arm2, tmp_path / "ref", cfg, progress=False)
     out = tmp_path / "crashed"
-    code = (
-        "from ffksm_lite.collect import CollectConfig, collect_in_sim\n"
-        "from ffksm_lite.robots import load_robot\n"
-        "if __name__ == '__main__':\n"
-        f"    collect_in_sim(load_robot('arm2'), {str(out)!r}, CollectConfig(n_samples=300, seed=4, workers=2), progress=False)\n"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
-    logs = [out / "collection" / f"samples_w{w}.rec" for w in (0, 1)]
-    deadline = time.time() + 60
-    while time.time() < deadline and not all(p.exists() and p.stat().st_size > 20 * 30000 for p in logs):
-        time.sleep(0.05)
+    proc = collection_in_another_process(out, 300, 4, records=20, timeout_s=60)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (out / "manifest.json").exists(), "the collection finished before it could be interrupted"

@@ -80,7 +80,16 @@ def _dataset(angles_deg, split, segmented, exact=None, cls=Dataset) -> Dataset:
     )
 
 
-def test_evaluate_model_scores_both_truths_and_refuses_an_overlapping_test_set():
+@pytest.fixture
+def stand_in_setup(monkeypatch):
+    """The stand-in model and datasets below have no camera or robot; their setup is taken as matching
+    (the setup check itself is tested in tests/test_reliability.py)."""
+    from ffksm_lite import evaluate
+
+    monkeypatch.setattr(evaluate, "require_same_setup", lambda *a, **k: {})
+
+
+def test_evaluate_model_scores_both_truths_and_refuses_an_overlapping_test_set(stand_in_setup):
     seg = np.zeros((3, 2, 2), bool)
     seg[:, 0, 0] = True
     exact = seg.copy()
@@ -107,7 +116,7 @@ def test_evaluate_model_scores_both_truths_and_refuses_an_overlapping_test_set()
     assert val["overlap"]["n_train"] == 2 and val["overlap"]["min_deg"] == pytest.approx(40.0)
 
 
-def test_a_rig_dataset_without_exact_masks_is_scored_on_its_segmented_ones():
+def test_a_rig_dataset_without_exact_masks_is_scored_on_its_segmented_ones(stand_in_setup):
     seg = np.ones((2, 2, 2), bool)
     ds = _dataset([[0, 0, 0, 0], [30, 0, 0, 0]], ["train", "test"], seg)
     s = evaluate_model(_Fixed({30.0: np.ones((2, 2))}), ds, ds).summary()

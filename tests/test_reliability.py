@@ -136,21 +136,11 @@ def _gone(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc").exists(), reason="needs /proc to find the worker processes")
-def test_a_second_collection_is_refused_and_orphaned_workers_stop(tmp_path, arm2, capsys):
+def test_a_second_collection_is_refused_and_orphaned_workers_stop(tmp_path, arm2, capsys, collection_in_another_process):
     cfg = CollectConfig(n_samples=240, seed=4, workers=2)
     out = tmp_path / "ds"
-    code = (
-        "from ffksm_lite.collect import CollectConfig, collect_in_sim\n"
-        "from ffksm_lite.robots import load_robot\n"
-        "if __name__ == '__main__':\n"
-        f"    collect_in_sim(load_robot('arm2'), {str(out)!r}, CollectConfig(n_samples=240, seed=4, workers=2), progress=False)\n"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+    proc = collection_in_another_process(out, 240, 4, records=5)
     try:
-        logs = [out / "collection" / f"samples_w{w}.rec" for w in (0, 1)]
-        deadline = time.time() + 90
-        while time.time() < deadline and not all(p.exists() and p.stat().st_size > 5 * 30000 for p in logs):
-            time.sleep(0.05)
         workers = [p for p in _children(proc.pid) if not _gone(p)]
         assert len(workers) >= 2, "the collection's workers did not start"
         with pytest.raises(RunFolderBusyError, match=rf"being written by `collect` \(pid {proc.pid} on "):
