@@ -684,6 +684,7 @@ def main(argv: list[str] | None = None) -> int:
     from .rig.bus import ServoBusError
     from .rig.cameras import CameraError
     from .runlock import RunFolderBusyError
+    from .train import TrainingDiverged
     from .urdf import RobotDescriptionError
 
     args = build_parser().parse_args(argv)
@@ -716,6 +717,7 @@ def main(argv: list[str] | None = None) -> int:
         DatasetNotFinishedError,
         BookBuildError,
         RunFolderBusyError,
+        TrainingDiverged,
         ValueError,
         FileNotFoundError,
     ) as exc:

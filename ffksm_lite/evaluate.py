@@ -298,14 +298,16 @@ def choose_occupancy_threshold(
     sm,
     ds: Dataset,
     indices: np.ndarray,
-    candidates=(0.02, 0.03, 0.05, 0.07, 0.1, 0.14, 0.2, 0.3, 0.5),
+    candidates=(0.02, 0.03, 0.05, 0.07, 0.1, 0.12, 0.14, 0.17, 0.2, 0.23, 0.26, 0.3, 0.4, 0.5),
     links: tuple[str, ...] | None = None,
 ) -> tuple[float, dict]:
     """The occupancy threshold with the best mean voxel IoU on ``indices`` (validation poses, never test ones).
 
-    The product visibility * density sums to about 1 along a ray through the body, so a point's
-    occupancy is about one over the number of samples the body spans on that ray (0.1 to 0.3
-    for this book's arms), not 1; a fixed 0.5 finds nothing. Returns (threshold, {threshold: IoU}).
+    Under OM the product visibility * density sums to about 1 along a ray through the body, so a
+    point's occupancy is about one over the number of samples the body spans on that ray (0.1 to
+    0.3 for this book's arms), not 1; clipped OM needs the sum to reach 1 only on the thinnest
+    chords, and its interior settles near one over their length in samples (about 0.25). A fixed
+    0.5 finds nothing under either. Returns (threshold, {threshold: IoU}).
     """
     body = RobotBody(ds.robot)
     links = links or ds.robot.moving_links

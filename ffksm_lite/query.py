@@ -88,13 +88,16 @@ class Volume:
     queried_rays: np.ndarray  # (H*W,) bool
     threshold: float
     ray_scale: np.ndarray | None = None  # (H*W,) the OM renderer's dt / dt_ref of each ray
+    clip_at_one: bool = False  # the model renders OM clipped at one (its renderer is "om_clip")
 
     def rendered(self) -> np.ndarray:
-        """The OM silhouette (H*W,) these samples give: sum of occupancy * dt / dt_ref along each ray,
-        what :meth:`~ffksm_lite.selfmodel.SelfModel.render_images` computes at the same samples."""
+        """The OM silhouette (H*W,) these samples give: sum of occupancy * dt / dt_ref along each ray
+        (clipped at one for a clipped-OM model), what
+        :meth:`~ffksm_lite.selfmodel.SelfModel.render_images` computes at the same samples."""
         if self.ray_scale is None:
             raise ValueError("this volume was made without its rays' spacing")
-        return self.occupancy.sum(axis=1) * self.ray_scale
+        pixels = self.occupancy.sum(axis=1) * self.ray_scale
+        return np.minimum(pixels, 1.0) if self.clip_at_one else pixels
 
     @property
     def occupied(self) -> np.ndarray:
@@ -155,7 +158,7 @@ def volume_query(sm: SelfModel, angles_deg, config: VolumeConfig | None = None, 
     occupancy[pix.cpu().numpy()] = occ.float().cpu().numpy()
     queried = np.zeros(H * W, dtype=bool)
     queried[pix.cpu().numpy()] = True
-    return Volume(occupancy, points, queried, cfg.threshold, ray_scale)
+    return Volume(occupancy, points, queried, cfg.threshold, ray_scale, clip_at_one=sm.renderer == "om_clip")
 
 
 def end_effector_world(sm: SelfModel, angles_deg, config: VolumeConfig | None = None) -> np.ndarray:

@@ -6,6 +6,11 @@ paper's spacing ``dt_ref`` (64 samples across the robot's ball), so that a pixel
 whatever the number of samples: with M = 64 samples across the ball, ``dt / dt_ref = 1`` and each
 formula is exactly the paper's sum.
 
+Four renderers: the paper's OM, the two NeRF renderers the paper compares it with (VR, VR+AT), and
+the book's own, OM clipped at one (``om_clip``), which the book trains with by default
+(:class:`~ffksm_lite.train.TrainConfig`): see :func:`render_om_clip` for why, and chapter 3's
+ablation table (``benchmarks/recipe_ablation.py``) for what it changes.
+
 Explained in chapter 4 (``notebooks/04_rendering_comparison``).
 """
 
@@ -15,12 +20,40 @@ import torch
 
 from .model import density_from_raw
 
-__all__ = ["render_om", "render_vr", "render_vr_at", "RENDERERS"]
+__all__ = ["render_om", "render_om_clip", "render_vr", "render_vr_at", "RENDERERS"]
 
 
 def render_om(visibility: torch.Tensor, raw_density: torch.Tensor, dt: torch.Tensor, dt_ref: float) -> torch.Tensor:
     """The paper's method (OM): pixel = sum_k visibility_k * (1 - exp(-ReLU(B_k))) * dt / dt_ref."""
     return (visibility * density_from_raw(raw_density)).sum(-1) * (dt / dt_ref)
+
+
+class _ClipFromAbove(torch.autograd.Function):
+    """min(s, 1), whose gradient still flows where it would lower a sum above 1 (see :func:`render_om_clip`)."""
+
+    @staticmethod
+    def forward(ctx, s):
+        ctx.save_for_backward(s)
+        return s.clamp(max=1.0)
+
+    @staticmethod
+    def backward(ctx, grad):
+        (s,) = ctx.saved_tensors
+        return torch.where((s < 1.0) | (grad > 0), grad, torch.zeros_like(grad))
+
+
+def render_om_clip(visibility: torch.Tensor, raw_density: torch.Tensor, dt: torch.Tensor, dt_ref: float) -> torch.Tensor:
+    """OM with the pixel clipped at one (the book's change): pixel = min(1, OM's sum).
+
+    OM asks the occupancy to sum to exactly one along every ray that meets the body, from every
+    view the first two joints give. No solid body does that (a ball's chords differ in length;
+    the field that meets them all is a shell, 1 / (pi sqrt(R^2 - r^2)) for a ball of radius R),
+    so OM learns a hollow, blurred body and pays for it at the silhouette's edge. Clipped, any
+    field whose sum reaches one on the body's rays and is zero elsewhere is exact, a solid body
+    among them. The clip's gradient is zero only where it would raise a pixel already at one: a
+    background pixel predicted above one is still pushed down (a plain clamp would leave it there).
+    """
+    return _ClipFromAbove.apply(render_om(visibility, raw_density, dt, dt_ref))
 
 
 def render_vr(visibility: torch.Tensor, raw_density: torch.Tensor, dt: torch.Tensor, dt_ref: float) -> torch.Tensor:
@@ -44,4 +77,4 @@ def render_vr_at(visibility: torch.Tensor, raw_density: torch.Tensor, dt: torch.
     return (trans * alpha).sum(-1)
 
 
-RENDERERS = {"om": render_om, "vr": render_vr, "vr_at": render_vr_at}
+RENDERERS = {"om": render_om, "om_clip": render_om_clip, "vr": render_vr, "vr_at": render_vr_at}

@@ -4,12 +4,20 @@ The paper trains on one whole image per step (about 7 s a step on this 2-core CP
 is a batch of rays drawn across many images, which gives the optimiser many poses at once:
 
 * ``images_per_batch`` images, ``rays_per_image`` rays each; a share ``silhouette_fraction``
-  of each image's rays start on the robot's silhouette, the rest anywhere the robot could be
-  (rays that miss the ball around J are background by construction and never cost anything);
+  of each image's rays start on the robot's silhouette, a share ``edge_fraction`` within
+  ``edge_px`` pixels of its edge (either side: where a sharp model and a blurred one differ), the
+  rest anywhere the robot could be (rays that miss the ball around J are background by
+  construction and never cost anything);
 * ``samples_per_ray`` stratified samples per ray in training, 64 midpoints in evaluation (the
   renderers' Riemann sums make both mean the same pixel);
 * the kinematic encoder runs once per image (:meth:`FFKSM.image_bias`);
-* Adam with warm-up and cosine decay.
+* Adam with warm-up and cosine decay;
+* the renderer: by default the book's OM clipped at one (:func:`~ffksm_lite.render.render_om_clip`);
+  the paper's OM and the two NeRF renderers of chapter 4 are one option away.
+
+A loss that turns NaN or infinite stops training (:class:`TrainingDiverged`) with the step, the
+last good checkpoint kept; every restart after an all-black start is recorded (``restart_log``
+in the metrics).
 
 The paper's two tricks are kept and switchable: the first ``crop_steps`` steps draw rays from the
 central crop only (50x50 of 100x100), and a model that predicts only black at ``restart_check_step``
@@ -62,7 +70,7 @@ from .precision import BF16_POLICIES, check_bf16, use_bf16
 from .runlock import run_lock
 from .selfmodel import SelfModel, ViewGeometry, require_same_setup, setup_of_dataset
 
-__all__ = ["TrainConfig", "TrainingInterrupted", "train", "load_checkpoint", "evaluate_mse", "choose_device"]
+__all__ = ["TrainConfig", "TrainingInterrupted", "TrainingDiverged", "train", "load_checkpoint", "evaluate_mse", "choose_device"]
 
 log = logging.getLogger(__name__)
 
@@ -70,15 +78,26 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class TrainConfig:
     """How a self-model is trained (chapter 3): the batch of rays, the schedule, the paper's two
-    tricks, evaluation and checkpoints. The defaults are the paper's 20,000 steps."""
+    tricks, evaluation and checkpoints. The defaults are the book's recipe: the paper's 20,000 steps,
+    OM clipped at one, a quarter of the rays at the silhouette's edge (``--renderer om
+    --edge-fraction 0`` is the paper's)."""
 
     steps: int = option(20000, "optimiser steps")
     images_per_batch: int = option(32, "images per step")
     rays_per_image: int = option(64, "rays per image per step")
     samples_per_ray: int = option(24, "stratified samples per ray in training (evaluation uses --eval-samples)")
     eval_samples: int = option(64, "samples per ray when validation images are rendered (the paper's M)")
+    sample_positions: str = option(
+        "stratified",
+        "where a training ray's samples lie: stratified (a random point of each stratum) or midpoints (those of evaluation)",
+        choices=("stratified", "midpoints"),
+    )
     # measured: 0.05 gave 0.32 x NN where 0.15 gave 0.50 x NN (book data, 6000 steps)
     silhouette_fraction: float = option(0.05, "share of each image's rays started on its silhouette")
+    # measured (benchmarks/recipe_ablation.py, 3,500 steps, validation poses): 0.25 took the exact-mask
+    # MSE from 0.0032 to 0.0027 with clipped OM, from 0.0056 to 0.0052 with OM
+    edge_fraction: float = option(0.25, "share of each image's rays started within --edge-px pixels of its silhouette's edge")
+    edge_px: int = option(2, "how near the silhouette's edge (either side, in pixels) those rays start")
     lr: float = option(1e-3, "peak learning rate of Adam")
     lr_final: float = option(2e-5, "learning rate at the end of the cosine decay")
     warmup_steps: int = option(200, "linear learning-rate warm-up, in steps")
@@ -90,7 +109,13 @@ class TrainConfig:
     black_threshold: float = option(0.05, "a model whose brightest validation pixel is below this predicts only black")
     max_restarts: int = option(3, "re-initialisations allowed by that check")
     target: str = option("body", "masks to learn: the whole robot, or the end effector (fine-tuning)", choices=("body", "ee"))
-    renderer: str = option("om", "renderer: OM (the paper's), VR or VR+AT", choices=("om", "vr", "vr_at"))
+    # the book's change to the paper (ffksm_lite.render.render_om_clip); measured as above: exact-mask
+    # MSE 0.0032 clipped against 0.0056 with the paper's OM, voxel IoU 0.70 against 0.57
+    renderer: str = option(
+        "om_clip",
+        "renderer: OM clipped at one (the book's), OM (the paper's), VR or VR+AT",
+        choices=("om_clip", "om", "vr", "vr_at"),
+    )
     seed: int = option(0, "seed of the initialisation, the batches and the jitter")
     eval_every: int = option(500, "validation MSE every N steps")
     eval_images: int = option(64, "validation images scored each time")
@@ -104,8 +129,14 @@ class TrainConfig:
     def __post_init__(self):
         if self.target not in ("body", "ee"):
             raise ValueError(f"target must be 'body' or 'ee', got {self.target!r}")
-        if not 0 <= self.silhouette_fraction <= 1:
-            raise ValueError("silhouette_fraction must be in [0, 1]")
+        if self.sample_positions not in ("stratified", "midpoints"):
+            raise ValueError(f"sample_positions must be 'stratified' or 'midpoints', got {self.sample_positions!r}")
+        if not (0 <= self.silhouette_fraction <= 1 and 0 <= self.edge_fraction <= 1):
+            raise ValueError("silhouette_fraction and edge_fraction must be in [0, 1]")
+        if self.silhouette_fraction + self.edge_fraction > 1:
+            raise ValueError("silhouette_fraction + edge_fraction must be at most 1")
+        if self.edge_px < 1:
+            raise ValueError(f"edge_px must be >= 1, got {self.edge_px}")
         check_bf16(self.bf16)
         if min(self.steps, self.images_per_batch, self.rays_per_image, self.samples_per_ray, self.eval_samples) < 1:
             raise ValueError("steps, batch sizes and sample counts must be >= 1")
@@ -128,6 +159,9 @@ class TrainConfig:
     #: fields that change when checkpoints are written or progress is reported, not what is trained
     NOT_IDENTITY = ("checkpoint_every", "checkpoint_every_s")
 
+    #: what a run trained before a setting existed did, for config files that lack it
+    BEFORE_IT_EXISTED = {"edge_fraction": 0.0, "edge_px": 2, "sample_positions": "stratified"}
+
 
 class TrainingInterrupted(KeyboardInterrupt):
     """Training stopped by SIGINT or SIGTERM after its checkpoint was saved; rerun to resume."""
@@ -137,6 +171,23 @@ class TrainingInterrupted(KeyboardInterrupt):
         super().__init__(
             f"training interrupted by {signal_name} at step {step} of {steps}; the checkpoint of step {step} "
             f"is saved in {run_dir}: run the same command again to resume there"
+        )
+
+
+class TrainingDiverged(RuntimeError):
+    """The loss became NaN or infinite; nothing of that step was saved, the last checkpoint is kept."""
+
+    def __init__(self, run_dir: Path, step: int, loss: float, saved_step: int | None):
+        self.run_dir, self.step, self.saved_step = run_dir, step, saved_step
+        kept = (
+            f"the checkpoint of step {saved_step} in {run_dir} is kept (rerunning resumes there and, with the same "
+            "settings, may diverge again)"
+            if saved_step is not None
+            else "no checkpoint had been written yet"
+        )
+        super().__init__(
+            f"training diverged at step {step}: the loss is {loss}; {kept}. Train again with a lower --lr, "
+            f"or with --init-from {run_dir} in a new folder"
         )
 
 
@@ -165,8 +216,12 @@ def _stop_requests():
 def _config_differences(old: dict, new: dict) -> list[str]:
     """The settings of ``new`` (config.json entries) that differ from a run folder's ``old`` ones,
     ignoring :attr:`TrainConfig.NOT_IDENTITY` and where the dataset lies (its checksum is compared);
-    a setting the old file lacks counts as its default."""
-    defaults = {"train_config": TrainConfig().to_dict(), "model_config": ModelConfig().to_dict()}
+    a setting the old file lacks counts as what runs did before it existed
+    (:attr:`TrainConfig.BEFORE_IT_EXISTED`), else as its default."""
+    defaults = {
+        "train_config": {**TrainConfig().to_dict(), **TrainConfig.BEFORE_IT_EXISTED},
+        "model_config": ModelConfig().to_dict(),
+    }
     diffs = []
     for key in sorted((set(old) | set(new)) - {"processes"}):  # a setting dropped on the rerun counts too
         value = new.get(key)
@@ -248,7 +303,7 @@ def _lr_at(cfg: TrainConfig, step: int) -> float:
 class RaySampler:
     """Draws the rays of a training batch (see the module docstring)."""
 
-    def __init__(self, masks: np.ndarray, hits: np.ndarray, height: int, width: int, crop_fraction: float):
+    def __init__(self, masks: np.ndarray, hits: np.ndarray, height: int, width: int, crop_fraction: float, edge_px: int = 0):
         self.n, self.H, self.W = len(masks), height, width
         flat = masks.reshape(self.n, -1)
         rows, cols = np.divmod(np.arange(height * width), width)
@@ -256,27 +311,64 @@ class RaySampler:
         r0, c0 = (height - ch) // 2, (width - cw) // 2
         in_crop = (rows >= r0) & (rows < r0 + ch) & (cols >= c0) & (cols < c0 + cw)
         self.pool = {False: np.flatnonzero(hits), True: np.flatnonzero(hits & in_crop)}
-        self.sil = {}
+        edges = _edge_band(masks.astype(bool), edge_px).reshape(self.n, -1) if edge_px else None
+        self.sil, self.edge = {}, {}
         for crop in (False, True):
             allowed = hits & in_crop if crop else hits
-            idx = [np.flatnonzero(f & allowed) for f in flat]
-            self.sil[crop] = (np.concatenate(idx), np.cumsum([0] + [len(i) for i in idx]))
+            self.sil[crop] = _per_image_pools(flat, allowed)
+            if edges is not None:
+                self.edge[crop] = _per_image_pools(edges, allowed)
 
     def draw(
-        self, images: np.ndarray, n_rays: int, silhouette_fraction: float, crop: bool, rng: np.random.Generator
+        self,
+        images: np.ndarray,
+        n_rays: int,
+        silhouette_fraction: float,
+        crop: bool,
+        rng: np.random.Generator,
+        edge_fraction: float = 0.0,
     ) -> np.ndarray:
-        """Pixel indices (len(images), n_rays)."""
+        """Pixel indices (len(images), n_rays): the first rays from each image's silhouette, the
+        next from its edge band, the rest uniform over the rays that meet the ball."""
         pool = self.pool[crop]
         out = pool[rng.integers(0, len(pool), (len(images), n_rays))]
         n_sil = int(round(silhouette_fraction * n_rays))
+        n_edge = int(round(edge_fraction * n_rays)) if self.edge else 0
         if n_sil:
-            flat, offs = self.sil[crop]
-            counts = offs[images + 1] - offs[images]
-            has = counts > 0
-            pick = offs[images][:, None] + (rng.random((len(images), n_sil)) * np.maximum(counts, 1)[:, None]).astype(np.int64)
-            sil = flat[np.minimum(pick, len(flat) - 1)] if len(flat) else out[:, :n_sil]
-            out[has, :n_sil] = sil[has]
+            out[:, :n_sil] = _draw_from(self.sil[crop], images, out[:, :n_sil], rng)
+        if n_edge:
+            out[:, n_sil : n_sil + n_edge] = _draw_from(self.edge[crop], images, out[:, n_sil : n_sil + n_edge], rng)
         return out
+
+
+def _edge_band(masks: np.ndarray, r: int) -> np.ndarray:
+    """Pixels within ``r`` pixels (a square neighbourhood) of a change of mask value: (N, H, W) bool."""
+    grown, shrunk = masks.copy(), masks.copy()
+    H, W = masks.shape[1:]
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            ys, yd = slice(max(0, dy), H + min(0, dy)), slice(max(0, -dy), H + min(0, -dy))
+            xs, xd = slice(max(0, dx), W + min(0, dx)), slice(max(0, -dx), W + min(0, -dx))
+            grown[:, yd, xd] |= masks[:, ys, xs]
+            shrunk[:, yd, xd] &= masks[:, ys, xs]
+    return grown & ~shrunk
+
+
+def _per_image_pools(flat: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each image's allowed pixels where ``flat`` (N, H*W) is set, concatenated, with offsets (N + 1,)."""
+    idx = [np.flatnonzero(f & allowed) for f in flat]
+    return np.concatenate(idx) if idx else np.zeros(0, np.int64), np.cumsum([0] + [len(i) for i in idx])
+
+
+def _draw_from(pools, images: np.ndarray, fallback: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Uniform draws from each image's pool (``fallback`` where an image's pool is empty)."""
+    flat, offs = pools
+    n = fallback.shape[1]
+    counts = offs[images + 1] - offs[images]
+    has = counts > 0
+    pick = offs[images][:, None] + (rng.random((len(images), n)) * np.maximum(counts, 1)[:, None]).astype(np.int64)
+    drawn = flat[np.minimum(pick, len(flat) - 1)] if len(flat) else fallback
+    return np.where(has[:, None], drawn, fallback)
 
 
 def _targets(ds: Dataset, target: str) -> np.ndarray:
@@ -442,7 +534,7 @@ def _train(
         return sm, renderer, torch.optim.Adam(sm.model.parameters(), lr=cfg.lr)
 
     ckpt = run_dir / "checkpoint.pt"
-    step, restarts, history = 0, 0, []
+    step, restarts, history, restart_log = 0, 0, [], []
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     elapsed_s, eval_s = 0.0, 0.0
@@ -478,12 +570,14 @@ def _train(
             raise CheckpointError(
                 ckpt, f"does not fit this run ({type(exc).__name__}: {str(exc).splitlines()[0]}); move it away to start afresh"
             ) from exc
-        step, history = state["step"], state["history"]
+        step, history, restart_log = state["step"], state["history"], list(state.get("restart_log", []))
         elapsed_s = state.get("elapsed_s", history[-1]["wall_s"] if history else 0.0)
         eval_s = state.get("eval_s", history[-1].get("eval_s", 0.0) if history else 0.0)
         log.info("%s: resuming at step %d", run_dir, step)
 
-    sampler = RaySampler(masks[train_idx], sm.grid.hits.cpu().numpy(), *sm.image_shape, cfg.crop_fraction)
+    sampler = RaySampler(
+        masks[train_idx], sm.grid.hits.cpu().numpy(), *sm.image_shape, cfg.crop_fraction, cfg.edge_px if cfg.edge_fraction else 0
+    )
     angles_all = torch.as_tensor(np.radians(ds.angles_deg), dtype=torch.float32)
     targets_flat = torch.as_tensor(masks.reshape(len(masks), -1))
     t_start = time.perf_counter() - elapsed_s
@@ -492,8 +586,11 @@ def _train(
     # a short run (fewer steps than the paper's check) checks for all-black halfway instead
     check_step = min(cfg.restart_check_step, cfg.steps // 2) if cfg.restart_check_step else 0
     last_save = time.perf_counter()
+    saved_step = step if state is not None else None
 
     def save() -> None:
+        nonlocal saved_step
+        saved_step = step
         _save(
             run_dir,
             sm,
@@ -510,6 +607,7 @@ def _train(
                 "device": str(device),
                 "elapsed_s": time.perf_counter() - t_start,
                 "eval_s": eval_s,
+                "restart_log": restart_log,
             },
         )
 
@@ -519,8 +617,10 @@ def _train(
                 g["lr"] = _lr_at(cfg, step)
             local = rng.integers(0, len(train_idx), cfg.images_per_batch)
             crop = step < cfg.crop_steps
-            pix = sampler.draw(local, cfg.rays_per_image, cfg.silhouette_fraction, crop, rng)
+            pix = sampler.draw(local, cfg.rays_per_image, cfg.silhouette_fraction, crop, rng, cfg.edge_fraction)
             jitter = torch.rand((cfg.images_per_batch, cfg.rays_per_image, cfg.samples_per_ray), generator=gen)
+            if cfg.sample_positions == "midpoints":
+                jitter.fill_(0.5)  # drawn all the same, so that both choices keep the generator's sequence
             mine = dist.share(cfg.images_per_batch)  # every process drew the same batch; each renders its share
             images, pix, jitter = train_idx[local][mine], pix[mine], jitter[mine]
             pix_t = torch.as_tensor(pix, device=device)
@@ -528,6 +628,8 @@ def _train(
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 pred = renderer(angles_all[images].to(device), pix_t, cfg.samples_per_ray, jitter.to(device))
             loss = torch.mean((pred.float() - target) ** 2)
+            if _agree(not bool(torch.isfinite(loss)), dist, device):
+                raise TrainingDiverged(run_dir, step + 1, loss.item(), saved_step)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -544,6 +646,9 @@ def _train(
                 if peak < cfg.black_threshold:
                     restarts += 1
                     log.warning("only black predicted at step %d (peak %.3f): restart %d", step, peak, restarts)
+                    restart_log.append(
+                        {"restart": restarts, "at_step": step, "peak_pixel": peak, "wall_s": time.perf_counter() - t_start}
+                    )
                     sm, renderer, opt = fresh(cfg.seed + restarts)
                     step = 0
                     bar.reset(total=cfg.steps)

@@ -22,7 +22,8 @@
 # The Free Form Kinematic Self-Model (FFKSM) answers one question: given a 3D point and the joint
 # angles, is the robot there? It is trained only on the binary silhouettes of chapter 2: each
 # pixel's ray is sampled, the model's answers along it are summed into a predicted pixel, and the
-# sum is compared with the binary image.
+# sum is compared with the binary image. The book departs from the paper in one place, said where
+# it happens: its pixel is that sum clipped at one (below, "Rendering a pixel").
 #
 # This chapter builds the pieces (the virtual frame X', the two encoders, the renderer), trains a
 # model on the book's Arm 2 data and compares its silhouettes with the truth and with the paper's
@@ -45,10 +46,11 @@ from ffksm_lite.body import RobotBody
 from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.collect import book_dataset
 from ffksm_lite.evaluate import evaluate_model
+from ffksm_lite.machine import repository_root
 from ffksm_lite.model import FFKSM
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
-from ffksm_lite.render import render_om
+from ffksm_lite.render import render_om, render_om_clip
 from ffksm_lite.train import TrainConfig, train
 from ffksm_lite.transforms import world_to_virtual
 
@@ -125,22 +127,40 @@ claims.check("model_size_kb", model.size_bytes() / 1000)
 # cannot be elsewhere); the paper's pixel is the sum over the samples of visibility x density.
 # Written as a Riemann sum in units of the paper's spacing (64 samples across the ball), the same
 # pixel comes out whatever the number of samples: training uses 24 stratified samples, evaluation
-# 64. For a ray crossing a 5 cm slab of full occupancy:
+# 64. For a ray crossing a 5 cm slab of full occupancy, the paper's sum (OM) and the book's pixel,
+# the same sum clipped at one:
 
 # %%
 L, dt_ref = 0.72, 0.72 / 64
 for M in (16, 24, 64, 256):
     t = (torch.arange(M) + 0.5) * (L / M)
     occ = ((t > 0.30) & (t < 0.35)).float()
-    pix = render_om(occ[None], torch.where(occ > 0, torch.tensor(30.0), torch.tensor(-1.0))[None], torch.tensor([L / M]), dt_ref)
-    print(f"M = {M:3d} samples: pixel = {pix.item():.2f}")
+    args = (occ[None], torch.where(occ > 0, torch.tensor(30.0), torch.tensor(-1.0))[None], torch.tensor([L / M]), dt_ref)
+    print(f"M = {M:3d} samples: OM sum = {render_om(*args).item():.2f}, clipped pixel = {render_om_clip(*args).item():.2f}")
+
+# %% [markdown]
+# OM's sum says 4.4 for a slab of full occupancy: to give a white pixel, the paper's model must
+# hold its occupancy at one over the number of samples the body spans on *that* ray. But the
+# virtual frame makes one camera many cameras, so each point of the body is seen along many
+# rays of different lengths through it, and no solid body sums to one along all of them (for a
+# ball of radius $R$ the field that does is $1 / (\pi \sqrt{R^2 - r^2})$, piled up at its
+# surface). OM's body is therefore hollow and blurred, and its silhouette edge pays for it.
+#
+# The book clips the pixel at one, $\hat{p} = \min(1, \sum_k o_k\,\delta_k / \delta_{\mathrm{ref}})$
+# with $o_k = \mathrm{vis}_k\,\sigma_k$ (`ffksm_lite.render.render_om_clip`): any
+# field that reaches one on the body's rays and is zero off them is then exact, a solid body
+# among them. Its gradient still lowers a background pixel that overshoots (a plain clamp would
+# leave it there). The model is the paper's; only the pixel it is held to changes. The ablation
+# table at the end of the training section measures what it buys; chapter 4 trains all four
+# renderers side by side.
 
 # %% [markdown]
 # ## Training
 #
 # Each step draws 32 training images and 64 rays from each, 5% of them starting on the
 # silhouette (silhouettes cover only 2 to 4% of a frame; measured on book-scale data, 5% gave a
-# test MSE of 0.32 x NN where 15% gave 0.50 x NN: more silhouette rays make fat blobs). The
+# test MSE of 0.32 x NN where 15% gave 0.50 x NN: more silhouette rays make fat blobs) and 25%
+# within 2 pixels of its edge, on either side (where a sharp model and a blurred one differ). The
 # paper's two tricks are on: the first 200 steps draw rays from the central 50x50 crop only, and
 # a model still predicting only black at step 500 (halfway, in shorter runs) is restarted from a
 # new seed. Checkpoints are written every 500 steps; re-running this cell resumes.
@@ -163,6 +183,36 @@ ax[1].set(
 fig.tight_layout()
 restarts = json.loads((run / "train_arm2" / "metrics.json").read_text())["restarts"]
 print(f"restarts after an all-black model: {restarts}")
+
+# %% [markdown]
+# ## The book's recipe, one change at a time
+#
+# How the recipe was chosen: each change trained from the same seed on the paper-scale Arm 2
+# data (8,000 training images) for 3,500 steps, and scored on **validation** poses only (the test
+# poses never chose anything): per-pixel MSE against the simulator's exact masks and against the
+# segmented ones, and the voxel IoU of the 3D body (its occupancy threshold chosen on other
+# validation poses). These come from `benchmarks/recipe_ablation.py`, run on this machine type
+# and saved with its provenance; the table reads its file and is not re-measured here (it takes
+# an hour). Seeds differ where a run restarted after an all-black start, so differences of a few
+# percent are within one seed's noise.
+
+# %%
+ablation_file = repository_root() / "benchmarks" / "results" / "recipe_ablation.json"
+ablation = json.loads(ablation_file.read_text())["results"] if ablation_file.exists() else {}
+print(f"{'variant':26s} {'what it changes':72s} {'min':>5s} {'exact MSE':>9s} {'segm. MSE':>9s} {'voxel IoU':>9s}")
+for r in sorted(ablation.values(), key=lambda r: -r["exact_mse"]["mean"]):
+    print(
+        f"{r['variant']:26s} {r['changes'][:72]:72s} {r['train_minutes']:5.1f} {r['exact_mse']['mean']:9.5f} "
+        f"{r['segmented_mse']['mean']:9.5f} {r['voxel_iou']['mean']:9.3f}"
+    )
+if ablation:
+    fig, ax = plt.subplots(figsize=(7, 3))
+    rows = sorted(ablation.values(), key=lambda r: -r["exact_mse"]["mean"])
+    ax.barh([r["variant"] for r in rows], [r["exact_mse"]["mean"] for r in rows], color="C0")
+    ax.axvline(0.0046, color="g", ls=":", label="0.0046 (the paper's figure)")
+    ax.set(xlabel="validation MSE against exact masks (3,500 steps)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
 
 # %% [markdown]
 # ## What the paper's two tricks do

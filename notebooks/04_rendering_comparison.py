@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # 4. Why not NeRF's renderer? OM against VR and VR+AT
+# # 4. Why not NeRF's renderer? OM against VR and VR+AT, and OM clipped
 #
 # *Paper: Methods "Comparative Study with NeRF Rendering", Extended Data Fig. 2.*
 #
@@ -26,9 +26,17 @@
 #   $\alpha_k = 1 - e^{-\mathrm{ReLU}(B_k)\,\delta}$, $T_k = \prod_{j<k}(1-\alpha_j)$,
 #   pixel $= \sum_k T_k \alpha_k$.
 #
-# The paper reports that both produce only black images. Here the three are trained with the same
-# budget, data, seed and tricks, and scored on the same test poses (the end of the chapter says
-# what the book finds: not the paper's result).
+# The paper reports that both produce only black images. A fourth renderer is the book's own:
+#
+# * **OM clipped**, pixel $= \min\left(1, \sum_k \mathrm{vis}_k\,\sigma_k\right)$, OM whose pixel stops at
+#   one (its gradient still lowers a background pixel that overshoots). OM asks the occupancy to
+#   sum to exactly one along *every* ray through the body, from every viewpoint the first two
+#   joints give; no solid body does that (the field that does it for a ball is a shell piled up at
+#   its surface), so OM learns a hollow, blurred body. Clipped, a solid body is an exact answer.
+#   Chapter 3's ablation table measures what that buys; the book trains with it by default.
+#
+# Here the four are trained with the same budget, data, seed and tricks, and scored on the same
+# test poses (the end of the chapter says what the book finds: not the paper's result).
 
 # %% tags=["parameters"]
 profile = "book"
@@ -51,6 +59,12 @@ from ffksm_lite.render import RENDERERS
 from ffksm_lite.train import TrainConfig, train
 
 P = get_profile(profile)
+
+
+def _label(name: str) -> str:
+    return {"om": "OM", "om_clip": "OM clipped", "vr": "VR", "vr_at": "VR+AT"}.get(name, name)
+
+
 run = Path(run_dir)
 ds = book_dataset("arm2", P.collect_samples, run / "datasets")
 print(f"{len(ds.indices('train'))} training images; {P.compare_steps} steps per renderer")
@@ -98,7 +112,7 @@ show = np.arange(min(5, len(test_idx)))
 images, titles = [], []
 for name in RENDERERS:
     images += list(np.clip(predictions[name][show], 0, 1))
-    titles += [name.upper().replace("_", "+")] * len(show)
+    titles += [_label(name)] * len(show)
 images += list(ds.body_mask[test_idx[show]])
 titles += ["truth"] * len(show)
 fig = viz.show_images(images, titles, ncols=len(show), size=1.9, cmap="gray")
@@ -108,7 +122,8 @@ fig, ax = plt.subplots(figsize=(6, 3.2))
 names = list(results) + list(baselines)
 means = [results[n]["mse"]["mean"] for n in results] + [baselines[k]["mean"] for k in baselines]
 sds = [results[n]["mse"]["sd"] for n in results] + [baselines[k]["sd"] for k in baselines]
-ax.bar([n.upper().replace("_", "+") for n in names], means, yerr=sds, capsize=4, color=["C2", "C0", "C1", "grey", "grey", "k"])
+colors = [f"C{i}" for i in range(len(results))] + ["grey", "grey", "k"]
+ax.bar([_label(n) for n in names], means, yerr=sds, capsize=4, color=colors)
 ax.set(ylabel="test MSE per pixel", title=f"same budget: {P.compare_steps} steps ({profile} profile)")
 fig.tight_layout()
 
@@ -120,14 +135,17 @@ fig.tight_layout()
 # which renderers learnt something at this budget. Why they can differ: VR sums density alone, so
 # a ray's pixel grows with the length of body it crosses and the model must thin its density out
 # along long chords; VR+AT saturates at 1 and passes gradient only to samples in front of the
-# first dense one. OM's visibility output lets the model decide, per point, how much of the
-# body's density each ray counts.
+# first dense one. OM's visibility output scales each point's density, but it is a function of the
+# point and of A2, A3 only, not of the ray, so it cannot make every ray through the body count
+# exactly one: OM's sum must do it with a hollow field. VR+AT and clipped OM both saturate, so a
+# solid body satisfies them, and both learn a sharper one (chapter 3's ablation table measures
+# it at the paper's scale, on validation poses).
 #
 # **What the book finds.** The paper reports that VR and VR+AT give only black images. Under the
 # book's training (rays batched across images, silhouette rays, the restart trick) that does not
-# reproduce: in the first run of this chapter at book scale (2000 steps, one seed) all three
-# renderers learnt the body and VR+AT reached the lowest test MSE (the README's table has the
-# figures); at ci scale the order can differ. The ranking is therefore printed below and
+# reproduce: in the first run of this chapter at book scale (2000 steps, one seed) all three of
+# the paper's renderers learnt the body and VR+AT reached the lowest test MSE (the README's table
+# has the figures); at ci scale the order can differ. The ranking is therefore printed below and
 # reported, not asserted. What is asserted is what the book's self-model needs: OM learns the
 # body.
 

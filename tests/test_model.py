@@ -8,7 +8,7 @@ from ffksm_lite import transforms as tf
 from ffksm_lite.model import FFKSM, ModelConfig, positional_encoding
 from ffksm_lite.pinhole import look_at
 from ffksm_lite.rays import RayGrid, sample_along, world_to_virtual_torch
-from ffksm_lite.render import render_om, render_vr, render_vr_at
+from ffksm_lite.render import render_om, render_om_clip, render_vr, render_vr_at
 from ffksm_lite.selfmodel import SelfModel, ViewGeometry
 
 
@@ -63,6 +63,24 @@ def test_renderers_closed_forms():
     np.testing.assert_allclose(render_vr_at(vis, raw, dt, dt_ref).numpy(), [1 - np.exp(-0.7 * M)] * 2, rtol=1e-6)
     raw_neg = torch.full((1, M), -3.0)
     assert render_om(vis[:1], raw_neg, dt[:1], dt_ref).item() == 0.0  # ReLU: negative B is empty space
+
+
+def test_clipped_om_is_om_up_to_one_and_still_lowers_a_background_pixel_above_one():
+    M, dt_ref = 8, 0.01
+    dt = torch.full((3,), dt_ref)
+    vis = torch.ones(3, M)
+    raw = torch.tensor([[0.05] * M, [1.0] * M, [3.0] * M], requires_grad=True)
+    om, clipped = render_om(vis, raw, dt, dt_ref), render_om_clip(vis, raw, dt, dt_ref)
+    assert om[0] < 1 < om[1] < om[2]
+    torch.testing.assert_close(clipped, om.clamp(max=1.0))
+    # target one: no gradient where the pixel already reaches it; target zero: pushed down everywhere
+    (g_one,) = torch.autograd.grad(((clipped - 1) ** 2).sum(), raw, retain_graph=True)
+    (g_zero,) = torch.autograd.grad((clipped**2).sum(), raw)
+    assert torch.all(g_one[0] < 0) and torch.all(g_one[1:] == 0)
+    assert torch.all(g_zero > 0)
+    # what passes is OM's own gradient of the sum, scaled by the clipped pixel's error (one above one)
+    (g_om,) = torch.autograd.grad((render_om(vis, raw, dt, dt_ref) ** 2).sum(), raw)
+    torch.testing.assert_close(g_zero, g_om * (clipped / om).detach()[:, None])
 
 
 def test_om_sum_does_not_depend_on_the_number_of_samples():
@@ -169,3 +187,49 @@ def test_coarse_to_fine_rendering_equals_rendering_every_pixel(small_dataset):
         fast = sm.render_images(angles, fast=True)
     assert plain.sum() > 20  # the ball is in view
     torch.testing.assert_close(fast, plain)
+
+
+def test_edge_band_is_the_dilation_minus_the_erosion(rng):
+    from scipy import ndimage
+
+    from ffksm_lite.train import _edge_band
+
+    masks = np.zeros((3, 30, 40), bool)
+    masks[0, 5:20, 8:30] = True
+    masks[1] = rng.random((30, 40)) > 0.7
+    masks[2, 0:10, 0:3] = True  # touching the border
+    for r in (1, 2):
+        square = np.ones((2 * r + 1, 2 * r + 1), bool)
+        for m, got in zip(masks, _edge_band(masks, r), strict=True):
+            want = ndimage.binary_dilation(m, square) & ~ndimage.binary_erosion(m, square, border_value=1)
+            np.testing.assert_array_equal(got, want)
+
+
+def test_edge_rays_start_near_the_silhouettes_edge_and_the_rest_are_drawn_as_before():
+    from ffksm_lite.train import RaySampler, _edge_band
+
+    masks = np.zeros((5, 20, 20), bool)
+    for i in range(5):
+        masks[i, 4 + i : 12 + i, 5:15] = True
+    hits = np.ones(400, bool)
+    plain = RaySampler(masks, hits, 20, 20, 0.5)
+    edged = RaySampler(masks, hits, 20, 20, 0.5, edge_px=1)
+    images = np.array([0, 3, 4, 3])
+    band = _edge_band(masks, 1).reshape(5, -1)
+    pix = edged.draw(images, 40, 0.1, False, np.random.default_rng(0), edge_fraction=0.5)
+    assert all(band[img, pix[k, 4:24]].all() for k, img in enumerate(images))
+    assert all(masks.reshape(5, -1)[img, pix[k, :4]].all() for k, img in enumerate(images))
+    # without edge rays both samplers draw the very same rays from the same generator state
+    a = plain.draw(images, 40, 0.1, False, np.random.default_rng(1))
+    b = edged.draw(images, 40, 0.1, False, np.random.default_rng(1), edge_fraction=0.0)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_a_run_from_before_edge_rays_existed_resumes_as_it_was_trained():
+    from ffksm_lite.train import TrainConfig, _config_differences
+
+    old = {"train_config": {k: v for k, v in TrainConfig(edge_fraction=0.0).to_dict().items() if not k.startswith("edge")}}
+    assert _config_differences(old, {"train_config": TrainConfig(edge_fraction=0.0).to_dict()}) == []
+    assert _config_differences(old, {"train_config": TrainConfig(edge_fraction=0.25).to_dict()}) == [
+        "train_config.edge_fraction: 0.0 there, 0.25 asked"
+    ]

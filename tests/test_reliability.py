@@ -22,7 +22,7 @@ from ffksm_lite.collect import CollectConfig, CollectionMismatchError, collect_i
 from ffksm_lite.dataset import load_dataset
 from ffksm_lite.records import CorruptFileError
 from ffksm_lite.runlock import LOCK_NAME, RunFolderBusyError, run_lock
-from ffksm_lite.train import TrainConfig, TrainingInterrupted, load_checkpoint, train
+from ffksm_lite.train import TrainConfig, TrainingDiverged, TrainingInterrupted, load_checkpoint, train
 
 TINY = dict(
     images_per_batch=4,
@@ -194,6 +194,27 @@ def test_ctrl_c_at_step_26_of_300_saves_and_resumes_at_26(tmp_path, small_datase
     assert "resuming at step 26" in caplog.text
     for a, b in zip(full.model.state_dict().values(), resumed.model.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b)
+
+
+def test_a_nan_loss_stops_with_its_step_and_keeps_the_last_good_checkpoint(tmp_path, small_dataset, monkeypatch):
+    from ffksm_lite import train as train_module
+
+    cfg = TrainConfig(steps=40, eval_every=1000, checkpoint_every=10, **TINY)
+    plain_forward = train_module._BatchRenderer.forward
+    calls = {"n": 0}
+
+    def nan_at_step_25(self, *args):
+        calls["n"] += 1
+        pix = plain_forward(self, *args)
+        return pix * float("nan") if calls["n"] == 25 else pix
+
+    monkeypatch.setattr(train_module._BatchRenderer, "forward", nan_at_step_25)
+    with pytest.raises(TrainingDiverged, match="diverged at step 25: the loss is nan; the checkpoint of step 20") as exc:
+        train(small_dataset, tmp_path / "run", cfg, progress=False)
+    assert exc.value.saved_step == 20
+    state = read_checkpoint(tmp_path / "run" / "checkpoint.pt", required=("step", "model"))
+    assert state["step"] == 20 and all(torch.isfinite(v).all() for v in state["model"].values())
+    assert "--init-from" in str(exc.value)
 
 
 def test_checkpoints_come_by_wall_time_too(tmp_path, small_dataset):
