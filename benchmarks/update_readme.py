@@ -1,10 +1,12 @@
 """Regenerate the README's results table from measured figures (never typed by hand).
 
 The table is :mod:`ffksm_lite.results` (the book's results page shows the same one); this writes
-it between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md, and the chapter
-times of the book run's ``summary.json`` between ``<!-- times:begin -->`` and ``<!-- times:end -->``.
+it between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md, the chapter
+times of the book run's ``summary.json`` between ``<!-- times:begin -->`` and ``<!-- times:end -->``,
+and the training-recipe ablation (``benchmarks/results/recipe_ablation.json``, written by
+``benchmarks/recipe_ablation.py``) between ``<!-- ablation:begin -->`` and ``<!-- ablation:end -->``.
 
-    ./dev run python benchmarks/update_readme.py [--run runs/book runs/ci]
+    ./dev run python benchmarks/update_readme.py [--run runs/book runs/ci] [--sections results times ablation]
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from ffksm_lite.results import table
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 TIMES_BEGIN, TIMES_END = "<!-- times:begin -->", "<!-- times:end -->"
+ABLATION_BEGIN, ABLATION_END = "<!-- ablation:begin -->", "<!-- ablation:end -->"
 
 
 def _replace(text: str, begin: str, end: str, body: str) -> str:
@@ -43,6 +46,27 @@ def times_table(run: Path) -> str:
     )
 
 
+def ablation_table(path: Path) -> str:
+    """The recipe ablation's variants, worst exact-mask MSE first, with where and when they were measured."""
+    if not path.exists():
+        return f"(no {path.name} yet: run `benchmarks/recipe_ablation.py`)"
+    rows = sorted(json.loads(path.read_text())["results"].values(), key=lambda r: -r["exact_mse"]["mean"])
+    lines = [
+        "| variant | what it changes | steps | training min | val MSE, exact masks | val MSE, segmented | val voxel IoU (threshold) | restarts | machine, commit |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        code = r.get("code") or {}
+        commit = (code.get("commit") or "?")[:7] + (" (dirty)" if code.get("dirty") else "")
+        lines.append(
+            f"| {r['variant']} | {r['changes']} | {r['steps']} | {r['train_minutes']:.1f} | {r['exact_mse']['mean']:.5f} "
+            f"| {r['segmented_mse']['mean']:.5f} | {r['voxel_iou']['mean']:.3f} ({r['threshold']}) | {r['restarts']} "
+            f"| {r['machine'].get('cpu', '?')}, {r['date_utc'][:10]}, {commit} |"
+        )
+    n = rows[0]["val_images"] if rows else 0
+    return "\n".join(lines) + f"\n\n{n} validation images in 2D; voxel IoU on 20 validation poses."
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -52,13 +76,21 @@ def main() -> None:
         default=[repository_root() / "runs" / "book"],
         help="run folders; each chapter's metrics come from the first that has them",
     )
+    ap.add_argument("--sections", nargs="+", choices=("results", "times", "ablation"), default=["results", "times", "ablation"])
     args = ap.parse_args()
     readme = repository_root() / "README.md"
-    body = table(args.run)
-    text = _replace(readme.read_text(), BEGIN, END, body)
-    text = _replace(text, TIMES_BEGIN, TIMES_END, times_table(Path(args.run[0])))
+    text = readme.read_text()
+    if "results" in args.sections:
+        body = table(args.run)
+        text = _replace(text, BEGIN, END, body)
+        print(body)
+    if "times" in args.sections:
+        text = _replace(text, TIMES_BEGIN, TIMES_END, times_table(Path(args.run[0])))
+    if "ablation" in args.sections:
+        body = ablation_table(repository_root() / "benchmarks" / "results" / "recipe_ablation.json")
+        text = _replace(text, ABLATION_BEGIN, ABLATION_END, body)
+        print(body)
     atomic_write_text(readme, text)
-    print(body)
 
 
 if __name__ == "__main__":

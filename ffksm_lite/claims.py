@@ -296,6 +296,12 @@ _CLAIMS = (
         0.9,
         "paper's finding reproduced when within 10% of black",
     ),
+    Claim(
+        "ch4_om_clip_over_om",
+        "chapter 4: the book's clipped OM against the paper's OM (test MSE ratio)",
+        "lower",
+        "same budget, data and seed (04_rendering_comparison); the paper-scale comparison is chapter 3's ablation table",
+    ),
     # 05 and the shipped checkpoints
     Claim(
         "om_mse",
@@ -314,8 +320,8 @@ _CLAIMS = (
         "as om_mse, against the exact silhouettes (ffksm_lite.evaluate.evaluate_model)",
         "0.0046 (Arm 2, OM; segmented truth)",
         "Fig. 5",
-        0.0046,
-        "paper",
+        0.0040,
+        "issue 16, required: sharper than the paper's 0.0046 (its 1-degree target is 0.0023)",
     ),
     Claim(
         "om_mse_other_arm",

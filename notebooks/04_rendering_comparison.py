@@ -160,6 +160,7 @@ claims = ClaimChecks("04_rendering_comparison")
 scale = f"{profile}, {P.compare_steps} steps each, {len(test_idx)} test-split images"
 claims.check("ch4_om_over_black", results["om"]["mse"]["mean"] / black, scale=scale)
 claims.check("ch4_vr_over_black", min(results["vr"]["mse"]["mean"], results["vr_at"]["mse"]["mean"]) / black, scale=scale)
+claims.check("ch4_om_clip_over_om", results["om_clip"]["mse"]["mean"] / results["om"]["mse"]["mean"], scale=scale)
 save_metrics(
     run,
     "04_rendering_comparison",

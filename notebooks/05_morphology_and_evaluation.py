@@ -143,10 +143,12 @@ for name, (sm, m) in models.items():
 # %% [markdown]
 # ## Fig. 2B: the predicted body in 3D
 #
-# Occupancy is visibility x density (the image loss fixes only this product). Along a ray through
-# the body it sums to about one, so a point's occupancy is about one over the number of samples
-# the body spans there, not one: the threshold that calls a point occupied was chosen on
-# validation poses (never test ones) when each model was shipped, by the best voxel IoU.
+# Occupancy is visibility x density (the image loss fixes only this product). Under the paper's OM
+# it sums to about one along a ray through the body, so a point's occupancy is about one over the
+# number of samples the body spans there; under the book's clipped OM (chapter 3) the sum needs to
+# reach one only on the thinnest chords, and the body's interior settles near one over their
+# length in samples (about 0.25). Either way not one: the threshold that calls a point occupied
+# was chosen on validation poses (never test ones) when each model was shipped, by the best voxel IoU.
 # Green: the query points the model calls occupied; black: the true body at the same points.
 
 # %%
