@@ -28,7 +28,7 @@ from ffksm_lite.evaluate import choose_occupancy_threshold, evaluate_3d
 from ffksm_lite.io import atomic_write_json, read_json
 from ffksm_lite.machine import provenance, repository_root
 from ffksm_lite.model import ModelConfig
-from ffksm_lite.train import TrainConfig, evaluate_mse, train
+from ffksm_lite.train import TrainConfig, evaluate_mse, load_checkpoint, train
 
 #: the shipped recipe before this ablation: the paper's OM, rays drawn uniformly (5% on the silhouette)
 PAPER_OM = {"renderer": "om", "edge_fraction": 0.0}
@@ -74,8 +74,6 @@ VARIANTS = {
 
 
 def score(run: Path, ds, n_images: int) -> dict:
-    from ffksm_lite.train import load_checkpoint
-
     sm = load_checkpoint(run)
     val = ds.indices("val")
     images = val[64 : 64 + n_images]
@@ -102,8 +100,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--variant", action="append", choices=sorted(VARIANTS), required=True)
     ap.add_argument("--steps", type=int, default=3500)
-    ap.add_argument("--dataset", type=Path, default=Path("data/cache/arm2_paper"))
-    ap.add_argument("--runs", type=Path, default=Path("runs/ablation"))
+    ap.add_argument("--dataset", type=Path, default=repository_root() / "data" / "cache" / "arm2_paper")
+    ap.add_argument("--runs", type=Path, default=repository_root() / "runs" / "ablation")
     ap.add_argument("--images", type=int, default=256, help="validation images scored in 2D")
     ap.add_argument("--out", type=Path, default=repository_root() / "benchmarks" / "results" / "recipe_ablation.json")
     args = ap.parse_args()

@@ -63,8 +63,8 @@ def ablation_table(path: Path) -> str:
             f"| {r['segmented_mse']['mean']:.5f} | {r['voxel_iou']['mean']:.3f} ({r['threshold']}) | {r['restarts']} "
             f"| {r['machine'].get('cpu', '?')}, {r['date_utc'][:10]}, {commit} |"
         )
-    n = rows[0]["val_images"] if rows else 0
-    return "\n".join(lines) + f"\n\n{n} validation images in 2D; voxel IoU on 20 validation poses."
+    n_2d, n_3d = (rows[0]["val_images"], rows[0]["voxel_iou"]["n"]) if rows else (0, 0)
+    return "\n".join(lines) + f"\n\n{n_2d} validation images in 2D; voxel IoU on {n_3d} validation poses."
 
 
 def main() -> None:

@@ -280,7 +280,7 @@ _CLAIMS = (
         "ch4_om_over_black",
         "chapter 4: OM learns (OM test MSE / all-black MSE)",
         "lower",
-        "same budget, data and seed for OM, VR and VR+AT (04_rendering_comparison)",
+        "same budget, data and seed for OM, VR, VR+AT and clipped OM (04_rendering_comparison)",
         target=1.0,
         target_source="learns at all",
         floor=1.0,
@@ -305,7 +305,7 @@ _CLAIMS = (
     # 05 and the shipped checkpoints
     Claim(
         "om_mse",
-        "per-pixel MSE of the self-model (OM) against the segmented masks",
+        "per-pixel MSE of the self-model against the segmented masks",
         "lower",
         "mean over test images, 64 samples per ray (ffksm_lite.evaluate.evaluate_model)",
         "0.0046 (Arm 2, OM)",
@@ -315,7 +315,7 @@ _CLAIMS = (
     ),
     Claim(
         "om_mse_exact",
-        "per-pixel MSE of the self-model (OM) against the simulator's exact masks",
+        "per-pixel MSE of the self-model against the simulator's exact masks",
         "lower",
         "as om_mse, against the exact silhouettes (ffksm_lite.evaluate.evaluate_model)",
         "0.0046 (Arm 2, OM; segmented truth)",
@@ -325,7 +325,7 @@ _CLAIMS = (
     ),
     Claim(
         "om_mse_other_arm",
-        "per-pixel MSE of the self-model (OM) against the segmented masks",
+        "per-pixel MSE of the self-model against the segmented masks",
         "lower",
         "as om_mse; an arm whose Fig. 5 bar the paper gives only as a plot",
         "(Fig. 5 bar)",
@@ -333,7 +333,7 @@ _CLAIMS = (
     ),
     Claim(
         "om_mse_exact_other_arm",
-        "per-pixel MSE of the self-model (OM) against the simulator's exact masks",
+        "per-pixel MSE of the self-model against the simulator's exact masks",
         "lower",
         "as om_mse_exact",
     ),

@@ -127,6 +127,7 @@ def ship(
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         **provenance(),
         "restarts": run_metrics.get("restarts"),
+        "restart_log": run_metrics.get("restart_log"),
         "init_from": {"shipped": r.init_from, "model_sha256": sha256_file(init)} if init else None,
     }
     metrics = {
@@ -619,8 +620,13 @@ def damage_experiment(
     undamaged_mse = float(before.mean())
     recovery = {}
     for n in sizes:
-        cfg = TrainConfig(
-            steps=steps, eval_every=max(steps // 8, 10), eval_images=32, restart_check_step=0, warmup_steps=min(100, steps // 4)
+        cfg = TrainConfig(  # recovery keeps the shipped model's renderer, so that its occupancy threshold still fits
+            steps=steps,
+            eval_every=max(steps // 8, 10),
+            eval_images=32,
+            restart_check_step=0,
+            warmup_steps=min(100, steps // 4),
+            renderer=body.renderer,
         )
         folder = work / "recovery" / f"body_n{n}"
         sm = train(
@@ -646,6 +652,7 @@ def damage_experiment(
         eval_images=32,
         restart_check_step=0,
         warmup_steps=min(100, steps // 4),
+        renderer=ee_sm.renderer,
     )
     ee_folder = work / "recovery" / f"ee_n{n_ee}"
     train(

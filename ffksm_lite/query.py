@@ -88,16 +88,19 @@ class Volume:
     queried_rays: np.ndarray  # (H*W,) bool
     threshold: float
     ray_scale: np.ndarray | None = None  # (H*W,) the OM renderer's dt / dt_ref of each ray
-    clip_at_one: bool = False  # the model renders OM clipped at one (its renderer is "om_clip")
+    renderer: str = "om"  # the model's renderer (ffksm_lite.render.RENDERERS)
 
     def rendered(self) -> np.ndarray:
-        """The OM silhouette (H*W,) these samples give: sum of occupancy * dt / dt_ref along each ray
-        (clipped at one for a clipped-OM model), what
-        :meth:`~ffksm_lite.selfmodel.SelfModel.render_images` computes at the same samples."""
+        """The silhouette (H*W,) these samples give, what
+        :meth:`~ffksm_lite.selfmodel.SelfModel.render_images` computes at the same samples: the sum
+        of occupancy * dt / dt_ref along each ray, clipped at one for a clipped-OM model. VR and
+        VR+AT read density alone, which a volume does not keep."""
         if self.ray_scale is None:
             raise ValueError("this volume was made without its rays' spacing")
+        if self.renderer not in ("om", "om_clip"):
+            raise ValueError(f"a volume renders OM and clipped OM only, not {self.renderer!r} (it keeps occupancy, not density)")
         pixels = self.occupancy.sum(axis=1) * self.ray_scale
-        return np.minimum(pixels, 1.0) if self.clip_at_one else pixels
+        return np.minimum(pixels, 1.0) if self.renderer == "om_clip" else pixels
 
     @property
     def occupied(self) -> np.ndarray:
@@ -158,7 +161,7 @@ def volume_query(sm: SelfModel, angles_deg, config: VolumeConfig | None = None, 
     occupancy[pix.cpu().numpy()] = occ.float().cpu().numpy()
     queried = np.zeros(H * W, dtype=bool)
     queried[pix.cpu().numpy()] = True
-    return Volume(occupancy, points, queried, cfg.threshold, ray_scale, clip_at_one=sm.renderer == "om_clip")
+    return Volume(occupancy, points, queried, cfg.threshold, ray_scale, renderer=sm.renderer)
 
 
 def end_effector_world(sm: SelfModel, angles_deg, config: VolumeConfig | None = None) -> np.ndarray:

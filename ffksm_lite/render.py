@@ -52,6 +52,8 @@ def render_om_clip(visibility: torch.Tensor, raw_density: torch.Tensor, dt: torc
     field whose sum reaches one on the body's rays and is zero elsewhere is exact, a solid body
     among them. The clip's gradient is zero only where it would raise a pixel already at one: a
     background pixel predicted above one is still pushed down (a plain clamp would leave it there).
+    For the squared error against binary masks that is the straight-through gradient (a target of
+    one never asks a pixel above one to rise); the guard matters for soft targets.
     """
     return _ClipFromAbove.apply(render_om(visibility, raw_density, dt, dt_ref))
 

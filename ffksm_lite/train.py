@@ -8,8 +8,9 @@ is a batch of rays drawn across many images, which gives the optimiser many pose
   ``edge_px`` pixels of its edge (either side: where a sharp model and a blurred one differ), the
   rest anywhere the robot could be (rays that miss the ball around J are background by
   construction and never cost anything);
-* ``samples_per_ray`` stratified samples per ray in training, 64 midpoints in evaluation (the
-  renderers' Riemann sums make both mean the same pixel);
+* ``samples_per_ray`` stratified samples per ray in training (``sample_positions``: or the
+  strata's midpoints), 64 midpoints in evaluation (the renderers' Riemann sums make both mean the
+  same pixel);
 * the kinematic encoder runs once per image (:meth:`FFKSM.image_bias`);
 * Adam with warm-up and cosine decay;
 * the renderer: by default the book's OM clipped at one (:func:`~ffksm_lite.render.render_om_clip`);
@@ -67,6 +68,7 @@ from .io import atomic_write_json, read_json
 from .model import FFKSM, ModelConfig
 from .options import option
 from .precision import BF16_POLICIES, check_bf16, use_bf16
+from .render import RENDERERS
 from .runlock import run_lock
 from .selfmodel import SelfModel, ViewGeometry, require_same_setup, setup_of_dataset
 
@@ -114,7 +116,7 @@ class TrainConfig:
     renderer: str = option(
         "om_clip",
         "renderer: OM clipped at one (the book's), OM (the paper's), VR or VR+AT",
-        choices=("om_clip", "om", "vr", "vr_at"),
+        choices=tuple(RENDERERS),
     )
     seed: int = option(0, "seed of the initialisation, the batches and the jitter")
     eval_every: int = option(500, "validation MSE every N steps")
@@ -160,7 +162,7 @@ class TrainConfig:
     NOT_IDENTITY = ("checkpoint_every", "checkpoint_every_s")
 
     #: what a run trained before a setting existed did, for config files that lack it
-    BEFORE_IT_EXISTED = {"edge_fraction": 0.0, "edge_px": 2, "sample_positions": "stratified"}
+    BEFORE_IT_EXISTED = (("edge_fraction", 0.0), ("edge_px", 2), ("sample_positions", "stratified"))
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -175,9 +177,9 @@ class TrainingInterrupted(KeyboardInterrupt):
 
 
 class TrainingDiverged(RuntimeError):
-    """The loss became NaN or infinite; nothing of that step was saved, the last checkpoint is kept."""
+    """The loss or the gradients became NaN or infinite; that step was not taken, the last checkpoint is kept."""
 
-    def __init__(self, run_dir: Path, step: int, loss: float, saved_step: int | None):
+    def __init__(self, run_dir: Path, step: int, what: str, saved_step: int | None):
         self.run_dir, self.step, self.saved_step = run_dir, step, saved_step
         kept = (
             f"the checkpoint of step {saved_step} in {run_dir} is kept (rerunning resumes there and, with the same "
@@ -186,7 +188,7 @@ class TrainingDiverged(RuntimeError):
             else "no checkpoint had been written yet"
         )
         super().__init__(
-            f"training diverged at step {step}: the loss is {loss}; {kept}. Train again with a lower --lr, "
+            f"training diverged at step {step}: {what}; {kept}. Train again with a lower --lr, "
             f"or with --init-from {run_dir} in a new folder"
         )
 
@@ -219,7 +221,7 @@ def _config_differences(old: dict, new: dict) -> list[str]:
     a setting the old file lacks counts as what runs did before it existed
     (:attr:`TrainConfig.BEFORE_IT_EXISTED`), else as its default."""
     defaults = {
-        "train_config": {**TrainConfig().to_dict(), **TrainConfig.BEFORE_IT_EXISTED},
+        "train_config": {**TrainConfig().to_dict(), **dict(TrainConfig.BEFORE_IT_EXISTED)},
         "model_config": ModelConfig().to_dict(),
     }
     diffs = []
@@ -341,12 +343,12 @@ class RaySampler:
         return out
 
 
-def _edge_band(masks: np.ndarray, r: int) -> np.ndarray:
-    """Pixels within ``r`` pixels (a square neighbourhood) of a change of mask value: (N, H, W) bool."""
+def _edge_band(masks: np.ndarray, radius_px: int) -> np.ndarray:
+    """Pixels within ``radius_px`` (a square neighbourhood) of a change of mask value: (N, H, W) bool."""
     grown, shrunk = masks.copy(), masks.copy()
     H, W = masks.shape[1:]
-    for dy in range(-r, r + 1):
-        for dx in range(-r, r + 1):
+    for dy in range(-radius_px, radius_px + 1):
+        for dx in range(-radius_px, radius_px + 1):
             ys, yd = slice(max(0, dy), H + min(0, dy)), slice(max(0, -dy), H + min(0, -dy))
             xs, xd = slice(max(0, dx), W + min(0, dx)), slice(max(0, -dx), W + min(0, -dx))
             grown[:, yd, xd] |= masks[:, ys, xs]
@@ -360,7 +362,9 @@ def _per_image_pools(flat: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray,
     return np.concatenate(idx) if idx else np.zeros(0, np.int64), np.cumsum([0] + [len(i) for i in idx])
 
 
-def _draw_from(pools, images: np.ndarray, fallback: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _draw_from(
+    pools: tuple[np.ndarray, np.ndarray], images: np.ndarray, fallback: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """Uniform draws from each image's pool (``fallback`` where an image's pool is empty)."""
     flat, offs = pools
     n = fallback.shape[1]
@@ -503,9 +507,6 @@ def _train(
                 f"{'; ...' if len(diffs) > 4 else ''}); run it with its own settings, or use another folder"
             )
     masks = _targets(ds, cfg.target)
-    if dist.main:
-        atomic_write_json(run_dir / "config.json", {**meta, "processes": dist.world})
-
     train_idx, val_idx = ds.indices("train"), ds.indices("val")
     if train_images is not None:
         if not 0 < train_images <= len(train_idx):
@@ -513,6 +514,17 @@ def _train(
         train_idx = train_idx[:train_images]
     if len(train_idx) == 0:
         raise ValueError(f"{ds.path}: empty train split")
+    if not masks[train_idx].any():
+        what = (
+            "end-effector pixel (the blue paint segmentation looks for; is the end effector painted blue?)"
+            if cfg.target == "ee"
+            else "robot pixel (segmentation found the robot in none of them)"
+        )
+        raise ValueError(
+            f"{ds.path}: not one {what} in its {len(train_idx)} training masks; nothing to learn a {cfg.target} model from"
+        )
+    if dist.main:  # written once the data is known to be usable: a rerun after mending it is no "other dataset"
+        atomic_write_json(run_dir / "config.json", {**meta, "processes": dist.world})
     val_idx = val_idx[: cfg.eval_images] if len(val_idx) else train_idx[: cfg.eval_images]
     geometry = ViewGeometry.from_dataset(ds)
 
@@ -553,9 +565,17 @@ def _train(
             ckpt, device, required=("model", "model_config", "optimizer", "step", "restarts", "history", "rng")
         )
     elif init_from is not None:  # its setup must be this dataset's (read once: init_state)
-        require_same_setup(
-            self_model_from_state(init_state(), init_path, device), ds, f"--init-from {init_from}", allow=allow_mismatch
-        )
+        init_sm = self_model_from_state(init_state(), init_path, device)
+        require_same_setup(init_sm, ds, f"--init-from {init_from}", allow=allow_mismatch)
+        if init_sm.renderer != cfg.renderer:
+            log.warning(
+                "--init-from %s was trained with the %s renderer and is fine-tuned with %s: its pixels and occupancy "
+                "change meaning (an occupancy threshold chosen for it may no longer fit); pass --renderer %s to keep it",
+                init_from,
+                init_sm.renderer,
+                cfg.renderer,
+                init_sm.renderer,
+            )
     if state is None:
         sm, renderer, opt = fresh(cfg.seed)
     else:
@@ -628,10 +648,13 @@ def _train(
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 pred = renderer(angles_all[images].to(device), pix_t, cfg.samples_per_ray, jitter.to(device))
             loss = torch.mean((pred.float() - target) ** 2)
-            if _agree(not bool(torch.isfinite(loss)), dist, device):
-                raise TrainingDiverged(run_dir, step + 1, loss.item(), saved_step)
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            # before the step: a NaN loss or gradient must not reach the weights (nor a checkpoint)
+            grad_norm = torch.nn.utils.clip_grad_norm_(sm.model.parameters(), float("inf"))
+            if _agree(not (bool(torch.isfinite(loss)) and bool(torch.isfinite(grad_norm))), dist, device):
+                what = f"the loss is {loss.item()}" if not torch.isfinite(loss) else "the gradients are not finite"
+                raise TrainingDiverged(run_dir, step + 1, what, saved_step)
             opt.step()
             step += 1
             loss_ema = loss.item() if loss_ema is None else 0.98 * loss_ema + 0.02 * loss.item()

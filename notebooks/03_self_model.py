@@ -139,7 +139,8 @@ for M in (16, 24, 64, 256):
     print(f"M = {M:3d} samples: OM sum = {render_om(*args).item():.2f}, clipped pixel = {render_om_clip(*args).item():.2f}")
 
 # %% [markdown]
-# OM's sum says 4.4 for a slab of full occupancy: to give a white pixel, the paper's model must
+# OM's sum says about 4 for a slab of full occupancy (5 cm over a spacing of 1.1 cm, counted in
+# whole samples): to give a white pixel, the paper's model must
 # hold its occupancy at one over the number of samples the body spans on *that* ray. But the
 # virtual frame makes one camera many cameras, so each point of the body is seen along many
 # rays of different lengths through it, and no solid body sums to one along all of them (for a
@@ -199,10 +200,10 @@ print(f"restarts after an all-black model: {restarts}")
 # %%
 ablation_file = repository_root() / "benchmarks" / "results" / "recipe_ablation.json"
 ablation = json.loads(ablation_file.read_text())["results"] if ablation_file.exists() else {}
-print(f"{'variant':26s} {'what it changes':72s} {'min':>5s} {'exact MSE':>9s} {'segm. MSE':>9s} {'voxel IoU':>9s}")
+print(f"{'variant':32s} {'what it changes':72s} {'min':>5s} {'exact MSE':>9s} {'segm. MSE':>9s} {'voxel IoU':>9s}")
 for r in sorted(ablation.values(), key=lambda r: -r["exact_mse"]["mean"]):
     print(
-        f"{r['variant']:26s} {r['changes'][:72]:72s} {r['train_minutes']:5.1f} {r['exact_mse']['mean']:9.5f} "
+        f"{r['variant']:32s} {r['changes'][:72]:72s} {r['train_minutes']:5.1f} {r['exact_mse']['mean']:9.5f} "
         f"{r['segmented_mse']['mean']:9.5f} {r['voxel_iou']['mean']:9.3f}"
     )
 if ablation:
@@ -262,14 +263,14 @@ for r in rows:
 # %%
 ev = evaluate_model(sm, ds, ds, n_images=P.eval_images)
 s = ev.summary()
-for k in ("OM", "NN", "RS", "black"):
+for k in ("OM", "NN", "RS", "black"):  # "OM": the self-model, whichever renderer it was trained with
     print(f"{k:5s} test MSE {s[k]['mean']:.4f} +- {s[k]['sd']:.4f}  ({s[k]['n']} images)")
-print(f"OM / NN = {s['OM_over_NN']:.2f};  silhouette IoU of OM (threshold 0.5): {s['OM_iou']['mean']:.3f}")
+print(f"self-model / NN = {s['OM_over_NN']:.2f};  silhouette IoU of the self-model (threshold 0.5): {s['OM_iou']['mean']:.3f}")
 test_idx = ds.indices("test")[: P.eval_images]
 show = np.arange(min(6, len(test_idx)))
 fig = viz.show_images(
     [*np.clip(ev.predictions[show], 0, 1), *ds.body_mask[test_idx[show]]],
-    [f"OM {np.round(ds.angles_deg[test_idx[i]]).astype(int)}" for i in show] + ["truth"] * len(show),
+    [f"model {np.round(ds.angles_deg[test_idx[i]]).astype(int)}" for i in show] + ["truth"] * len(show),
     ncols=len(show),
     size=2.0,
     cmap="gray",

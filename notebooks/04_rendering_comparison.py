@@ -74,7 +74,7 @@ for name, fn in RENDERERS.items():
 # %% [markdown]
 # ## Same budget, same seed
 #
-# Only the renderer differs. The restart trick applies to all three (a model still black at the
+# Only the renderer differs. The restart trick applies to all four (a model still black at the
 # check is re-initialised, at most three times); the number of restarts is part of the result.
 
 # %%
@@ -100,7 +100,7 @@ baselines = {k: s[k] for k in ("NN", "RS", "black")}
 # %%
 for name, r in results.items():
     print(
-        f"{name:6s} test MSE {r['mse']['mean']:.4f} +- {r['mse']['sd']:.4f}   IoU {r['iou']['mean']:.3f}   "
+        f"{name:8s} test MSE {r['mse']['mean']:.4f} +- {r['mse']['sd']:.4f}   IoU {r['iou']['mean']:.3f}   "
         f"brightest pixel {r['peak_pixel']:.2f}   restarts {r['restarts']}   {r['train_minutes']:.1f} min"
     )
 for k, v in baselines.items():
@@ -143,9 +143,10 @@ fig.tight_layout()
 #
 # **What the book finds.** The paper reports that VR and VR+AT give only black images. Under the
 # book's training (rays batched across images, silhouette rays, the restart trick) that does not
-# reproduce: in the first run of this chapter at book scale (2000 steps, one seed) all three of
-# the paper's renderers learnt the body and VR+AT reached the lowest test MSE (the README's table
-# has the figures); at ci scale the order can differ. The ranking is therefore printed below and
+# reproduce: in the first run of this chapter at book scale (2000 steps, one seed, before the book
+# added clipped OM and edge rays) all three of the paper's renderers learnt the body and VR+AT
+# reached the lowest test MSE; every renderer now trains with the edge rays too (the README's
+# table has the latest run's figures); at ci scale the order can differ. The ranking is therefore printed below and
 # reported, not asserted. What is asserted is what the book's self-model needs: OM learns the
 # body.
 

@@ -78,6 +78,13 @@ def test_clipped_om_is_om_up_to_one_and_still_lowers_a_background_pixel_above_on
     (g_zero,) = torch.autograd.grad((clipped**2).sum(), raw)
     assert torch.all(g_one[0] < 0) and torch.all(g_one[1:] == 0)
     assert torch.all(g_zero > 0)
+    # the clip itself, above one: a gradient that lowers the pixel passes, one that raises it does not
+    from ffksm_lite.render import _ClipFromAbove
+
+    s = torch.tensor([0.5, 1.5, 2.0], requires_grad=True)
+    (down,) = torch.autograd.grad(_ClipFromAbove.apply(s), s, torch.ones(3))
+    (up,) = torch.autograd.grad(_ClipFromAbove.apply(s), s, -torch.ones(3))
+    assert down.tolist() == [1.0, 1.0, 1.0] and up.tolist() == [-1.0, 0.0, 0.0]
     # what passes is OM's own gradient of the sum, scaled by the clipped pixel's error (one above one)
     (g_om,) = torch.autograd.grad((render_om(vis, raw, dt, dt_ref) ** 2).sum(), raw)
     torch.testing.assert_close(g_zero, g_om * (clipped / om).detach()[:, None])
@@ -223,6 +230,34 @@ def test_edge_rays_start_near_the_silhouettes_edge_and_the_rest_are_drawn_as_bef
     a = plain.draw(images, 40, 0.1, False, np.random.default_rng(1))
     b = edged.draw(images, 40, 0.1, False, np.random.default_rng(1), edge_fraction=0.0)
     np.testing.assert_array_equal(a, b)
+
+
+def test_the_ray_sampler_draws_what_it_drew_before_edge_rays_existed():
+    """Golden rays from the sampler of commit 22bf178 (before edge rays): a run of the paper's recipe
+    (--edge-fraction 0) still trains on the same batches."""
+    from ffksm_lite.train import RaySampler
+
+    masks = np.zeros((5, 20, 20), bool)
+    for i in range(5):
+        masks[i, 4 + i : 12 + i, 5:15] = True
+    hits = np.ones(400, bool)
+    hits[:40] = False
+    sampler = RaySampler(masks, hits, 20, 20, 0.5)
+    images = np.array([0, 3, 4, 3])
+    whole = sampler.draw(images, 12, 0.25, False, np.random.default_rng(1))
+    crop = sampler.draw(images, 12, 0.25, True, np.random.default_rng(2))
+    assert whole.tolist() == [
+        [231, 192, 168, 382, 52, 91, 336, 381, 129, 152, 352, 192],
+        [187, 167, 292, 187, 271, 237, 70, 49, 351, 311, 341, 233],
+        [246, 174, 254, 323, 84, 149, 84, 203, 391, 88, 177, 185],
+        [267, 234, 288, 134, 47, 310, 62, 140, 219, 214, 82, 393],
+    ]
+    assert crop.tolist() == [
+        [147, 229, 167, 154, 186, 266, 190, 114, 168, 225, 266, 247],
+        [250, 153, 153, 110, 210, 152, 145, 230, 165, 211, 151, 130],
+        [189, 286, 252, 231, 289, 187, 146, 228, 288, 291, 271, 233],
+        [272, 246, 207, 133, 168, 169, 212, 206, 234, 274, 272, 252],
+    ]
 
 
 def test_a_run_from_before_edge_rays_existed_resumes_as_it_was_trained():

@@ -34,6 +34,18 @@ def test_fast_volume_query_finds_the_same_occupied_points(small_dataset):
         assert fast.queried_rays.sum() < 0.5 * plain.queried_rays.sum()  # and it skipped most rays
 
 
+@pytest.mark.parametrize("renderer", ["om", "om_clip"])
+def test_a_volume_renders_the_image_its_model_renders(small_dataset, renderer):
+    sm = _ball_model(small_dataset, [0.05, 0.0, 0.18], radius_m=0.06)
+    sm.renderer = renderer
+    angles = [10.0, 20.0, 0.0, 0.0]
+    with torch.no_grad():
+        image = sm.render_images(np.array([angles]), fast=False)[0].numpy().reshape(-1)
+    pixels = volume_query(sm, angles, VolumeConfig(threshold=0.1), fast=False).rendered()
+    np.testing.assert_allclose(pixels, image, atol=1e-5)
+    assert (image > 1).any() if renderer == "om" else image.max() == pytest.approx(1.0)  # the ball is thick enough to clip
+
+
 def test_end_effector_is_the_centre_of_the_occupied_ball(small_dataset):
     """The ball sits at X' = c; in the world it is at J + R(A0, A1) c (closed form)."""
     from ffksm_lite.transforms import rot_axis

@@ -217,6 +217,16 @@ def test_a_nan_loss_stops_with_its_step_and_keeps_the_last_good_checkpoint(tmp_p
     assert "--init-from" in str(exc.value)
 
 
+def test_an_end_effector_recipe_on_data_without_end_effector_pixels_says_so(tmp_path, small_dataset):
+    import dataclasses
+
+    unpainted = dataclasses.replace(small_dataset, ee_mask=np.zeros_like(small_dataset.ee_mask))
+    with pytest.raises(ValueError, match="not one end-effector pixel .* painted blue"):
+        train(unpainted, tmp_path / "run", TrainConfig(steps=5, target="ee", **TINY), progress=False)
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
+    assert not (tmp_path / "run" / "config.json").exists()  # a rerun after repainting is not "another dataset"
+
+
 def test_checkpoints_come_by_wall_time_too(tmp_path, small_dataset):
     seen = {}
 
