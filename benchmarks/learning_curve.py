@@ -41,7 +41,7 @@ def main() -> None:
             "C1",
         ),
     ]
-    fig, ax = plt.subplots(figsize=(7, 3.9))
+    fig, ax = plt.subplots(figsize=(10, 4))
     for label, m, config, color in runs:
         h = m["history"]
         minutes = h[-1]["train_s"] / 60
@@ -61,7 +61,7 @@ def main() -> None:
         ax.axhline(level, ls=style[1:], color=style[0], lw=0.9, label=label)
     machine = runs[0][1]["trained"]["machine"]
     ax.set(xlabel=f"training minutes on {machine['cpu']} ({machine['cores']} cores)", ylabel="per-pixel MSE", yscale="log")
-    ax.legend(fontsize=6.5, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     out = root / "benchmarks" / "results" / "learning_curve_arm2.png"
     fig.savefig(out, dpi=120)

@@ -4,9 +4,10 @@ The table is :mod:`ffksm_lite.results` (the book's results page shows the same o
 it between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md, the chapter
 times of the book run's ``summary.json`` between ``<!-- times:begin -->`` and ``<!-- times:end -->``,
 and the training-recipe ablation (``benchmarks/results/recipe_ablation.json``, written by
-``benchmarks/recipe_ablation.py``) between ``<!-- ablation:begin -->`` and ``<!-- ablation:end -->``.
+``benchmarks/recipe_ablation.py``) between ``<!-- ablation:begin -->`` and ``<!-- ablation:end -->``,
+and the shipped models' rows alone between ``<!-- shipped:begin -->`` and ``<!-- shipped:end -->``.
 
-    ./dev run python benchmarks/update_readme.py [--run runs/book runs/ci] [--sections results times ablation]
+    ./dev run python benchmarks/update_readme.py [--run runs/book runs/ci] [--sections results times ablation shipped]
 """
 
 from __future__ import annotations
@@ -17,11 +18,12 @@ from pathlib import Path
 
 from ffksm_lite.io import atomic_write_text
 from ffksm_lite.machine import repository_root
-from ffksm_lite.results import table
+from ffksm_lite.results import HEADER, shipped_rows, table
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 TIMES_BEGIN, TIMES_END = "<!-- times:begin -->", "<!-- times:end -->"
 ABLATION_BEGIN, ABLATION_END = "<!-- ablation:begin -->", "<!-- ablation:end -->"
+SHIPPED_BEGIN, SHIPPED_END = "<!-- shipped:begin -->", "<!-- shipped:end -->"
 
 
 def _replace(text: str, begin: str, end: str, body: str) -> str:
@@ -44,6 +46,13 @@ def times_table(run: Path) -> str:
         f"Minutes per chapter of the last `{s['profile']}` run ({m.get('cpu', '?')}, {m.get('cores', '?')} cores, no GPU), "
         f"{s['seconds_total'] / 60:.0f} min in all: {cells}."
     )
+
+
+def shipped_table() -> str:
+    """The shipped models' rows of the results table alone (their metrics.json), for a README whose
+    full table waits for a book run."""
+    lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+    return "\n".join(lines + ["| " + " | ".join(r.cells()) + " |" for r in shipped_rows()])
 
 
 def ablation_table(path: Path) -> str:
@@ -76,7 +85,8 @@ def main() -> None:
         default=[repository_root() / "runs" / "book"],
         help="run folders; each chapter's metrics come from the first that has them",
     )
-    ap.add_argument("--sections", nargs="+", choices=("results", "times", "ablation"), default=["results", "times", "ablation"])
+    sections = ("results", "times", "ablation", "shipped")
+    ap.add_argument("--sections", nargs="+", choices=sections, default=list(sections))
     args = ap.parse_args()
     readme = repository_root() / "README.md"
     text = readme.read_text()
@@ -90,6 +100,8 @@ def main() -> None:
         body = ablation_table(repository_root() / "benchmarks" / "results" / "recipe_ablation.json")
         text = _replace(text, ABLATION_BEGIN, ABLATION_END, body)
         print(body)
+    if "shipped" in args.sections:
+        text = _replace(text, SHIPPED_BEGIN, SHIPPED_END, shipped_table())
     atomic_write_text(readme, text)
 
 
