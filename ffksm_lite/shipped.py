@@ -90,7 +90,8 @@ RECIPES = {
         # the paper's protocol: 12,000 samples (8,000 train), a fresh set of 2,000 test poses
         Recipe("arm2_body", "arm2", "body", 12000, 0, 20000, 2000, 7),
         Recipe("arm2_ee", "arm2", "ee", 12000, 0, 4000, 500, 7, init_from="arm2_body", eval_every=1000),
-        Recipe("arm1_body", "arm1", "body", 12000, 0, 12000, 500, 7),
+        # the same recipe as arm2_body, steps included: "no per-robot tuning"
+        Recipe("arm1_body", "arm1", "body", 12000, 0, 20000, 500, 7),
     )
 }
 
