@@ -65,11 +65,95 @@ def _scale(args, name: str, field: str):
     return value if value is not None else getattr(get_profile(args.profile), field)
 
 
-def _add_robot_args(p: argparse.ArgumentParser) -> None:
+def _add_robot_args(p: argparse.ArgumentParser, joints_flag: str = "--joints") -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--robot", choices=("arm1", "arm2", "arm3"), default=None, help="one of the book's arms (default: arm2)")
-    g.add_argument("--urdf", type=Path, default=None, help="a URDF of your own 4-revolute-joint yaw-pitch arm instead")
-    p.add_argument("--ee-link", default=None, help="the end-effector link of --urdf (default: its deepest link)")
+    g.add_argument(
+        "--urdf",
+        type=Path,
+        default=None,
+        help="your own arm's description instead: a URDF or xacro file, as published in a ROS description package",
+    )
+    d = p.add_argument_group("your own arm (--urdf): see ffksm_lite.description")
+    d.add_argument(
+        "--ee-link", default=None, help="its end-effector link (default: the deepest link the last arm joint carries rigidly)"
+    )
+    d.add_argument(
+        joints_flag,
+        dest="arm_joints",
+        nargs=4,
+        default=None,
+        metavar=("A0", "A1", "A2", "A3"),
+        help="the arm's four joints, yaw and pitch first (default: the first four movable joints from the root)",
+    )
+    d.add_argument(
+        "--hold",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="hold another movable joint (gripper, finger) at VALUE: degrees if it turns, metres if it slides "
+        "(default: zero clipped to its limits); repeatable",
+    )
+    d.add_argument(
+        "--limits-deg",
+        type=float,
+        nargs=2,
+        default=(-90.0, 90.0),
+        metavar=("LO", "HI"),
+        help="babbling range of every arm joint, intersected with its own limits; continuous joints take it as theirs "
+        "(default: the paper's -90 90)",
+    )
+    d.add_argument(
+        "--paint",
+        choices=("paper", "keep"),
+        default="paper",
+        help="paper (default): recolour as the paper paints its arm (static parts grey, what the pitch joint carries "
+        "black, the end effector blue, textures off); keep: the description's own colours",
+    )
+    d.add_argument(
+        "--package-path",
+        action="append",
+        default=[],
+        type=Path,
+        metavar="DIR",
+        help="a folder that is or holds ROS packages, for package:// and $(find); repeatable (ROS_PACKAGE_PATH is read too)",
+    )
+    d.add_argument(
+        "--xacro-arg", action="append", default=[], metavar="NAME=VALUE", help="an argument of a xacro --urdf; repeatable"
+    )
+
+
+def _robot_of(args):
+    """The robot that ``--robot`` / ``--urdf`` and the description options name."""
+    from .description import DescriptionOptions, parse_assignments
+    from .robots import load_robot
+
+    if not args.urdf:
+        given = [
+            flag
+            for flag, value, default in (
+                ("--joints", args.arm_joints, None),
+                ("--hold", args.hold, []),
+                ("--limits-deg", tuple(args.limits_deg), (-90.0, 90.0)),
+                ("--paint", args.paint, "paper"),
+                ("--package-path", args.package_path, []),
+                ("--xacro-arg", args.xacro_arg, []),
+            )
+            if value != default
+        ]
+        if given:
+            raise ValueError(f"{', '.join(given)} describe a --urdf of your own; the book's arms take none")
+        return load_robot(args.robot or "arm2", ee_link=args.ee_link)
+    options = DescriptionOptions(
+        joints=tuple(args.arm_joints) if args.arm_joints else None,
+        hold=parse_assignments(args.hold, "--hold", as_float=True),
+        limits_deg=tuple(args.limits_deg),
+        paint=args.paint,
+        package_paths=tuple(str(p) for p in args.package_path),
+        xacro_args=parse_assignments(args.xacro_arg, "--xacro-arg"),
+        ee_link=args.ee_link,
+    )
+    return load_robot(urdf=args.urdf, options=options)
 
 
 def _add_transform_args(p: argparse.ArgumentParser) -> None:
@@ -180,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
         "taken while moving or far from a reading, keeps one frame per still pose, segments with the median "
         "background and writes a dataset.",
     )
-    _add_robot_args(p)
+    _add_robot_args(p, joints_flag="--arm-joints")  # --joints is the joint log here
     p.add_argument("--video", type=Path, required=True, help="the video file")
     p.add_argument("--joints", type=Path, required=True, help="joint log CSV: time_s,a0_deg,a1_deg,a2_deg,a3_deg")
     p.add_argument("--frame-times", type=Path, default=None, help="frames.csv (frame,time_s) on the joint log's clock")
@@ -267,7 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "ik",
         help="follow the paper's spiral by gradient IK through an end-effector self-model",
-        description="Solves IK for every spiral point through a shipped end-effector model (warm starts), "
+        description="Solves IK for every spiral point through a shipped end-effector model, or one of your own arm "
+        "(--checkpoint, --dataset), with warm starts, "
         "executes the joint trajectory on the simulated arm and reports the true end-effector error in mm.",
     )
     p.add_argument(
@@ -275,6 +360,18 @@ def build_parser() -> argparse.ArgumentParser:
         default="arm2_ee",
         choices=tuple(n for n, r in RECIPES.items() if r.target == "ee"),
         help="shipped end-effector model (default arm2_ee)",
+    )
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="instead of --model: an end-effector model you trained (checkpoint.pt or its run folder), with --dataset",
+    )
+    p.add_argument(
+        "--dataset",
+        type=Path,
+        default=None,
+        help="with --checkpoint: the dataset it was trained on (its robot, and its validation poses choose the threshold)",
     )
     _add_profile_arg(p)
     p.add_argument(
@@ -383,12 +480,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_collect(args) -> int:
     from .collect import CollectConfig, collect_in_sim
+    from .framing import check_collection
     from .options import from_options
-    from .robots import load_robot
     from .sim import SceneConfig
 
     cfg = from_options(CollectConfig, args, **({"workers": 1} if args.backend == "real" else {}))  # checked before any work
-    robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
+    robot = _robot_of(args)
     if args.backend == "real":
         from .rig.collect import collect_on_rig
 
@@ -397,11 +494,9 @@ def _cmd_collect(args) -> int:
         log.info("collect %s into %s: %s", robot.name, args.out, json.dumps(cfg.identity()))
         ds = collect_in_sim(robot, args.out, cfg, from_options(SceneConfig, args), progress=not args.no_progress)
     m = ds.manifest
-    print(
-        json.dumps(
-            {"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}
-        )
-    )
+    checks = check_collection(ds, quiet=True)  # collect logged them
+    out = {"dataset": str(ds.path), "samples": len(ds), "splits": m["splits"], "collisions": m["collection"]["n_collisions"]}
+    print(json.dumps(out | {"checks": checks.to_dict(), "warnings": checks.warnings()}))
     return 0
 
 
@@ -410,9 +505,8 @@ def _cmd_record(args) -> int:
     from .io import atomic_write_json
     from .rig.collect import babbling_limits_deg, camera_model_of, open_rig
     from .rig.video import record_session
-    from .robots import load_robot
 
-    robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
+    robot = _robot_of(args)
     setup = _rig_setup(args)
     schedule = BabbleSchedule(babbling_limits_deg(robot, setup.calibration), seed=args.seed)
     commands = [schedule.command(k) for k in range(min(args.commands, len(schedule)))]
@@ -437,10 +531,9 @@ def _cmd_ingest(args) -> int:
     from .options import from_options
     from .rig.collect import load_camera_model
     from .rig.video import IngestConfig, ingest_video
-    from .robots import load_robot
 
     cfg = from_options(IngestConfig, args)
-    robot = load_robot(name=None if args.urdf else (args.robot or "arm2"), urdf=args.urdf, ee_link=args.ee_link)
+    robot = _robot_of(args)
     transform = _frame_transform(args)
     ds = ingest_video(
         args.video,
@@ -566,7 +659,16 @@ def _cmd_ik(args) -> int:
     from .machine import machine_info
 
     points = _scale(args, "points", "spiral_points")
-    summary = {**spiral_experiment(args.model, points, progress=not args.no_progress).to_dict(), "machine": machine_info()}
+    if (args.checkpoint is None) != (args.dataset is None):
+        raise ValueError("--checkpoint and --dataset go together (an end-effector model of your own arm and its dataset)")
+    if args.checkpoint is not None:
+        from .dataset import load_dataset
+        from .experiments import spiral_experiment_own
+
+        res = spiral_experiment_own(args.checkpoint, load_dataset(args.dataset), points, progress=not args.no_progress)
+    else:
+        res = spiral_experiment(args.model, points, progress=not args.no_progress)
+    summary = {**res.to_dict(), "machine": machine_info()}
     if args.out:
         atomic_write_json(args.out, summary)
     print(json.dumps(summary))

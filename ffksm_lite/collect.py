@@ -49,6 +49,7 @@ from .dataset import (
     robot_manifest,
     write_segmentation,
 )
+from .framing import check_collection
 from .io import atomic_write_json, read_json
 from .options import option
 from .records import KIND_COLLISION, KIND_SAMPLE, CorruptFileError, Record, RecordLayout, RecordWriter, scan
@@ -454,6 +455,7 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
         shutil.move(cut, out / "damaged_records" / cut.name)
         log.warning("%s: kept %s, the bytes cut off a damaged record log", out, out / "damaged_records" / cut.name)
     shutil.rmtree(out / "collection")
+    check_collection(ds)  # segmentation against the exact masks, the field of view: logged, warned
     return ds
 
 

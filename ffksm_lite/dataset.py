@@ -24,6 +24,7 @@ Explained in chapter 1 (``notebooks/01_data_collection``).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import hashlib
 import io
@@ -100,7 +101,8 @@ class Dataset:
     def robot(self) -> RobotModel:
         r = self.manifest["robot"]
         text = (self.path / "robot.urdf").read_text(encoding="utf-8")
-        return parse_urdf(text, source=str(self.path / "robot.urdf"), ee_link=r["ee_link"], base_dir=self.path)
+        robot = parse_urdf(text, source=str(self.path / "robot.urdf"), ee_link=r["ee_link"], base_dir=self.path)
+        return dataclasses.replace(robot, description=r.get("description"))
 
     @property
     def image_shape(self) -> tuple[int, int]:
@@ -137,7 +139,7 @@ def robot_manifest(robot: RobotModel) -> dict:
         "J_world": robot.J_world.tolist(),
         "yaw_axis_world": robot.yaw_axis_world.tolist(),
         "pitch_axis_world": robot.pitch_axis_world.tolist(),
-    }
+    } | ({"description": robot.description} if robot.description is not None else {})
 
 
 def assign_splits(n: int, test_fraction: float, val_fraction: float, seed: int) -> np.ndarray:
@@ -189,6 +191,9 @@ def write_dataset(
     path.mkdir(parents=True, exist_ok=True)
     urdf_text, mesh_files = portable_urdf(robot, path)
     atomic_write_text(path / "robot.urdf", urdf_text)
+    if robot.expanded_urdf is not None:  # the xacro output the description started from, for the record
+        atomic_write_text(path / "robot_expanded.urdf", robot.expanded_urdf)
+        mesh_files = [*mesh_files, "robot_expanded.urdf"]
     atomic_write_bytes(path / "arrays.npz", _npz_bytes(arrays))
     man["files"] = {"robot.urdf": sha256_file(path / "robot.urdf"), "arrays.npz": sha256_file(path / "arrays.npz")} | {
         f: sha256_file(path / f) for f in mesh_files

@@ -288,6 +288,36 @@ def spiral_experiment(
     return out
 
 
+def spiral_experiment_own(
+    checkpoint,
+    ds,
+    n_points: int,
+    config: IKConfig | None = None,
+    start_deg=(0.0, 30.0, 45.0, 45.0),
+    val_poses: int = 10,
+    progress: bool = True,
+) -> SpiralResult:
+    """The spiral experiment with an end-effector model trained on your own arm's dataset ``ds``.
+
+    The occupancy threshold is chosen on ``val_poses`` validation poses of ``ds`` (voxel IoU of
+    the end-effector link, :func:`~ffksm_lite.evaluate.choose_occupancy_threshold`), as the shipped
+    models' are; the trajectory is executed on ``ds.robot`` in the simulator.
+    """
+    from .evaluate import choose_occupancy_threshold
+    from .train import load_checkpoint
+
+    sm = load_checkpoint(checkpoint)
+    robot = ds.robot
+    val = ds.indices("val")[:val_poses]
+    if len(val) == 0:
+        raise ValueError(f"{ds.path}: no validation poses to choose the end-effector threshold on")
+    threshold, _ = choose_occupancy_threshold(sm, ds, val, links=(robot.ee_link,))
+    ee = EndEffectorModel(sm, EndEffectorConfig(threshold=threshold))
+    out = run_spiral(ee, robot, n_points, config, start_deg, progress)
+    out.model = str(checkpoint)
+    return out
+
+
 def run_spiral(
     ee: EndEffectorModel,
     robot,

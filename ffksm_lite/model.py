@@ -20,7 +20,8 @@ Explained in chapter 3 (``notebooks/03_self_model``).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import math
+from dataclasses import asdict, dataclass, replace
 
 import torch
 from torch import nn
@@ -38,7 +39,11 @@ class ModelConfig:
     coord_width: int = option(128, "width of the coordinate encoder")
     kin_width: int = option(128, "width of the kinematic encoder")
     head_widths: tuple[int, ...] = option((128, 64), "widths of the predictive module's hidden layers")
-    reach_m: float = option(0.36, "radius of the ball around J the model covers; coordinates are scaled by 1 / reach")
+    reach_m: float | None = option(
+        None,
+        "radius of the ball around J the model covers, coordinates scaled by 1 / reach "
+        "(default: the robot's, RobotModel.reach_m: its farthest moving geometry from J plus 5 percent, to the cm; the book's arms 0.36)",
+    )
     # Initial biases of the two outputs (the initialisation, not the model). Zero, not PyTorch's
     # random default: with random biases one run collapsed to all black four times in a row; a
     # low visibility start (-4 or -6, density +1) learnt slower (val MSE 0.023 vs 0.016 after
@@ -49,6 +54,21 @@ class ModelConfig:
     def __post_init__(self):
         if self.n_frequencies < 0 or self.coord_width < 1 or self.kin_width < 1 or not self.head_widths:
             raise ValueError(f"bad model config {self}")
+        if self.reach_m is not None and not (math.isfinite(self.reach_m) and self.reach_m > 0):
+            raise ValueError(f"reach_m must be a positive length in metres, got {self.reach_m}")
+
+    def for_robot(self, robot) -> ModelConfig:
+        """This config with ``reach_m`` set from ``robot`` where it is not set; refuses a ball
+        that would cut off part of the robot (its farthest moving geometry from J)."""
+        farthest = robot.farthest_from_J_m()
+        if self.reach_m is None:
+            return replace(self, reach_m=robot.reach_m())
+        if self.reach_m < farthest:
+            raise ValueError(
+                f"reach_m {self.reach_m:g} m would cut off part of {robot.name}: its moving geometry gets "
+                f"{farthest:.3f} m from J; leave reach_m unset to take the robot's ({robot.reach_m():g} m)"
+            )
+        return self
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -90,6 +110,10 @@ class FFKSM(nn.Module):
     def __init__(self, config: ModelConfig | None = None):
         super().__init__()
         self.config = cfg = config or ModelConfig()
+        if cfg.reach_m is None:
+            raise ValueError(
+                "ModelConfig.reach_m is not set: it is the robot's (ModelConfig().for_robot(robot)); train() sets it from the dataset"
+            )
         d_coord = 3 * (1 + 2 * cfg.n_frequencies)
         d_kin = 2 * (1 + 2 * cfg.n_frequencies)
         self.coord_encoder = nn.Sequential(

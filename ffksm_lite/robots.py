@@ -314,17 +314,27 @@ def replace_dims(dims: ArmDimensions, **changes) -> ArmDimensions:
     return dataclasses.replace(dims, **changes)
 
 
-def load_robot(name: str | None = None, urdf: str | Path | None = None, ee_link: str | None = None):
-    """The :class:`~ffksm_lite.urdf.RobotModel` of a book arm (``name``) or of a URDF file.
+def load_robot(name: str | None = None, urdf: str | Path | None = None, ee_link: str | None = None, options=None):
+    """The :class:`~ffksm_lite.urdf.RobotModel` of a book arm (``name``) or of a description file.
 
-    Exactly one of ``name`` and ``urdf`` is given; ``ee_link`` names the end-effector link of a
-    URDF (default: its deepest link). Raises ``RobotDescriptionError`` for a URDF that does not fit.
+    Exactly one of ``name`` and ``urdf`` is given. A file (URDF or xacro, as descriptions are
+    published) is read by :func:`ffksm_lite.description.load_description` with ``options``
+    (:class:`~ffksm_lite.description.DescriptionOptions`: which joints are the arm, what is held,
+    the limits, the paint); ``ee_link`` names the end-effector link (default: the deepest link the
+    last arm joint carries through fixed joints). Raises ``RobotDescriptionError`` for a
+    description that does not fit.
     """
-    from .urdf import load_urdf, parse_urdf
+    from .description import DescriptionOptions, load_description
+    from .urdf import parse_urdf
 
     if (name is None) == (urdf is None):
         raise ValueError("give either a robot name or a URDF path, not both or neither")
     if urdf is not None:
-        return load_urdf(urdf, ee_link=ee_link)
+        opts = options or DescriptionOptions()
+        if ee_link is not None:
+            opts = dataclasses.replace(opts, ee_link=ee_link)
+        return load_description(urdf, opts)
+    if options is not None:
+        raise ValueError(f"description options apply to a description file, not to the book's {name}")
     spec = make_arm(name)
     return parse_urdf(spec.to_urdf(), source=f"builtin:{name}", ee_link=ee_link or spec.ee_link)

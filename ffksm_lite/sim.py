@@ -298,17 +298,21 @@ class SimBackend:
 
     def _load_robot(self, c) -> int:
         src = Path(self.robot.source)
-        if src.suffix == ".urdf" and src.exists():
-            path = src
+        if src.suffix == ".urdf" and src.is_file() and src.read_text(encoding="utf-8") == self.robot.urdf_text:
+            path = src  # its relative mesh paths resolve beside it
         else:
             self._tmpdir = tempfile.TemporaryDirectory(prefix="ffksm_urdf_")
             path = Path(self._tmpdir.name) / f"{self.robot.name}.urdf"
             path.write_text(self.robot.urdf_text, encoding="utf-8")
         flags = self._pb.URDF_USE_SELF_COLLISION | self._pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
         try:
-            return c.loadURDF(str(path), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True, flags=flags)
+            body = c.loadURDF(str(path), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True, flags=flags)
         except Exception as exc:  # pybullet raises a bare error without the reason
             raise RobotDescriptionError(self.robot.source, f"pybullet could not load this URDF ({exc})") from exc
+        if (self.robot.description or {}).get("paint") == "paper":
+            for link in range(-1, c.getNumJoints(body)):  # painted: a mesh's own texture would show through
+                c.changeVisualShape(body, link, textureUniqueId=-1)
+        return body
 
     def _index_joints(self, c):
         joint_index, link_index = {}, {self.robot.root_link: -1}

@@ -494,7 +494,7 @@ def _train(
         "dataset": str(ds.path),
         "dataset_sha256": ds.manifest["files"]["arrays.npz"],
         "train_config": cfg.to_dict(),
-        "model_config": (model_config or ModelConfig()).to_dict(),
+        "model_config": (model_config or ModelConfig()).for_robot(ds.robot).to_dict(),
         "init_from": str(init_from) if init_from else None,
     }
     if train_images is not None:
@@ -537,7 +537,7 @@ def _train(
         elif init_from is not None:  # a fresh copy of the init_from model (also after a restart)
             model = self_model_from_state(init_state(), init_path, device).model
         else:
-            model = FFKSM(model_config)
+            model = FFKSM(ModelConfig.from_dict(meta["model_config"]))
         sm = SelfModel(model, geometry, cfg.renderer, device)
         sm.trained_on = setup_of_dataset(ds)
         renderer = _BatchRenderer(sm)

@@ -25,6 +25,7 @@ __all__ = [
     "rot_z",
     "rot_axis",
     "rpy_to_matrix",
+    "matrix_to_rpy",
     "quat_to_matrix",
     "matrix_to_quat",
     "make_T",
@@ -68,6 +69,20 @@ def rpy_to_matrix(rpy_rad) -> np.ndarray:
     """URDF roll-pitch-yaw (fixed axes x, then y, then z): R = Rz(yaw) Ry(pitch) Rx(roll)."""
     roll, pitch, yaw = (float(v) for v in rpy_rad)
     return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+
+
+def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
+    """The URDF roll-pitch-yaw (3,) of a rotation matrix: the inverse of :func:`rpy_to_matrix`
+    (pitch in [-pi/2, pi/2]; at gimbal lock, roll is 0 and yaw carries the rest)."""
+    R = np.asarray(R, dtype=float)
+    pitch = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
+    if abs(R[2, 0]) < 1.0 - 1e-12:
+        roll = float(np.arctan2(R[2, 1], R[2, 2]))
+        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
+    else:
+        roll = 0.0
+        yaw = float(np.arctan2(-R[0, 1], R[1, 1]))
+    return np.array([roll, pitch, yaw])
 
 
 def quat_to_matrix(quat_xyzw) -> np.ndarray:

@@ -16,6 +16,7 @@ Explained in chapter 1 (``notebooks/01_data_collection``).
 from __future__ import annotations
 
 import hashlib
+import math
 import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .shapes import LinkShape, shapes_centroid
+from .shapes import LinkShape, shape_mesh, shapes_centroid
 from .transforms import make_T, rot_axis, rpy_to_matrix
 
 __all__ = ["RobotDescriptionError", "Joint", "RobotModel", "load_urdf", "parse_urdf", "portable_urdf"]
@@ -78,6 +79,11 @@ class RobotModel:
     yaw_axis_world: np.ndarray
     pitch_axis_world: np.ndarray
     base_dir: str | None = None  # where relative mesh paths were resolved (None: the text has none)
+    # what :func:`ffksm_lite.description.load_description` chose (the arm's joints, the held ones,
+    # the limits, the paint, the packages found), and the xacro output it started from; None for
+    # a description read as it is
+    description: dict | None = None
+    expanded_urdf: str | None = None
 
     @property
     def urdf_sha256(self) -> str:
@@ -122,6 +128,35 @@ class RobotModel:
         T = self.link_poses(q_rad)[self.ee_link]
         return T[:3, :3] @ self.ee_centroid_link + T[:3, 3]
 
+    def farthest_from_J_m(self, grid_points: int = 19) -> float:
+        """How far the moving geometry (:attr:`moving_links`) gets from ``J`` over the joint limits.
+
+        A point the pitch joint carries keeps its distance from J whatever A0 and A1 do (both axes
+        pass through J), so the farthest point is found over a ``grid_points`` x ``grid_points``
+        grid of (A2, A3) within their limits, on every vertex of the links' shapes.
+        """
+        vertices = {
+            link: np.vstack([shape_mesh(g).convex_hull.vertices for g in self.links[link]])
+            for link in self.moving_links
+            if self.links.get(link)
+        }
+        if not vertices:
+            raise RobotDescriptionError(self.source, "the links the pitch joint carries have no visual geometry")
+        farthest = 0.0
+        for a2 in np.linspace(*np.radians(self.limits_deg[2]), grid_points):
+            for a3 in np.linspace(*np.radians(self.limits_deg[3]), grid_points):
+                poses = self.link_poses([0.0, 0.0, a2, a3])
+                for link, v in vertices.items():
+                    w = v @ poses[link][:3, :3].T + poses[link][:3, 3]
+                    farthest = max(farthest, float(np.linalg.norm(w - self.J_world, axis=1).max()))
+        return farthest
+
+    def reach_m(self, margin: float = 0.05) -> float:
+        """Radius of the ball around ``J`` a self-model of this robot covers: the farthest moving
+        geometry (:meth:`farthest_from_J_m`) plus ``margin`` (a fraction), rounded up to the
+        centimetre. The book's three arms get 0.36 m (ModelConfig's old constant)."""
+        return math.ceil(self.farthest_from_J_m() * (1.0 + margin) * 100.0 - 1e-9) / 100.0
+
     @property
     def ee_centroid_link(self) -> np.ndarray:
         """Volume centroid of the end-effector geometry in its link frame (the origin if none)."""
@@ -157,6 +192,11 @@ def parse_urdf(text: str, source: str = "<urdf>", ee_link: str | None = None, ba
     if root.tag != "robot":
         raise fail(f"root element is <{root.tag}>, expected <robot>")
 
+    materials = {  # named at the top level, referred to by name in a visual
+        m.get("name"): _floats(m.find("color").get("rgba"), 4, f"material {m.get('name')!r} color", fail)
+        for m in root.findall("material")
+        if m.find("color") is not None
+    }
     links: dict[str, tuple[LinkShape, ...]] = {}
     for le in root.findall("link"):
         name = le.get("name")
@@ -164,7 +204,7 @@ def parse_urdf(text: str, source: str = "<urdf>", ee_link: str | None = None, ba
             raise fail("a <link> has no name")
         if name in links:
             raise fail(f"link {name!r} is defined twice")
-        links[name] = tuple(_parse_visual(v, name, base_dir, fail) for v in le.findall("visual"))
+        links[name] = tuple(_parse_visual(v, name, base_dir, materials, fail) for v in le.findall("visual"))
     if not links:
         raise fail("no <link> elements")
     for el in root.iter("mesh"):  # collision meshes too: pybullet loads them, and a dataset copies them
@@ -234,7 +274,7 @@ def _origin(elem, what: str, fail) -> np.ndarray:
     return make_T(rpy_to_matrix(rpy), xyz)
 
 
-def _parse_visual(v, link: str, base_dir: Path | None, fail) -> LinkShape:
+def _parse_visual(v, link: str, base_dir: Path | None, materials: dict, fail) -> LinkShape:
     what = f"link {link!r} visual"
     g = v.find("geometry")
     if g is None or len(g) == 0:
@@ -244,6 +284,8 @@ def _parse_visual(v, link: str, base_dir: Path | None, fail) -> LinkShape:
     mat = v.find("material")
     if mat is not None and mat.find("color") is not None:
         rgba = _floats(mat.find("color").get("rgba"), 4, f"{what} color", fail)
+    elif mat is not None and mat.get("name") in materials:
+        rgba = materials[mat.get("name")]
     T = _origin(v, what, fail)
     if shape.tag == "box":
         return LinkShape("box", _floats(shape.get("size"), 3, f"{what} box size", fail), T, rgba)

@@ -47,7 +47,7 @@ from ffksm_lite.claims import ClaimChecks
 from ffksm_lite.collect import book_dataset
 from ffksm_lite.evaluate import evaluate_model
 from ffksm_lite.machine import repository_root
-from ffksm_lite.model import FFKSM
+from ffksm_lite.model import FFKSM, ModelConfig
 from ffksm_lite.notebooks import save_metrics
 from ffksm_lite.profiles import get_profile
 from ffksm_lite.render import render_om, render_om_clip
@@ -108,14 +108,15 @@ claims.check("xprime_spread_m", spread_m)
 # %% [markdown]
 # ## The network
 #
-# X' (scaled by the reach, 0.36 m, so that it lies in [-1, 1]) and (A2, A3) in radians are
+# X' (scaled by the reach, the radius of the ball around J that the robot never leaves: its
+# farthest moving geometry from J plus 5%, 0.36 m for arm2, so that it lies in [-1, 1]) and (A2, A3) in radians are
 # positionally encoded with 5 frequencies (3 -> 33 and 2 -> 22 numbers), encoded to 128 features
 # each, concatenated and mapped to two outputs: a visibility in [0, 1] and a raw density B, with
 # density $= 1 - e^{-\mathrm{ReLU}(B)}$. The kinematic half is the same for every point of one
 # image, so it is computed once per image and folded into the first layer's bias.
 
 # %%
-model = FFKSM()
+model = FFKSM(ModelConfig().for_robot(robot))
 print(model)
 print(f"{model.n_parameters()} parameters = {model.size_bytes() / 1000:.0f} KB as float32 (the paper's model: 333 KB)")
 claims.check("model_size_kb", model.size_bytes() / 1000)

@@ -6,7 +6,7 @@ import sys
 
 import torch
 
-from ffksm_lite.model import FFKSM
+from ffksm_lite.model import FFKSM, ModelConfig
 
 
 def _train(cmd_prefix, dataset, out):
@@ -51,7 +51,7 @@ def test_two_gloo_processes_follow_one_process(tmp_path, small_dataset):
     )
     assert two["step"] == one["step"] == 12
     torch.manual_seed(0)
-    start = FFKSM().state_dict()  # what seed 0 starts from
+    start = FFKSM(ModelConfig(reach_m=0.36)).state_dict()  # what seed 0 starts from
     moved = 0.0
     for name, w1 in one["model"].items():
         # float32, same batches: only the order of the gradient sums differs

@@ -7,7 +7,7 @@ import torch
 from scipy.optimize import least_squares
 
 from ffksm_lite.ik import IKConfig, map_starts, solve_ik, solve_trajectory, spiral_paper_frame, spiral_world
-from ffksm_lite.model import FFKSM
+from ffksm_lite.model import FFKSM, ModelConfig
 from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel import SelfModel, ViewGeometry
 
@@ -37,7 +37,7 @@ def test_placed_spiral_is_reachable_by_the_true_arm(arm2):
 
 def _blob_field(small_dataset):
     """An end-effector field with a known centre c(A2, A3) in X' (as in tests/test_query.py)."""
-    sm = SelfModel(FFKSM(), ViewGeometry.from_dataset(small_dataset))
+    sm = SelfModel(FFKSM(ModelConfig().for_robot(small_dataset.robot)), ViewGeometry.from_dataset(small_dataset))
     ee = EndEffectorModel(sm, EndEffectorConfig(threshold=0.3))
 
     def centre(a23):

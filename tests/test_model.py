@@ -22,14 +22,14 @@ def test_positional_encoding_dimensions_as_in_the_paper():
 
 
 def test_model_size_is_within_the_papers_333_kb():
-    m = FFKSM()
+    m = FFKSM(ModelConfig(reach_m=0.36))
     assert m.size_bytes() <= 333_000
     assert m.n_parameters() == sum(p.numel() for p in m.parameters())
 
 
 def test_per_image_kinematic_features_equal_the_plain_forward_pass():
     torch.manual_seed(0)
-    m = FFKSM()
+    m = FFKSM(ModelConfig(reach_m=0.36))
     X = torch.randn(3, 50, 3) * 0.2
     a23 = torch.randn(3, 2)
     vis_fast, raw_fast = m.points(X, m.image_bias(a23))
@@ -118,7 +118,7 @@ def test_ray_grid_chords_through_the_ball():
 def test_rendering_is_differentiable_in_the_joint_angles(small_dataset):
     """Autograd of a rendered pixel with respect to the angles matches central finite differences."""
     torch.manual_seed(1)
-    model = FFKSM(ModelConfig(init_density_bias=2.0)).double()  # ReLU(B) alive at the sampled points
+    model = FFKSM(ModelConfig(init_density_bias=2.0, reach_m=0.36)).double()  # ReLU(B) alive at the sampled points
     sm = SelfModel(model, ViewGeometry.from_dataset(small_dataset))
     sm.grid.directions = sm.grid.directions.double()
     sm.grid.t_near, sm.grid.t_far, sm.grid.origin = sm.grid.t_near.double(), sm.grid.t_far.double(), sm.grid.origin.double()
@@ -180,7 +180,7 @@ def test_training_runs_checkpoints_and_resumes_to_the_same_weights(tmp_path, sma
 
 def test_coarse_to_fine_rendering_equals_rendering_every_pixel(small_dataset):
     """With a compact body (an analytic ball in X'), the fast path renders the same image."""
-    sm = SelfModel(FFKSM(), ViewGeometry.from_dataset(small_dataset))
+    sm = SelfModel(FFKSM(ModelConfig().for_robot(small_dataset.robot)), ViewGeometry.from_dataset(small_dataset))
     centre = torch.tensor([0.03, -0.02, 0.15])
 
     def ball_points(X_virtual, image_bias):

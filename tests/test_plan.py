@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from ffksm_lite.model import FFKSM
+from ffksm_lite.model import FFKSM, ModelConfig
 from ffksm_lite.plan import Box, CollisionChecker, PlannerConfig, Scene, load_scene, path_length_deg, plan_rrt, verify_on_robot
 from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel import SelfModel, ViewGeometry
@@ -15,7 +15,7 @@ BALL_VIRTUAL = torch.tensor([0.0, 0.0, 0.25])  # a 4 cm ball 25 cm above J, in X
 
 
 def _ball_body(small_dataset, centre=BALL_VIRTUAL):
-    sm = SelfModel(FFKSM(), ViewGeometry.from_dataset(small_dataset))
+    sm = SelfModel(FFKSM(ModelConfig().for_robot(small_dataset.robot)), ViewGeometry.from_dataset(small_dataset))
 
     def points(X_virtual, image_bias):
         inside = ((X_virtual - centre).norm(dim=-1) < 0.04).float()

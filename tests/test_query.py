@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from ffksm_lite.model import FFKSM
+from ffksm_lite.model import FFKSM, ModelConfig
 from ffksm_lite.query import VolumeConfig, chamfer_mm, end_effector_world, true_occupancy, volume_query, voxel_iou
 from ffksm_lite.selfmodel import SelfModel, ViewGeometry
 
 
 def _ball_model(small_dataset, centre_virtual, radius_m=0.04):
     """A self-model whose body is an analytic ball in X' (occupancy 0.25 inside, 0 outside)."""
-    sm = SelfModel(FFKSM(), ViewGeometry.from_dataset(small_dataset))
+    sm = SelfModel(FFKSM(ModelConfig().for_robot(small_dataset.robot)), ViewGeometry.from_dataset(small_dataset))
     centre = torch.tensor(centre_virtual, dtype=torch.float32)
 
     def ball_points(X_virtual, image_bias):
@@ -99,7 +99,9 @@ def test_end_effector_model_uses_the_models_own_occupancy_and_is_differentiable(
     from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
 
     torch.manual_seed(2)
-    sm = SelfModel(FFKSM(ModelConfig(init_density_bias=1.0)), ViewGeometry.from_dataset(small_dataset))
+    sm = SelfModel(
+        FFKSM(ModelConfig(init_density_bias=1.0).for_robot(small_dataset.robot)), ViewGeometry.from_dataset(small_dataset)
+    )
     ee = EndEffectorModel(sm, EndEffectorConfig(threshold=0.3))
     X_virtual = ee.coarse[::50]
     a23 = torch.tensor([0.3, -0.5])

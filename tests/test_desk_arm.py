@@ -1,0 +1,87 @@
+"""Bring your own arm, end to end: a ROS description package (xacro, package:// STL meshes in mm,
+a continuous yaw joint, a two-finger gripper), built here with trimesh, through collect, segment,
+a short train, evaluate and IK, on the command line as a researcher would run them."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ffksm_lite.cli import main
+from ffksm_lite.desk_arm import write_desk_arm_package
+
+
+def _run(capsys, *argv) -> dict:
+    assert main([str(a) for a in argv]) == 0
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def desk_xacro(tmp_path_factory):
+    return write_desk_arm_package(tmp_path_factory.mktemp("ws"))
+
+
+def test_the_field_of_view_report_and_its_advice(desk_xacro, tmp_path, capsys):
+    near = _run(capsys, "collect", "--urdf", desk_xacro, "--out", tmp_path / "near", "--samples", 60, "--no-progress")
+    checks = near["checks"]
+    assert checks["border_share"] > 0 and checks["camera_distance_m"] == pytest.approx(1.0)
+    assert any("touches the image border" in w for w in near["warnings"])
+    advised = round(checks["distance_to_frame_m"] + 0.005, 2)
+    far = _run(
+        capsys,
+        *("collect", "--urdf", desk_xacro, "--out", tmp_path / "far", "--samples", 60, "--no-progress"),
+        *("--distance-m", advised),
+    )
+    assert far["checks"]["border_share"] == 0.0 and far["warnings"] == []  # target: in view at the advised distance
+
+
+def test_kept_colours_are_warned_about(desk_xacro, tmp_path, capsys):
+    kept = _run(
+        capsys, "collect", "--urdf", desk_xacro, "--paint", "keep", "--out", tmp_path / "kept", "--samples", 30, "--no-progress"
+    )
+    assert kept["checks"]["ee_iou"] < 0.9 and any("painted blue" in w for w in kept["warnings"])
+
+
+def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
+    from ffksm_lite.dataset import load_dataset
+    from ffksm_lite.experiments import spiral_experiment_own
+    from ffksm_lite.ik import IKConfig
+    from ffksm_lite.train import load_checkpoint
+
+    ds_dir, body_run, ee_run = tmp_path / "ds", tmp_path / "body", tmp_path / "ee"
+    collected = _run(
+        capsys,
+        *("collect", "--urdf", desk_xacro, "--out", ds_dir, "--samples", 120, "--no-progress"),
+        *("--distance-m", 1.21, "--xacro-arg", "forearm_length=0.12", "--hold", "finger_left_joint=0.005"),
+    )
+    assert collected["samples"] == 120 and collected["checks"]["body_iou"] >= 0.9  # the paint's target
+    seg = _run(capsys, "segment", ds_dir)
+    assert seg["body_iou_mean"] >= 0.9 and seg["ee_iou_mean"] >= 0.5
+    short = ("--steps", 200, "--warmup-steps", 20, "--eval-every", 200, "--no-progress")
+    assert main(["train", "--dataset", str(ds_dir), "--out", str(body_run), *map(str, short)]) == 0
+    assert main(["train", "--dataset", str(ds_dir), "--out", str(ee_run), "--target", "ee", *map(str, short)]) == 0
+    capsys.readouterr()
+    sm = load_checkpoint(body_run)
+    assert sm.model.config.reach_m == 0.42  # the robot's reach (0.36 m would cut off its gripper)
+    assert (
+        main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(body_run),
+                "--dataset",
+                str(ds_dir),
+                "--images",
+                "6",
+                "--out",
+                str(tmp_path / "ev.json"),
+            ]
+        )
+        == 0
+    )
+    ev = json.loads((tmp_path / "ev.json").read_text())
+    assert np.isfinite(ev["OM"]["mean"]) and ev["OM"]["mean"] < ev["black"]["mean"]  # a floor: better than all black
+    res = spiral_experiment_own(
+        ee_run, load_dataset(ds_dir), 3, IKConfig(max_iterations=30, first_starts=1, retry_starts=0), progress=False
+    )
+    assert res.to_dict()["robot"] == "desk_arm" and np.isfinite(res.to_dict()["true_error_mm"]["median"])
