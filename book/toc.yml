@@ -21,3 +21,5 @@ chapters:
     title: "8. Damage: detection and recovery"
   - file: 09_real_robot
     title: "9. The real robot"
+  - file: 10_your_own_arm
+    title: "10. Your own arm"

@@ -40,7 +40,7 @@ the line for XML errors and the element at fault, where a general library logs a
 (a missing mesh, an unknown joint type); the simulator's own loader (pybullet) checks the same file
 again. The README's decisions say so.
 
-Explained in chapter 1 (``notebooks/01_data_collection``, "Your own arm").
+Explained in chapter 10 (``notebooks/10_your_own_arm``).
 """
 
 from __future__ import annotations
@@ -133,6 +133,14 @@ def parse_assignments(items, what: str, as_float: bool = False) -> tuple[tuple[s
 
 
 # --- step 2: packages and paths ------------------------------------------------------------------
+def _is_package(folder: Path, name: str) -> bool:
+    """Whether ``folder`` is the package ``name``: its package.xml names it, or, without one, the
+    folder is called so."""
+    if (folder / "package.xml").is_file():
+        return _package_name(folder) == name
+    return folder.name == name
+
+
 def _package_name(folder: Path) -> str | None:
     """The name a folder's package.xml gives, or None (no package.xml, or one without a name)."""
     xml = folder / "package.xml"
@@ -166,7 +174,7 @@ class PackageFinder:
         looked = []
         for folder in (self.start, *self.start.parents):
             looked.append(str(folder))
-            if _package_name(folder) == name or folder.name == name:
+            if _is_package(folder, name):
                 return self.found.setdefault(name, folder)
         for label, roots in (("--package-path", self.package_paths), ("ROS_PACKAGE_PATH", self.ros_paths)):
             for root in roots:
@@ -191,7 +199,7 @@ def _search_package(root: Path, name: str) -> Path | None:
     for _ in range(_SEARCH_DEPTH + 1):
         nxt = []
         for folder in level:
-            if folder.name == name or _package_name(folder) == name:
+            if _is_package(folder, name):
                 return folder.resolve()
             if (folder / "package.xml").is_file() and folder != root:
                 continue  # packages do not nest
@@ -211,23 +219,23 @@ def resolve_uri(uri: str, base_dir: Path, finder: PackageFinder, source: str, wh
         rest = uri[len("package://") :]
         name, _, rel = rest.partition("/")
         if not name or not rel:
-            raise RobotDescriptionError(source, f"{what}: {uri!r} is not package://PACKAGE/PATH")
+            raise RobotDescriptionError(source, f"{what} {uri!r} is not package://PACKAGE/PATH")
         path = finder.find(name, source) / rel
         if not path.is_file():
             raise RobotDescriptionError(
-                source, f"{what} mesh {uri!r} not found: package {name!r} is {finder.found[name]}, which has no {rel}"
+                source, f"{what} {uri!r} not found: package {name!r} is {finder.found[name]}, which has no {rel}"
             )
         return path
     if uri.startswith("file://"):
         path = Path(uri[len("file://") :])
     elif "://" in uri:
-        raise RobotDescriptionError(source, f"{what}: {uri!r} has a scheme the book cannot read (package:// and file:// can)")
+        raise RobotDescriptionError(source, f"{what} {uri!r} has a scheme the book cannot read (package:// and file:// can)")
     else:
         path = Path(uri)
     if not path.is_absolute():
         path = base_dir / path
     if not path.is_file():
-        raise RobotDescriptionError(source, f"{what} mesh {uri!r} not found (looked at {path})")
+        raise RobotDescriptionError(source, f"{what} {uri!r} not found (looked at {path})")
     return path
 
 
@@ -319,6 +327,7 @@ def _floats(text, n, what, fail, default):
 
 
 def _raw_joints(root: ET.Element, fail) -> list[_RawJoint]:
+    links = {le.get("name") for le in root.findall("link")}
     out = []
     for je in root.findall("joint"):
         name = je.get("name") or "<unnamed>"
@@ -331,6 +340,9 @@ def _raw_joints(root: ET.Element, fail) -> list[_RawJoint]:
         p, c = je.find("parent"), je.find("child")
         if p is None or c is None or not p.get("link") or not c.get("link"):
             raise fail(f"joint {name!r} needs <parent link=...> and <child link=...>")
+        for ln in (p.get("link"), c.get("link")):
+            if ln not in links:
+                raise fail(f"joint {name!r} refers to unknown link {ln!r}")
         o = je.find("origin")
         xyz = _floats(o.get("xyz") if o is not None else None, 3, f"joint {name!r} origin xyz", fail, (0.0, 0.0, 0.0))
         rpy = _floats(o.get("rpy") if o is not None else None, 3, f"joint {name!r} origin rpy", fail, (0.0, 0.0, 0.0))
@@ -407,9 +419,8 @@ def _choose_arm(movable: list[_RawJoint], joints: list[_RawJoint], opts: Descrip
         )
     by_child = {j.child: j for j in joints}
     for a, b in zip(arm, arm[1:], strict=False):
-        link, chain = b.parent, []
+        link = b.parent  # walk up from b: a must be met (joints between them, fixed or held, may lie there)
         while link in by_child and by_child[link] is not a:
-            chain.append(by_child[link])
             link = by_child[link].parent
         if link not in by_child:
             raise fail(
@@ -527,12 +538,17 @@ def _normalise(root, root_link, joints, arm, holds, limits, ee_link, opts, base_
             ET.SubElement(inertial, "mass", {"value": f"{FRAME_MASS_KG:g}"})
             ET.SubElement(inertial, "inertia", {k: "1e-9" if k[1] == k[2] else "0" for k in _INERTIA_KEYS})
     meshes = []
-    for mesh in root.iter("mesh"):
-        path = resolve_uri(mesh.get("filename") or "", base_dir, finder, source, "a <mesh>")
-        if path.suffix.lower() not in MESH_SUFFIXES:
-            raise RobotDescriptionError(source, f"mesh {path}: format {path.suffix!r}; the book reads STL, OBJ and DAE meshes")
-        mesh.set("filename", str(path.resolve()))
-        meshes.append(str(path.resolve()))
+    for le in root.findall("link"):
+        for part in ("visual", "collision"):
+            for mesh in le.findall(f"{part}/geometry/mesh"):
+                what = f"link {le.get('name')!r} {part} mesh"
+                path = resolve_uri(mesh.get("filename") or "", base_dir, finder, source, what)
+                if path.suffix.lower() not in MESH_SUFFIXES:
+                    raise RobotDescriptionError(
+                        source, f"{what} {path}: format {path.suffix!r}; the book reads STL, OBJ and DAE meshes"
+                    )
+                mesh.set("filename", str(path.resolve()))
+                meshes.append(str(path.resolve()))
     if opts.paint == "paper":
         pitch_carried = _carried_by(arm[1], joints)
         for le in root.findall("link"):

@@ -16,7 +16,7 @@ joints (the right finger mimics the left). Its colours are its own (a grey base,
 a silver gripper), as a CAD export gives them, so segmentation only works once it is painted.
 xacro arguments: ``forearm_length`` (metres, default 0.13) and ``prefix`` (of every name).
 
-Chapter 1's "Your own arm" and ``tests/test_desk_arm.py`` run the book on it.
+Chapter 10 (``notebooks/10_your_own_arm``) and ``tests/test_desk_arm.py`` run the book on it.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ Every collection ends with these checks (:func:`check_collection`), logged and p
   camera distance from ``J`` at which the robot's reach ball (:meth:`RobotModel.reach_m`) fits
   inside the view: ``reach / sin(half field of view)``, the camera aimed at ``J``.
 
-Explained in chapter 1 (``notebooks/01_data_collection``, "Your own arm").
+Explained in chapter 10 (``notebooks/10_your_own_arm``).
 """
 
 from __future__ import annotations

@@ -41,6 +41,10 @@ class Profile:
     rig_samples: int  # samples babbled on the (emulated) rig in 09_real_robot
     rig_video_commands: int  # babbling commands filmed for the video-ingestion path there
     rig_train_steps: int  # steps of the self-model trained on the rig's dataset there
+    byo_samples: int  # babbling samples of your own arm (the desk arm) in 10_your_own_arm
+    byo_train_steps: int  # steps of its whole-body self-model there
+    byo_ee_steps: int  # steps of its end-effector model, fine-tuned from the whole-body one
+    byo_spiral_points: int  # spiral points solved and executed there
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -71,6 +75,10 @@ PROFILES = {
         rig_samples=150,
         rig_video_commands=30,
         rig_train_steps=500,
+        byo_samples=300,
+        byo_train_steps=300,
+        byo_ee_steps=150,
+        byo_spiral_points=20,
     ),
     "book": Profile(
         "book",
@@ -96,6 +104,10 @@ PROFILES = {
         rig_samples=600,
         rig_video_commands=120,
         rig_train_steps=3000,
+        byo_samples=2000,
+        byo_train_steps=3000,
+        byo_ee_steps=1000,
+        byo_spiral_points=200,
     ),
     "paper": Profile(
         "paper",
@@ -121,6 +133,10 @@ PROFILES = {
         rig_samples=12000,
         rig_video_commands=1000,
         rig_train_steps=20000,
+        byo_samples=12000,
+        byo_train_steps=20000,
+        byo_ee_steps=4000,
+        byo_spiral_points=1000,
     ),
 }
 
