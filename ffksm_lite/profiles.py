@@ -78,7 +78,7 @@ PROFILES = {
         byo_samples=300,
         byo_train_steps=300,
         byo_ee_steps=150,
-        byo_spiral_points=20,
+        byo_spiral_points=3,
     ),
     "book": Profile(
         "book",
@@ -107,7 +107,7 @@ PROFILES = {
         byo_samples=2000,
         byo_train_steps=3000,
         byo_ee_steps=1000,
-        byo_spiral_points=200,
+        byo_spiral_points=50,
     ),
     "paper": Profile(
         "paper",
@@ -136,7 +136,7 @@ PROFILES = {
         byo_samples=12000,
         byo_train_steps=20000,
         byo_ee_steps=4000,
-        byo_spiral_points=1000,
+        byo_spiral_points=200,
     ),
 }
 

@@ -223,14 +223,14 @@ show_images(
 # ## The end effector, and the spiral
 #
 # As chapter 6 does for arm2: the end-effector model is fine-tuned from the whole-body one on the
-# blue masks, its occupancy threshold chosen on validation poses, and the paper's spiral is
-# followed by gradient IK through it and executed on the simulated arm.
+# blue masks, its occupancy threshold chosen on validation poses, and the first points of the
+# paper's spiral are followed by gradient IK through it and executed on the simulated arm.
 
 # %%
 ee_cfg = TrainConfig(steps=P.byo_ee_steps, target="ee", eval_every=max(P.byo_ee_steps // 2, 1))
 ee_dir = work / f"ee_{P.byo_train_steps}_{P.byo_ee_steps}"
 train(ds, ee_dir, ee_cfg, init_from=work / f"body_{P.byo_train_steps}", progress=False)
-spiral = spiral_experiment_own(ee_dir, ds, P.byo_spiral_points, progress=False)
+spiral = spiral_experiment_own(ee_dir, ds, P.byo_spiral_points, val_poses=max(2, P.poses_3d // 5), progress=False)
 sp = spiral.to_dict()
 print(json.dumps({k: sp[k] for k in ("points", "converged_fraction", "true_error_mm")}, indent=1))
 metrics["spiral"] = {k: sp[k] for k in ("points", "converged_fraction", "true_error_mm", "solve_seconds")}

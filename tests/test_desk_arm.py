@@ -57,9 +57,11 @@ def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
     assert collected["samples"] == 120 and collected["checks"]["body_iou"] >= 0.9  # the paint's target
     seg = _run(capsys, "segment", ds_dir)
     assert seg["body_iou_mean"] >= 0.9 and seg["ee_iou_mean"] >= 0.5
-    short = ("--steps", 200, "--warmup-steps", 20, "--eval-every", 200, "--no-progress")
-    assert main(["train", "--dataset", str(ds_dir), "--out", str(body_run), *map(str, short)]) == 0
-    assert main(["train", "--dataset", str(ds_dir), "--out", str(ee_run), "--target", "ee", *map(str, short)]) == 0
+    # the book's recipe at a few hundred steps: the paper's restart trick gets it out of an all-black start
+    body = ["train", "--dataset", ds_dir, "--out", body_run, "--steps", 300, "--eval-every", 300, "--no-progress"]
+    assert main([str(a) for a in body]) == 0
+    ee = ["train", "--dataset", ds_dir, "--out", ee_run, "--target", "ee", "--init-from", body_run, "--steps", 100]
+    assert main([str(a) for a in [*ee, "--eval-every", 100, "--no-progress"]]) == 0
     capsys.readouterr()
     sm = load_checkpoint(body_run)
     assert sm.model.config.reach_m == 0.42  # the robot's reach (0.36 m would cut off its gripper)
@@ -82,6 +84,11 @@ def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
     ev = json.loads((tmp_path / "ev.json").read_text())
     assert np.isfinite(ev["OM"]["mean"]) and ev["OM"]["mean"] < ev["black"]["mean"]  # a floor: better than all black
     res = spiral_experiment_own(
-        ee_run, load_dataset(ds_dir), 3, IKConfig(max_iterations=30, first_starts=1, retry_starts=0), progress=False
+        ee_run,
+        load_dataset(ds_dir),
+        3,
+        IKConfig(max_iterations=30, first_starts=1, retry_starts=0),
+        val_poses=2,
+        progress=False,
     )
     assert res.to_dict()["robot"] == "desk_arm" and np.isfinite(res.to_dict()["true_error_mm"]["median"])
