@@ -686,7 +686,7 @@ _CLAIMS = (
         "byo_reach_m",
         "your own arm's reach: farthest moving geometry from J + 5%, to the cm (m)",
         "lower",
-        "RobotModel.reach_m, stored with every model trained on it (10_your_own_arm)",
+        "RobotModel.reach_ball_m, stored with every model trained on it (10_your_own_arm)",
     ),
     Claim(
         "byo_border_share_at_1m",

@@ -56,8 +56,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .robots import COLORS_RGBA
 from .transforms import make_T, matrix_to_rpy, rot_axis, rpy_to_matrix
-from .urdf import N_JOINTS, RobotDescriptionError, RobotModel, parse_urdf
+from .urdf import N_JOINTS, RobotDescriptionError, RobotModel, _check_tree, parse_urdf
 
 __all__ = [
     "DescriptionOptions",
@@ -75,11 +76,8 @@ _KNOWN_JOINT_TYPES = (*_MOVABLE, "fixed")
 FRAME_MASS_KG = 0.001  # what a link without <inertial> weighs in the simulator
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _SEARCH_DEPTH = 4  # how deep a --package-path / ROS_PACKAGE_PATH folder is searched for packages
-_PAPER_COLORS = {  # robots.COLORS_RGBA, the book's arms' paint
-    "static": (0.55, 0.55, 0.55, 1.0),
-    "moving": (0.06, 0.06, 0.06, 1.0),
-    "ee": (0.05, 0.15, 1.0, 1.0),
-}
+_PAPER_COLORS = {"static": COLORS_RGBA["grey"], "moving": COLORS_RGBA["black"], "ee": COLORS_RGBA["blue"]}  # the book's arms'
+_DEFAULT_EFFORT_NM, _DEFAULT_VELOCITY_RAD_S = "2.45", "5.2"  # the paper's servos (robots.JointSpec's defaults)
 
 
 @dataclass(frozen=True)
@@ -176,6 +174,8 @@ class PackageFinder:
             looked.append(str(folder))
             if _is_package(folder, name):
                 return self.found.setdefault(name, folder)
+            if (folder / "package.xml").is_file():
+                break  # the file's own package, and it is another: packages do not nest
         for label, roots in (("--package-path", self.package_paths), ("ROS_PACKAGE_PATH", self.ros_paths)):
             for root in roots:
                 looked.append(f"{root} ({label})")
@@ -192,23 +192,32 @@ class PackageFinder:
 
 
 def _search_package(root: Path, name: str) -> Path | None:
-    """The package NAME at or under ``root`` (breadth first, a few levels deep), or None."""
+    """The package NAME at or under ``root`` (breadth first, a few levels deep), or None: a folder
+    whose package.xml names it first (a colcon workspace's ``build/NAME`` has none), else one
+    called NAME without a package.xml; a malformed package.xml is skipped, as rospack does."""
     if not root.is_dir():
         return None
+    by_name = None
     level = [root]
     for _ in range(_SEARCH_DEPTH + 1):
         nxt = []
         for folder in level:
-            if _is_package(folder, name):
-                return folder.resolve()
-            if (folder / "package.xml").is_file() and folder != root:
-                continue  # packages do not nest
+            if (folder / "package.xml").is_file():
+                try:
+                    if _package_name(folder) == name:
+                        return folder.resolve()
+                except RobotDescriptionError:
+                    pass
+                if folder != root:
+                    continue  # packages do not nest
+            elif folder.name == name and by_name is None:
+                by_name = folder.resolve()
             try:
                 nxt += sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
             except OSError:
                 continue
         level = nxt
-    return None
+    return by_name
 
 
 def resolve_uri(uri: str, base_dir: Path, finder: PackageFinder, source: str, what: str) -> Path:
@@ -258,6 +267,18 @@ def _xacro_find(finder: PackageFinder, source: str):
         substitution_args._eval_find = saved[0]
         if saved[1] is not None:
             substitution_args._eval_dict["find"] = saved[1]
+        else:
+            substitution_args._eval_dict.pop("find", None)
+
+
+def _inner_description_error(exc: BaseException) -> RobotDescriptionError | None:
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, RobotDescriptionError):
+            return exc
+        seen.add(id(exc))
+        exc = getattr(exc, "exc", None) or exc.__cause__ or exc.__context__
+    return None
 
 
 def expand_xacro(path: Path, args: dict[str, str], finder: PackageFinder) -> str:
@@ -270,16 +291,15 @@ def expand_xacro(path: Path, args: dict[str, str], finder: PackageFinder) -> str
     try:
         with _xacro_find(finder, source):
             doc = xacro.process_file(str(path), mappings=dict(args))
-    except RobotDescriptionError:
-        raise
-    except xml.parsers.expat.ExpatError as exc:
-        raise RobotDescriptionError(source, f"malformed XML in a xacro file (line {exc.lineno}: {exc})") from exc
-    except Exception as exc:  # xacro.XacroException and the errors of the expressions it evaluates
-        where = " ".join(str(exc).split())
-        stack = getattr(xacro, "filestack", None)
-        if stack:
-            where += f" (in {stack[-1]})"
-        raise RobotDescriptionError(source, f"xacro error: {where}") from exc
+    except Exception as exc:  # xacro.XacroException, the errors of the expressions it evaluates, XML errors
+        inner = _inner_description_error(exc)
+        if inner is not None:  # $(find NAME) of an unknown package: xacro wraps it
+            raise inner from exc
+        stack = [f for f in (getattr(xacro, "filestack", None) or []) if f]
+        where = f" (in {stack[-1]})" if stack and str(stack[-1]) != source else ""
+        if isinstance(exc, xml.parsers.expat.ExpatError):
+            raise RobotDescriptionError(source, f"malformed XML in a xacro file{where} (line {exc.lineno}: {exc})") from exc
+        raise RobotDescriptionError(source, f"xacro error{where}: {' '.join(str(exc).split())}") from exc
     finally:
         if hasattr(xacro, "init_stacks"):
             xacro.init_stacks(None)
@@ -298,6 +318,7 @@ class _RawJoint:
     axis: np.ndarray
     lower: float | None  # radians or metres, None: none given
     upper: float | None
+    mimic: tuple[str, float, float] | None = None  # (leader joint, multiplier, offset in radians or metres)
 
     @property
     def turns(self) -> bool:
@@ -352,19 +373,22 @@ def _raw_joints(root: ET.Element, fail) -> list[_RawJoint]:
             raise fail(f"joint {name!r} has a zero axis")
         lim = je.find("limit")
         lower = upper = None
-        if lim is not None and kind in ("revolute", "prismatic"):
-            lower = _floats(lim.get("lower"), 1, f"joint {name!r} lower limit", fail, (None,))[0]
-            upper = _floats(lim.get("upper"), 1, f"joint {name!r} upper limit", fail, (None,))[0]
-        if kind in ("revolute", "prismatic") and (lower is None or upper is None):
-            raise fail(f"joint {name!r} ({kind}) has no <limit lower=... upper=...>")
+        if lim is not None and kind in ("revolute", "prismatic"):  # lower and upper default to 0, as urdfdom reads them
+            lower = _floats(lim.get("lower"), 1, f"joint {name!r} lower limit", fail, (0.0,))[0]
+            upper = _floats(lim.get("upper"), 1, f"joint {name!r} upper limit", fail, (0.0,))[0]
+        if kind in ("revolute", "prismatic") and lim is None:
+            raise fail(f"joint {name!r} ({kind}) has no <limit>; URDF requires one for {kind} joints")
         if lower is not None and upper is not None and lower > upper:
             raise fail(f"joint {name!r} has lower limit {lower} > upper limit {upper}")
         norm = np.linalg.norm(axis)
-        out.append(
-            _RawJoint(
-                je, name, kind, p.get("link"), c.get("link"), make_T(rpy_to_matrix(rpy), xyz), axis / (norm or 1.0), lower, upper
-            )
-        )
+        mimic = None
+        mi = je.find("mimic")
+        if mi is not None and mi.get("joint"):
+            mult = _floats(mi.get("multiplier"), 1, f"joint {name!r} mimic multiplier", fail, (1.0,))[0]
+            offset = _floats(mi.get("offset"), 1, f"joint {name!r} mimic offset", fail, (0.0,))[0]
+            mimic = (mi.get("joint"), mult, offset)
+        T = make_T(rpy_to_matrix(rpy), xyz)
+        out.append(_RawJoint(je, name, kind, p.get("link"), c.get("link"), T, axis / (norm or 1.0), lower, upper, mimic))
     return out
 
 
@@ -385,17 +409,6 @@ def _walk_order(joints: list[_RawJoint], root_link: str) -> list[_RawJoint]:
 
     visit(root_link)
     return order
-
-
-def _root_link(root: ET.Element, joints: list[_RawJoint], fail) -> str:
-    links = [le.get("name") for le in root.findall("link")]
-    if not links:
-        raise fail("no <link> elements")
-    children = {j.child for j in joints}
-    roots = [n for n in links if n not in children]
-    if len(roots) != 1:
-        raise fail(f"expected one root link, found {roots or 'none (the joints form a cycle)'}")
-    return roots[0]
 
 
 def _choose_arm(movable: list[_RawJoint], joints: list[_RawJoint], opts: DescriptionOptions, fail) -> list[_RawJoint]:
@@ -440,10 +453,14 @@ def _holds(movable, arm, opts: DescriptionOptions, fail) -> dict[str, float]:
         if name not in {j.name for j in movable}:
             raise fail(f"--hold {name}: no movable joint of that name; movable joints: {[j.name for j in movable]}")
     holds = {}
+    leaders = {}
     for j in movable:
         if j.name in arm_names:
             continue
         lim = j.limits_in_units()
+        if j.mimic is not None and j.name not in asked:
+            leaders[j.name] = j  # follows its leader's held value, below
+            continue
         if j.name in asked:
             value = float(asked[j.name])
             if lim is not None and not lim[0] - 1e-9 <= value <= lim[1] + 1e-9:
@@ -451,6 +468,11 @@ def _holds(movable, arm, opts: DescriptionOptions, fail) -> dict[str, float]:
         else:
             value = 0.0 if lim is None else float(np.clip(0.0, *lim))
         holds[j.name] = math.radians(value) if j.turns else value
+    for name, j in leaders.items():  # a mimic joint held where its leader puts it (URDF: leader x multiplier + offset)
+        leader, mult, offset = j.mimic
+        value_si = mult * holds.get(leader, 0.0) + offset
+        lim = (j.lower, j.upper) if j.lower is not None else None
+        holds[name] = float(np.clip(value_si, *lim)) if lim is not None else value_si
     return holds
 
 
@@ -521,8 +543,8 @@ def _normalise(root, root_link, joints, arm, holds, limits, ee_link, opts, base_
             lo, hi = limits[j.name]
             lim.set("lower", f"{math.radians(lo):.17g}")
             lim.set("upper", f"{math.radians(hi):.17g}")
-            lim.set("effort", lim.get("effort") or "2.45")
-            lim.set("velocity", lim.get("velocity") or "5.2")
+            lim.set("effort", lim.get("effort") or _DEFAULT_EFFORT_NM)
+            lim.set("velocity", lim.get("velocity") or _DEFAULT_VELOCITY_RAD_S)
         elif j.name in holds:
             q = holds[j.name]
             motion = make_T(rot_axis(j.axis, q)) if j.turns else make_T(None, j.axis * q)
@@ -594,7 +616,10 @@ def load_description(path: str | Path, options: DescriptionOptions | None = None
     if root.tag != "robot":
         raise fail(f"root element is <{root.tag}>, expected <robot>")
     joints = _raw_joints(root, fail)
-    root_link = _root_link(root, joints, fail)
+    links = [le.get("name") for le in root.findall("link")]
+    if not links:
+        raise fail("no <link> elements")
+    root_link = _check_tree(dict.fromkeys(links, ()), joints, fail)  # one parent per link, no cycle
     movable = [j for j in _walk_order(joints, root_link) if j.kind in _MOVABLE]
     arm = _choose_arm(movable, joints, opts, fail)
     holds = _holds(movable, arm, opts, fail)
@@ -626,6 +651,8 @@ def load_description(path: str | Path, options: DescriptionOptions | None = None
     try:
         robot = parse_urdf(strict_text, source=source, ee_link=ee_link)
     except RobotDescriptionError as exc:
+        if not any(w in exc.reason for w in ("yaw joint", "pitch joint", "do not intersect")):
+            raise fail(exc.reason) from exc
         how = "named by --joints" if opts.joints else f"the first {N_JOINTS} movable joints from the root"
         raise fail(
             f"{exc.reason} (the arm's joints looked at: {[j.name for j in arm]}, {how}; choose others with --joints)"

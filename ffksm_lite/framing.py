@@ -9,7 +9,7 @@ Every collection ends with these checks (:func:`check_collection`), logged and p
   collection is warned about, since the model would learn from wrong masks;
 * **the field of view**: the share of frames whose silhouette touches the image border (the
   robot leaves the camera's view there, and the model cannot learn what it never sees), and the
-  camera distance from ``J`` at which the robot's reach ball (:meth:`RobotModel.reach_m`) fits
+  camera distance from ``J`` at which the robot's reach ball (:meth:`RobotModel.reach_ball_m`) fits
   inside the view: ``reach / sin(half field of view)``, the camera aimed at ``J``.
 
 Explained in chapter 10 (``notebooks/10_your_own_arm``).
@@ -37,6 +37,8 @@ class CollectionChecks:
     frames: int
     body_iou: float | None  # None: no exact masks (a real robot) or no segmentation
     ee_iou: float | None  # over the frames whose exact end-effector mask is not empty; None: none
+    ee_painted: bool  # the end-effector link's colour is one the paper's blue rule finds
+    described: bool  # a description of the reader's own (the book's arm1 has a black end effector by design)
     border_share: float  # frames whose silhouette (exact, else segmented) touches the image border
     reach_m: float
     camera_distance_m: float
@@ -53,10 +55,16 @@ class CollectionChecks:
                 f"{MIN_SEGMENTATION_IOU}): the paper's colour rule finds a body painted black on a light background; "
                 "collect with --paint paper"
             )
-        if self.ee_iou is not None and self.ee_iou < MIN_SEGMENTATION_IOU:
+        if self.described and not self.ee_painted:
+            out.append(
+                "the end effector is not painted blue: no end-effector model can be trained from this collection "
+                f"(segmented end-effector IoU {self.ee_iou if self.ee_iou is None else round(self.ee_iou, 2)}); "
+                "collect with --paint paper"
+            )
+        elif self.ee_painted and self.ee_iou is not None and self.ee_iou < MIN_SEGMENTATION_IOU:
             out.append(
                 f"segmented end-effector masks agree with the exact ones at IoU {self.ee_iou:.2f} only (below "
-                f"{MIN_SEGMENTATION_IOU}): an end-effector model needs it painted blue (--paint paper)"
+                f"{MIN_SEGMENTATION_IOU}): the blue rule misses the end effector"
             )
         if self.border_share > 0:
             out.append(
@@ -87,17 +95,23 @@ def check_collection(ds, quiet: bool = False) -> CollectionChecks:
     """The checks of a finished dataset (see the module docstring), logged (warnings where they
     fail) unless ``quiet``."""
     robot, cam = ds.robot, ds.camera
-    reach = robot.reach_m()
+    reach = robot.reach_ball_m()
     body_iou = ee_iou = None
     if ds.gt_body is not None and ds.body_mask is not None:
         body_iou = float(mask_iou(ds.body_mask, ds.gt_body).mean())
         has_ee = ds.gt_ee.any(axis=(1, 2))
         ee_iou = float(mask_iou(ds.ee_mask[has_ee], ds.gt_ee[has_ee]).mean()) if has_ee.any() else None
     silhouettes = ds.gt_body if ds.gt_body is not None else ds.body_mask
+    seg = ds.manifest.get("segmentation") or {}
+    ee_rgb = np.asarray(seg.get("ee_color_rgb", (0.0, 0.0, 1.0)))
+    ee_shapes = robot.links.get(robot.ee_link, ())
     checks = CollectionChecks(
         frames=len(ds),
         body_iou=body_iou,
         ee_iou=ee_iou,
+        ee_painted=bool(ee_shapes)
+        and all(np.linalg.norm(np.asarray(g.rgba[:3]) - ee_rgb) < seg.get("ee_threshold", 0.4) for g in ee_shapes),
+        described=robot.description is not None,
         border_share=border_share(silhouettes) if silhouettes is not None else 0.0,
         reach_m=reach,
         camera_distance_m=float(np.linalg.norm(cam.position_world - robot.J_world)),

@@ -168,6 +168,8 @@ def map_starts(
     """
     from .rays import first_two_joints_rotation
 
+    if n <= 0:  # (without this, n = 0 never stopped the loop below: every separated start came back)
+        return np.zeros((0, 4))
     cfg = config or IKConfig()
     a23, e_virtual = ee.virtual_table(cfg.map_step_deg, cfg.limits_deg)
     a = np.arange(cfg.limits_deg[0], cfg.limits_deg[1] + 1e-9, cfg.map_step_deg)

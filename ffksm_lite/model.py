@@ -42,7 +42,7 @@ class ModelConfig:
     reach_m: float | None = option(
         None,
         "radius of the ball around J the model covers, coordinates scaled by 1 / reach "
-        "(default: the robot's, RobotModel.reach_m: its farthest moving geometry from J plus 5 percent, to the cm; the book's arms 0.36)",
+        "(default: the robot's, RobotModel.reach_ball_m: its farthest moving geometry from J plus 5 percent, to the cm; the book's arms 0.36)",
     )
     # Initial biases of the two outputs (the initialisation, not the model). Zero, not PyTorch's
     # random default: with random biases one run collapsed to all black four times in a row; a
@@ -62,11 +62,11 @@ class ModelConfig:
         that would cut off part of the robot (its farthest moving geometry from J)."""
         farthest = robot.farthest_from_J_m()
         if self.reach_m is None:
-            return replace(self, reach_m=robot.reach_m())
+            return replace(self, reach_m=robot.reach_ball_m())
         if self.reach_m < farthest:
             raise ValueError(
                 f"reach_m {self.reach_m:g} m would cut off part of {robot.name}: its moving geometry gets "
-                f"{farthest:.3f} m from J; leave reach_m unset to take the robot's ({robot.reach_m():g} m)"
+                f"{farthest:.3f} m from J; leave reach_m unset to take the robot's ({robot.reach_ball_m():g} m)"
             )
         return self
 

@@ -72,7 +72,7 @@ def rpy_to_matrix(rpy_rad) -> np.ndarray:
 
 
 def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
-    """The URDF roll-pitch-yaw (3,) of a rotation matrix: the inverse of :func:`rpy_to_matrix`
+    """The URDF roll-pitch-yaw (3,), radians, of a rotation matrix: the inverse of :func:`rpy_to_matrix`
     (pitch in [-pi/2, pi/2]; at gimbal lock, roll is 0 and yaw carries the rest)."""
     R = np.asarray(R, dtype=float)
     pitch = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ from .transforms import make_T, rot_axis, rpy_to_matrix
 __all__ = ["RobotDescriptionError", "Joint", "RobotModel", "load_urdf", "parse_urdf", "portable_urdf"]
 
 N_JOINTS = 4
+_MESH_FILENAME = re.compile(r'(<mesh\b[^>]*?\bfilename=")([^"]*)(")')
 _PARALLEL_TOL = np.cos(np.radians(1.0))  # axes within 1 degree count as parallel
 _INTERSECT_TOL_M = 1e-3
 
@@ -87,7 +89,18 @@ class RobotModel:
 
     @property
     def urdf_sha256(self) -> str:
-        return hashlib.sha256(self.urdf_text.encode("utf-8")).hexdigest()
+        """Checksum of the description, independent of where its meshes lie: each mesh
+        ``filename`` counts by its file's contents (a text without meshes is hashed as it is)."""
+        text = self.urdf_text
+        if "<mesh" in text:
+            base = Path(self.base_dir) if self.base_dir else None
+
+            def by_content(m: re.Match) -> str:
+                path = _resolve_mesh(m.group(2), base, "a <mesh>", lambda r: RobotDescriptionError(self.source, r))
+                return f"{m.group(1)}sha256:{hashlib.sha256(path.read_bytes()).hexdigest()}{m.group(3)}"
+
+            text = _MESH_FILENAME.sub(by_content, text)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
     def link_poses(self, q_rad) -> dict[str, np.ndarray]:
         """World pose T_world_link (4, 4) of every link for joint angles ``q_rad`` (4,)."""
@@ -136,7 +149,7 @@ class RobotModel:
         grid of (A2, A3) within their limits, on every vertex of the links' shapes.
         """
         vertices = {
-            link: np.vstack([shape_mesh(g).convex_hull.vertices for g in self.links[link]])
+            link: np.vstack([shape_mesh(g).vertices for g in self.links[link]])
             for link in self.moving_links
             if self.links.get(link)
         }
@@ -151,11 +164,12 @@ class RobotModel:
                     farthest = max(farthest, float(np.linalg.norm(w - self.J_world, axis=1).max()))
         return farthest
 
-    def reach_m(self, margin: float = 0.05) -> float:
-        """Radius of the ball around ``J`` a self-model of this robot covers: the farthest moving
-        geometry (:meth:`farthest_from_J_m`) plus ``margin`` (a fraction), rounded up to the
-        centimetre. The book's three arms get 0.36 m (ModelConfig's old constant)."""
-        return math.ceil(self.farthest_from_J_m() * (1.0 + margin) * 100.0 - 1e-9) / 100.0
+    def reach_ball_m(self, margin_fraction: float = 0.05) -> float:
+        """Radius (m) of the ball around ``J`` a self-model of this robot covers
+        (``ModelConfig.reach_m``): the farthest moving geometry (:meth:`farthest_from_J_m`) plus
+        ``margin_fraction`` of it, rounded up to the centimetre. The book's three arms get 0.36 m
+        (the constant it replaces)."""
+        return math.ceil(self.farthest_from_J_m() * (1.0 + margin_fraction) * 100.0 - 1e-9) / 100.0
 
     @property
     def ee_centroid_link(self) -> np.ndarray:

@@ -27,7 +27,7 @@
 # trimesh; nothing is copied from anywhere), with the same commands a researcher runs:
 #
 # ```
-# python -m ffksm_lite collect --urdf desk_arm_description/urdf/desk_arm.urdf.xacro --out ds --distance-m 1.21
+# python -m ffksm_lite collect --urdf desk_arm_description/urdf/desk_arm.urdf.xacro --out ds --distance-m 1.20
 # python -m ffksm_lite train --dataset ds --out body
 # python -m ffksm_lite train --dataset ds --out ee --target ee --init-from body
 # python -m ffksm_lite ik --checkpoint ee --dataset ds
@@ -117,7 +117,16 @@ with SimBackend(robot) as sim:
         fk_error_m = max(fk_error_m, max(np.abs(sim.link_world_pose(n) - T).max() for n, T in poses.items()))
 print(f"forward kinematics vs pybullet: largest difference {fk_error_m:.1e}")
 claims.check("byo_fk_error", fk_error_m)
-claims.check("byo_description_read", len(robot.joint_names) == 4 and robot.description["arm_joints"] == list(robot.joint_names))
+if urdf is None:  # what the desk arm's package describes, read without an edit by hand
+    d = robot.description
+    types = {"shoulder_pan": "continuous", "shoulder_lift": "revolute", "elbow": "revolute", "wrist_pitch": "revolute"}
+    read = (
+        d["arm_joint_types"] == types
+        and sorted(d["held"]) == ["finger_left_joint", "finger_right_joint"]
+        and robot.ee_link == "palm"
+        and np.allclose(robot.limits_deg, [[-90.0, 90.0]] * 4)
+    )
+    claims.check("byo_description_read", read)
 
 # %% [markdown]
 # ## Painted as the paper paints its arm
@@ -133,8 +142,8 @@ claims.check("byo_description_read", len(robot.joint_names) == 4 and robot.descr
 # %%
 kept = load_description(source, dataclasses.replace(options, paint="keep"))
 small = CollectConfig(n_samples=max(30, P.fresh_poses // 4), seed=5, workers=2, schedule="offgrid")
-kept_ds = collect_in_sim(kept, work / "kept_colours", small, progress=False)
-painted_ds = collect_in_sim(robot, work / "painted", small, progress=False)
+kept_ds = collect_in_sim(kept, work / f"{robot.name}_kept_colours", small, progress=False)
+painted_ds = collect_in_sim(robot, work / f"{robot.name}_painted", small, progress=False)
 kept_checks, painted_checks = check_collection(kept_ds, quiet=True), check_collection(painted_ds, quiet=True)
 for name, c in (("own colours", kept_checks), ("painted", painted_checks)):
     print(f"{name:12s} body IoU {c.body_iou:.3f}, end-effector IoU {c.ee_iou if c.ee_iou is None else round(c.ee_iou, 3)}")
@@ -148,7 +157,8 @@ metrics["segmentation"] = {"kept": kept_checks.to_dict(), "painted": painted_che
 claims.check("byo_seg_body_iou", painted_checks.body_iou, scale=f"{profile}, {len(painted_ds)} frames")
 claims.check("byo_seg_ee_iou", painted_checks.ee_iou, scale=f"{profile}, {len(painted_ds)} frames")
 if urdf is None:  # what the desk arm's own colours do; your description's may segment well as they are
-    claims.check("byo_kept_colours_ee_iou", kept_checks.ee_iou or 0.0, scale=f"{profile}, {len(kept_ds)} frames")
+    assert kept_checks.ee_iou is not None, "no frame of the small collection shows the end effector"
+    claims.check("byo_kept_colours_ee_iou", kept_checks.ee_iou, scale=f"{profile}, {len(kept_ds)} frames")
 
 # %% [markdown]
 # ## Reach and framing, from the robot
@@ -164,12 +174,14 @@ if urdf is None:  # what the desk arm's own colours do; your description's may s
 # the whole reach ball in view.
 
 # %%
-print(f"farthest moving geometry from J: {robot.farthest_from_J_m():.3f} m; reach {robot.reach_m():.2f} m (book's arms 0.36 m)")
+print(
+    f"farthest moving geometry from J: {robot.farthest_from_J_m():.3f} m; reach {robot.reach_ball_m():.2f} m (book's arms 0.36 m)"
+)
 for w in painted_checks.warnings():
     print("warning:", w)
 distance_m = float(np.ceil(painted_checks.distance_to_frame_m * 100) / 100)
-metrics["reach_m"], metrics["camera_distance_m"] = robot.reach_m(), distance_m
-claims.check("byo_reach_m", robot.reach_m())
+metrics["reach_m"], metrics["camera_distance_m"] = robot.reach_ball_m(), distance_m
+claims.check("byo_reach_m", robot.reach_ball_m())
 if urdf is None:  # the desk arm is longer than the book's arms; yours may fit the view as it is
     claims.check("byo_border_share_at_1m", painted_checks.border_share, scale=f"{profile}, {len(painted_ds)} frames")
 
@@ -184,11 +196,11 @@ if urdf is None:  # the desk arm is longer than the book's arms; yours may fit t
 # %%
 scene = SceneConfig(camera_distance_m=distance_m)
 ds = collect_in_sim(
-    robot, work / f"dataset_n{P.byo_samples}", CollectConfig(n_samples=P.byo_samples, workers=2), scene, progress=False
+    robot, work / f"{robot.name}_n{P.byo_samples}", CollectConfig(n_samples=P.byo_samples, workers=2), scene, progress=False
 )
 test_ds = collect_in_sim(
     robot,
-    work / f"fresh_n{P.fresh_poses}",
+    work / f"{robot.name}_fresh_n{P.fresh_poses}",
     CollectConfig(n_samples=P.fresh_poses, seed=13, workers=2, schedule="offgrid"),
     scene,
     progress=False,
@@ -197,7 +209,8 @@ ds_checks = check_collection(ds, quiet=True)
 print(f"{len(ds)} samples, border share {ds_checks.border_share:.3f}, body IoU {ds_checks.body_iou:.3f}")
 claims.check("byo_border_share_advised", ds_checks.border_share, scale=f"{profile}, {len(ds)} frames at {distance_m} m")
 body_cfg = TrainConfig(steps=P.byo_train_steps, eval_every=max(P.byo_train_steps // 4, 1))
-body = train(ds, work / f"body_{P.byo_train_steps}", body_cfg, progress=False)
+body_dir = work / f"{robot.name}_body_{P.byo_train_steps}"
+body = train(ds, body_dir, body_cfg, progress=False)
 ev = evaluate_model(body, ds, test_ds, split=None)
 s = ev.summary()
 exact = s["exact"]
@@ -228,8 +241,8 @@ show_images(
 
 # %%
 ee_cfg = TrainConfig(steps=P.byo_ee_steps, target="ee", eval_every=max(P.byo_ee_steps // 2, 1))
-ee_dir = work / f"ee_{P.byo_train_steps}_{P.byo_ee_steps}"
-train(ds, ee_dir, ee_cfg, init_from=work / f"body_{P.byo_train_steps}", progress=False)
+ee_dir = work / f"{robot.name}_ee_{P.byo_train_steps}_{P.byo_ee_steps}"
+train(ds, ee_dir, ee_cfg, init_from=body_dir, progress=False)
 spiral = spiral_experiment_own(ee_dir, ds, P.byo_spiral_points, val_poses=max(2, P.poses_3d // 5), progress=False)
 sp = spiral.to_dict()
 print(json.dumps({k: sp[k] for k in ("points", "converged_fraction", "true_error_mm")}, indent=1))

@@ -2,7 +2,6 @@
 and every refusal in one line naming the file."""
 
 import json
-import math
 import shutil
 
 import numpy as np
@@ -60,7 +59,7 @@ def test_reach_is_the_farthest_moving_geometry_plus_five_percent(desk_xacro):
     # straight up: upper arm to the elbow 0.15 m, forearm 0.13 m, wrist to palm 0.062 m, fingers 0.06 m
     # above the palm: the fingertips 0.402 m from J, their corners a little farther
     assert 0.402 <= robot.farthest_from_J_m() < 0.41
-    assert robot.reach_m() == math.ceil(robot.farthest_from_J_m() * 1.05 * 100) / 100
+    assert robot.reach_ball_m() == 0.43  # 0.403 m plus 5%, to the cm
     longer = load_description(desk_xacro, DescriptionOptions(xacro_args=(("forearm_length", "0.18"),)))
     assert longer.farthest_from_J_m() == pytest.approx(robot.farthest_from_J_m() + 0.05, abs=1e-3)
     assert longer.description["xacro_args"] == {"forearm_length": "0.18"}
@@ -69,7 +68,7 @@ def test_reach_is_the_farthest_moving_geometry_plus_five_percent(desk_xacro):
 def test_the_book_arms_keep_their_reach():
     from ffksm_lite.robots import load_robot
 
-    assert [load_robot(n).reach_m() for n in ("arm1", "arm2", "arm3")] == [0.36, 0.36, 0.36]
+    assert [load_robot(n).reach_ball_m() for n in ("arm1", "arm2", "arm3")] == [0.36, 0.36, 0.36]
 
 
 def test_held_joints_and_kinematics_agree_with_pybullet(desk_xacro):
@@ -84,6 +83,10 @@ def test_held_joints_and_kinematics_agree_with_pybullet(desk_xacro):
     palm = robot.link_poses(np.zeros(4))
     gap = palm["finger_left"][:3, 3] - palm["finger_right"][:3, 3]
     np.testing.assert_allclose(gap, [0.0, 0.054 - 0.015, 0.0], atol=1e-9)  # held 10 mm and 5 mm closed
+    # the right finger mimics the left: holding the left one alone closes both
+    mimic = load_description(desk_xacro, DescriptionOptions(hold=(("finger_left_joint", 0.01),))).link_poses(np.zeros(4))
+    gap = mimic["finger_left"][:3, 3] - mimic["finger_right"][:3, 3]
+    np.testing.assert_allclose(gap, [0.0, 0.054 - 0.02, 0.0], atol=1e-9)
 
 
 def test_paper_paint_and_kept_colours(desk_xacro):
@@ -116,6 +119,26 @@ def test_file_and_relative_mesh_paths(desk_urdf, tmp_path):
     for name, t in (("relative.urdf", relative), ("absolute.urdf", absolute)):
         (desk_urdf.parent / name).write_text(t)
         assert load_description(desk_urdf.parent / name).description["meshes"] == 14
+
+
+def test_dae_and_obj_meshes_with_their_scale(desk_urdf):
+    """Meshes as trimesh reads them (DAE through pycollada): the simulator and the exact body see them."""
+    import trimesh
+
+    from ffksm_lite.shapes import shape_mesh
+
+    meshes = desk_urdf.parent.parent / "meshes"
+    palm = trimesh.load(meshes / "palm.stl", force="mesh")
+    (meshes / "palm.dae").write_bytes(trimesh.exchange.dae.export_collada(palm))
+    palm.export(meshes / "finger.obj")  # a palm-sized finger, as OBJ: another mesh, read the same way
+    other = desk_urdf.parent / "other_formats.urdf"
+    other.write_text(desk_urdf.read_text().replace("palm.stl", "palm.dae").replace("finger.stl", "finger.obj"))
+    robot = load_description(other)
+    assert {g.mesh_path.rsplit(".", 1)[1] for g in robot.links["palm"] + robot.links["finger_left"]} == {"dae", "obj"}
+    np.testing.assert_allclose(shape_mesh(robot.links["palm"][0]).extents, [0.036, 0.070, 0.018], atol=1e-9)
+    with SimBackend(robot) as sim:
+        sim.set_joints_deg([0.0, 0.0, 0.0, 0.0])
+        assert sim.capture().ground_truth.ee_mask.any()  # the blue DAE palm is rendered
 
 
 def test_the_arm_joints_checked_and_named(desk_urdf):
@@ -197,6 +220,7 @@ def test_cli_refuses_before_writing_and_the_dataset_records_the_description(desk
     assert main([*argv, "--samples", "6", "--workers", "1", "--xacro-arg", "forearm_length=0.12"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["checks"]["body_iou"] > 0.9 and summary["checks"]["reach_m"] == pytest.approx(0.42)
+    assert summary["checks"]["ee_painted"]
     ds = load_dataset(out)
     assert ds.manifest["robot"]["description"]["xacro_args"] == {"forearm_length": "0.12"}
     assert "xacro:" not in (out / "robot_expanded.urdf").read_text() and "package://" in (out / "robot_expanded.urdf").read_text()

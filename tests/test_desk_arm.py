@@ -39,7 +39,8 @@ def test_kept_colours_are_warned_about(desk_xacro, tmp_path, capsys):
     kept = _run(
         capsys, "collect", "--urdf", desk_xacro, "--paint", "keep", "--out", tmp_path / "kept", "--samples", 30, "--no-progress"
     )
-    assert kept["checks"]["ee_iou"] < 0.9 and any("painted blue" in w for w in kept["warnings"])
+    assert kept["checks"]["ee_iou"] < 0.9 and not kept["checks"]["ee_painted"]
+    assert any("not painted blue" in w for w in kept["warnings"])
 
 
 def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
