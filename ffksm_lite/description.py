@@ -56,7 +56,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .robots import COLORS_RGBA
 from .transforms import make_T, matrix_to_rpy, rot_axis, rpy_to_matrix
 from .urdf import N_JOINTS, RobotDescriptionError, RobotModel, _check_tree, parse_urdf
 
@@ -76,7 +75,11 @@ _KNOWN_JOINT_TYPES = (*_MOVABLE, "fixed")
 FRAME_MASS_KG = 0.001  # what a link without <inertial> weighs in the simulator
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _SEARCH_DEPTH = 4  # how deep a --package-path / ROS_PACKAGE_PATH folder is searched for packages
-_PAPER_COLORS = {"static": COLORS_RGBA["grey"], "moving": COLORS_RGBA["black"], "ee": COLORS_RGBA["blue"]}  # the book's arms'
+_PAPER_COLORS = {  # robots.COLORS_RGBA's grey, black, blue (robots imports this module; a test checks they agree)
+    "static": (0.55, 0.55, 0.55, 1.0),
+    "moving": (0.06, 0.06, 0.06, 1.0),
+    "ee": (0.05, 0.15, 1.0, 1.0),
+}
 _DEFAULT_EFFORT_NM, _DEFAULT_VELOCITY_RAD_S = "2.45", "5.2"  # the paper's servos (robots.JointSpec's defaults)
 
 

@@ -95,6 +95,10 @@ def test_paper_paint_and_kept_colours(desk_xacro):
     assert rgba["base_link"] == rgba["turntable"] == {(0.55, 0.55, 0.55, 1.0)}
     assert rgba["upper_arm"] == rgba["forearm"] == rgba["finger_left"] == {(0.06, 0.06, 0.06, 1.0)}
     assert rgba["palm"] == {(0.05, 0.15, 1.0, 1.0)}
+    from ffksm_lite.description import _PAPER_COLORS
+    from ffksm_lite.robots import COLORS_RGBA
+
+    assert _PAPER_COLORS == {"static": COLORS_RGBA["grey"], "moving": COLORS_RGBA["black"], "ee": COLORS_RGBA["blue"]}
     kept = load_description(desk_xacro, DescriptionOptions(paint="keep"))
     assert {g.rgba for g in kept.links["upper_arm"]} == {(1.0, 0.45, 0.05, 0.8)}
 
