@@ -15,6 +15,7 @@ Explained in chapter 1 (``notebooks/01_data_collection``).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import re
@@ -87,10 +88,11 @@ class RobotModel:
     description: dict | None = None
     expanded_urdf: str | None = None
 
-    @property
+    @functools.cached_property
     def urdf_sha256(self) -> str:
         """Checksum of the description, independent of where its meshes lie: each mesh
-        ``filename`` counts by its file's contents (a text without meshes is hashed as it is)."""
+        ``filename`` counts by its file's contents (a text without meshes is hashed as it is).
+        Computed once, when first asked (the meshes need not stay where they were)."""
         text = self.urdf_text
         if "<mesh" in text:
             base = Path(self.base_dir) if self.base_dir else None
