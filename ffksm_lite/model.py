@@ -60,9 +60,9 @@ class ModelConfig:
     def for_robot(self, robot) -> ModelConfig:
         """This config with ``reach_m`` set from ``robot`` where it is not set; refuses a ball
         that would cut off part of the robot (its farthest moving geometry from J)."""
-        farthest = robot.farthest_from_J_m()
         if self.reach_m is None:
             return replace(self, reach_m=robot.reach_ball_m())
+        farthest = robot.farthest_from_J_m()  # (only here: reach_ball_m walks the same grid)
         if self.reach_m < farthest:
             raise ValueError(
                 f"reach_m {self.reach_m:g} m would cut off part of {robot.name}: its moving geometry gets "
