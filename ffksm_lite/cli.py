@@ -451,9 +451,10 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce",
         help="execute the book's notebooks at a profile",
         description="Runs every notebook in notebooks/ in order with papermill into a run folder "
-        "(executed .ipynb with figures, datasets, metrics, summary.json); notebooks whose source, code and "
-        "inputs are unchanged since their last successful run there are skipped (content hashes in "
-        "state.json); stops at the first failing notebook and shows its failing cell.",
+        "(executed .ipynb with figures, datasets, metrics, summary.json); a chapter whose code cells, profile, "
+        "imported package modules, shipped data and the chapters it reads are unchanged since its last successful "
+        "run there is skipped (content hashes in state.json; new prose is copied in without re-running); stops at "
+        "the first failing notebook and shows its failing cell.",
     )
     p.add_argument("--profile", choices=("ci", "book", "paper"), default="book", help="scale of every notebook (default book)")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<profile>)")
@@ -754,7 +755,7 @@ def _cmd_servo(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .notebooks import run_book
+    from .reproduce import run_book
 
     out = args.out or Path("runs") / args.profile
     summary = run_book(args.profile, out, only=args.only, force=args.force)
@@ -765,7 +766,14 @@ def _cmd_reproduce(args) -> int:
             f"{n.get('floors_asserted', 0)} floors held, {n.get('targets_met', 0)} of {n.get('targets_checked', 0)} targets met{missed}"
         )
     if summary["failure"]:
-        print(f"FAILED {summary['failure']['notebook']}:\n{summary['failure']['error']}", file=sys.stderr)
+        failed = summary["failure"]["notebook"]
+        kept = [n["notebook"] for n in summary["notebooks"]]
+        print(
+            f"FAILED {failed}:\n{summary['failure']['error']}\n"
+            f"{'the chapters before it are kept (' + ', '.join(kept) + '); ' if kept else ''}"
+            f"fix it and run the same command again: it resumes at {failed}",
+            file=sys.stderr,
+        )
     print(f"summary: {out / 'summary.json'}")
     if summary["ok"] and not args.no_html:
         from .htmlbook import build_html_book

@@ -121,11 +121,27 @@ def modules_edited_during_run(modules: dict[str, str], root: Path | None = None)
 
 def modules_changed(modules: dict[str, str] | None, root: Path | None = None) -> list[str]:
     """Which of the recorded ``modules`` (path -> sha256) differ from this checkout's files now;
-    every one of them when nothing was recorded (a figure of unknown code)."""
+    every one of them when nothing was recorded (a figure of unknown code). A path ending in
+    ``#code`` is a notebook whose code cells were recorded (:func:`ffksm_lite.fingerprint.code_sha256`):
+    editing its prose leaves its figures current."""
     if not modules:
         return ["(no code recorded)"]
     root = root or repository_root()
-    return [p for p, sha in modules.items() if not (root / p).exists() or sha256_file(root / p) != sha]
+    return [p for p, sha in modules.items() if _recorded_sha(root, p) != sha]
+
+
+CODE_CELLS = "#code"  # a recorded path ending so is a notebook's code cells (its prose left out)
+
+
+def _recorded_sha(root: Path, recorded: str) -> str | None:
+    path = root / recorded.removesuffix(CODE_CELLS)
+    if not path.exists():
+        return None
+    if recorded.endswith(CODE_CELLS):
+        from .fingerprint import code_sha256
+
+        return code_sha256(path)
+    return sha256_file(path)
 
 
 def package_versions(names: tuple[str, ...] = _VERSIONED) -> dict:

@@ -9,7 +9,7 @@ import jupytext
 import nbformat
 import pytest
 
-from ffksm_lite.notebooks import NotebookFailed, execute_notebook, list_notebooks
+from ffksm_lite.reproduce import NotebookFailed, execute_notebook, list_notebooks
 
 NOTEBOOKS = list_notebooks()
 NB_DIR = Path(__file__).resolve().parents[1] / "notebooks"

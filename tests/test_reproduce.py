@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from ffksm_lite import notebooks
+from ffksm_lite import reproduce
 
 HEAD = """# ---
 # jupyter:
@@ -31,7 +31,7 @@ def book(tmp_path, monkeypatch):
         HEAD + 'from ffksm_lite.notebooks import headless\nassert headless()\nPath(run_dir, "first.txt").write_text(profile)\n'
     )
     (src / "02_second.py").write_text(HEAD + 'assert Path(run_dir, "first.txt").read_text() == profile\n')
-    monkeypatch.setattr(notebooks, "notebooks_dir", lambda: src)
+    monkeypatch.setattr(reproduce, "notebooks_dir", lambda: src)
     return src, tmp_path / "run"
 
 
@@ -39,29 +39,109 @@ def _ran(summary):
     return {n["notebook"]: n["ran_now"] for n in summary["notebooks"]}
 
 
-def test_unchanged_notebooks_are_skipped_and_changes_rerun_what_follows(book):
+READS = {"02_second": ["01_first"]}
+
+
+def test_unchanged_notebooks_are_skipped_and_changes_rerun_what_reads_them(book):
     src, out = book
-    s = notebooks.run_book("ci", out)
+    s = reproduce.run_book("ci", out, reads=READS)
     assert s["ok"] and _ran(s) == {"01_first": True, "02_second": True}
-    assert _ran(notebooks.run_book("ci", out)) == {"01_first": False, "02_second": False}
+    assert _ran(reproduce.run_book("ci", out, reads=READS)) == {"01_first": False, "02_second": False}
     (src / "02_second.py").write_text((src / "02_second.py").read_text() + "x = 1\n")
-    assert _ran(notebooks.run_book("ci", out)) == {"01_first": False, "02_second": True}
+    assert _ran(reproduce.run_book("ci", out, reads=READS)) == {"01_first": False, "02_second": True}
     (src / "01_first.py").write_text((src / "01_first.py").read_text() + "y = 2\n")
-    assert _ran(notebooks.run_book("ci", out)) == {"01_first": True, "02_second": True}  # the chain: 02 reads 01's output
-    assert _ran(notebooks.run_book("ci", out, force=True)) == {"01_first": True, "02_second": True}
-    assert _ran(notebooks.run_book("ci", out, only=["02"])) == {"01_first": False, "02_second": False}
+    assert _ran(reproduce.run_book("ci", out, reads=READS)) == {
+        "01_first": True,
+        "02_second": True,
+    }  # the chain: 02 reads 01's output
+    assert _ran(reproduce.run_book("ci", out, force=True, reads=READS)) == {"01_first": True, "02_second": True}
+    assert _ran(reproduce.run_book("ci", out, only=["02"], reads=READS)) == {"01_first": False, "02_second": False}
     summary = json.loads((out / "summary.json").read_text())
     assert [n["notebook"] for n in summary["notebooks"]] == ["01_first", "02_second"] and summary["seconds_total"] > 0
     with pytest.raises(ValueError, match="profile 'ci'"):
-        notebooks.run_book("book", out)
+        reproduce.run_book("book", out)
+    assert _ran(reproduce.run_book("ci", out, reads={})) == {"01_first": False, "02_second": True}  # its inputs changed
+    (src / "01_first.py").write_text((src / "01_first.py").read_text() + "w = 4\n")
+    assert _ran(reproduce.run_book("ci", out, reads={})) == {"01_first": True, "02_second": False}  # 02 reads nothing now
 
 
 def test_a_failing_notebook_stops_the_run_with_its_cell_and_keeps_the_earlier_ones(book):
     src, out = book
     (src / "02_second.py").write_text(HEAD + 'raise RuntimeError("the claim does not hold")\n')
-    s = notebooks.run_book("ci", out)
+    s = reproduce.run_book("ci", out, reads=READS)
     assert not s["ok"] and s["failure"]["notebook"] == "02_second"
     assert "the claim does not hold" in s["failure"]["error"] and "raise RuntimeError" in s["failure"]["error"]
     assert [n["notebook"] for n in s["notebooks"]] == ["01_first"] and (out / "first.txt").exists()
     (src / "02_second.py").write_text(HEAD + "z = 3\n")
-    assert _ran(notebooks.run_book("ci", out)) == {"01_first": False, "02_second": True}
+    assert _ran(reproduce.run_book("ci", out, reads=READS)) == {"01_first": False, "02_second": True}
+
+
+def test_a_prose_change_reruns_nothing_and_reaches_the_executed_notebook(book):
+    import nbformat
+
+    src, out = book
+    reproduce.run_book("ci", out, reads=READS)
+    first = src / "01_first.py"
+    first.write_text(
+        first.read_text().replace("# %%\nfrom pathlib", "# %% [markdown]\n# New prose, $x^2$.\n\n# %%\nfrom pathlib", 1)
+    )
+    assert _ran(reproduce.run_book("ci", out, reads=READS)) == {"01_first": False, "02_second": False}  # a new prose cell
+    first.write_text(first.read_text().replace("New prose", "Edited prose"))
+    assert _ran(reproduce.run_book("ci", out, reads=READS)) == {"01_first": False, "02_second": False}
+    cells = nbformat.read(out / "01_first.ipynb", as_version=4).cells
+    assert [c.cell_type for c in cells] == ["code", "code", "markdown", "code"]  # parameters, injected, prose, code
+    assert "Edited prose" in cells[2].source and "injected-parameters" in cells[1].metadata["tags"]
+    assert cells[3].execution_count is not None and "write_text(profile)" in cells[3].source
+    first.write_text(first.read_text() + "v = 5\n")
+    assert _ran(reproduce.run_book("ci", out, reads=READS)) == {"01_first": True, "02_second": True}  # code: re-run
+
+
+def test_a_module_the_chapter_does_not_import_changes_nothing(tmp_path):
+    from ffksm_lite.fingerprint import chapter_key, imported_modules
+    from ffksm_lite.machine import repository_root
+
+    root = repository_root()
+    nb = root / "notebooks" / "03_self_model.py"
+    mods = imported_modules(nb, root)
+    assert {"ffksm_lite/__init__.py", "ffksm_lite/train.py", "ffksm_lite/model.py", "ffksm_lite/io.py"} <= set(mods)
+    assert "ffksm_lite/htmlbook.py" not in mods and "ffksm_lite/cli.py" not in mods and "ffksm_lite/reproduce.py" not in mods
+    fake = tmp_path / "repo"
+    (fake / "notebooks").mkdir(parents=True)
+    (fake / "notebooks" / "03_self_model.py").write_bytes(nb.read_bytes())
+    for rel in mods + ["ffksm_lite/htmlbook.py"]:
+        (fake / rel).parent.mkdir(parents=True, exist_ok=True)
+        (fake / rel).write_bytes((root / rel).read_bytes())
+    src = fake / "notebooks" / "03_self_model.py"
+    key = chapter_key(src, "ci", fake)
+    (fake / "ffksm_lite" / "htmlbook.py").write_text("# the builder changed\n")
+    assert chapter_key(src, "ci", fake) == key
+    (fake / "ffksm_lite" / "train.py").write_text((fake / "ffksm_lite" / "train.py").read_text() + "\n# changed\n")
+    assert chapter_key(src, "ci", fake) != key
+    assert chapter_key(src, "book", fake) != chapter_key(src, "ci", fake)
+    assert chapter_key(src, "ci", fake, ["a"]) != chapter_key(src, "ci", fake, ["b"])
+
+
+def test_a_run_folder_of_another_version_or_profile_is_refused_in_one_line(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "state.json").write_text(json.dumps({"profile": "ci", "notebooks": {}}))
+    with pytest.raises(reproduce.RunFolderError, match=r"another version of the book .*format 1.*--out DIR\) or delete"):
+        reproduce.run_book("ci", out)
+    with pytest.raises(ValueError, match="unknown profile 'nonsense'"):
+        reproduce.run_book("nonsense", tmp_path / "other")
+    assert not (tmp_path / "other").exists()
+
+
+def test_the_chapters_reads_name_earlier_chapters_and_every_reader_of_the_shared_dataset():
+    from ffksm_lite.machine import repository_root
+
+    reads = reproduce.chapter_reads()
+    stems = [p.stem for p in reproduce.list_notebooks()]
+    for stem, rs in reads.items():
+        assert all(stems.index(r) < stems.index(stem) for r in rs), stem
+    for p in reproduce.list_notebooks()[1:]:
+        if 'book_dataset("arm2", P.collect_samples' in p.read_text():
+            assert "01_data_collection" in reads[p.stem], (
+                f"{p.stem} reads chapter 1's dataset: add it to its reads in book/toc.yml"
+            )
+    assert (repository_root() / "book" / "toc.yml").exists()

@@ -1,0 +1,127 @@
+"""What a chapter's results depend on, as one content hash: re-run a chapter only when it changed.
+
+A chapter's figures are a function of its code cells, the profile, the package modules it imports
+(directly or through other modules, found by reading their ``import`` statements, those inside
+functions included), the pinned environment, the shipped data (``data/``), and the chapters whose
+outputs it reads (``reads`` in ``book/toc.yml``). :func:`chapter_key` hashes exactly that. Not in
+it, on purpose:
+
+* the chapter's Markdown cells: prose does not change a figure, so editing an explanation or an
+  equation re-runs nothing (``reproduce`` copies the new prose into the executed notebook);
+* package modules the chapter never imports: a change to the HTML builder, the CLI or the rig's
+  drivers re-runs no simulated chapter.
+
+:func:`code_sha256` is also what a chapter's metrics record as its own code, so a prose edit does
+not mark its figures stale either.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+from pathlib import Path
+
+__all__ = ["PACKAGE", "code_cells", "code_sha256", "imported_modules", "chapter_key"]
+
+PACKAGE = "ffksm_lite"
+
+
+def code_cells(source: str | Path) -> list[str]:
+    """The sources of a py:percent notebook's code cells, in order (jupytext's reading)."""
+    import jupytext
+
+    nb = jupytext.read(Path(source))
+    return [c.source for c in nb.cells if c.cell_type == "code"]
+
+
+def code_sha256(source: str | Path) -> str:
+    """SHA-256 of a notebook's code cells (its Markdown cells left out)."""
+    h = hashlib.sha256()
+    for cell in code_cells(source):
+        h.update(cell.encode() + b"\0")
+    return h.hexdigest()
+
+
+def _module_path(root: Path, dotted: str) -> Path | None:
+    base = root.joinpath(*dotted.split("."))
+    for p in (base.with_suffix(".py"), base / "__init__.py"):
+        if p.is_file():
+            return p
+    return None
+
+
+def _imports(code: str, package: str | None, where: str) -> set[str]:
+    """Dotted names of the package modules a piece of code imports (``package``: the dotted package
+    the code lives in, for relative imports; None for a notebook)."""
+    try:
+        tree = ast.parse(code)
+    except SyntaxError as exc:
+        raise ValueError(f"{where}: cannot read its imports ({exc})") from None
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                if package is None:
+                    continue
+                parts = package.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1])
+                mod = f"{base}.{node.module}" if node.module else base
+            else:
+                mod = node.module or ""
+            names.add(mod)
+            names |= {f"{mod}.{a.name}" for a in node.names}  # `from pkg import module`
+    return {n for n in names if n == PACKAGE or n.startswith(PACKAGE + ".")}
+
+
+def imported_modules(source: str | Path, root: Path) -> list[str]:
+    """The package modules (paths relative to ``root``) a notebook imports, transitively, with the
+    ``__init__`` of every package on the way (importing ``a.b`` runs ``a/__init__.py``)."""
+    code = "\n".join(_strip_magics(c) for c in code_cells(source))
+    todo = sorted(_imports(code, None, str(source)))
+    seen: dict[str, Path] = {}
+    while todo:
+        name = todo.pop()
+        parts = name.split(".")
+        for k in range(1, len(parts) + 1):  # the parents' __init__ run first
+            dotted = ".".join(parts[:k])
+            if dotted in seen:
+                continue
+            path = _module_path(root, dotted)
+            if path is None:  # `from pkg import name` where name is not a module
+                continue
+            seen[dotted] = path
+            package = dotted if path.name == "__init__.py" else ".".join(parts[: k - 1])
+            todo += sorted(_imports(path.read_text(encoding="utf-8"), package, str(path)) - seen.keys())
+    return sorted(str(p.relative_to(root)) for p in seen.values())
+
+
+def _strip_magics(cell: str) -> str:
+    """IPython's ``%magic`` and ``!shell`` lines are not Python; they import nothing of the package."""
+    return "\n".join("" if ln.lstrip().startswith(("%", "!")) else ln for ln in cell.splitlines())
+
+
+def _data_files(root: Path) -> list[Path]:
+    """What every chapter may read besides its code: the pinned environment and the shipped data."""
+    files = [root / "environment.txt"]
+    data = root / "data"
+    if data.is_dir():
+        files += sorted(p for p in data.rglob("*") if p.is_file())
+    return files
+
+
+def chapter_key(source: str | Path, profile: str, root: Path, read_keys: list[str] = ()) -> str:
+    """A chapter's content hash (see the module's docstring for what it covers and what not)."""
+    h = hashlib.sha256()
+    h.update(b"code\0" + code_sha256(source).encode() + b"\0profile\0" + profile.encode() + b"\0")
+    for rel in imported_modules(source, root):
+        h.update(rel.encode() + b"\0" + (root / rel).read_bytes() + b"\0")
+    for f in _data_files(root):
+        if f.exists():
+            h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes() + b"\0")
+    for k in read_keys:
+        h.update(b"reads\0" + k.encode() + b"\0")
+    return h.hexdigest()

@@ -1,0 +1,308 @@
+"""Executing the book's chapters headless with papermill into a run folder (``./dev book``, the tests).
+
+Notebooks live in ``notebooks/`` as jupytext py:percent files (the reviewed source) paired with
+.ipynb. Each has one papermill ``parameters`` cell with ``profile`` and ``run_dir``; executing
+injects both, so every chapter of a run reads and writes inside one run folder.
+
+A chapter is re-run only when what its figures depend on changed (:mod:`ffksm_lite.fingerprint`:
+its code cells, the profile, the package modules it imports, the shipped data, the chapters it
+reads from, ``reads`` in ``book/toc.yml``). A chapter whose prose alone changed is not re-run:
+its executed notebook takes the new Markdown cells, outputs kept.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm.auto import tqdm
+
+from .io import atomic_write_json, atomic_write_text, read_json, sha256_file
+from .machine import repository_root
+from .notebooks import CODE_SHA_ENV, HEADLESS_ENV
+
+__all__ = [
+    "STATE_FORMAT",
+    "NotebookFailed",
+    "RunFolderError",
+    "notebooks_dir",
+    "list_notebooks",
+    "chapter_reads",
+    "execute_notebook",
+    "refresh_prose",
+    "run_book",
+]
+
+log = logging.getLogger(__name__)
+
+STATE_FORMAT = 2  # of a run folder's state.json; 1 (no "format") keyed each chapter on the whole package
+
+
+class NotebookFailed(RuntimeError):
+    """A notebook raised; the message holds the failing cell's source and its error output."""
+
+
+class RunFolderError(ValueError):
+    """The run folder cannot take this run (another profile, another version of the book)."""
+
+
+def notebooks_dir() -> Path:
+    """The repository's ``notebooks/`` folder (the package is installed in editable mode)."""
+    d = repository_root() / "notebooks"
+    if not d.is_dir():
+        raise FileNotFoundError(f"{d}: the book's notebooks folder is missing (is ffksm_lite installed from the repository?)")
+    return d
+
+
+def list_notebooks(only: list[str] | None = None) -> list[Path]:
+    """The py:percent notebooks in chapter order (their ``NN_`` prefix)."""
+    paths = sorted(p for p in notebooks_dir().glob("[0-9][0-9]_*.py"))
+    if only:
+        paths = [p for p in paths if any(p.name.startswith(o) for o in only)]
+    return paths
+
+
+def chapter_reads(root: Path | None = None) -> dict[str, list[str]]:
+    """Which chapters' outputs in the run folder each chapter reads (``reads`` in ``book/toc.yml``)."""
+    import yaml
+
+    path = (root or repository_root()) / "book" / "toc.yml"
+    toc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    return {c["file"]: list(c.get("reads", [])) for c in toc["chapters"]}
+
+
+@dataclass(frozen=True)
+class NotebookRun:
+    name: str
+    seconds: float
+    output: str
+
+
+def execute_notebook(source: Path, output: Path, parameters: dict, cwd: Path | None = None, timeout_s: int = 3600) -> NotebookRun:
+    """Execute a py:percent notebook with papermill into ``output`` (.ipynb).
+
+    Raises :class:`NotebookFailed` with the failing cell and its traceback.
+    """
+    import jupytext
+    import nbformat
+    import papermill
+
+    from .fingerprint import code_sha256
+
+    nb = jupytext.read(source)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp_in = output.with_name(f".{output.stem}.input.ipynb")
+    nbformat.write(nb, tmp_in)
+    t0 = time.perf_counter()
+    saved = {k: os.environ.get(k) for k in ("MPLBACKEND", HEADLESS_ENV, CODE_SHA_ENV)}
+    # The kernel inherits these: the inline backend renders figures into the notebook, the
+    # notebook knows that no one is there to drag a slider (see notebooks.headless()), and its
+    # metrics record the code cells that ran, whatever happens to the file meanwhile.
+    os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+    os.environ[HEADLESS_ENV] = "1"
+    os.environ[CODE_SHA_ENV] = f"{source.stem}={code_sha256(source)}"
+    try:
+        papermill.execute_notebook(
+            str(tmp_in),
+            str(output),
+            parameters=parameters,
+            cwd=str(cwd or source.parent),
+            kernel_name="python3",
+            progress_bar=False,
+            execution_timeout=timeout_s,
+        )
+    except papermill.PapermillExecutionError as exc:
+        raise NotebookFailed(_describe_failure(output, exc)) from None
+    finally:
+        tmp_in.unlink(missing_ok=True)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return NotebookRun(source.stem, time.perf_counter() - t0, str(output))
+
+
+def _describe_failure(output: Path, exc) -> str:
+    import nbformat
+
+    lines = [f"{output.name}: cell {exc.exec_count} raised {exc.ename}: {exc.evalue}"]
+    try:
+        nb = nbformat.read(output, as_version=4)
+        for cell in nb.cells:
+            if cell.get("cell_type") == "code" and cell.get("execution_count") == exc.exec_count:
+                lines += ["--- cell source ---", cell.source, "--- cell output ---"]
+                for o in cell.get("outputs", []):
+                    if o.get("output_type") == "stream":
+                        lines.append(o.get("text", "")[-3000:])
+                    elif o.get("output_type") == "error":
+                        lines.append("\n".join(o.get("traceback", []))[-6000:])
+                break
+    except Exception:  # the report must not hide the original failure
+        lines.append("\n".join(exc.traceback)[-6000:])
+    return _ANSI.sub("", "\n".join(lines))
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def refresh_prose(source: Path, executed: Path) -> bool:
+    """Give an executed notebook its source's current Markdown cells (added, edited or removed),
+    every code cell keeping its outputs; True if it did.
+
+    Only when the two have the same code cells in the same order (papermill's injected parameters
+    cell aside): otherwise the chapter must be run again, and nothing is written.
+    """
+    import jupytext
+    import nbformat
+
+    src = jupytext.read(source).cells
+    nb = nbformat.read(executed, as_version=4)
+    ran = [c for c in nb.cells if c.cell_type == "code" and "injected-parameters" not in c.metadata.get("tags", [])]
+    if [c.source for c in ran] != [c.source for c in src if c.cell_type == "code"]:
+        return False
+    injected = [c for c in nb.cells if "injected-parameters" in c.metadata.get("tags", [])]
+    ran_iter, cells = iter(ran), []
+    for c in src:
+        if c.cell_type == "code":
+            cells.append(next(ran_iter))
+            if "parameters" in c.metadata.get("tags", []):
+                cells += injected
+        else:
+            cells.append(nbformat.v4.new_markdown_cell(c.source, metadata=c.metadata))
+    nb.cells = cells
+    atomic_write_text(executed, nbformat.writes(nb))
+    return True
+
+
+def _claims_summary(run_dir: Path, chapter: str) -> dict:
+    """What a chapter's claims say: its floors held (it asserts them, so a chapter that finished
+    held them all) and which of its targets were met and missed."""
+    path = run_dir / "metrics" / f"{chapter}.json"
+    verdicts = read_json(path).get("claims", []) if path.exists() else []
+    with_target = [v for v in verdicts if v.get("target_met") is not None]
+    name = lambda v: v["claim"] + (f" [{v['label']}]" if v.get("label") else "")  # noqa: E731
+    return {
+        "floors_held": all(v.get("floor_held") is not False for v in verdicts),
+        "floors_asserted": sum(v.get("floor_held") is not None for v in verdicts),
+        "targets_met": sum(bool(v["target_met"]) for v in with_target),
+        "targets_checked": len(with_target),
+        "targets_missed": [name(v) for v in with_target if not v["target_met"]],
+    }
+
+
+def _read_state(out: Path, profile: str) -> dict:
+    path = out / "state.json"
+    if not path.exists():
+        return {}
+    state = read_json(path)
+    if state.get("format", 1) != STATE_FORMAT:
+        raise RunFolderError(
+            f"{out} was written by another version of the book (its state.json has format {state.get('format', 1)}, "
+            f"this book writes {STATE_FORMAT}): run into a new folder (--out DIR) or delete {out} to start over"
+        )
+    if state.get("profile") not in (None, profile):
+        raise RunFolderError(f"{out} holds a run at profile {state['profile']!r}; use another folder (--out DIR) for {profile!r}")
+    return state
+
+
+def run_book(
+    profile: str, out: Path, only: list[str] | None = None, force: bool = False, reads: dict[str, list[str]] | None = None
+) -> dict:
+    """Execute the notebooks at ``profile`` into ``out``, in order; stops at the first failure.
+
+    A notebook whose content hash (:func:`ffksm_lite.fingerprint.chapter_key`, over the keys of
+    the chapters it ``reads``, default :func:`chapter_reads`) matches the one recorded in
+    ``out/state.json`` after its last successful run is skipped, unless ``force``; if only its
+    prose changed, its executed notebook takes the new prose. ``only`` runs the notebooks whose
+    names start with one of its entries (the others keep their records). ``out/summary.json``
+    covers every notebook the run folder holds, run now or before: how long each took, whether
+    its floors held and which of its targets were met (every notebook ends by asserting its
+    claims' floors, :mod:`ffksm_lite.claims`) and the results table's rows that come from it.
+    """
+    from .fingerprint import chapter_key
+    from .machine import machine_info
+    from .profiles import get_profile
+    from .results import all_rows
+
+    get_profile(profile)  # an unknown profile is refused before anything is written
+    root = repository_root()
+    out = Path(out).resolve()
+    state = _read_state(out, profile)
+    out.mkdir(parents=True, exist_ok=True)
+    state_path = out / "state.json"
+    logging.getLogger("papermill").setLevel(logging.WARNING)  # its per-cell INFO lines drown the progress bar
+    records = state.get("notebooks", {})
+    for rec in records.values():
+        rec["ran_now"] = False  # until this invocation runs it
+    reads = chapter_reads(root) if reads is None else reads
+    selected = {p.stem for p in list_notebooks(only)}
+    failure, keys = None, {}
+
+    def save_state() -> None:
+        atomic_write_json(state_path, {"format": STATE_FORMAT, "profile": profile, "notebooks": records})
+
+    for nb in tqdm(list_notebooks(), desc=f"book ({profile})", unit="notebook"):
+        missing = [r for r in reads.get(nb.stem, []) if r not in keys]
+        if missing:
+            raise RunFolderError(f"book/toc.yml: {nb.stem} reads {', '.join(missing)}, which is not a chapter before it")
+        key = keys[nb.stem] = chapter_key(nb, profile, root, [keys[r] for r in reads.get(nb.stem, [])])
+        if nb.stem not in selected:
+            continue
+        rec, executed = records.get(nb.stem), out / f"{nb.stem}.ipynb"
+        if not force and rec and rec.get("key") == key and executed.exists():
+            if rec.get("source_sha256") != sha256_file(nb) and refresh_prose(nb, executed):
+                rec["source_sha256"] = sha256_file(nb)
+                save_state()
+                log.info(
+                    "%s: only its prose changed since its run of %s: prose updated, not re-run", nb.stem, rec["finished_utc"]
+                )
+            else:
+                log.info("%s unchanged since its run of %s: skipped", nb.stem, rec.get("finished_utc"))
+            continue
+        records.pop(nb.stem, None)
+        save_state()
+        source_sha = sha256_file(nb)
+        try:
+            r = execute_notebook(nb, executed, {"profile": profile, "run_dir": str(out)}, cwd=out)
+        except NotebookFailed as exc:
+            failure = {"notebook": nb.stem, "error": str(exc)}
+            log.error("%s failed:\n%s", nb.stem, exc)
+            break
+        records[nb.stem] = {
+            "key": key,
+            "source_sha256": source_sha,
+            "seconds": round(r.seconds, 1),
+            "output": r.output,
+            "ran_now": True,
+            "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
+        save_state()
+        log.info("%s done in %.1f s", nb.stem, r.seconds)
+    table = all_rows(out)
+    notebooks = [
+        {
+            "notebook": stem,
+            **_claims_summary(out, stem),
+            **{k: v for k, v in rec.items() if k not in ("key", "source_sha256")},
+            "results": [row.to_dict() for row in table if row.source == stem],
+        }
+        for stem, rec in sorted(records.items())
+    ]
+    summary = {
+        "profile": profile,
+        "run_dir": str(out),
+        "ok": failure is None,
+        "machine": machine_info(),
+        "seconds_total": round(sum(n["seconds"] for n in notebooks), 1),
+        "notebooks": notebooks,
+        "failure": failure,
+    }
+    atomic_write_json(out / "summary.json", summary)
+    return summary
