@@ -3,10 +3,15 @@
 ``python -m ffksm_lite book`` (after ``reproduce``) writes ``book/_build/html``: an introduction
 (``book/intro.md``), one page per chapter in ``book/toc.yml``'s order (nbconvert's lab template,
 the figures extracted into ``_images/`` beside the pages), and a results page (the table of
-:mod:`ffksm_lite.results`, for that run). Nothing is fetched at build or reading time: the
-template's CDN scripts (require.js, MathJax, mermaid, the widget embedder) are left out, so
-equations show as their TeX source; widget outputs (progress bars, the viewer's sliders) are left
-out too (the viewer's static figure stays).
+:mod:`ffksm_lite.results`, for that run, each row linked to the cell that checked its claim).
+Nothing is fetched at build or reading time: the template's CDN scripts (require.js, MathJax,
+mermaid, the widget embedder) are left out, and the chapters' equations are rendered at build
+time to MathML (:mod:`ffksm_lite.texmath`), which browsers show without a script; widget outputs
+(progress bars, the viewer's sliders) are left out too (the viewer's static figure stays).
+
+A figure's alternative text is its caption: the Markdown cell right after the cell that drew it,
+starting ``**Figure``, kept on the page below the figure. A figure without one is reported
+(:attr:`BookBuild.uncaptioned`).
 
 A chapter whose executed notebook holds an error output is refused (the book shows only runs
 whose asserted floors held); a chapter the run has not executed gets a page saying so.
@@ -26,7 +31,7 @@ from pathlib import Path
 from .io import atomic_write_text
 from .machine import repository_root
 
-__all__ = ["BookBuildError", "BookBuild", "load_toc", "build_html_book", "latest_run"]
+__all__ = ["BookBuildError", "BookBuild", "CAPTION_START", "load_toc", "claim_cells", "build_html_book", "latest_run"]
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +46,7 @@ class BookBuild:
     pages: list[Path] = field(default_factory=list)
     figures: list[Path] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)  # chapters the run has not executed
+    uncaptioned: list[str] = field(default_factory=list)  # "<chapter> cell <k>": figures without a caption
 
 
 def load_toc(root: Path | None = None) -> dict:
@@ -110,11 +116,29 @@ def _markdown(text: str) -> str:
     return mistune.create_markdown(escape=False, plugins=["table"])(text)
 
 
-def _link_sources(table_html: str, stems: list[str]) -> str:
-    """A row whose source is a chapter links to that chapter's page."""
-    for stem in stems:
-        table_html = table_html.replace(f"<td>{stem}</td>", f'<td><a href="{stem}.html">{stem}</a></td>')
-    return table_html
+def _inline(markdown: str) -> str:
+    """One table cell's Markdown (bold, code) as inline HTML."""
+    return re.sub(r"^<p>|</p>\s*$", "", _markdown(markdown.replace("\\|", "|")).strip())
+
+
+def _results_table(run_dir: Path, cells_by_chapter: dict[str, dict[str, str]]) -> str:
+    """The results table; a row from a chapter links to the cell that checked its claim (to the
+    chapter's page where no cell names it)."""
+    from .results import HEADER, all_rows
+
+    rows = all_rows(run_dir)
+    if not rows:
+        return "<p>No results yet: run <code>./dev book</code> and the benchmarks.</p>"
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in HEADER)
+    body = []
+    for row in rows:
+        cells = [_inline(c) for c in row.cells()]
+        if row.source in cells_by_chapter:
+            cell_id = cells_by_chapter[row.source].get(row.claim)
+            anchor = f"#cell-id={html.escape(cell_id)}" if cell_id else ""
+            cells[-1] = f'<a href="{row.source}.html{anchor}">{html.escape(row.source)}{", the cell" if cell_id else ""}</a>'
+        body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
 
 def _error_outputs(nb) -> list[str]:
@@ -151,7 +175,80 @@ def _static_widgets(nb) -> None:
             c.outputs = [o for o in c.outputs if "application/vnd.jupyter.widget-view+json" not in o.get("data", {})]
 
 
-def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, dict[str, bytes]]:
+_IMAGE_TYPES = ("image/png", "image/jpeg", "image/svg+xml")
+CAPTION_START = "**Figure"
+
+
+def _plain(markdown: str) -> str:
+    """A caption as alternative text: one line, without Markdown emphasis, code marks or TeX dollars."""
+    text = re.sub(r"\*\*|__|`|\$", "", markdown)
+    text = re.sub(r"(?<!\w)[*_]|[*_](?!\w)", "", text)
+    return " ".join(text.split())
+
+
+def _captions(nb) -> tuple[dict[int, str], list[int]]:
+    """Cell index -> caption of every code cell that draws a figure, and the cells drawing one without."""
+    captions, missing = {}, []
+    for k, c in enumerate(nb.cells):
+        if c.cell_type != "code" or not any(t in o.get("data", {}) for o in c.get("outputs", []) for t in _IMAGE_TYPES):
+            continue
+        after = nb.cells[k + 1] if k + 1 < len(nb.cells) else None
+        if after is not None and after.cell_type == "markdown" and after.source.lstrip().startswith(CAPTION_START):
+            captions[k] = _plain(after.source)
+        else:
+            missing.append(k)
+    return captions, missing
+
+
+def _ensure_cell_ids(nb) -> None:
+    """Every cell gets an id (nbformat 4.5's), the anchor a results row links to; a notebook written
+    before ids existed gets ``cell<k>``."""
+    nb.nbformat_minor = max(nb.get("nbformat_minor", 0), 5)
+    for k, c in enumerate(nb.cells):
+        if not c.get("id"):
+            c.id = f"cell{k}"
+
+
+def _render_math(nb, stem: str) -> None:
+    from .texmath import TexError, markdown_tex_to_mathml
+
+    for k, c in enumerate(nb.cells):
+        if c.cell_type == "markdown":
+            try:
+                c.source = markdown_tex_to_mathml(c.source, where=f"{stem} cell {k}")
+            except TexError as exc:
+                raise BookBuildError(str(exc)) from None
+
+
+def claim_cells(nb) -> dict[str, str]:
+    """Claim id -> the id of the first code cell that checks it (``claims.check("<id>", ...)``)."""
+    out = {}
+    for c in nb.cells:
+        if c.cell_type == "code" and c.get("id"):
+            for claim_id in re.findall(r"\.check\(\s*[\"']([A-Za-z0-9_]+)[\"']", c.source):
+                out.setdefault(claim_id, c.id)
+    return out
+
+
+class _DropMissingAlt(logging.Filter):
+    """nbconvert warns of images without alternative text before the book gives them theirs."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Alternative text is missing" not in record.getMessage()
+
+
+def _set_alt(body: str, stem: str, captions: dict[int, str]) -> str:
+    from bs4 import BeautifulSoup
+
+    soup = BeautifulSoup(body, features="html.parser")
+    for img in soup.find_all("img"):
+        m = re.search(rf"_images/{re.escape(stem)}/{re.escape(stem)}_(\d+)_\d+\.\w+$", img.get("src", ""))
+        if m and int(m.group(1)) in captions:
+            img["alt"] = captions[int(m.group(1))]
+    return str(soup)
+
+
+def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, dict[str, bytes], list[int]]:
     from nbconvert import HTMLExporter
     from nbconvert.preprocessors import ExtractOutputPreprocessor
     from traitlets.config import Config
@@ -160,23 +257,25 @@ def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, 
     cfg.ExtractOutputPreprocessor.output_filename_template = "{unique_key}_{cell_index}_{index}{extension}"
     exporter = HTMLExporter(template_name="lab", config=cfg)
     exporter.register_preprocessor(ExtractOutputPreprocessor(config=cfg), enabled=True)
+    exporter.log.addFilter(_DropMissingAlt())
     _static_widgets(nb)
     _note_parameters(nb)
+    captions, uncaptioned = _captions(nb)
+    _render_math(nb, stem)
     body, res = exporter.from_notebook_node(
         nb, resources={"output_files_dir": f"_images/{stem}", "unique_key": stem, "metadata": {"name": title}}
     )
     for pattern in (_EXTERNAL_SCRIPT, _MODULE_SCRIPT, _WIDGET_LOADER, _MATHJAX_CONFIG):
         body = pattern.sub("", body)
+    body = _set_alt(body, stem, captions)
     body = _BODY.sub(lambda m: f"{m.group(0)}<style>{_CSS}</style>{_nav(pages, current)}", body, count=1)
     body = body.replace("</body>", f"{_pager(pages, current)}</body>", 1)
-    return body, res.get("outputs", {})
+    return body, res.get("outputs", {}), uncaptioned
 
 
 def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root: Path | None = None) -> BookBuild:
     """Build the HTML book from ``run_dir``'s executed notebooks into ``out_dir`` (default book/_build/html)."""
     import nbformat
-
-    from .results import table
 
     root = root or repository_root()
     run_dir = Path(run_dir)
@@ -193,6 +292,7 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
             errors = _error_outputs(nb)
             if errors:
                 raise BookBuildError(f"{p}: {'; '.join(errors)}: the book is built only from runs whose cells all succeeded")
+            _ensure_cell_ids(nb)
             notebooks[c["file"]] = nb
     pages = (
         [("index.html", "Introduction")]
@@ -217,7 +317,8 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
     for c in chapters:
         stem, href = c["file"], f"{c['file']}.html"
         if stem in notebooks:
-            page, figures = _chapter_html(notebooks[stem], stem, c.get("title", stem), pages, href)
+            page, figures, uncaptioned = _chapter_html(notebooks[stem], stem, c.get("title", stem), pages, href)
+            build.uncaptioned += [f"{stem} cell {k}" for k in uncaptioned]
             for name, data in figures.items():
                 path = tmp / name
                 path.parent.mkdir(parents=True, exist_ok=True)
@@ -238,8 +339,9 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
         "<p>Every figure below comes from a metrics file of the run (or of the shipped checkpoints and the "
         "benchmarks); none is typed by hand. Each row is a claim of the book's registry: <em>floor held?</em> says "
         "whether the figure holds the floor its chapter asserts, <em>target met?</em> whether it reaches the claim's "
-        "target (the paper's figure or an issue's); <em>stale</em> marks a figure measured with older code.</p>"
-        + _link_sources(_markdown(table(run_dir)), [c["file"] for c in chapters])
+        "target (the paper's figure or an issue's); <em>stale</em> marks a figure measured with older code. A row "
+        "from a chapter links to the cell that checked it.</p>"
+        + _results_table(run_dir, {stem: claim_cells(nb) for stem, nb in notebooks.items()})
     )
     atomic_write_text(tmp / "results.html", _standalone("Results", results, pages, "results.html"))
     shutil.rmtree(out, ignore_errors=True)
@@ -248,4 +350,8 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
     build.pages = [out / h for h, _ in pages]
     if build.missing:
         log.warning("the run has not executed %s: their pages say so", ", ".join(build.missing))
+    if build.uncaptioned:
+        log.warning(
+            "figures without a caption (a Markdown cell after them starting %s): %s", CAPTION_START, ", ".join(build.uncaptioned)
+        )
     return build

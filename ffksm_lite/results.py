@@ -117,7 +117,7 @@ def all_rows(run: Path | list[Path], root: Path | None = None) -> list[Row]:
         *chapter_rows(runs, ("01", "02"), root),
         *shipped_rows(root),
         *benchmark_rows(root),
-        *chapter_rows(runs, ("03", "04", "05", "06", "07", "08", "09"), root),
+        *chapter_rows(runs, tuple(f"{k:02d}" for k in range(3, 100)), root),  # every later chapter, 10 included
         *collect_speed_rows(root),
     ]
 

@@ -30,3 +30,72 @@ def test_a_chapter_with_an_error_output_is_refused_and_missing_ones_are_marked(t
         build_html_book(run, tmp_path / "html2")
     with pytest.raises(BookBuildError, match="no such run folder"):
         build_html_book(tmp_path / "nope", tmp_path / "html3")
+
+
+PNG = "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg=="
+
+
+def _chapter_with_math_figures_and_a_claim():
+    nb = nbformat.v4.new_notebook()
+    image = nbformat.v4.new_output("display_data", {"image/png": PNG, "text/plain": "<Figure>"})
+    nb.cells = [
+        nbformat.v4.new_markdown_cell("# A chapter\n\nThe density $\\sigma = 1 - e^{-\\mathrm{ReLU}(B)}$,\n\n$$X' = R^\\top X$$"),
+        nbformat.v4.new_code_cell("plot()", outputs=[image]),
+        nbformat.v4.new_markdown_cell("**Figure 1.** The *true* body of three poses, $A_2 = 40$ degrees."),
+        nbformat.v4.new_code_cell("plot_again()", outputs=[image]),
+        nbformat.v4.new_code_cell('claims.check(\n    "camera_centre_error", 0.0)'),
+    ]
+    for k, c in enumerate(nb.cells):  # as a notebook written before nbformat 4.5 ids
+        c.pop("id", None)
+    nb.nbformat_minor = 4
+    return nb
+
+
+def test_equations_become_mathml_figures_get_their_captions_as_alt_and_rows_link_to_their_cell(tmp_path):
+    import json
+
+    from bs4 import BeautifulSoup
+
+    from ffksm_lite.texmath import has_tex
+
+    run = tmp_path / "run"
+    (run / "metrics").mkdir(parents=True)
+    nbformat.write(_chapter_with_math_figures_and_a_claim(), run / "01_data_collection.ipynb")
+    (run / "metrics" / "01_data_collection.json").write_text(
+        json.dumps(
+            {
+                "chapter": "01_data_collection",
+                "machine": {"cpu": "test cpu"},
+                "date_utc": "2026-12-18T00:00:00Z",
+                "code": {"modules": {}},
+                "metrics": {"profile": "ci"},
+                "claims": [{"claim": "camera_centre_error", "value": 0.0, "label": "", "scale": "ci"}],
+            }
+        )
+    )
+    build = build_html_book(run, tmp_path / "html")
+    assert build.uncaptioned == ["01_data_collection cell 3"]
+    page = (tmp_path / "html" / "01_data_collection.html").read_text(encoding="utf-8")
+    soup = BeautifulSoup(page, "html.parser")
+    markdown = soup.select(".jp-RenderedMarkdown")
+    assert len(soup.find_all("math")) == 3 and soup.find("math", attrs={"display": "block"}) is not None
+    for div in markdown:
+        for el in div.find_all(["math", "code", "pre"]):
+            el.decompose()
+        assert not has_tex(div.get_text()), div.get_text()
+    alts = [img.get("alt") for img in soup.find_all("img")]
+    assert alts[0] == "Figure 1. The true body of three poses, A_2 = 40 degrees."
+    assert alts[1] == "No description has been provided for this image"  # nbconvert's, reported in build.uncaptioned
+    assert 'id="cell-id=cell4"' in page
+    results = (tmp_path / "html" / "results.html").read_text(encoding="utf-8")
+    assert '<a href="01_data_collection.html#cell-id=cell4">01_data_collection, the cell</a>' in results
+
+
+def test_an_equation_the_builder_cannot_render_names_the_chapter_and_cell(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    nb = _chapter_with_math_figures_and_a_claim()
+    nb.cells[2].source = "**Figure 1.** broken $x^$"
+    nbformat.write(nb, run / "01_data_collection.ipynb")
+    with pytest.raises(BookBuildError, match=r"01_data_collection cell 2: cannot render the equation 'x\^'"):
+        build_html_book(run, tmp_path / "html")

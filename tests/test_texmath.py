@@ -1,0 +1,27 @@
+"""The HTML book's equations: TeX in Markdown to MathML, and what is not an equation left alone."""
+
+import pytest
+
+from ffksm_lite.texmath import TexError, has_tex, markdown_tex_to_mathml
+
+
+def test_inline_and_displayed_equations_become_mathml_with_their_tex_kept():
+    out = markdown_tex_to_mathml(r"density $\sigma = 1 - e^{-\mathrm{ReLU}(B)}$, and" + "\n\n$$X' = R(A_1)^\\top (X - J)$$\n")
+    assert out.count("<math") == 2 and 'display="inline"' in out and 'display="block"' in out
+    assert "$" not in out and not has_tex(out)
+    assert '<annotation encoding="application/x-tex">\\sigma = 1 - e^{-\\mathrm{ReLU}(B)}</annotation>' in out
+    assert "<msup><mi>e</mi>" in out and "&#x003C3;" in out  # e to a power; sigma
+
+
+def test_code_amounts_and_escaped_dollars_are_not_equations():
+    text = "Run `echo $HOME` or\n\n```bash\nx=$1; echo $x$\n```\n\ncosts $5 to $6, a literal \\$ sign, $ spaced $."
+    assert markdown_tex_to_mathml(text) == text
+    assert not has_tex(text)
+    assert has_tex("an equation $x^2$ here") and has_tex("$$a$$") and has_tex(r"old style \(x\)")
+
+
+def test_an_equation_that_cannot_be_read_is_named_with_where_it_is():
+    with pytest.raises(TexError, match=r"03_self_model cell 4: cannot render the equation 'x\^' \(Missing"):
+        markdown_tex_to_mathml(r"a broken $x^$ one", where="03_self_model cell 4")
+    with pytest.raises(TexError, match=r"unknown TeX command \\sigmaa"):
+        markdown_tex_to_mathml(r"a typo $\sigmaa_k$", where="03_self_model cell 4")
