@@ -45,7 +45,7 @@ def _chapter_with_math_figures_and_a_claim():
         nbformat.v4.new_code_cell("plot_again()", outputs=[image]),
         nbformat.v4.new_code_cell('claims.check(\n    "camera_centre_error", 0.0)'),
     ]
-    for k, c in enumerate(nb.cells):  # as a notebook written before nbformat 4.5 ids
+    for c in nb.cells:  # as a notebook written before nbformat 4.5 ids
         c.pop("id", None)
     nb.nbformat_minor = 4
     return nb
