@@ -10,6 +10,12 @@ import numpy as np
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
+    # pytest-xdist runs several workers at once (pyproject.toml: -n 2): each worker's torch (and the
+    # notebook kernels it starts, which inherit this) takes its share of the cores, not all of them
+    _threads = str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, _threads)
 
 
 @pytest.fixture(scope="session")

@@ -1,18 +1,39 @@
 """The book's notebooks are its regression tests: each runs headless at ci scale and asserts its claim.
 
 Also checks that every py:percent notebook and its paired .ipynb hold the same cells.
+
+Under pytest-xdist (`-n 2`, the default in pyproject.toml) the chapters run in one run folder shared
+by the workers, as `reproduce` uses one: a chapter that reads another's outputs (`reads` in
+book/toc.yml: the arm2 dataset of chapter 1) runs on the same worker after it (an xdist group),
+independent chapters run wherever a worker is free, and the HTML book is built once every
+chapter's test has finished.
 """
 
+import os
+import time
 from pathlib import Path
 
 import jupytext
 import nbformat
 import pytest
 
-from ffksm_lite.reproduce import NotebookFailed, execute_notebook, list_notebooks
+from ffksm_lite.reproduce import NotebookFailed, chapter_reads, execute_notebook, list_notebooks
 
 NOTEBOOKS = list_notebooks()
 NB_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+
+
+def _groups() -> dict[str, str]:
+    """Chapter -> its xdist group: the group of the first chapter it reads, else its own."""
+    reads, group = chapter_reads(), {}
+    for p in NOTEBOOKS:
+        first = reads.get(p.stem, [])
+        group[p.stem] = group[first[0]] if first else p.stem
+    return group
+
+
+GROUP = _groups()
+BOOK_WAIT_S = 45 * 60  # the HTML book test waits this long for the other workers' chapters
 
 
 def _cells(nb):
@@ -45,19 +66,46 @@ def test_parameters_cell(py):
     assert 'profile = "book"' in tagged[0].source and "run_dir" in tagged[0].source
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def run_dir(tmp_path_factory):
-    """One run folder for all notebooks, as `reproduce` uses it: later chapters reuse datasets."""
-    return tmp_path_factory.mktemp("book_ci")
+    """One run folder for all notebooks, as `reproduce` uses it: later chapters reuse datasets. Under
+    xdist, the folder beside the workers' own temporary folders, which every worker of the run shares."""
+    base = tmp_path_factory.getbasetemp()
+    folder = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "book_ci"
+    (folder / ".tests").mkdir(parents=True, exist_ok=True)
+    return folder
 
 
 @pytest.mark.notebooks
-@pytest.mark.parametrize("py", NOTEBOOKS, ids=lambda p: p.stem)
+@pytest.mark.parametrize(
+    "py", [pytest.param(p, marks=pytest.mark.xdist_group(GROUP[p.stem])) for p in NOTEBOOKS], ids=lambda p: p.stem
+)
 def test_notebook_runs_and_its_claims_hold(py, run_dir):
+    done = run_dir / ".tests" / py.stem
     try:
         execute_notebook(py, run_dir / f"{py.stem}.ipynb", {"profile": "ci", "run_dir": str(run_dir)}, cwd=run_dir)
     except NotebookFailed as exc:
+        done.with_suffix(".failed").touch()
         pytest.fail(str(exc), pytrace=False)
+    except BaseException:
+        done.with_suffix(".failed").touch()
+        raise
+    done.with_suffix(".passed").touch()
+
+
+def _wait_for_every_chapter(run_dir: Path) -> None:
+    """Until every chapter's test has passed; skips if one failed (its own test says why)."""
+    deadline = time.monotonic() + BOOK_WAIT_S
+    while True:
+        failed = [p.stem for p in NOTEBOOKS if (run_dir / ".tests" / f"{p.stem}.failed").exists()]
+        if failed:
+            pytest.skip(f"chapters failed, the book is not built from them: {', '.join(failed)}")
+        waiting = [p.stem for p in NOTEBOOKS if not (run_dir / ".tests" / f"{p.stem}.passed").exists()]
+        if not waiting:
+            return
+        if time.monotonic() > deadline:
+            pytest.fail(f"chapters still not finished after {BOOK_WAIT_S} s: {', '.join(waiting)} (did pytest select them?)")
+        time.sleep(2)
 
 
 def test_the_book_toc_lists_every_notebook_in_order():
@@ -68,13 +116,26 @@ def test_the_book_toc_lists_every_notebook_in_order():
 
 
 @pytest.mark.notebooks
-def test_the_html_book_builds_from_the_ci_run(run_dir, tmp_path):
-    """After every chapter ran at ci: each chapter has its page, every figure a page shows exists,
-    and nothing is fetched from the network when the book is read."""
+@pytest.mark.xdist_group(GROUP[NOTEBOOKS[0].stem])
+def test_the_html_book_builds_from_the_ci_run(run_dir, tmp_path, request):
+    """After every chapter ran at ci: each chapter has its page, every figure a page shows exists
+    and has its caption as alternative text, no equation is left in TeX, each chapter's results rows
+    link to their cells, and nothing is fetched from the network when the book is read."""
     import re
 
-    from ffksm_lite.htmlbook import build_html_book, load_toc
+    from bs4 import BeautifulSoup
 
+    from ffksm_lite.htmlbook import build_html_book, load_toc
+    from ffksm_lite.texmath import has_tex
+
+    selected = {
+        item.callspec.params["py"].stem
+        for item in request.session.items
+        if getattr(item, "originalname", "") == "test_notebook_runs_and_its_claims_hold"
+    }
+    if selected != {p.stem for p in NOTEBOOKS}:
+        pytest.skip("the book is built only in a run that executes every chapter")
+    _wait_for_every_chapter(run_dir)
     build = build_html_book(run_dir, tmp_path / "html")
     assert not build.missing, f"chapters the ci run did not execute: {build.missing}"
     chapters = [c["file"] for c in load_toc()["chapters"]]
@@ -88,5 +149,16 @@ def test_the_html_book_builds_from_the_ci_run(run_dir, tmp_path):
         )
         for src in re.findall(r"<img[^>]+src=\"([^\"]+)\"", text):
             assert src.startswith("data:") or (tmp_path / "html" / src).exists(), f"{stem}.html shows a missing figure {src}"
+        soup = BeautifulSoup(text, "html.parser")
+        for img in soup.find_all("img"):
+            assert img.get("alt", "").startswith("Figure"), f"{stem}.html: a figure without its caption as alternative text"
+        for div in soup.select(".jp-RenderedMarkdown"):
+            for el in div.find_all(["math", "code", "pre"]):
+                el.decompose()
+            assert not has_tex(div.get_text()), f"{stem}.html still shows TeX: {div.get_text()[:300]}"
+    assert not build.uncaptioned, f"figures without a caption cell after them: {build.uncaptioned}"
     assert len(build.figures) >= len(chapters)  # every chapter plots
-    assert "target met?" in (tmp_path / "html" / "results.html").read_text(encoding="utf-8")
+    results = (tmp_path / "html" / "results.html").read_text(encoding="utf-8")
+    assert "target met?" in results
+    linked = set(re.findall(r'<a href="(\d\d_\w+)\.html#cell-id=', results))
+    assert linked == set(chapters), f"chapters whose results rows do not link to a cell: {set(chapters) - linked}"
