@@ -145,3 +145,18 @@ def test_the_chapters_reads_name_earlier_chapters_and_every_reader_of_the_shared
                 f"{p.stem} reads chapter 1's dataset: add it to its reads in book/toc.yml"
             )
     assert (repository_root() / "book" / "toc.yml").exists()
+
+
+def test_the_command_line_names_a_failed_chapter_says_how_to_resume_and_refuses_an_unknown_profile(book, capsys, monkeypatch):
+    from ffksm_lite import cli
+
+    src, out = book
+    (src / "02_second.py").write_text(HEAD + 'raise RuntimeError("the claim does not hold")\n')
+    monkeypatch.setattr(reproduce, "chapter_reads", lambda root=None: READS)
+    assert cli.main(["reproduce", "--profile", "ci", "--out", str(out), "--no-html"]) == 1
+    err = capsys.readouterr().err
+    assert "FAILED 02_second" in err and "the chapters before it are kept (01_first)" in err
+    assert "run the same command again: it resumes at 02_second" in err
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["reproduce", "--profile", "nonsense"])
+    assert exit_.value.code == 2 and "invalid choice: 'nonsense' (choose from 'ci', 'book', 'paper')" in capsys.readouterr().err
