@@ -5,8 +5,9 @@ so that JupyterLab renders them (with its bundled MathJax). The HTML book is rea
 loads no script, so it cannot run MathJax; instead every equation is converted at build time to
 MathML (``latex2mathml``), which Chromium and Firefox render natively. What is not an equation
 is left alone: code spans and fenced code blocks (where ``$`` is a shell prompt or a format
-string), an escaped ``\\$``, and a ``$`` followed by a space or a digit (an amount, not TeX:
-pandoc's rule).
+string), an escaped ``\\$``, and dollars that do not pair as pandoc pairs them (an opening ``$``
+is followed by a non-space, a closing one follows a non-space and is not followed by a digit: so
+"from $5 to $6" is two amounts, "$4\\pi$" an equation).
 
 Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
@@ -26,7 +27,7 @@ class TexError(ValueError):
 _FENCE = re.compile(r"^(```|~~~).*?^\1[^\n]*$", re.S | re.M)
 _CODE_SPAN = re.compile(r"(`+)(?!`).*?(?<!`)\1(?!`)", re.S)
 _DISPLAY = re.compile(r"\$\$(.+?)\$\$", re.S)
-_INLINE = re.compile(r"(?<![\\$])\$(?![\s$\d])(.+?)(?<![\s\\])\$(?!\d)", re.S)
+_INLINE = re.compile(r"(?<![\\$])\$(?![\s$])([^$]+?)(?<![\s\\])\$(?!\d)", re.S)
 
 
 def _protect(text: str) -> tuple[str, list[str]]:
@@ -39,12 +40,12 @@ def _protect(text: str) -> tuple[str, list[str]]:
 
     text = _FENCE.sub(keep, text)
     text = _CODE_SPAN.sub(keep, text)
-    text = text.replace("\\$", "\x00$\x00")
+    text = text.replace("\\$", "\x01")
     return text, kept
 
 
 def _restore(text: str, kept: list[str]) -> str:
-    text = text.replace("\x00$\x00", "\\$")
+    text = text.replace("\x01", "\\$")
     return re.sub(r"\x00(\d+)\x00", lambda m: kept[int(m.group(1))], text)
 
 

@@ -25,3 +25,8 @@ def test_an_equation_that_cannot_be_read_is_named_with_where_it_is():
         markdown_tex_to_mathml(r"a broken $x^$ one", where="03_self_model cell 4")
     with pytest.raises(TexError, match=r"unknown TeX command \\sigmaa"):
         markdown_tex_to_mathml(r"a typo $\sigmaa_k$", where="03_self_model cell 4")
+
+
+def test_an_equation_may_start_with_a_digit_and_an_amount_does_not_pair_with_a_later_equation():
+    out = markdown_tex_to_mathml(r"t from 0 to $4\pi$, costs $5 and $x$ later")
+    assert out.count("<math") == 2 and "costs $5 and <math" in out
