@@ -16,7 +16,7 @@
 # %% [markdown]
 # # 1. Data collection: a robot babbling in front of one camera
 #
-# *Paper: Results, first paragraphs and Fig. 2A; Methods, "Robot Arm Design" and "Data Collection".*
+# *Paper: Results, first paragraphs and Fig. 2A; Methods, "Robot Hardware" and "Data Collection and Input Preparation".*
 #
 # The paper's robot learns its body from nothing but joint readings and pictures taken by one
 # fixed camera while it moves at random ("motor babbling"). This chapter builds that setting in
@@ -87,12 +87,44 @@ for name, robot in robots.items():
 fig = viz.show_images(images, titles, ncols=len(poses_deg), size=2.2, suptitle="The arms as the camera sees them")
 
 # %% [markdown]
+# **Figure 1.1.** The three arms as the fixed camera renders them (100x100 RGB): one row per arm
+# (Arm 1, Arm 2, Arm 3), one column per pose, each titled with its joint angles (A0, A1, A2, A3) in
+# degrees. Look for Arm 1's sideways third joint, the blue end effector that only Arms 2 and 3
+# carry, and Arm 3's bent forearm, which tilts it even at the zero pose; the grey base and turntable
+# look the same in every frame.
+
+# %% [markdown]
 # ## The camera
 #
-# The camera is a pinhole model whose intrinsics and pose are written into every dataset, so that
-# the self-model can cast a ray through each pixel. pybullet's headless renderer (TinyRenderer)
-# samples each pixel half a pixel off its centre; the camera model carries that offset in its
-# principal point (`ffksm_lite.pinhole`, tested by rendering). A point at J lands at the image centre.
+# The camera is a pinhole model (`ffksm_lite.pinhole.PinholeCamera`) whose intrinsics and pose are
+# written into every dataset, so that the self-model can cast a ray through each pixel. The paper
+# gives no formula for this step, only that the pixels are mapped "into a 3D space using a
+# perspective transformation, which accounts for the camera's intrinsic parameters". The book's
+# camera (`ffksm_lite.pinhole.look_at`) stands at $C = J + (1, 0, 0)\,\mathrm{m}$, looks at J with
+# the world's z axis up, and has square pixels. Its rotation $R$ has as columns the camera's x
+# (right), y (down) and z (forward) axes in world coordinates, OpenCV's convention. For a vertical
+# field of view $\phi = 42^\circ$ and $W \times H = 100 \times 100$ pixels its intrinsics are
+#
+# $$f_x = f_y = f = \frac{H/2}{\tan(\phi/2)}, \qquad c_x = \frac{W-1}{2} + \delta_u,
+# \qquad c_y = \frac{H-1}{2} + \delta_v.$$
+#
+# Pixel coordinates are (u, v) = (column, row) with the centre of pixel (c, r) at (c, r), so a
+# centred camera would have its principal point at $((W-1)/2, (H-1)/2)$. pybullet's headless
+# renderer (TinyRenderer) samples each pixel half a pixel off its centre; the camera model carries
+# that offset, $(\delta_u, \delta_v) = (0.5, -0.5)$ pixels, in its principal point (README, "Pixel
+# convention"; tested by rendering; a real camera has no offset). A world point X projects
+# (`PinholeCamera.project`) to
+#
+# $$u = f\,\frac{x_c}{z_c} + c_x, \qquad v = f\,\frac{y_c}{z_c} + c_y, \qquad (x_c, y_c, z_c)^\top = R^\top (X - C),$$
+#
+# with $z_c$ its depth in metres, and the ray through pixel (c, r) (`PinholeCamera.pixel_rays`,
+# which chapter 3 samples) starts at $C$ and runs along the unit vector
+#
+# $$d_{rc} = \frac{R\,\tilde{d}_{rc}}{\lVert R\,\tilde{d}_{rc} \rVert},
+# \qquad \tilde{d}_{rc} = \left(\frac{c - c_x}{f}, \frac{r - c_y}{f}, 1\right)^\top.$$
+#
+# J lies on the optical axis, so it lands on the principal point $(c_x, c_y)$ at depth 1 m: the
+# cell checks that.
 
 # %%
 arm2 = robots["arm2"]
@@ -108,9 +140,21 @@ claims.check("camera_centre_error", max(abs(depth[0] - 1.0), abs(u[0] - cam.cx),
 # %% [markdown]
 # ## The feedback rule
 #
-# After each command the joints are read until every one is within 0.5 degree of its target, and
-# only then is a frame captured. A command the arm cannot reach within 1 s is a collision: here
-# the forearm is driven into the floor. The shaded bands are the 0.5 degree capture windows.
+# The paper: "When a joint reaches within 0.5 degrees of its target position, the camera captures
+# and saves the frame. If a joint fails to reach this threshold within one second, we interpret this
+# as a collision, halting movement in that direction." `ffksm_lite.babble.move_with_feedback` sends
+# the command $A^{*}$ once, then reads the joints, $\hat{A}(t_n)$ at the time $t_n$ since the
+# command on the backend's clock (the simulation's here, the wall clock on a rig), one reading per
+# polling interval (1/240 s in this demonstration, 1/120 s in a collection). The first reading with
+#
+# $$\max_{k \in \{0,1,2,3\}} |\hat{A}_k(t_n) - A^{*}_k| \le 0.5^\circ$$
+#
+# ends the move as reached, and the frame is captured; a reading taken at $t_n \ge 1\,\mathrm{s}$
+# that does not meet it ends the move as a collision. The book asks all four joints to be within the
+# tolerance. In a collection (`ffksm_lite.collect`) a collision's command is dropped and logged, and
+# the arm goes back to the last command it reached (older ones, then home, if contact holds it), so
+# motion "in that direction" stops. Here the forearm is driven into the floor. The shaded bands are
+# the 0.5 degree capture windows.
 
 # %%
 traces, targets, reached = {}, {}, []
@@ -126,13 +170,39 @@ fig = viz.plot_joint_traces(traces, targets, arm2.joint_names, tol_deg=0.5, time
 claims.check("feedback_rule_outcomes", reached == [True, False])
 
 # %% [markdown]
+# **Figure 1.2.** Arm 2's four joint angles (degrees) against the time since the command (seconds)
+# for two commands from the zero pose: a free move (left) and one that drives the forearm into the
+# floor (right); each title says whether the move was reached and when it ended. The shaded bands
+# are each joint's 0.5 degree capture window around its target and the dashed line is the 1 s
+# timeout: the free move ends as soon as all four curves are inside their bands, while on the right
+# the pitch joint A1 stalls outside its band until the timeout.
+
+# %% [markdown]
 # ## The babbling schedule
 #
-# The action space is discretised at 9 degrees (21 values per joint, 194,481 grid points). The
-# commands are a seeded random order of the grid, cut into blocks of 100 and each block
-# traversed in snake order: the first joints change slowly and the last ones jump, so consecutive
-# moves mix small and large perturbations, as the paper's traversal does, and every block (so
-# every prefix of the schedule, up to its last block) covers the whole action space.
+# The paper "discretized the action space using a 9-degree interval". Each joint takes the values
+# from its lower limit $\ell_k$ in steps of 9 degrees up to its upper limit $h_k$
+# (`ffksm_lite.babble.grid_values_deg`), which for limits of $\pm 90^\circ$ gives 21 values a joint:
+#
+# $$\mathcal{G} = \prod_{k=0}^{3} \{\ell_k + 9 i \mid i = 0, 1, \dots, \lfloor (h_k - \ell_k)/9 \rfloor\}
+# = \{-90, -81, \dots, 90\}^4, \qquad |\mathcal{G}| = 21^4 = 194\,481.$$
+#
+# The commands are a seeded random order of the grid, cut into blocks of 100 and each block
+# traversed in snake order (`ffksm_lite.babble.BabbleSchedule.command`): with $\pi$ a seeded random
+# permutation of the grid's points, command $k$ is the $(k \bmod 100)$-th of the block
+# $\{\pi(100 b), \dots, \pi(100 b + 99)\}$, $b = \lfloor k / 100 \rfloor$, sorted by the reflected
+# rank of each point's grid indices $(i_0, i_1, i_2, i_3)$,
+#
+# $$\rho = \sum_{j=0}^{3} \tilde{i}_j \, 21^{3-j}, \qquad \tilde{i}_0 = i_0,$$
+#
+# where $\tilde{i}_j = i_j$ if $\tilde{i}_{j-1}$ is even and $\tilde{i}_j = 20 - i_j$ if it is odd.
+# The first joints change slowly and the last ones jump, so consecutive moves mix small and large
+# perturbations, as the paper's traversal does, and every block (so every prefix of the schedule, up
+# to its last block) covers the whole action space. (With an odd number of values per joint this
+# rule is not a strict boustrophedon of the whole grid, which would reflect $i_j$ by the parity of
+# the whole preceding rank: A2 restarts instead of turning back where $\tilde{i}_0$ is odd, and A3
+# where $\tilde{i}_0 + \tilde{i}_1$ is odd. A block of 100 points is so sparse in the grid that this
+# only changes which of its commands follow each other, not what the schedule covers.)
 
 # %%
 schedule = BabbleSchedule(arm2.limits_deg, step_deg=9.0, seed=0)
@@ -147,6 +217,13 @@ ax[0].legend(fontsize=7)
 ax[1].hist(moves, bins=np.arange(0, 190, 9))
 ax[1].set(xlabel="largest joint move between consecutive commands (deg)", ylabel="count", title="small and large moves")
 fig.tight_layout()
+
+# %% [markdown]
+# **Figure 1.3.** Left: the first 60 commands of Arm 2's babbling schedule, each joint's commanded
+# angle (degrees) against the command's index; A0 climbs in slow steps within the block while A2 and
+# A3 jump across their range. Right: a histogram (9 degree bins) of the largest joint move between
+# consecutive commands (degrees) over the first 2,000 commands, which spreads from a single grid step
+# to the full 180 degree range.
 
 # %% [markdown]
 # ## Collecting the dataset
@@ -172,6 +249,13 @@ fig = viz.show_images(
     ncols=6,
     suptitle="Frames and the joint angles read when they were captured",
 )
+
+# %% [markdown]
+# **Figure 1.4.** Twelve frames drawn at random from the collected Arm 2 dataset (100x100 RGB, as
+# the self-model will see them), each titled with the joint angles (A0, A1, A2, A3) in degrees, read
+# from the joints when the frame was captured and rounded for display. The readings, not the
+# commands, are what the dataset stores; each lies within the 0.5 degree capture tolerance of its
+# 9 degree grid command.
 
 # %% [markdown]
 # ## Checks: the dataset's angles and images agree

@@ -16,7 +16,7 @@
 # %% [markdown]
 # # 2. Segmentation: from camera frames to binary silhouettes
 #
-# *Paper: Methods, "Data Collection" (last paragraphs) and Extended Data Fig. 1.*
+# *Paper: Methods, "Data Collection and Input Preparation" (last paragraphs) and Extended Data Fig. 1.*
 #
 # The self-model is trained on binary images: robot = 1, background = 0. The paper gets them by
 # colour segmentation:
@@ -60,7 +60,26 @@ print(f"{len(frames)} frames of {ds.manifest['robot']['name']} scored against th
 # %% [markdown]
 # ## The paper's rule, step by step
 #
-# First the literal rule: the plain median background.
+# The paper gives the rule in words: "A threshold of 0.15 in RGB channels was used to segment the
+# robot body. For the blue end-effector on Robot Arms 2 and 3, a threshold of 0.4 was applied for
+# pixel distance to the blue color", against a background "synthesized from these median values".
+# `ffksm_lite.segment.segment_frames` computes it on frames $I_n$ whose pixel values $I_{n,c}(p)$
+# (pixel $p$, channel $c \in \{R, G, B\}$) are the 8-bit values divided by 255. The background is
+# the per-pixel, per-channel median over a set $S$ of up to 500 frames spread evenly over the video
+# (here over the frames this chapter scores; `ffksm_lite.segment.median_background`):
+#
+# $$B_c(p) = \operatorname{median}_{n \in S} I_{n,c}(p).$$
+#
+# The body mask reads "a threshold of 0.15 in RGB channels" as the largest per-channel difference
+# from the background (README, "The 0.15 threshold"; `ffksm_lite.segment.segment_body`), and the
+# end-effector mask takes the Euclidean distance to pure blue, with no background
+# (`ffksm_lite.segment.segment_ee`):
+#
+# $$M_n(p) = \left[ \max_{c} |I_{n,c}(p) - B_c(p)| > 0.15 \right],
+# \qquad E_n(p) = \left[ \lVert I_n(p) - (0, 0, 1) \rVert_2 < 0.4 \right],$$
+#
+# where $[\cdot]$ is 1 where its condition holds. Both comparisons are strict and exact on the
+# 8-bit values. First the literal rule: the plain median background.
 
 # %%
 literal = SegmentConfig(background="median")
@@ -81,6 +100,14 @@ fig = viz.show_images(
 )
 
 # %% [markdown]
+# **Figure 2.1.** The literal rule on one Arm 2 frame (the one showing the most end effector), left
+# to right: the raw RGB frame; the plain median background; the body mask (white where some channel
+# differs from the background by more than 0.15); the end-effector mask (white within 0.4 of pure
+# blue); and the body mask against the exact one (white in both, red only in the segmentation, blue
+# only in the exact mask). Look at the dark smudge the median keeps above the turntable, and at the
+# blue, missed pixels at the root of the arm in the last panel.
+
+# %% [markdown]
 # The median background contains a dark smudge around **J**, the point where the first two joint
 # axes meet: the root of the upper arm is there in most frames, so the median takes the robot's
 # colour and those pixels are lost from every silhouette (blue in the last panel). Where the robot
@@ -99,13 +126,28 @@ for a in ax:
 fig.tight_layout()
 
 # %% [markdown]
+# **Figure 2.2.** Left: the plain median background again. Right: for every pixel, the share of the
+# scored frames (colour bar, 0 to 1) in which the exact mask shows the robot there but the literal
+# segmentation misses it. The misses gather in one small patch around J, where the root of the upper
+# arm is in most frames and the median took the robot's colour; elsewhere the share is zero.
+
+# %% [markdown]
 # ## A robust median
 #
 # The fix keeps the paper's thresholds and its median, but leaves out of each pixel's median the
 # frames in which that pixel shows robot paint (black: every channel below 0.15; blue: within 0.4
-# of pure blue). That is why the static base and turntable are left unpainted grey: painted black,
-# they would be mistaken for the robot by the same rule. This is the default (`background =
-# "median_unpainted"`); the literal rule stays available (`--background median`).
+# of pure blue; `ffksm_lite.segment.painted`). The background becomes
+# (`ffksm_lite.segment.median_unpainted_background`)
+#
+# $$B_c(p) = \operatorname{median} \{ I_{n,c}(p) \mid n \in S,\; \lnot P_n(p) \},
+# \qquad P_n(p) = \left[ \max_{c} I_{n,c}(p) < 0.15 \right] \lor E_n(p),$$
+#
+# the same frames for the three channels of a pixel; a pixel that shows paint in more than 95% of
+# $S$ keeps the plain median. The body and end-effector masks are those above. This is why the
+# static base and turntable are left unpainted grey: painted black, they would be mistaken for the
+# robot by the same rule. The robust median departs from the paper's rule as written (README,
+# "Segmentation"); it is the default (`background = "median_unpainted"`), and the literal rule stays
+# available (`--background median`).
 
 # %%
 robust = SegmentConfig()
@@ -125,11 +167,24 @@ fig = viz.show_images(
 )
 
 # %% [markdown]
+# **Figure 2.3.** The same frame with the robust median, left to right: the robust median
+# background; the body mask; the body mask against the exact one (white in both, red only in the
+# segmentation, blue only in the exact mask); the end-effector mask; and the end-effector mask
+# against the exact one, in the same colours. Compare with Figure 2.1: the smudge around J has left
+# the background, and the body mask now covers the root of the arm, up to a few pixels at most.
+
+# %% [markdown]
 # ## Intersection over union against the exact masks
 #
-# Mean IoU per frame, for Arm 2 and for the damaged Arm 3 (same paint, bent forearm), and Arm 1
-# (no blue end effector, so only its body is scored). The end-effector score counts the frames in
-# which the end effector is visible in either mask.
+# Each frame's segmented mask $M$ is scored against the exact mask $T$ that pybullet renders for
+# it (`ffksm_lite.segment.mask_iou`):
+#
+# $$\mathrm{IoU}(M, T) = \frac{|M \cap T|}{|M \cup T|},$$
+#
+# counting pixels, with a frame in which both masks are empty scoring 1. The table gives the mean
+# over frames and the 5th percentile, for Arm 2 and for the damaged Arm 3 (same paint, bent
+# forearm), and Arm 1 (no blue end effector, so only its body is scored). The end-effector score
+# counts the frames in which the end effector is visible in either mask.
 
 
 # %%

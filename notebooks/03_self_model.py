@@ -64,15 +64,25 @@ print(f"{len(ds.indices('train'))} training images, {len(ds.indices('test'))} te
 # ## One camera, many viewpoints: the virtual frame X'
 #
 # The camera never moves, but the first two joints (yaw A0 and pitch A1) swing the rest of the arm
-# about J. Undoing them maps every query point into the frame those joints would have at zero,
+# about J, the point where their axes meet. Undoing them maps every query point into the frame
+# those joints would have at zero (`ffksm_lite.transforms.world_to_virtual`, called below;
+# training and rendering use its batched torch twin `ffksm_lite.rays.world_to_virtual_torch`):
 #
-# $$X' = R_{pitch}(A_1)^\top R_{yaw}(A_0)^\top (X - J),$$
+# $$X' = R_{\mathrm{pitch}}(A_1)^\top R_{\mathrm{yaw}}(A_0)^\top (X - J),$$
 #
-# so in X' only A2 and A3 change the body, and the fixed camera looks at it from a different
-# direction in every frame. (The paper writes $X' = (R_{pitch}(A_1) R_{yaw}(A_0))^{-1} X$; read
-# literally that applies the yaw first, which is not what a yaw-then-pitch chain does; the order
-# here is checked against pybullet's link poses in `tests/test_transforms.py`.) Below: true body
-# points of three poses that share A2 and A3, in the world and in X'.
+# with $X$ and $J$ in metres in the world frame and $R_{\mathrm{yaw}}$, $R_{\mathrm{pitch}}$ the
+# rotations about the two joint axes as they lie at the zero configuration (for the book's arms,
+# about z and about y). So in X' only A2 and A3 change the body, and the fixed camera looks at it
+# from a different direction in every frame. The paper writes
+#
+# $$X' = T^{-1}X = (R_{\mathrm{pitch}}(A_1)R_{\mathrm{yaw}}(A_0))^{-1}X.$$
+#
+# Read literally, its $T = R_{\mathrm{pitch}} R_{\mathrm{yaw}}$ turns a point by the yaw first and
+# then by the pitch about the pitch axis's zero position, which is not what a yaw-then-pitch chain
+# does: the chain moves the arm by $R_{\mathrm{yaw}}(A_0) R_{\mathrm{pitch}}(A_1)$ about J, whose
+# inverse is the book's equation. The paper also leaves J out (its X is measured from J). The
+# book's order is checked against pybullet's link poses in `tests/test_transforms.py`. Below:
+# true body points of three poses that share A2 and A3, in the world and in X'.
 
 # %%
 body = RobotBody(robot)
@@ -106,14 +116,48 @@ claims = ClaimChecks("03_self_model")  # every figure this chapter claims, check
 claims.check("xprime_spread_m", spread_m)
 
 # %% [markdown]
+# **Figure 3.1.** Points sampled on the surface of the arm's moving links for three poses that
+# share A2 = 40 and A3 = -30 degrees but differ in yaw A0 and pitch A1 (one colour per pose; the
+# legend gives the four joint angles in degrees), plotted in the world frame (left, metres) and in
+# the virtual frame X' (right, metres from J). In the world the three arms point in different
+# directions; in X' the three point clouds lie on top of one another, because X' undoes the first
+# two joints.
+
+# %% [markdown]
 # ## The network
 #
-# X' (scaled by the reach, the radius of the ball around J that the robot never leaves: its
-# farthest moving geometry from J plus 5%, 0.36 m for arm2, so that it lies in [-1, 1]) and (A2, A3) in radians are
-# positionally encoded with 5 frequencies (3 -> 33 and 2 -> 22 numbers), encoded to 128 features
-# each, concatenated and mapped to two outputs: a visibility in [0, 1] and a raw density B, with
-# density $= 1 - e^{-\mathrm{ReLU}(B)}$. The kinematic half is the same for every point of one
-# image, so it is computed once per image and folded into the first layer's bias.
+# **Notation.** The paper swaps the names of the two outputs between its sections: "Model
+# Architecture" writes density $\sigma$ and visibility $\alpha$, "Comparative Study with NeRF
+# Rendering" writes $\alpha$ (density) and $\sigma$ (visibility). The book uses the first
+# everywhere, chapter 4 included: $\sigma$ is density, $\alpha$ visibility, and their product
+# $o = \alpha\sigma$ the occupancy. For sample $k$ on the ray of pixel $(i, j)$ the paper's model is
+#
+# $$(\sigma_{ijk}\alpha_{ijk}) = P(C(X'_{ijk}), K(A_2, A_3)),$$
+#
+# a coordinate encoder $C$, a kinematic encoder $K$ and a predictive module $P$. The book's
+# `ffksm_lite.model.FFKSM` (built below) computes, for each point,
+#
+# $$(a, B) = P\left(C\left(\gamma(X' / r)\right), K\left(\gamma(A_2, A_3)\right)\right),
+# \quad \alpha = \frac{1}{1 + e^{-a}}, \quad \sigma = 1 - \exp(-\mathrm{ReLU}(B)).$$
+#
+# Here $r$ is the reach, the radius of the ball around J that the robot never leaves (its
+# farthest moving geometry from J plus 5%, 0.36 m for arm2), so that $X'/r$ lies in $[-1, 1]$;
+# the angles are in radians. The density is the paper's
+# $\sigma_{ijk} = 1 - \exp(-\mathrm{ReLU}(B_{ijk}))$, with $B$ the second raw output
+# (`ffksm_lite.model.density_from_raw`); the paper does not say how visibility is held in
+# $[0, 1]$, and the book uses a sigmoid of the first raw output $a$. Both encoders start with
+# the positional encoding (`ffksm_lite.model.positional_encoding`), with 5 frequencies applied to
+# each component:
+#
+# $$\gamma(x) = \left(x, \sin(2^0 \pi x), \ldots, \sin(2^4 \pi x), \cos(2^0 \pi x), \ldots, \cos(2^4 \pi x)\right),$$
+#
+# so 3 numbers become 33 and 2 become 22, the paper's dimensions (the paper gives no formula;
+# this is NeRF's, with the input itself kept). $C$ maps 33 to 128 to 128 and $K$ 22 to 128 to
+# 128 (fully connected layers, each followed by a ReLU); $P$ maps the 256 concatenated features
+# to 128, 64 and the 2 outputs (ReLU between layers). The kinematic half is the same for every
+# point of one image, so it is computed once per image and folded into the first layer's bias,
+# $W [c; k] + b = W_c c + (W_k k + b)$, which gives the same outputs as the plain forward pass
+# (`tests/test_model.py`).
 
 # %%
 model = FFKSM(ModelConfig().for_robot(robot))
@@ -124,12 +168,27 @@ claims.check("model_size_kb", model.size_bytes() / 1000)
 # %% [markdown]
 # ## Rendering a pixel
 #
-# A pixel's ray is sampled only where it crosses the ball of radius 0.36 m around J (the robot
-# cannot be elsewhere); the paper's pixel is the sum over the samples of visibility x density.
-# Written as a Riemann sum in units of the paper's spacing (64 samples across the ball), the same
-# pixel comes out whatever the number of samples: training uses 24 stratified samples, evaluation
-# 64. For a ray crossing a 5 cm slab of full occupancy, the paper's sum (OM) and the book's pixel,
-# the same sum clipped at one:
+# The paper's pixel (OM) is the sum of density x visibility over the M samples of its ray:
+#
+# $$\mathrm{Pred}_{ij} = \sum_{k=1}^{M} \sigma_{ijk} \alpha_{ijk}.$$
+#
+# The book samples a ray only over its chord $[t_{\mathrm{near}}, t_{\mathrm{far}}]$ through the
+# ball of radius $r$ around J (the robot cannot be elsewhere; a ray that misses the ball is a
+# black pixel): one sample in each of $M$ equal strata of width
+# $\delta_{ij} = (t_{\mathrm{far}} - t_{\mathrm{near}}) / M$, at a random point of it in training
+# and at its midpoint in evaluation (`ffksm_lite.rays.sample_along`). The sum is written as a
+# Riemann sum in units of a fixed reference spacing, 64 samples across the ball's diameter (the
+# paper queries 64 points along each ray through the robot's space),
+# $\delta_{\mathrm{ref}} = 2r/64$ (1.125 cm for $r$ = 0.36 m):
+#
+# $$s_{ij} = \frac{\delta_{ij}}{\delta_{\mathrm{ref}}} \sum_{k=1}^{M} \alpha_{ijk} \sigma_{ijk}$$
+#
+# (`ffksm_lite.render.render_om`). With 64 samples on a ray through J, $\delta = \delta_{\mathrm{ref}}$
+# and $s$ is the paper's sum; with any $M$ it approximates the same integral
+# $\frac{1}{\delta_{\mathrm{ref}}} \int \alpha \sigma \, dt$ along the chord, so training with 24
+# samples and evaluating with 64 mean the same pixel, up to the sum's discretisation. For a ray
+# crossing a 5 cm slab of full occupancy, the paper's sum (OM) and the book's pixel, the same sum
+# clipped at one:
 
 # %%
 L, dt_ref = 0.72, 0.72 / 64
@@ -140,32 +199,58 @@ for M in (16, 24, 64, 256):
     print(f"M = {M:3d} samples: OM sum = {render_om(*args).item():.2f}, clipped pixel = {render_om_clip(*args).item():.2f}")
 
 # %% [markdown]
-# OM's sum says about 4 for a slab of full occupancy (5 cm over a spacing of 1.1 cm, counted in
-# whole samples): to give a white pixel, the paper's model must
-# hold its occupancy at one over the number of samples the body spans on *that* ray. But the
-# virtual frame makes one camera many cameras, so each point of the body is seen along many
-# rays of different lengths through it, and no solid body sums to one along all of them (for a
-# ball of radius $R$ the field that does is $1 / (\pi \sqrt{R^2 - r^2})$, piled up at its
-# surface). OM's body is therefore hollow and blurred, and its silhouette edge pays for it.
+# OM's sum says 4 to 5 for a slab of full occupancy (5 cm over a spacing of 1.125 cm is 4.4;
+# each $M$ counts the whole samples that fall inside the slab, hence the scatter): to give a
+# white pixel, the paper's model must hold its occupancy at one over the number of samples the
+# body spans on *that* ray. But the virtual frame makes one camera many cameras, so each point of
+# the body is seen along many rays of different lengths through it, and no solid body sums to one
+# along all of them (for a ball of radius $R$ the occupancy that does is
+# $o(\rho) = \delta_{\mathrm{ref}} / (\pi \sqrt{R^2 - \rho^2})$ at distance $\rho$ from its centre,
+# piled up at its surface). OM's body is therefore hollow and blurred, and its silhouette edge
+# pays for it.
 #
-# The book clips the pixel at one, $\hat{p} = \min(1, \sum_k o_k\,\delta_k / \delta_{\mathrm{ref}})$
-# with $o_k = \mathrm{vis}_k\,\sigma_k$ (`ffksm_lite.render.render_om_clip`): any
-# field that reaches one on the body's rays and is zero off them is then exact, a solid body
-# among them. Its gradient still lowers a background pixel that overshoots (a plain clamp would
-# leave it there). The model is the paper's; only the pixel it is held to changes. The ablation
-# table at the end of the training section measures what it buys; chapter 4 trains all four
-# renderers side by side.
+# The book clips the pixel at one (`ffksm_lite.render.render_om_clip`; the README's decision
+# "The book's pixel: OM clipped at one"):
+#
+# $$\hat{p}_{ij} = \min(1, s_{ij}),$$
+#
+# with $s_{ij}$ OM's sum above. Any field that reaches one on the body's rays and is zero off them
+# is then exact, a solid body among them. Backward, the clip passes the loss's gradient
+# $g = \partial \mathcal{L} / \partial \hat{p}$ on to $s$ wherever $s < 1$ or $g > 0$, and
+# blocks it only where a step would raise a pixel already at one ($s \ge 1$, $g \le 0$); so a
+# background pixel that overshoots is still pushed down (a plain clamp, whose gradient is zero
+# wherever $s > 1$, would leave it there). Against binary masks this is the straight-through
+# gradient. The model is the paper's; only the pixel it is held to changes. The ablation table at
+# the end of the training section measures what it buys; chapter 4 trains all four renderers side
+# by side.
 
 # %% [markdown]
 # ## Training
 #
 # Each step draws 32 training images and 64 rays from each, 5% of them starting on the
 # silhouette (silhouettes cover only 2 to 4% of a frame; measured on book-scale data, 5% gave a
-# test MSE of 0.32 x NN where 15% gave 0.50 x NN: more silhouette rays make fat blobs) and 25%
+# test MSE of 0.32 x NN where 15% gave 0.50 x NN: more silhouette rays make fat blobs; those were
+# test-set scores, so the 5% was chosen on test data, as the README says) and 25%
 # within 2 pixels of its edge, on either side (where a sharp model and a blurred one differ). The
 # paper's two tricks are on: the first 200 steps draw rays from the central 50x50 crop only, and
 # a model still predicting only black at step 500 (halfway, in shorter runs) is restarted from a
-# new seed. Checkpoints are written every 500 steps; re-running this cell resumes.
+# new seed. Checkpoints are written every 500 steps (and at least every 5 minutes); re-running
+# this cell resumes.
+#
+# The loss is the paper's mean squared error between the predicted and the binary image,
+#
+# $$\mathcal{L} = \frac{1}{W \times H} \sum_{i=1}^{W} \sum_{j=1}^{H} (\mathrm{Pred}_{ij} - \mathrm{GT}_{ij})^2,$$
+#
+# taken by `ffksm_lite.train.train` over the step's rays rather than over one whole image: with
+# $\mathcal{R}$ the 32 x 64 drawn pairs of an image $n$ and a pixel $(i, j)$, each ray
+# rendered with 24 stratified samples,
+#
+# $$\mathcal{L} = \frac{1}{\lvert \mathcal{R} \rvert} \sum_{(n, i, j) \in \mathcal{R}} (\hat{p}_{nij} - \mathrm{GT}_{nij})^2,$$
+#
+# where $\hat{p}$ is the clipped pixel above (the renderer's pixel, with another renderer) and
+# GT the segmented mask of chapter 2 (0 or 1). Validation and test scores
+# (`ffksm_lite.train.evaluate_mse`, `ffksm_lite.evaluate.evaluate_model`) are the paper's
+# per-image $\mathcal{L}$ over all 100 x 100 pixels, rendered with 64 midpoint samples.
 
 # %%
 cfg = TrainConfig(steps=P.train_steps, eval_every=max(P.train_steps // 8, 50))
@@ -185,6 +270,14 @@ ax[1].set(
 fig.tight_layout()
 restarts = json.loads((run / "train_arm2" / "metrics.json").read_text())["restarts"]
 print(f"restarts after an all-black model: {restarts}")
+
+# %% [markdown]
+# **Figure 3.2.** Training of the chapter's model. Left: the training loss (the MSE over each
+# step's batch of rays, a 25-step moving average) against the step, on a log scale; it covers
+# only the steps run in this session, and is empty when the run was resumed from a finished
+# checkpoint. Right: the validation MSE per pixel (whole images rendered with 64 samples per ray,
+# against the segmented masks) against training minutes, evaluation time left out, on a log
+# scale. Look for the loss falling steadily, without a plateau at the all-black image's error.
 
 # %% [markdown]
 # ## The book's recipe, one change at a time
@@ -215,6 +308,13 @@ if ablation:
     ax.set(xlabel="validation MSE against exact masks (3,500 steps)")
     ax.legend(fontsize=8)
     fig.tight_layout()
+
+# %% [markdown]
+# **Figure 3.3.** The recipe ablation read from `benchmarks/recipe_ablation.json` (drawn only
+# when that file exists): one horizontal bar per variant, its validation MSE per pixel against
+# the simulator's exact masks after 3,500 steps on the paper-scale Arm 2 data, the best variant
+# at the top; the green dotted line is the paper's Arm 2 test MSE, 0.0046 (its Fig. 5). Compare the variants with
+# the pixel clipped at one (names starting `om_clip`) with the paper's OM (`base`).
 
 # %% [markdown]
 # ## What the paper's two tricks do
@@ -300,6 +400,13 @@ save_metrics(
     },
     claims,
 )
+
+# %% [markdown]
+# **Figure 3.4.** Up to six held-out test poses: the top row is the self-model's rendered silhouette
+# (64 samples per ray, shown clipped to [0, 1]; the title gives the joint angles A0 to A3 in
+# degrees), the bottom row the segmented mask of the same frame that it is scored against (white:
+# robot). Look at the silhouettes' edges and at the thin parts of the arm, where a blurred
+# model and the truth differ most.
 
 # %% [markdown]
 # ## The claim

@@ -18,22 +18,24 @@
 #
 # *Paper: Methods "Comparative Study with NeRF Rendering", Extended Data Fig. 2.*
 #
-# The self-model renders a pixel as the plain sum of visibility x density along its ray (OM). The
-# paper compares it with two renderers taken from NeRF, both using the density output alone:
+# The self-model renders a pixel as the plain sum of visibility x density along its ray (OM,
+# chapter 3). The paper compares it with two renderers taken from NeRF, both using the density
+# output alone (the book's reading of a text that is ambiguous here; the equations are below,
+# before the training):
 #
-# * **VR**, volume rendering without transmittance: pixel $= \sum_k \sigma_k$;
-# * **VR+AT**, NeRF's compositing with accumulated transmittance:
-#   $\alpha_k = 1 - e^{-\mathrm{ReLU}(B_k)\,\delta}$, $T_k = \prod_{j<k}(1-\alpha_j)$,
-#   pixel $= \sum_k T_k \alpha_k$.
+# * **VR**, volume rendering without transmittance: the pixel is the sum of the densities along
+#   the ray;
+# * **VR+AT**, NeRF's compositing with accumulated transmittance: each sample's opacity is
+#   weighted by the probability that the ray reaches it, and the pixel never exceeds one.
 #
 # The paper reports that both produce only black images. A fourth renderer is the book's own:
 #
-# * **OM clipped**, pixel $= \min\left(1, \sum_k \mathrm{vis}_k\,\sigma_k\right)$, OM whose pixel stops at
-#   one (its gradient still lowers a background pixel that overshoots). OM asks the occupancy to
-#   sum to exactly one along *every* ray through the body, from every viewpoint the first two
-#   joints give; no solid body does that (the field that does it for a ball is a shell piled up at
-#   its surface), so OM learns a hollow, blurred body. Clipped, a solid body is an exact answer.
-#   Chapter 3's ablation table measures what that buys; the book trains with it by default.
+# * **OM clipped**, OM whose pixel stops at one (its gradient still lowers a background pixel that
+#   overshoots). OM asks the occupancy to sum to exactly one along *every* ray through the body,
+#   from every viewpoint the first two joints give; no solid body does that (the field that does
+#   it for a ball is a shell piled up at its surface), so OM learns a hollow, blurred body.
+#   Clipped, a solid body is an exact answer. Chapter 3's ablation table measures what that buys;
+#   the book trains with it by default.
 #
 # Here the four are trained with the same budget, data, seed and tricks, and scored on the same
 # test poses (the end of the chapter says what the book finds: not the paper's result).
@@ -72,6 +74,56 @@ for name, fn in RENDERERS.items():
     print(f"--- {name}: {fn.__doc__.splitlines()[0]}")
 
 # %% [markdown]
+# ## The four renderers
+#
+# Notation as in chapter 3: for the $M$ samples $k$ of one pixel's ray,
+# $\sigma_k = 1 - \exp(-\mathrm{ReLU}(B_k))$ is the density (`ffksm_lite.model.density_from_raw`)
+# and $\alpha_k$ the visibility (the paper's "Model Architecture" names; its section
+# on NeRF rendering swaps them, writing $\alpha$ for density and $\sigma$ for visibility),
+# $\delta$ the spacing of the ray's samples (its chord through the ball around J over $M$) and
+# $\delta_{\mathrm{ref}}$ the paper's spacing, 64 samples across the ball's diameter. Every
+# renderer (`ffksm_lite.render.RENDERERS`, which `ffksm_lite.train.train` picks from by name
+# below) returns a black pixel for a ray that misses the ball.
+#
+# **OM** (`ffksm_lite.render.render_om`), the paper's
+# $\mathrm{Pred}_{ij} = \sum_{k=1}^{M} \sigma_{ijk} \alpha_{ijk}$ as a Riemann sum in units of
+# $\delta_{\mathrm{ref}}$, and **OM clipped** (`ffksm_lite.render.render_om_clip`), the book's:
+#
+# $$s = \frac{\delta}{\delta_{\mathrm{ref}}} \sum_{k=1}^{M} \alpha_k \sigma_k, \qquad \hat{p} = \min(1, s),$$
+#
+# the clip passing the loss's gradient on to $s$ wherever $s < 1$ or the step lowers $s$.
+#
+# **VR.** The paper writes, in its section's names (there $\alpha$ is density, $\sigma$
+# visibility),
+#
+# $$\alpha_{ijk} = 1 - \exp(-\mathrm{ReLU}(\mathrm{raw}_{\mathrm{density},ijk})), \qquad \text{image pixel}_{ij} = \sum_{k=1}^{M} \sigma_{ijk} \alpha_{ijk}.$$
+#
+# Read literally, with the visibility in the product, that is OM itself. The paper introduces
+# VR "questioning if a singular output—volume density—might suffice", so the book reads it as
+# density alone (`ffksm_lite.render.render_vr`, the visibility output ignored; the README's
+# decision "VR and VR+AT"):
+#
+# $$p^{\mathrm{VR}} = \frac{\delta}{\delta_{\mathrm{ref}}} \sum_{k=1}^{M} \sigma_k.$$
+#
+# **VR+AT.** The paper puts the sample spacing into the density,
+#
+# $$\alpha_{ijk} = 1 - \exp(-\mathrm{ReLU}(\mathrm{raw}_{\mathrm{density},ijk})\,(x_{\mathrm{vals},ij(k+1)} - x_{\mathrm{vals},ijk})\,\mathrm{ray\_d}_{ij}),$$
+#
+# names the transmittance $T(t)$, and then writes the pixel, "similar to the VR method", as the
+# sum of visibility x density, without $T$. The book reads it as NeRF's compositing
+# (`ffksm_lite.render.render_vr_at`, the visibility output ignored):
+#
+# $$\tilde{\sigma}_k = 1 - \exp\left(-\mathrm{ReLU}(B_k)\,\frac{\delta}{\delta_{\mathrm{ref}}}\right), \qquad T_k = \prod_{l=1}^{k-1} (1 - \tilde{\sigma}_l),
+# \qquad p^{\mathrm{AT}} = \sum_{k=1}^{M} T_k \tilde{\sigma}_k = 1 - \prod_{k=1}^{M} (1 - \tilde{\sigma}_k).$$
+#
+# $\tilde{\sigma}_k$ is NeRF's alpha (the paper's $\alpha_{ijk}$ above); $T_k$, with $T_1 = 1$,
+# is the probability that the ray reaches sample $k$ unstopped, and the paper's wording, from the
+# camera through to the background, is $T_{M+1} = 1 - p^{\mathrm{AT}}$. Where the paper (and
+# NeRF) multiply by the metric distance between consecutive samples times the norm of the ray's
+# direction, the book uses the stratum width $\delta$ in units of $\delta_{\mathrm{ref}}$, the same
+# for every sample of a ray, with no open-ended last interval: with 64 samples on a ray through
+# J, $\tilde{\sigma}_k = \sigma_k$.
+#
 # ## Same budget, same seed
 #
 # Only the renderer differs. The restart trick applies to all four (a model still black at the
@@ -117,6 +169,14 @@ images += list(ds.body_mask[test_idx[show]])
 titles += ["truth"] * len(show)
 fig = viz.show_images(images, titles, ncols=len(show), size=1.9, cmap="gray")
 
+# %% [markdown]
+# **Figure 4.1.** The same held-out test poses (up to five, one per column) rendered by the model
+# trained with each renderer, one row each in the order OM, OM clipped, VR, VR+AT, with the
+# segmented masks the models are scored against in the bottom row (white: robot; predictions
+# rendered with 64 samples per ray and shown clipped to [0, 1]). The paper's Extended Data Fig. 2
+# shows all-black VR and VR+AT rows; look for whether these rows are black here and for how sharp
+# each row's edges are.
+
 # %%
 fig, ax = plt.subplots(figsize=(6, 3.2))
 names = list(results) + list(baselines)
@@ -126,6 +186,13 @@ colors = [f"C{i}" for i in range(len(results))] + ["grey", "grey", "k"]
 ax.bar([_label(n) for n in names], means, yerr=sds, capsize=4, color=colors)
 ax.set(ylabel="test MSE per pixel", title=f"same budget: {P.compare_steps} steps ({profile} profile)")
 fig.tight_layout()
+
+# %% [markdown]
+# **Figure 4.2.** Mean test MSE per pixel (against the segmented masks; error bars one standard
+# deviation over the test images) of the four renderers trained with the same budget (coloured
+# bars), beside the Nearest Neighbour and Random Selection baselines (grey) and the all-black
+# image (black). A renderer that learnt nothing sits at the all-black bar; compare the four
+# renderers with one another and with Nearest Neighbour.
 
 # %% [markdown]
 # ## What this shows

@@ -71,6 +71,36 @@ for name, (_, m) in models.items():
 # commands dropped. A second grid permutation would share about 7% of its commands with the
 # training run; an off-grid set shares none (the recorded distance from each test pose to the
 # nearest training pose is printed). Scores against the segmented masks, as in the paper.
+#
+# The score (`ffksm_lite.evaluate.evaluate_model`) is the paper's training loss used as a metric:
+# the per-pixel MSE of one test image of $W \times H = 100 \times 100$ pixels, pixel values in
+# $[0, 1]$,
+#
+# $$\mathrm{MSE} = \frac{1}{W \times H} \sum_{i=1}^{W} \sum_{j=1}^{H} (\mathrm{Pred}_{ij} - \mathrm{GT}_{ij})^2 ;$$
+#
+# a bar is its mean over the test images, its error bar the standard deviation over them, as in
+# the paper's Fig. 5. OM's pixel (`ffksm_lite.selfmodel.SelfModel.render_images`, with the book's
+# `ffksm_lite.render.render_om_clip`) sums occupancy, density $\sigma$ times visibility $\alpha$,
+# over 64 samples at the midpoints of equal steps along the ray's chord through the ball of radius
+# $r = 0.36$ m around J:
+#
+# $$\mathrm{Pred}_{ij} = \min\left(1, \frac{\delta_{ij}}{\delta_{\mathrm{ref}}} \sum_{k=1}^{64} \sigma_{ijk}\, \alpha_{ijk}\right),
+# \qquad \delta_{ij} = \frac{t^{\mathrm{far}}_{ij} - t^{\mathrm{near}}_{ij}}{64}, \qquad \delta_{\mathrm{ref}} = \frac{2 r}{64} .$$
+#
+# The paper's pixel is $\mathrm{Pred}_{ij} = \sum_{k=1}^{M} \sigma_{ijk} \alpha_{ijk}$ over $M = 64$ random
+# points: the book clips it at one (README, "The book's pixel: OM clipped at one"), takes midpoints
+# rather than random points, and scales the sum by $\delta_{ij} / \delta_{\mathrm{ref}}$, which is one on
+# a ray through J and makes the pixel independent of the number of samples (README, "Self-model
+# sampling"). Pixels farther than 3 pixels from where a coarse pass (every third pixel, 32 samples)
+# sees the robot are left at 0.
+#
+# The baselines (`ffksm_lite.evaluate.baseline_mse`) copy one of the $N$ segmented training images
+# $\mathrm{GT}_n$, taken at joint angles $a_n$ (degrees), for a test pose $a$:
+#
+# $$\mathrm{RS}(a) = \mathrm{GT}_{u}, \quad u \text{ drawn uniformly from } \{1, \dots, N\};
+# \qquad \mathrm{NN}(a) = \mathrm{GT}_{n^*}, \quad n^* = \operatorname{argmin}_{n} \lVert a - a_n \rVert_2 .$$
+#
+# "black" is the empty image, where a collapsed model sits: its MSE is the share of robot pixels.
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), sharey=True)
@@ -88,6 +118,14 @@ for ax, name in zip(axes, ("arm1_body", "arm2_body"), strict=True):
 fig.tight_layout()
 
 # %% [markdown]
+# **Figure 5.1.** Recorded per-pixel MSE on each whole-body model's off-grid test set, Arm 1 on the
+# left and Arm 2 on the right (shared vertical axis), for the self-model (OM, green), Nearest
+# Neighbour (NN, blue), Random Selection (RS, orange) and the all-black image (black); bars are
+# means over the test images, error bars one standard deviation, against the segmented masks as in
+# the paper's Fig. 5. The self-model's bar should be the lowest, well below NN (the paper's Arm 2
+# figure is 0.0046).
+
+# %% [markdown]
 # ## The same models on poses collected now
 #
 # An off-grid set of this notebook's own (its own seed) for each arm, scored here against the
@@ -96,6 +134,21 @@ fig.tight_layout()
 # (`train_poses.npz`), so NN is re-rendered: the exact silhouette at each test pose's nearest
 # training pose. The same poses give the overlap check: no test pose may lie within 0.5 degree of
 # a training one.
+#
+# The MSE is the one above, against the exact masks. The re-rendered baseline
+# (`ffksm_lite.evaluate.nearest_neighbour_rendered`) keeps the paper's choice of neighbour,
+# $n^* = \operatorname{argmin}_{n} \lVert a - a_n \rVert_2$ over the training split, and takes the
+# simulator's exact silhouette at $a_{n^*}$ (clipped to the joint limits) instead of the stored
+# image. The overlap check (`ffksm_lite.evaluate.training_overlap`) measures a test pose's distance
+# to the training run, its training and validation poses, by the largest joint difference, so that
+# "within 0.5 degree" means every joint within the capture tolerance:
+#
+# $$d(a) = \min_{n} \max_{j} |a_j - a_{n,j}| , \qquad \text{counted when } d(a) \le 0.5^{\circ} .$$
+#
+# Agreement with the recorded score is measured in standard errors of a difference of two means,
+# $z = |\bar{m} - \bar{m}_{\mathrm{rec}}| / (s_{\mathrm{rec}} \sqrt{1/n + 1/n_{\mathrm{rec}}})$, with $\bar{m}$
+# the mean over this notebook's $n$ poses and $\bar{m}_{\mathrm{rec}}$, $s_{\mathrm{rec}}$, $n_{\mathrm{rec}}$ the
+# recorded mean, standard deviation and number of test images.
 
 # %%
 claims = ClaimChecks("05_morphology_and_evaluation")
@@ -150,6 +203,24 @@ for name, (sm, m) in models.items():
 # length in samples (about 0.25). Either way not one: the threshold that calls a point occupied
 # was chosen on validation poses (never test ones) when each model was shipped, by the best voxel IoU.
 # Green: the query points the model calls occupied; black: the true body at the same points.
+#
+# The volume query (`ffksm_lite.query.volume_query`) asks about the paper's
+# $W \times H \times M = 100 \times 100 \times 64$ points, the samples the rendering above uses: on
+# the ray of pixel $(i, j)$, from the camera centre $o$ along the unit direction $d_{ij}$,
+#
+# $$q_{ijk} = o + \left(t^{\mathrm{near}}_{ij} + \left(k - \frac{1}{2}\right) \delta_{ij}\right) d_{ij},
+# \qquad k = 1, \dots, 64,$$
+#
+# and a point is occupied when its occupancy, evaluated at
+# $X' = R_{\mathrm{pitch}}(A_1)^\top R_{\mathrm{yaw}}(A_0)^\top (q - J)$ with $(A_2, A_3)$ (chapter 3),
+# exceeds the model's threshold $\tau$:
+#
+# $$Q_{\mathrm{occupied}} = \{ q_{ijk} \mid \sigma_{ijk}\, \alpha_{ijk} > \tau \} .$$
+#
+# The paper's set keeps the points of non-zero density, $\sigma > 0$ (chapter 6 quotes it). Rays that
+# miss the ball, and those the coarse pass finds far from the robot, hold occupancy 0. The true
+# body (`ffksm_lite.query.true_occupancy`) is the set of the same points inside the simulator's solid
+# geometry of the modelled links (for the end-effector model, its link only).
 
 # %%
 fig = plt.figure(figsize=(11, 7.5))
@@ -167,12 +238,33 @@ for row, name in enumerate(("arm1_body", "arm2_body", "arm2_ee")):
 fig.tight_layout()
 
 # %% [markdown]
+# **Figure 5.2.** The predicted body in 3D, in the style of the paper's Fig. 2B: rows are the Arm 1
+# whole-body model, the Arm 2 whole-body model and the Arm 2 end-effector model, columns three
+# fresh off-grid poses (each panel's title gives the model and its joint angles in degrees); green
+# points are the query points the model calls occupied, black points the true body (for the last
+# row the end-effector link alone) at the same points, on world axes in metres. Look for the green
+# covering the black, arm and ball head alike, with few green points off the body.
+
+# %% [markdown]
 # ## 3D accuracy against the true body
 #
-# Voxel IoU over the 640,000 query points of each pose, and the symmetric Chamfer distance
-# (mean of the two mean nearest-neighbour distances) between the predicted and the true occupied
-# points. The query points are 7.7 mm apart across a ray and 11 mm along it, which bounds how
-# small a Chamfer distance can be.
+# Voxel IoU over the 640,000 query points of each pose, and the symmetric Chamfer distance (the
+# mean of the two mean nearest-neighbour distances) between the predicted occupied points $P$
+# ($Q_{\mathrm{occupied}}$ above) and the true ones $T$ (`ffksm_lite.evaluate.evaluate_3d`, with
+# `ffksm_lite.query.voxel_iou` and `ffksm_lite.query.chamfer_mm`):
+#
+# $$\mathrm{IoU} = \frac{|P \cap T|}{|P \cup T|}, \qquad
+# d_{\mathrm{CD}} = \frac{1}{2} \left( \frac{1}{|P|} \sum_{p \in P} \min_{t \in T} \lVert p - t \rVert +
+# \frac{1}{|T|} \sum_{t \in T} \min_{p \in P} \lVert t - p \rVert \right),$$
+#
+# $d_{\mathrm{CD}}$ in mm (IoU is 1 and $d_{\mathrm{CD}}$ is 0 when both sets are empty; $d_{\mathrm{CD}}$ is
+# infinite when one is, and such poses are left out of its median). The IoU is reported as mean and
+# standard deviation over the poses, the Chamfer distance as a median. $P$ and $T$ are drawn from the
+# same query points, about 7.7 mm apart across the rays (a pixel at J's distance) and up to 11 mm
+# along a ray (a chord through the ball's centre, 0.72 m / 64). A point both sets hold adds 0 to the
+# Chamfer distance, one that only one set holds about one spacing or more: the distance reflects how
+# many points disagree, in steps of that spacing, and falls well below the spacing when most agree.
+# It cannot see errors smaller than the spacing.
 
 # %%
 metrics_3d = {}
@@ -194,6 +286,25 @@ for name in ("arm1_body", "arm2_body"):
 # The paper fine-tunes the whole-body model on images that keep only the blue end effector. Where
 # the robot believes its end effector is: the occupancy-weighted mean of the points that model
 # calls occupied. Truth: the centre of the end-effector link's geometry, from forward kinematics.
+#
+# The estimate is the one IK uses in chapter 6 (`ffksm_lite.query.EndEffectorModel`, called by
+# `ffksm_lite.evaluate.end_effector_errors_mm`). It is not taken on the camera's rays but on a grid
+# $G$ of points fixed in the virtual frame X', where only $A_2$ and $A_3$ move the body: a 15 mm grid
+# over the ball finds the end effector, then a cube of 4 mm spacing and 36 mm half-width around that
+# first estimate (19 x 19 x 19 points, rebuilt when the estimate moves more than 8 mm from its
+# centre) is weighed, and the result is rotated into the world:
+#
+# $$e'(A_2, A_3) = \frac{\sum_{q' \in G} w(q')\, q'}{\sum_{q' \in G} w(q')},
+# \qquad w(q') = \max\left(0, \sigma(q')\, \alpha(q') - \tau\right),$$
+#
+# $$\hat{p}_{\mathrm{ee}} = J + R_{\mathrm{yaw}}(A_0)\, R_{\mathrm{pitch}}(A_1)\, e'(A_2, A_3),
+# \qquad \mathrm{error} = \lVert \hat{p}_{\mathrm{ee}} - p_{\mathrm{FK}}(A) \rVert,$$
+#
+# with $\tau$ the end-effector model's own threshold, $p_{\mathrm{FK}}(A)$ the true end effector and the
+# error reported in mm. Where no point exceeds $\tau$ the estimate is undefined (counted, left out of
+# the statistics). The paper's estimate is the plain mean of the points of non-zero density
+# (chapter 6); weights that fall to zero at the threshold keep the estimate and its gradient
+# continuous (README, "The end effector").
 
 # %%
 sm_ee, m_ee = models["arm2_ee"]
@@ -229,6 +340,12 @@ save_metrics(
     },
     claims,
 )
+
+# %% [markdown]
+# **Figure 5.3.** Histogram of the end-effector model's error, the distance in mm between where it
+# believes the end effector is and the true end effector by forward kinematics, over the fresh
+# off-grid poses (vertical axis: number of poses). Look for the bulk of the poses below the 10 mm
+# that the chapter asserts for the median.
 
 # %% [markdown]
 # ## The claims
@@ -268,8 +385,20 @@ first = viewer.frame(start)
 print("one update: " + ", ".join(f"{k} {1000 * v:.0f} ms" for k, v in first.seconds.items()))
 viewer.figure(first)  # the starting pose, as a static figure (what the HTML book shows)
 
+# %% [markdown]
+# **Figure 5.4.** The viewer at the starting pose $A = (0, 20, -30, 30)$ degrees, Arm 2: the true
+# silhouette from pybullet (left), the shipped whole-body model's rendered silhouette on a grey scale
+# from 0 to 1 (middle), and in 3D the points the model calls occupied (green) over points on the true
+# body's surface (black), world axes in metres (right); the title gives the pose and the update time.
+# The two silhouettes should match, edges included, and the green should fill the black.
+
 # %%
 from ffksm_lite.notebooks import headless
 
 if not headless():  # in JupyterLab: drag the sliders (executed headless, the static figure above stands)
     display(viewer.widget(start))
+
+# %% [markdown]
+# **Figure 5.5.** In JupyterLab only: four sliders, one per joint angle $A_0$ to $A_3$ in degrees,
+# above the three panels of Figure 5.4, redrawn for the chosen angles as a slider moves. Executed
+# headless (the tests, `reproduce`, the HTML book) this cell shows nothing and Figure 5.4 stands for it.

@@ -54,10 +54,20 @@ run = Path(run_dir)
 # %% [markdown]
 # ## The spiral (Extended Data Fig. 4)
 #
-# 1000 points, t from 0 to 4 pi: x = 0.01 t + 0.02, y = 0.008 t sin t, z = 0.008 t cos t + 0.08
-# (the paper prints the third as y; it means z). It is given in the paper robot's frame, and its
-# near end is closer to the base than the book's arm can reach, so the book moves it by a fixed
-# offset into Arm 2's workspace (checked against the true kinematics in `tests/test_ik.py`).
+# 1000 points, $t$ evenly spaced over $[0, 4\pi]$ (`ffksm_lite.ik.spiral_paper_frame`), in metres:
+#
+# $$x = 0.01\, t + 0.02, \qquad y = 0.008\, t \sin t, \qquad z = 0.008\, t \cos t + 0.08 .$$
+#
+# The paper prints the third equation as "$y = 0.008 \times t \times \cos(t) + 0.08$"; its text calls
+# it the z-coordinate, so it means z. It is given in the paper robot's frame, and its near end is
+# closer to the base than the book's arm can reach, so the book moves it by a fixed offset into
+# Arm 2's workspace (`ffksm_lite.ik.spiral_world`, checked against the true kinematics in
+# `tests/test_ik.py`): the $n$-th of $N$ targets is
+#
+# $$x^*_n = \left(x(t_n), y(t_n), z(t_n)\right) + (0.08, 0, 0.14),
+# \qquad t_n = \frac{4 \pi n}{N - 1}, \quad n = 0, \dots, N - 1,$$
+#
+# with $N = 1000$ at the book profile and fewer points along the same curve at smaller ones.
 
 # %%
 spiral = spiral_paper_frame(1000)
@@ -68,7 +78,72 @@ ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title="the paper's spiral
 print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 
 # %% [markdown]
+# **Figure 6.1.** The paper's spiral in its own robot's frame, axes in metres: 1000 points for
+# $t \in [0, 4\pi]$, advancing along x from 0.02 to about 0.15 m while circling in the y-z plane
+# with a radius that grows from 0 to about 0.1 m around z = 0.08 m. It is drawn before the book's
+# offset; the targets solved below are this curve moved by (0.08, 0, 0.14) m.
+
+# %% [markdown]
 # ## Solve, then execute on the true arm
+#
+# The paper's end effector (Results, "Motion Planning Using FFKSM") is the mean of the query points
+# of non-zero density, for joint angles $-90^{\circ} \le \theta_i \le 90^{\circ}$:
+#
+# $$Q_{occupied} = \{q \in Q \mid \sigma(q) > 0\},
+# \qquad p_{ee}(\theta) = \frac{1}{|Q_{occupied}|} \sum_{q \in Q_{occupied}} q .$$
+#
+# The book's (`ffksm_lite.query.EndEffectorModel.world`, measured against forward kinematics in
+# chapter 5) weighs the points of a grid $G$ fixed in the virtual frame X' (4 mm apart around the
+# end effector) by their occupancy above the model's threshold $\tau$, and rotates the result into
+# the world, for $\theta = (A_0, A_1, A_2, A_3)$ in radians:
+#
+# $$p_{ee}(\theta) = J + R_{\mathrm{yaw}}(A_0)\, R_{\mathrm{pitch}}(A_1)\, \frac{\sum_{q' \in G} w(q')\, q'}{\sum_{q' \in G} w(q')},
+# \qquad w(q') = \max\left(0, \sigma(q')\, \alpha(q') - \tau\right),$$
+#
+# with $\sigma \alpha$ evaluated at $(A_2, A_3)$. The plain mean of a set of fixed points moves only
+# when points enter or leave the set: it jumps, and on a fixed grid it has no gradient in $A_2$ and
+# $A_3$; the weights fall to zero at the threshold instead, and occupancy, not density alone, is what
+# the images fix (chapter 5; README, "The end effector"). The book's $p_{ee}$ is differentiable in all
+# four angles: in $A_0$ and $A_1$ through the rotation, in $A_2$ and $A_3$ through the network.
+#
+# IK for one target $x^*$ (`ffksm_lite.ik.solve_ik`) minimises
+#
+# $$\mathcal{L}(\theta) = \lVert p_{ee}(\theta) - x^* \rVert^2$$
+#
+# with Adam at the paper's learning rate, on the angles in radians, clipped to the joint limits after
+# every step (a fresh optimiser for every start, $m_0 = v_0 = 0$; PyTorch's $\beta_1 = 0.9$,
+# $\beta_2 = 0.999$, $\epsilon = 10^{-8}$, which the paper does not give):
+#
+# $$g_t = \nabla_{\theta} \mathcal{L}(\theta_{t-1}), \qquad m_t = \beta_1 m_{t-1} + (1 - \beta_1)\, g_t,
+# \qquad v_t = \beta_2 v_{t-1} + (1 - \beta_2)\, g_t^2,$$
+#
+# $$\theta_t = \mathrm{clip}_{[-\pi/2,\, \pi/2]}\left(\theta_{t-1} -
+# \eta\, \frac{m_t / (1 - \beta_1^t)}{\sqrt{v_t / (1 - \beta_2^t)} + \epsilon}\right), \qquad \eta = 0.04 .$$
+#
+# It stops at the first $t$ with $\mathcal{L}(\theta_t) < 10^{-5}\ \mathrm{m}^2$ (3.2 mm), at $t = 1000$, or
+# when the best loss has fallen by less than 1% over the last 100 iterations (the book's patience),
+# and answers with the iterate of lowest loss. Two readings of the paper here: it names an MSE loss,
+# and the book sums the three squared coordinate differences (three times their mean); and it prints
+# the threshold as "10e-5", read as ${10}^{-5}$ (literally ${10}^{-4}$; as a mean over coordinates that
+# would stop up to 17 mm from the target).
+#
+# Along the spiral (`ffksm_lite.ik.solve_trajectory`) point $n$ starts from the solution of point
+# $n - 1$, the first from $(0, 30, 45, 45)$ degrees. A point whose warm start does not converge is
+# retried from up to four map starts (`ffksm_lite.ik.map_starts`: the configurations of a 10 degree
+# grid, at least 30 degrees apart, that minimise
+# $\lVert J + R_{\mathrm{yaw}}(A_0) R_{\mathrm{pitch}}(A_1)\, e'(A_2, A_3) - x^* \rVert$ over a coarse table
+# of the end effector $e'$ in X'), and of the converged tries the one that moves least
+# is kept, $\operatorname{argmin} \max_j |\theta_j - \theta_{n-1,j}|$ (the paper's rule for several
+# solutions; with none converged, the lowest loss).
+#
+# Executed (`ffksm_lite.ik.execute_trajectory`), each solution is commanded on the simulated arm and
+# held until every joint is within 0.1 degree (or 1 s passes); the joints $\tilde{\theta}_n$ are then
+# read and the true error is
+#
+# $$e_n = \lVert p_{\mathrm{FK}}(\tilde{\theta}_n) - x^*_n \rVert$$
+#
+# in mm, beside the self-model's belief $\lVert p_{ee}(\theta_n) - x^*_n \rVert$ and the gap between the
+# two, $\lVert p_{ee}(\theta_n) - p_{\mathrm{FK}}(\tilde{\theta}_n) \rVert$.
 
 # %%
 n_points = P.spiral_points
@@ -101,11 +176,24 @@ ax.set(xlabel="spiral point", ylabel="joint angle (deg)", title="executed joint 
 ax.legend(fontsize=7)
 fig.tight_layout()
 
+# %% [markdown]
+# **Figure 6.2.** Left: the spiral in the book's world frame, axes in metres, as the target (black),
+# where the self-model believes its end effector is at each solution (green, dashed) and where the
+# true end effector is, by forward kinematics of the executed joints (red). Right: the four executed
+# joint angles $A_0$ to $A_3$ in degrees against the index of the spiral point. Look for the red path
+# lying on the black one, and for joint curves without jumps (a jump is a change of configuration).
+
 # %%
 fig, ax = plt.subplots(figsize=(6, 2.8))
 ax.plot(result.true_error_per_point_mm)
 ax.set(xlabel="spiral point", ylabel="true error (mm)", yscale="log")
 fig.tight_layout()
+
+# %% [markdown]
+# **Figure 6.3.** The true end-effector error $e_n$ in mm (logarithmic axis) at each point of the
+# spiral, against the point's index. Look for an error that stays at a few millimetres along the whole
+# spiral; stretches or spikes above 10 mm mark points where IK stalled or where the self-model's end
+# effector is off.
 
 # %% [markdown]
 # ## The claim

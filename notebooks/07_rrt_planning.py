@@ -50,6 +50,56 @@ for b in scene.boxes:
     print(f"  box at {b.center_m} m, size {b.size_m} m")
 
 # %% [markdown]
+# ## The collision test, the goal and RRT
+#
+# The whole-body model's collision test (`ffksm_lite.plan.CollisionChecker`) asks the model about a
+# grid $G$ of points 1 cm apart inside every obstacle box grown by the margin $m$ (a point $x$ with
+# $|x_k - c_k| \le s_k / 2 + m$ on each axis $k$, for a box of centre $c$ and size $s$) and inside the
+# layer from the ground up to $m$, keeping the points within the reach $r$ of J. A configuration
+# $\theta = (A_0, A_1, A_2, A_3)$ collides when any of them is occupied:
+#
+# $$\mathrm{collides}(\theta) \iff \max_{x \in G} \sigma(x; \theta)\, \alpha(x; \theta) > \tau ,$$
+#
+# with the occupancy evaluated at $X' = R_{\mathrm{pitch}}(A_1)^\top R_{\mathrm{yaw}}(A_0)^\top (x - J)$ and
+# $(A_2, A_3)$, and $\tau$ the whole-body model's threshold (chapter 5). Coarse to fine
+# (`CollisionChecker.collides`): every second grid point on each axis first, an eighth of $G$; a
+# maximum there above $\tau$ collides, one at most $\tau / 4$ is called free without the other points,
+# and only the configurations in between are tested on the rest. The paper's test is "query points
+# with non-zero density" inside the obstacle region: the book thresholds occupancy, grows the
+# obstacles by $m = 2$ cm and adds the ground (README, "Planning").
+#
+# The end-effector model gives the goal. The goal is a position $x_{\mathrm{goal}}$; chapter 6's IK
+# through the end-effector model (400 iterations per start), from the start configuration and then
+# from up to 11 map starts, looks for a configuration with
+# $\lVert p_{ee}(\theta_{\mathrm{goal}}) - x_{\mathrm{goal}} \rVert \le 1$ cm that the collision test
+# calls free; the first one becomes the goal of the search. The paper says only that this model
+# "provides heuristics and guides the trajectory generation process"; here its guidance is that goal
+# configuration, and the goal-biased sampling below that pulls the tree toward it.
+#
+# RRT (`ffksm_lite.plan.plan_rrt`) searches joint space in degrees with a seeded generator. It first
+# tries the straight edge from the start to the goal; otherwise, at every extension, with
+# $\mathcal{T}$ the tree,
+#
+# $$s = \theta_{\mathrm{goal}} \text{ with probability } 0.2, \text{ else } s \sim \mathcal{U}([-90, 90]^4),
+# \qquad \theta_{\mathrm{near}} = \operatorname{argmin}_{\theta \in \mathcal{T}} \lVert \theta - s \rVert_2 ,$$
+#
+# $$\theta_{\mathrm{new}} = \theta_{\mathrm{near}} +
+# \min\left(1, \frac{10^{\circ}}{\lVert s - \theta_{\mathrm{near}} \rVert_2}\right) (s - \theta_{\mathrm{near}}) ,$$
+#
+# and $\theta_{\mathrm{new}}$ joins the tree if the edge to it is free. An edge from $a$ to $b$ is free when
+# the collision test calls every configuration on it free, checked every 2 degrees of the largest
+# joint:
+#
+# $$a + \frac{k}{n} (b - a), \quad k = 1, \dots, n,
+# \qquad n = \left\lceil \frac{\lVert b - a \rVert_{\infty}}{2^{\circ}} \right\rceil .$$
+#
+# The tree reaches the goal when a new node lies within 10 degrees (Euclidean) of $\theta_{\mathrm{goal}}$
+# and the edge to it is free, and gives up after 3000 nodes or 30 s. The path found is shortened
+# (100 random shortcuts, kept where the edge is free), smoothed by two passes of corner cutting,
+# $\theta_i \leftarrow \theta_i + \frac{1}{2} \left( \frac{1}{2} (\theta_{i-1} + \theta_{i+1}) - \theta_i \right)$
+# where both new edges are free, and resampled every 2 degrees.
+
+# %% [markdown]
 # ## The experiment
 #
 # Random problems in the book's scene: a start configuration that is free on the true robot and a
@@ -61,6 +111,23 @@ for b in scene.boxes:
 # collision-free there and the true end effector (forward kinematics of the final configuration)
 # ends within 2 cm of the goal, a tolerance fixed before measuring (the planner stops when the
 # self-model *believes* it is within 1 cm).
+#
+# The problems (`ffksm_lite.experiments.planning_experiment`): two configurations $a$ and $b$ drawn
+# uniformly from $[-90, 90]^4$ degrees, kept when both are free on the true robot with the margin
+# (pybullet's closest points); the start is $a$, the goal $x_{\mathrm{goal}} = p_{\mathrm{FK}}(b)$. The
+# verification (`ffksm_lite.plan.verify_on_robot`) resamples the plan every 0.5 degree of the largest
+# joint, sets each configuration in pybullet and fails at the first contact with an obstacle, the
+# ground (other than the base) or the robot itself. With $\tilde{\theta}_K$ the joints read at the
+# plan's last configuration,
+#
+# $$\mathrm{solved} \iff \text{no contact on the replayed plan} \ \text{and}
+# \ \lVert p_{\mathrm{FK}}(\tilde{\theta}_K) - x_{\mathrm{goal}} \rVert \le 2\ \mathrm{cm} .$$
+#
+# The collision test's scores count, among random configurations, the free ones it calls colliding
+# (false alarms, as a share of the free) and the colliding ones it calls free (misses, as a share of
+# the colliding), with pybullet's contact as the truth. That truth has no margin, so configurations
+# that only come within 2 cm of an obstacle or the ground count as false alarms: the margin makes
+# some by design.
 
 # %%
 result = planning_experiment(
@@ -111,6 +178,13 @@ ax[0].set(ylabel="problems")
 ax[1].hist([r.seconds for r in rows], bins=15)
 ax[1].set(xlabel="planning time (s)", ylabel="problems")
 fig.tight_layout()
+
+# %% [markdown]
+# **Figure 7.1.** Left: the number of problems by outcome on the true robot: solved (green),
+# collision-free but ending more than 2 cm from the goal (orange), planned but touching something
+# when replayed in pybullet (red), and not planned (grey). Right: a histogram of the planning time in
+# seconds over the problems. The red bar must be empty (no plan may touch anything on the true robot);
+# look for most problems in the green bar and for planning times well inside the 30 s limit.
 
 # %% [markdown]
 # ## The claims

@@ -16,12 +16,26 @@
 # %% [markdown]
 # # 8. Noticing damage, and learning the new body
 #
-# *Paper: Results "Abnormality Detection and Damage Recovery", Fig. 4.*
+# *Paper: Results "Abnormality Detection and Damage Recovery", Fig. 4; Fig. 6C (Robot Arm 3).*
 #
-# Mid-run, Arm 2's second link is bent by 30 degrees (the book's `arm3`). The robot keeps
-# comparing what its self-model predicts it should see with what the camera sees; when the
-# divergence jumps above what undamaged frames ever show, it has noticed. It then fine-tunes its
-# self-model on a few post-damage samples, and plans with the new body.
+# The damage is Arm 2 with its second link bent (the book's `arm3`). The paper 3D-prints a bent
+# link for its real arm and gives no angle; the book bends the forearm (A2 to A3, length
+# $L_2 = 0.12$ m) by $\beta = 30$ degrees at mid-length (`ffksm_lite.robots.make_arm`): the
+# proximal half stays straight and the distal half turns by $\beta$ about the link's $x$ axis, so
+# in the forearm's frame the joint A3 moves from $(0, 0, L_2)$ to
+#
+# $$p_{A_3} = \left(0,\ -\frac{L_2}{2}\sin\beta,\ \frac{L_2}{2}(1 + \cos\beta)\right), \qquad R_{A_3} = R_x(\beta),$$
+#
+# a shift of $L_2 \sin(\beta/2) \approx 3.1$ cm, and the wrist and end effector beyond it lean by
+# $\beta$ as well.
+#
+# The robot keeps comparing the silhouette its self-model predicts for the measured joint angles
+# with the one its camera segments; when that divergence rises above what undamaged frames show,
+# it has noticed. It then fine-tunes its self-model on a few post-damage samples, and plans with
+# the new body. `ffksm_lite.experiments.damage_experiment` (the cell after the parameters) does
+# it all in the simulator: it collects fresh undamaged Arm 2 frames and a dataset of the bent arm,
+# scores a stream of undamaged then bent frames, fine-tunes the shipped Arm 2 models on the bent
+# arm's frames, and runs the spiral on the bent arm before and after.
 
 # %% tags=["parameters"]
 profile = "book"
@@ -58,13 +72,44 @@ res = damage_experiment(
 # %% [markdown]
 # ## Detection
 #
-# The paper's divergence, the per-pixel MSE of the predicted silhouette against the camera's
-# mask, scores every frame of a stream of undamaged then damaged frames; damage is declared at the
-# first frame above the 99.5% quantile of that score on undamaged validation frames. A second
-# score, the share of pixels where the prediction thresholded at 0.5 disagrees with the mask
-# (blind to the soft edges every prediction has), is shown beside it, run only if it separates a
-# selection set outside the stream better. It was added after the MSE missed the book's first
-# AUC bar, so it is a labelled alternative, never the headline.
+# `ffksm_lite.damage.frame_scores` scores a frame, joint angles $A$ and segmented mask $M$ of
+# $H \times W$ pixels, against the silhouette $\hat{I}(A)$ that the shipped Arm 2 body model
+# renders for those angles (`SelfModel.render_images`: 64 samples per ray, coarse to fine, with the
+# model's own renderer, clipped OM; chapter 3). The paper names this divergence without a formula;
+# the book reads it as the per-pixel MSE with which the paper scores its models (Fig. 5):
+#
+# $$D_{\mathrm{mse}}(A, M) = \frac{1}{HW} \sum_{i=1}^{H} \sum_{j=1}^{W} \left(\hat{I}_{ij}(A) - M_{ij}\right)^2 .$$
+#
+# The second score is the share of pixels where the prediction, thresholded at 0.5, disagrees
+# with the mask (blind to the soft edges every prediction has):
+#
+# $$D_{\mathrm{wrong}}(A, M) = \frac{1}{HW} \sum_{i,j} \mathbf{1}\left[\, (\hat{I}_{ij}(A) > 0.5) \ne (M_{ij} > 0.5) \,\right].$$
+#
+# The stream is $n$ undamaged frames (the last $n$ of a fresh Arm 2 collection twice that size)
+# followed by $n$ frames of the bent arm (the first $n$ test frames of its collection), so the link
+# is bent at frame $t_d = n$ (frames counted from 0; $D_t$ is the score of frame $t$). The
+# threshold is a quantile of the score on the other $n$ frames of the Arm 2 collection (the
+# validation frames $D^{\mathrm{val}}_v$), and `ffksm_lite.damage.detect`
+# declares damage at the first frame from $t_d$ on above it; frames before $t_d$ above it are
+# false alarms:
+#
+# $$\tau = Q_{0.995}\left(D_1^{\mathrm{val}}, \dots, D_n^{\mathrm{val}}\right), \qquad t^{*} = \min\{ t \ge t_d \mid D_t > \tau \},
+# \qquad F = \lvert \{ t < t_d \mid D_t > \tau \} \rvert ,$$
+#
+# with $Q_{0.995}$ numpy's linearly interpolated quantile (for $n \le 201$ it lies between the two
+# largest validation scores); the delay printed is $t^{*} - t_d$. How well a score separates the
+# two halves of the stream, whatever the threshold, is the ROC AUC (`ffksm_lite.damage.roc_auc`,
+# the Mann-Whitney statistic, computed from ranks with ties averaged; here $n_{-} = n_{+} = n$):
+#
+# $$\mathrm{AUC} = \frac{1}{n_{-} n_{+}} \sum_{a \in \mathrm{bent}} \sum_{b \in \mathrm{undamaged}}
+# \left( \mathbf{1}[D_a > D_b] + \tfrac{1}{2} \mathbf{1}[D_a = D_b] \right).$$
+#
+# The paper's score $D_{\mathrm{mse}}$ is the headline detector (left). The second detector (right)
+# runs with whichever of $D_{\mathrm{mse}}$ and $D_{\mathrm{wrong}}$ has the larger AUC on a
+# *selection set* outside the stream (the validation frames against the last $n$ training frames
+# of the bent arm), so it is $D_{\mathrm{mse}}$ again when that separates better. $D_{\mathrm{wrong}}$
+# was added after the MSE missed the book's first AUC bar, so it is a labelled alternative, never
+# the headline.
 
 # %%
 d, dsel = res.detection, res.detection_selected
@@ -92,7 +137,35 @@ for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected
     )
 
 # %% [markdown]
+# **Figure 8.1.** The score of every frame of the detection stream (frame index across, score on a
+# log scale up), left the paper's per-pixel MSE, right the score chosen on the selection set, each
+# panel's title giving its ROC AUC on the stream; the dashed black line marks where the link is bent
+# and the red line is the threshold, the 99.5% quantile of the score on undamaged validation frames.
+# Look for the bent-arm frames right of the dashed line standing above the red line, and for
+# undamaged frames left of it that cross the line too (false alarms).
+
+# %% [markdown]
 # ## Recovery (Fig. 4B): divergence on held-out damaged frames while fine-tuning
+#
+# For each $N$ of `P.damage_sizes`, `ffksm_lite.train.train` with `init_from` (the shipped Arm 2
+# body model's weights $\theta_0$) and `train_images=N` fine-tunes on the first $N$ training frames
+# of the bent arm, with chapter 3's loss and recipe (its renderer, edge rays and central-crop start
+# included): every step draws $B = 32$ of those frames at random and $R = 64$ rays from each, and
+# Adam lowers
+#
+# $$\mathcal{L}(\theta) = \frac{1}{BR} \sum_{b=1}^{B} \sum_{r=1}^{R} \left(\hat{I}_{r}(A_b; \theta) - M_{b,r}\right)^2$$
+#
+# for $S$ = `P.damage_steps` steps, its learning rate warmed up over $\min(100, S/4)$ steps and
+# then cosine-decayed from 0.001 to 0.00002, with no restart check. Each curve is the mean
+# $D_{\mathrm{mse}}$ of the model being fine-tuned on the first 32 validation frames of the bent arm,
+# every eighth of the run. The printed figure compares the mean divergence $\bar{D}$ on the bent
+# arm's test frames outside the stream with the undamaged model's on the undamaged stream frames:
+#
+# $$\rho_N = \frac{\bar{D}_{\mathrm{test}}^{\mathrm{bent}}(\theta_N)}{\bar{D}_{\mathrm{stream}}^{\mathrm{undamaged}}(\theta_0)} ,$$
+#
+# so $\rho_N = 1$ means the recovered model fits the bent arm as well as the old one fits the sound
+# arm. The paper's plot shows 10, 100, 1,000 and 10,000 samples (the book's profile sets the sizes);
+# its text calls the plot Fig. 4C, its caption Fig. 4B, which is followed here.
 
 # %%
 fig, ax = plt.subplots(figsize=(7, 3.2))
@@ -110,7 +183,21 @@ for n, r in res.recovery.items():
     )
 
 # %% [markdown]
+# **Figure 8.2.** Divergence (per-pixel MSE on held-out validation frames of the bent arm, log scale)
+# against the fine-tuning step, one line per number of post-damage samples; the dotted black line is
+# the undamaged model on undamaged frames, the dotted red line the same model on the bent arm before
+# any fine-tuning. Look for how far each curve falls from the red level towards the black one, and
+# how that depends on the number of samples.
+
+# %% [markdown]
 # ## Fig. 4C: the believed body over the damaged one, before and after
+#
+# Chapter 5's volume query (`ffksm_lite.query.volume_query`, the 100 x 100 x 64 samples of the
+# camera's rays) at one pose, $A = (20, 30, 40, -30)$ degrees: a point is believed occupied where
+# visibility times density exceeds the threshold $\tau_{\mathrm{occ}}$ shipped with the Arm 2 body
+# model (the fine-tuned model keeps that model's renderer, so the same threshold applies to both).
+# The truth is the set of those points inside the bent arm's moving links
+# (`ffksm_lite.query.true_occupancy`).
 
 # %%
 arm3 = load_robot("arm3")
@@ -127,7 +214,28 @@ for k, (label, sm) in enumerate((("before", before_sm), (f"after ({largest} samp
 fig.tight_layout()
 
 # %% [markdown]
+# **Figure 8.3.** The bent arm at joint angles (20, 30, 40, -30) degrees in two 3D panels (x, y, z
+# in metres): black points are the query points inside the true bent arm, green points those the
+# self-model believes occupied, left the shipped Arm 2 model before fine-tuning, right the model
+# fine-tuned on the largest number of post-damage samples. Look at the green points beyond the bend:
+# whether they follow the straight forearm the old model learned or the bent one.
+
+# %% [markdown]
 # ## Planning again: the spiral on the damaged arm
+#
+# Chapter 6's spiral and gradient IK, through two end-effector models
+# (`ffksm_lite.experiments.run_spiral`): the shipped Arm 2 one, and that model fine-tuned on the
+# bent arm's blue end-effector masks (`train` with `target="ee"`, on the largest $N$ of at most
+# 1,000, for the same number of steps); both use the shipped end-effector threshold. Each solved
+# joint trajectory is executed on the bent arm in the simulator, and the error at target $p^{*}_k$
+# is the true end effector's distance from it,
+#
+# $$e_k = 1000 \, \lVert \mathrm{FK}_{\mathrm{bent}}(\tilde{A}_k) - p^{*}_k \rVert \ \mathrm{mm},$$
+#
+# with $\tilde{A}_k$ the joint angles the motors reached and $\mathrm{FK}_{\mathrm{bent}}$ the bent
+# arm's forward kinematics to the centre of its end-effector block. (The end-effector model is
+# fine-tuned from the old end-effector model, not from the recovered body model as the paper makes
+# its first one; the paper does not say how its end-effector model recovers.)
 
 # %%
 before, after = res.spiral_before, res.spiral_after
@@ -144,6 +252,12 @@ for k, sp in (("before", before), ("after", after)):
     )
 summary = res.to_dict()
 summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r in summary["recovery"].items()}
+
+# %% [markdown]
+# **Figure 8.4.** The spiral in 3D (world coordinates, metres): the target (black) and the paths the
+# bent arm's true end effector took when its joint angles were solved through the old Arm 2
+# end-effector model (red) and through that model fine-tuned on post-damage samples (green). Look
+# for how closely each coloured path follows the black one.
 
 # %% [markdown]
 # ## The claims

@@ -16,7 +16,7 @@
 # %% [markdown]
 # # 9. The real robot: bus servos, a camera, and the same code path without hardware
 #
-# *Paper: Methods "Robot Arm Design" and "Data Collection"; the authors' robot code.*
+# *Paper: Methods "Robot Hardware" and "Data Collection and Input Preparation"; the authors' robot code.*
 #
 # The paper's arms are four LewanSoul/Hiwonder LX bus servos on one half-duplex serial line,
 # driven from a Jetson Nano, watched by a RealSense camera used as a plain RGB camera. Everything
@@ -83,8 +83,17 @@ print("bus:", bus_url, "(emulated servos run 4x faster than the wall clock)" if 
 #
 # A packet is `0x55 0x55`, the servo id (254 = all), the length (3 + parameter bytes), the
 # command, the parameters (16-bit values little-endian) and a checksum: the bitwise NOT of the low
-# byte of the sum of id, length, command and parameters. Positions are 0..1000 ticks over 240
-# degrees. The manual's example, "servo 1 to 500 ticks in 1000 ms":
+# byte of the sum of id, length, command and parameters (`ffksm_lite.rig.protocol.encode`,
+# `ffksm_lite.rig.protocol.checksum`). With $n_p$ parameter bytes $p_1, \dots, p_{n_p}$:
+#
+# $$\mathrm{length} = 3 + n_p, \qquad
+# \mathrm{checksum} = 255 - \left( (\mathrm{id} + \mathrm{length} + \mathrm{command} + \sum_{i=1}^{n_p} p_i) \bmod 256 \right).$$
+#
+# Positions are 0..1000 ticks over 240 degrees. The paper describes its servos (serial bus servos
+# of 25 kg cm torque under position control) but not their protocol; this is the servo maker's
+# (LewanSoul, "Bus Servo Communication Protocol"). The manual's example, "servo 1 to 500 ticks in
+# 1000 ms", has id 1, length 7, command 1 and parameters `F4 01 E8 03` (500 and 1000, low byte
+# first): the sum is 489, $489 \bmod 256 = 233$, and the checksum is $255 - 233 = 22$ = `0x16`:
 
 # %%
 move = encode(1, Command.MOVE_TIME_WRITE, pack_u16(500) + pack_u16(1000))
@@ -96,11 +105,22 @@ claims.check("protocol_example_bytes", move == bytes.fromhex("55 55 01 07 01 F4 
 # ## The rig: which servos answer, and their calibration
 #
 # `servo scan` asks every id for its id; `servo calibrate` records, with the arm posed at its zero
-# by hand (torque off), each servo's position as its centre. The scale is the servo's datasheet,
-# 1000 ticks over 240 degrees. (The paper maps 500 +- 380 ticks to +-90 degrees, 1.3% more ticks
-# per degree: on a servo that follows its datasheet that is 1.2 degrees off at the limits, more
-# than the 0.5 degree capture tolerance, and the babbling would count most commands near the
-# limits as collisions; measured on the emulator.)
+# by hand (torque off), each servo's position as its centre $c_k$
+# (`ffksm_lite.rig.calibration.calibrate_at_zero`). With the sign $s_k = \pm 1$ of each joint (by
+# default $+1, -1, -1, -1$: three servos mounted flipped, as on the paper's arm) and the scale of
+# the servo's datasheet, 1000 ticks over 240 degrees, a reading of $P_k$ ticks is the angle
+# (`JointCalibration.to_deg`), and an angle is sent as the ticks (`JointCalibration.to_ticks`)
+#
+# $$A_k = s_k \, \frac{P_k - c_k}{\kappa}, \qquad P_k = \mathrm{round}(c_k + s_k \, \kappa \, A_k),
+# \qquad \kappa = \frac{1000}{240} \approx 4.17 \text{ ticks per degree}.$$
+#
+# A command outside the joint's limits (here $\pm 90^\circ$) is refused before a byte is sent, and
+# a calibration whose limits would lie outside the servo's 0..1000 ticks is refused when it is made.
+# (The paper maps 500 +- 380 ticks to +-90 degrees, $\kappa' = 380/90 \approx 4.22$ ticks per
+# degree, 1.3% more: on a servo that follows its datasheet, $380/\kappa = 91.2^\circ$, so that
+# mapping is 1.2 degrees off at the limits, more than the 0.5 degree capture tolerance, and the
+# babbling would count most commands near the limits as collisions; measured on the emulator.
+# README, "Servo scale"; `ffksm_lite.rig.calibration.paper_calibration` keeps the paper's mapping.)
 
 # %%
 with LXBus(bus_url) as bus:
@@ -132,12 +152,33 @@ for direction, data in packets if emulated else []:
 # %% [markdown]
 # ## Babbling on the rig
 #
-# The loop of chapter 1, unchanged: command a point of the 9 degree grid, read the joints until
-# every one is within 0.5 degree (capture the frame) or 1 s has passed (a collision: drop the
-# command, go back). Each sample is appended to the record log as it comes and fsync'ed, so a
-# pulled cable or a crash loses at most the sample in flight; a servo that stops answering stops
-# the run with one error naming it, the torque is released and the port closed, and running the
-# same cell again resumes.
+# The loop of chapter 1, unchanged (`ffksm_lite.rig.collect.collect_on_rig` runs
+# `ffksm_lite.collect.collect` on the rig): command a point of the 9 degree grid, read the joints
+# until every one is within 0.5 degree (capture the frame) or 1 s has passed (a collision: drop the
+# command, go back), chapter 1's rule
+#
+# $$\max_{k \in \{0,1,2,3\}} |\hat{A}_k(t_n) - A^{*}_k| \le 0.5^\circ,$$
+#
+# tested at every reading: the first reading that meets it captures the frame, unless a reading at
+# $t_n \ge 1\,\mathrm{s}$ has already failed it (a collision).
+#
+# On the bus (`ffksm_lite.rig.arm.ServoArmBackend`), a command $A^{*}$ becomes one `MOVE_TIME_WRITE`
+# per servo with the ticks $P_k$ above and the move time
+#
+# $$T = \min\left(30000,\;
+# \mathrm{round}\left(1000 \cdot \frac{\max_k |A^{*}_k - A^{\mathrm{prev}}_k|}{180}\right)\right)\,\mathrm{ms},$$
+#
+# $A^{\mathrm{prev}}$ the previous command (at connection, the pose read) and 180 degrees per second
+# the default `ServoArmConfig.speed_deg_s`; the servo ramps its set point over $T$. A reading
+# $\hat{A}_k(t_n)$ is one `POS_READ` per servo converted by `to_deg`, with 1/120 s between readings,
+# and $t_n$ is wall-clock time (`time.monotonic`). On a real bus the 1 s therefore includes the
+# ramp, which alone takes the whole second for a 180 degree move. The emulator's servos run 4 times
+# faster than the wall clock (`speed=4`), so there the ramp takes a quarter of $T$ and the 1 s leaves
+# them 4 s of their own time.
+#
+# Each sample is appended to the record log as it comes and fsync'ed, so a pulled cable or a crash
+# loses at most the sample in flight; a servo that stops answering stops the run with one error
+# naming it, the torque is released and the port closed, and running the same cell again resumes.
 
 # %%
 setup = RigSetup(bus_url, calibration, camera, load_camera_model(camera_model_file) if camera_model_file else None)
@@ -178,15 +219,42 @@ if emulated:
     )
 
 # %% [markdown]
+# **Figure 9.1.** The first six babbling samples of the rig: top row, the frames from the rig's
+# camera (on the emulator, with clutter behind the arm, a slow lighting drift and sensor noise);
+# bottom row, the body masks that chapter 2's segmentation made of them, in matplotlib's default
+# colour map (yellow robot, dark purple background). The clutter and the noise should be gone from
+# the masks while the arm's silhouette stays whole.
+
+# %% [markdown]
 # ## Brief raw video: film the babbling, then ingest
 #
 # The other way in: the arm babbles while a camera films it continuously and the joints are
-# logged with timestamps (here recorded from the emulated camera: a lossless video, `frames.csv`
-# with each frame's time, `joints.csv`). Ingestion aligns every frame with the joint log, drops
-# frames taken while the arm moved and frames with no reading near them, keeps one frame per still
-# pose, takes the median background and segments as in chapter 2. The filmed commands are drawn off
-# the babbling grid (uniformly in the joint ranges), so that the film's poses, on which the
-# self-model is scored below, can never repeat one of the babbling run's.
+# logged with timestamps (here recorded from the emulated camera by
+# `ffksm_lite.rig.video.record_session`: a lossless video, `frames.csv` with each frame's time,
+# `joints.csv` with the joint reading taken with each frame). Ingestion
+# (`ffksm_lite.rig.video.ingest_video`) aligns every frame with the joint log, drops frames taken
+# while the arm moved and frames with no reading near them, keeps one frame per still pose, and takes
+# the median background and segments as in chapter 2 (its robust median, the default). The filmed
+# commands are drawn off the babbling grid (uniformly in the joint ranges), so that the film's poses,
+# on which the self-model is scored below, can never repeat one of the babbling run's.
+#
+# The alignment (`ffksm_lite.rig.video.still_frames`) has no equation in the paper; it applies the
+# paper's 0.5 degree capture tolerance to a film. Frame $i$ has the time $t_i$ on the joint log's
+# clock (from `frames.csv`, or $t_{\mathrm{start}} + i/\mathrm{fps}$ without one); the log holds readings
+# $\hat{A}(\tau_m)$ at times $\tau_1 < \dots < \tau_N$, and $\bar{A}(t)$ is the log linearly
+# interpolated between them (`JointLog.at`). With $w$ the median interval between frames, frame $i$
+# is kept as still when
+#
+# $$\min_m |t_i - \tau_m| \le 0.1\,\mathrm{s}, \qquad \tau_1 \le t_i \le \tau_N,
+# \qquad \mu_i = \max_k \left( \max_{a \in Q_i} a_k - \min_{a \in Q_i} a_k \right) \le 0.5^\circ,$$
+#
+# where $Q_i$ holds the readings with $|\tau_m - t_i| \le w$ and the two interpolated poses
+# $\bar{A}(t_i - w)$ and $\bar{A}(t_i + w)$: no joint moved more than 0.5 degree within one frame
+# period either side of the frame. Consecutive still frames belong to one pose while every joint
+# stays within 0.5 degree of the pose's first frame; of each pose the middle frame is kept, with the
+# angles $\bar{A}(t_i)$ (README, "Video ingestion"). Here the log has a reading at every frame's
+# time, so the alignment is exact; a rig whose camera and logger run on their own clocks relies on
+# the 0.1 s gap and the interpolation.
 
 # %%
 schedule = UniformSchedule(robot.limits_deg, seed=12)
@@ -230,6 +298,12 @@ if emulated:
     vb, _ = simulator_truth(robot, video_ds.angles_deg)
     metrics["video_segmentation_iou"] = float(mask_iou(video_ds.body_mask, vb).mean())
     print(f"video frames' segmentation against the simulator's truth: body IoU {metrics['video_segmentation_iou']:.3f}")
+
+# %% [markdown]
+# **Figure 9.2.** The filmed session's joint log: the four joint angles A0 to A3 (degrees) against
+# time (seconds, the first 20 s at most), with a black tick at the time and A1 angle of every frame
+# that ingestion kept. The ticks should sit on the flat stretches where the arm holds a pose, one
+# tick per pose, and none on the ramps between poses.
 
 # %% [markdown]
 # ## The rig's dataset feeds the self-model
@@ -276,6 +350,13 @@ show_images(
     ncols=6,
     suptitle="video poses: segmented silhouette (top), the rig-trained self-model's rendering (bottom)",
 )
+
+# %% [markdown]
+# **Figure 9.3.** Six poses of the filmed session, none of which the self-model trained on: top row,
+# the silhouette segmented from the video frame; bottom row, the image the rig-trained self-model
+# renders for the same joint angles. Both use matplotlib's default colour map (yellow robot or a high
+# predicted pixel value, dark purple background); the two rows should show the same arm in the same
+# pose.
 
 # %% [markdown]
 # ## The claims

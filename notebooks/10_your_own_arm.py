@@ -104,8 +104,22 @@ metrics["description"] = robot.description
 
 # %% [markdown]
 # The held joints become fixed joints of the URDF the simulator loads, their held motion folded
-# into the joint's origin; the book's forward kinematics of that URDF must agree with pybullet's
-# own, link by link, fingers included, at random poses:
+# into the joint's origin (in the normalised URDF that `load_description` writes). A URDF joint
+# places its child at
+# $T_{\mathrm{parent}}\, T_{\mathrm{origin}}\, M(q)$, where $M(q)$ turns by $q$ about the joint's axis
+# $u$ (revolute, continuous) or slides by $q\,u$ (prismatic); a joint held at $q_h$ becomes a fixed
+# joint with the origin
+#
+# $$T'_{\mathrm{origin}} = T_{\mathrm{origin}}\, M(q_h), \qquad q_h = \operatorname{clip}(0, q_{\min}, q_{\max}) \ \text{by default},$$
+#
+# or $q_h = h$ for a value $h$ given in `hold` (refused outside the joint's limits), and a mimic
+# joint not named in `hold` follows its leader, $q_h = \operatorname{clip}(m\, q_h^{\mathrm{leader}} + c, q_{\min}, q_{\max})$
+# with the `<mimic>` multiplier $m$ and offset $c$. The book's forward kinematics of that URDF
+# (`RobotModel.link_poses`) must agree with pybullet's own, link by link, fingers included, at six
+# random poses within the limits; the figure printed is the largest entry of the difference of the
+# 4 x 4 link poses (rotation entries and metres alike),
+#
+# $$\varepsilon = \max_{q} \max_{\mathrm{link}} \max_{a, b} \left\lvert T^{\mathrm{book}}_{ab}(q) - T^{\mathrm{pybullet}}_{ab}(q) \right\rvert :$$
 
 # %%
 rng = np.random.default_rng(0)
@@ -131,13 +145,22 @@ if urdf is None:  # what the desk arm's package describes, read without an edit 
 # %% [markdown]
 # ## Painted as the paper paints its arm
 #
-# The paper's segmentation is a colour rule: the body is what differs from the median background,
-# the end effector what is close to pure blue. A description's own colours (a CAD export's grey,
-# translucent orange links, a silver gripper) defeat it; so by default the robot is recoloured like
-# the book's arms (static parts grey, everything the pitch joint carries black, the end-effector
-# link blue, textures off; `--paint keep` keeps its own). Every collection ends by scoring its
-# segmentation against the simulator's exact masks and warns below 0.9. A small collection with
-# each:
+# The paper's segmentation is a colour rule (chapter 2): the body is what differs from the median
+# background $B$, $\max_c \lvert I_c - B_c \rvert > 0.15$ over the RGB channels $c$, the end effector
+# what is close to pure blue, $\lVert I - (0, 0, 1) \rVert < 0.4$. A description's own
+# colours (a CAD export's grey, translucent orange links, a silver gripper) defeat it; so by
+# default the robot is recoloured like the book's arms (static parts grey, everything the pitch
+# joint carries black, the end-effector link blue, textures off; `--paint keep` keeps its own).
+# Every collection ends by scoring its segmentation against the simulator's exact masks
+# (`ffksm_lite.framing.check_collection`, with `ffksm_lite.segment.mask_iou`): per frame, with
+# $S$ the segmented mask and $G$ the exact one,
+#
+# $$\mathrm{IoU}(S, G) = \frac{\lvert S \cap G \rvert}{\lvert S \cup G \rvert},$$
+#
+# counted as 1 where both are empty, averaged over all frames for the body and over the frames
+# whose exact end-effector mask is not empty for the end effector; either mean below 0.9 is warned
+# about. It also warns when the end-effector link is not coloured for the blue rule (every visual
+# of that link within 0.4 of pure blue). A small collection with each:
 
 # %%
 kept = load_description(source, dataclasses.replace(options, paint="keep"))
@@ -161,17 +184,41 @@ if urdf is None:  # what the desk arm's own colours do; your description's may s
     claims.check("byo_kept_colours_ee_iou", kept_ee_iou, scale=f"{profile}, {len(kept_ds)} frames")
 
 # %% [markdown]
+# **Figure 10.1.** One pose of the arm (by default the book's desk arm) in four panels: the camera
+# image with the description's own colours and the body mask the paper's colour rule segments from
+# it, then the same pose painted as the paper paints its arm (grey static parts, black body, blue
+# end effector) and its body mask (robot in yellow). Look for how closely each mask follows the
+# moving arm; the end-effector masks, which the own colours lose, are not drawn but scored in the
+# printed IoUs.
+
+# %% [markdown]
 # ## Reach and framing, from the robot
 #
-# The self-model covers a ball around J (its coordinates are scaled by the ball's radius). The
-# book's arms need 0.36 m; this one reaches farther, so the radius is computed from the
-# description: the farthest point of the moving geometry from J over the joint limits (a point
-# the pitch joint carries keeps its distance from J whatever A0 and A1 do, so a grid over A2 and
-# A3 finds it) plus 5%, to the centimetre. It is stored with every model trained on the robot.
+# The self-model covers a ball of radius $r$ around J: its coordinate encoder reads $X'/r$, and
+# rays are sampled only along their chord through the ball. The book's arms need $r = 0.36$ m;
+# this one reaches farther, so the radius is computed from the description
+# (`RobotModel.farthest_from_J_m`, `RobotModel.reach_ball_m`). Both first axes pass through J, so a
+# point the pitch joint carries keeps its distance from J whatever A0 and A1 do, and a grid over A2
+# and A3 finds the farthest one: with $V$ the vertices of the moving links' visual meshes, $T_v$ the
+# pose of the link carrying vertex $v$, and $G$ a 19 x 19 grid of $(A_2, A_3)$ over their limits,
 #
-# The camera sits 1 m from J with a 42 degree view, which frames the book's arms; the collection
-# above reports how often this arm touches the image border, and the camera distance that keeps
-# the whole reach ball in view.
+# $$r = \frac{1}{100} \left\lceil 100 \cdot 1.05 \max_{(A_2, A_3) \in G} \max_{v \in V} \lVert T_v(0, 0, A_2, A_3)\, v - J \rVert \right\rceil \ \mathrm{m},$$
+#
+# the farthest point plus 5%, rounded up to the centimetre (the 5% also absorbs what the grid may
+# step over). It is stored with every model trained on the robot.
+#
+# The camera sits 1 m from J, aimed at J, with the paper's 42 degree vertical view, which frames the
+# book's arms; the collection above reports the share of frames whose silhouette touches the image
+# border (has a pixel in its first or last row or column), and the camera distance that keeps the
+# whole reach ball in view (`ffksm_lite.framing.distance_to_frame_m`). A ball of radius $r$ whose
+# centre lies $d$ away on the optical axis fills a cone of half-angle $\arcsin(r/d)$, so with
+# $\varphi$ the narrower half-angle of the view (an image of $W \times H$ pixels, focal lengths
+# $f_x, f_y$ in pixels)
+#
+# $$d = \frac{r}{\sin\varphi}, \qquad \varphi = \min\left(\arctan\frac{W}{2 f_x}, \arctan\frac{H}{2 f_y}\right),$$
+#
+# which the cell below rounds up to the centimetre. For the book's square image $\varphi$ is 21
+# degrees and $d \approx 2.79\, r$: the book's 0.36 m ball asks for about 1 m, the paper's distance.
 
 # %%
 print(
@@ -233,11 +280,44 @@ show_images(
 )
 
 # %% [markdown]
+# **Figure 10.2.** Six fresh off-grid poses of the arm, none of them in its training data: the
+# exact silhouette from the simulator (top row) and the whole-body self-model's rendering for the
+# same joint angles (bottom row, in the same colour map, robot bright). Look for whether each
+# rendering reproduces its pose's outline, gripper included, and where its edges blur.
+
+# %% [markdown]
 # ## The end effector, and the spiral
 #
 # As chapter 6 does for arm2: the end-effector model is fine-tuned from the whole-body one on the
-# blue masks, its occupancy threshold chosen on validation poses, and the first points of the
-# paper's spiral are followed by gradient IK through it and executed on the simulated arm.
+# blue masks (`train` with `target="ee"` and `init_from`), and its occupancy threshold $\tau$ is
+# the candidate with the best mean voxel IoU against the end-effector link on validation poses
+# (`ffksm_lite.evaluate.choose_occupancy_threshold`, called by
+# `ffksm_lite.experiments.spiral_experiment_own`). The paper's end effector is the mean of the
+# query points the model fills, for joint angles $\theta$:
+#
+# $$Q_{\mathrm{occupied}} = \{q \in Q \mid \sigma(q) > 0\}, \qquad
+# p_{\mathrm{ee}}(\theta) = \frac{1}{\lvert Q_{\mathrm{occupied}} \rvert} \sum_{q \in Q_{\mathrm{occupied}}} q .$$
+#
+# The book's (`ffksm_lite.query.EndEffectorModel`; README, "The end effector") weighs each point
+# by its occupancy $o$ (visibility times density, not density alone) above the threshold, so that
+# the estimate and its gradient move continuously, and computes it in $X'$, on grid points whose
+# coordinate features are cached, before turning it into the world:
+#
+# $$\hat{p}_{\mathrm{ee}}(A) = J + R_{\mathrm{yaw}}(A_0)\, R_{\mathrm{pitch}}(A_1) \frac{\sum_{q} w_q\, q}{\sum_{q} w_q},
+# \qquad w_q = \max\left(0,\ o(q; A_2, A_3) - \tau\right),$$
+#
+# with $q$ on a 4 mm grid filling a 72 mm cube around a first estimate from a 15 mm grid over the
+# reach ball (the cube is rebuilt when the estimate moves 8 mm from its centre). Gradient IK
+# (`ffksm_lite.ik.solve_trajectory`, chapter 6) lowers $L(A) = \lVert \hat{p}_{\mathrm{ee}}(A) - p^{*} \rVert^2$
+# with Adam (learning rate 0.04, the angles clipped to the limits after every step) until
+# $L < 10^{-5}\ \mathrm{m}^2$, 1000 iterations pass or the loss stalls, each target starting from
+# the previous solution. The targets are chapter 6's spiral, $x = 0.01\,t + 0.02$,
+# $y = 0.008\,t \sin t$, $z = 0.008\,t \cos t + 0.08$ (metres), moved by (0.08, 0, 0.14) m as for
+# Arm 2 (not re-placed for this arm), with $t$ spread evenly over $[0, 4\pi]$ at
+# `P.byo_spiral_points` points: the whole spiral, sampled more coarsely than in chapter 6. The
+# solved angles are executed on the simulated arm, and the error is the distance from
+# each target to the true end effector (the centre of the end-effector link's geometry, by forward
+# kinematics of the angles the motors reached).
 
 # %%
 ee_cfg = TrainConfig(steps=P.byo_ee_steps, target="ee", eval_every=max(P.byo_ee_steps // 2, 1))
