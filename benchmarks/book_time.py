@@ -1,0 +1,65 @@
+"""Where a book run's time goes: minutes per chapter and the slowest cells of each.
+
+Reads a run folder's executed notebooks (papermill records each cell's duration in its metadata)
+and ``summary.json``; prints a table and writes ``benchmarks/results/book_time_<profile>.json``
+with the machine the run was made on. Nothing is re-run: it measures the run you point it at.
+
+    ./dev run python benchmarks/book_time.py --run runs/book [--top 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ffksm_lite.io import atomic_write_json
+from ffksm_lite.machine import repository_root
+
+
+def cell_times(executed: Path) -> list[dict]:
+    """Every code cell's duration (s), its index and its first line, slowest first."""
+    nb = json.loads(executed.read_text(encoding="utf-8"))
+    out = []
+    for k, c in enumerate(nb["cells"]):
+        pm = c.get("metadata", {}).get("papermill", {})
+        if c["cell_type"] == "code" and pm.get("duration") is not None:
+            source = "".join(c["source"]) if isinstance(c["source"], list) else c["source"]
+            first = next((ln for ln in source.splitlines() if ln.strip() and not ln.startswith("#")), "")
+            out.append({"cell": k, "seconds": round(pm["duration"], 1), "first_line": first[:100]})
+    return sorted(out, key=lambda r: -r["seconds"])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run", type=Path, default=Path("runs/book"))
+    ap.add_argument("--top", type=int, default=4, help="slowest cells shown per chapter")
+    args = ap.parse_args()
+    summary = json.loads((args.run / "summary.json").read_text())
+    chapters = []
+    for n in summary["notebooks"]:
+        executed = args.run / f"{n['notebook']}.ipynb"
+        cells = cell_times(executed) if executed.exists() else []
+        chapters.append({"notebook": n["notebook"], "seconds": n["seconds"], "ran_now": n.get("ran_now"), "cells": cells})
+    total = sum(c["seconds"] for c in chapters)
+    print(f"{summary['profile']} run {args.run}: {total / 60:.1f} min in all on {summary['machine'].get('cpu')}")
+    for c in sorted(chapters, key=lambda c: -c["seconds"]):
+        print(f"  {c['notebook']:32s} {c['seconds'] / 60:5.1f} min")
+        for cell in c["cells"][: args.top]:
+            print(f"      cell {cell['cell']:3d} {cell['seconds'] / 60:5.1f} min  {cell['first_line']}")
+    out = repository_root() / "benchmarks" / "results" / f"book_time_{summary['profile']}.json"
+    atomic_write_json(
+        out,
+        {
+            "run": str(args.run),
+            "profile": summary["profile"],
+            "machine": summary["machine"],
+            "minutes": total / 60,
+            "chapters": chapters,
+        },
+    )
+    print(f"written {out}")
+
+
+if __name__ == "__main__":
+    main()
