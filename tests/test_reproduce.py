@@ -160,3 +160,20 @@ def test_the_command_line_names_a_failed_chapter_says_how_to_resume_and_refuses_
     with pytest.raises(SystemExit) as exit_:
         cli.main(["reproduce", "--profile", "nonsense"])
     assert exit_.value.code == 2 and "invalid choice: 'nonsense' (choose from 'ci', 'book', 'paper')" in capsys.readouterr().err
+
+
+def test_a_figure_goes_stale_when_its_chapters_code_changes_not_its_prose(tmp_path):
+    from ffksm_lite.fingerprint import code_sha256
+    from ffksm_lite.machine import modules_changed
+
+    nb = tmp_path / "notebooks" / "03_x.py"
+    nb.parent.mkdir()
+    nb.write_text(HEAD + "# %% [markdown]\n# Prose.\n\n# %%\nx = 1\n")
+    recorded = {"notebooks/03_x.py#code": code_sha256(nb)}
+    assert modules_changed(recorded, tmp_path) == []
+    nb.write_text(nb.read_text().replace("Prose.", "Better prose, $x = 1$."))
+    assert modules_changed(recorded, tmp_path) == []
+    nb.write_text(nb.read_text().replace("x = 1\n", "x = 2\n"))
+    assert modules_changed(recorded, tmp_path) == ["notebooks/03_x.py#code"]
+    nb.unlink()
+    assert modules_changed(recorded, tmp_path) == ["notebooks/03_x.py#code"]
