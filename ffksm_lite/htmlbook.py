@@ -257,7 +257,8 @@ def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, 
     cfg.ExtractOutputPreprocessor.output_filename_template = "{unique_key}_{cell_index}_{index}{extension}"
     exporter = HTMLExporter(template_name="lab", config=cfg)
     exporter.register_preprocessor(ExtractOutputPreprocessor(config=cfg), enabled=True)
-    exporter.log.addFilter(_DropMissingAlt())
+    if not any(isinstance(f, _DropMissingAlt) for f in exporter.log.filters):  # its logger is shared
+        exporter.log.addFilter(_DropMissingAlt())
     _static_widgets(nb)
     _note_parameters(nb)
     captions, uncaptioned = _captions(nb)
