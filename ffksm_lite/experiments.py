@@ -581,6 +581,7 @@ def damage_experiment(
     spiral_points: int,
     seed: int = 0,
     progress: bool = True,
+    eval_images: int = 32,
 ) -> DamageResult:
     """Detection and recovery of the bent link with the shipped Arm 2 models (see the module docstring).
 
@@ -588,13 +589,14 @@ def damage_experiment(
     fine-tunes the whole-body model on the first N damaged training samples for each N in ``sizes``
     (``steps`` each; the validation curve is the divergence on held-out damaged frames), fine-tunes
     the end-effector model on the largest N no bigger than 1000, and runs the spiral on the damaged
-    arm with the end-effector model before and after. Returns figures and per-size curves.
-    Every setting is checked before anything is collected.
+    arm with the end-effector model before and after. Returns figures and per-size curves (each
+    point of a curve scores ``eval_images`` held-out damaged frames). Every setting is checked
+    before anything is collected.
     """
-    if min(steps, stream_frames, spiral_points) < 1 or not sizes or min(sizes) < 1:
+    if min(steps, stream_frames, spiral_points, eval_images) < 1 or not sizes or min(sizes) < 1:
         raise ValueError(
-            f"steps, stream_frames, spiral_points and every size must be >= 1 (got steps={steps}, "
-            f"stream_frames={stream_frames}, spiral_points={spiral_points}, sizes={tuple(sizes)})"
+            f"steps, stream_frames, spiral_points, eval_images and every size must be >= 1 (got steps={steps}, "
+            f"stream_frames={stream_frames}, spiral_points={spiral_points}, eval_images={eval_images}, sizes={tuple(sizes)})"
         )
     probe = CollectConfig(n_samples=damaged_samples, seed=22 + seed, workers=2)  # checks the counts and splits
     n_test = int(round(damaged_samples * probe.test_fraction))
@@ -653,7 +655,7 @@ def damage_experiment(
         cfg = TrainConfig(  # recovery keeps the shipped model's renderer, so that its occupancy threshold still fits
             steps=steps,
             eval_every=max(steps // 8, 10),
-            eval_images=32,
+            eval_images=eval_images,
             restart_check_step=0,
             warmup_steps=min(100, steps // 4),
             renderer=body.renderer,
@@ -679,7 +681,7 @@ def damage_experiment(
         steps=steps,
         target="ee",
         eval_every=max(steps // 4, 10),
-        eval_images=32,
+        eval_images=eval_images,
         restart_check_step=0,
         warmup_steps=min(100, steps // 4),
         renderer=ee_sm.renderer,

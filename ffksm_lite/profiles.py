@@ -24,6 +24,7 @@ class Profile:
     iou_frames: int  # frames scored against the exact masks in 02_segmentation
     train_steps: int  # optimiser steps of the self-model trained in 03_self_model
     eval_images: int  # test images scored in 03_self_model
+    val_images: int  # validation images scored at each of a training's evaluations (its learning curve) in 03, 08, 09, 10
     ablation_steps: int  # steps of each run without the paper's tricks (03_self_model)
     ablation_seeds: int  # seeds per variant of that comparison
     compare_steps: int  # steps of each renderer's training in 04_rendering_comparison
@@ -58,6 +59,7 @@ PROFILES = {
         iou_frames=300,
         train_steps=300,
         eval_images=24,
+        val_images=8,
         ablation_steps=120,
         ablation_seeds=1,
         compare_steps=200,
@@ -87,6 +89,7 @@ PROFILES = {
         iou_frames=500,
         train_steps=4000,
         eval_images=200,
+        val_images=64,
         ablation_steps=600,
         ablation_seeds=3,
         compare_steps=2000,
@@ -116,6 +119,7 @@ PROFILES = {
         iou_frames=2000,
         train_steps=20000,
         eval_images=2000,
+        val_images=64,
         ablation_steps=600,
         ablation_seeds=5,
         compare_steps=20000,

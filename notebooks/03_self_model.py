@@ -253,7 +253,7 @@ for M in (16, 24, 64, 256):
 # per-image $\mathcal{L}$ over all 100 x 100 pixels, rendered with 64 midpoint samples.
 
 # %%
-cfg = TrainConfig(steps=P.train_steps, eval_every=max(P.train_steps // 8, 50))
+cfg = TrainConfig(steps=P.train_steps, eval_every=max(P.train_steps // 8, 50), eval_images=P.val_images)
 losses = []
 sm = train(ds, run / "train_arm2", cfg, callback=lambda step, loss: losses.append(loss))
 

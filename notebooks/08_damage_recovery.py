@@ -67,6 +67,7 @@ res = damage_experiment(
     damaged_samples=P.damage_samples,
     stream_frames=P.damage_stream,
     spiral_points=P.spiral_points,
+    eval_images=min(32, P.val_images),
 )
 
 # %% [markdown]

@@ -319,7 +319,9 @@ t0 = time.perf_counter()
 # halfway: a collapsed model is flat black by then, while one that learns is already well below the
 # black image's MSE at step 75 (measured on this chapter's ci run, where two of three starts collapsed,
 # with the paper's OM and no edge rays; the book's recipe is not re-measured here).
-rig_cfg = TrainConfig(steps=P.rig_train_steps, eval_every=max(P.rig_train_steps // 4, 50), restart_check_step=100)
+rig_cfg = TrainConfig(
+    steps=P.rig_train_steps, eval_every=max(P.rig_train_steps // 4, 50), eval_images=P.val_images, restart_check_step=100
+)
 sm = train(rig_ds, work / f"train_rig_s{P.rig_train_steps}", rig_cfg)
 train_s = time.perf_counter() - t0
 ev = evaluate_model(sm, rig_ds, video_ds, split=None)

@@ -255,7 +255,7 @@ test_ds = collect_in_sim(
 ds_checks = check_collection(ds, quiet=True)
 print(f"{len(ds)} samples, border share {ds_checks.border_share:.3f}, body IoU {ds_checks.body_iou:.3f}")
 claims.check("byo_border_share_advised", ds_checks.border_share, scale=f"{profile}, {len(ds)} frames at {distance_m} m")
-body_cfg = TrainConfig(steps=P.byo_train_steps, eval_every=max(P.byo_train_steps // 4, 1))
+body_cfg = TrainConfig(steps=P.byo_train_steps, eval_every=max(P.byo_train_steps // 4, 1), eval_images=P.val_images)
 body_dir = work / f"{robot.name}_body_{P.byo_train_steps}"
 body = train(ds, body_dir, body_cfg, progress=False)
 ev = evaluate_model(body, ds, test_ds, split=None)
@@ -320,7 +320,7 @@ show_images(
 # kinematics of the angles the motors reached).
 
 # %%
-ee_cfg = TrainConfig(steps=P.byo_ee_steps, target="ee", eval_every=max(P.byo_ee_steps // 2, 1))
+ee_cfg = TrainConfig(steps=P.byo_ee_steps, target="ee", eval_every=max(P.byo_ee_steps // 2, 1), eval_images=P.val_images)
 ee_dir = work / f"{robot.name}_ee_{P.byo_train_steps}_{P.byo_ee_steps}"
 train(ds, ee_dir, ee_cfg, init_from=body_dir, progress=False)
 spiral = spiral_experiment_own(ee_dir, ds, P.byo_spiral_points, val_poses=max(2, P.poses_3d // 5), progress=False)

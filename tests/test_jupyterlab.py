@@ -91,16 +91,22 @@ def _execute(ws, session: str, code: str, timeout_s: float = 120) -> tuple[str, 
             }
         )
     )
-    outputs, deadline = [], time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    # the reply (shell) and the outputs (iopub) travel on different channels, in no fixed order: the
+    # cell is done when both its reply came and the kernel said it is idle again after it
+    outputs, status, idle, deadline = [], None, False, time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not (status and idle):
         msg = json.loads(ws.recv())
         if msg.get("parent_header", {}).get("msg_id") != msg_id:
             continue
         if msg["channel"] == "iopub" and msg["msg_type"] in ("stream", "error", "execute_result", "display_data"):
             outputs.append({"type": msg["msg_type"], **msg["content"]})
-        if msg["channel"] == "shell" and msg["msg_type"] == "execute_reply":
-            return msg["content"]["status"], outputs
-    raise TimeoutError(f"no reply within {timeout_s} s to {code[:80]!r}")
+        elif msg["channel"] == "iopub" and msg["msg_type"] == "status" and msg["content"]["execution_state"] == "idle":
+            idle = True
+        elif msg["channel"] == "shell" and msg["msg_type"] == "execute_reply":
+            status = msg["content"]["status"]
+    if not (status and idle):
+        raise TimeoutError(f"no reply within {timeout_s} s to {code[:80]!r}")
+    return status, outputs
 
 
 def test_a_chapter_opens_as_a_notebook_runs_its_first_cells_and_the_server_shuts_down(lab):
