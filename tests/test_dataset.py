@@ -2,6 +2,7 @@
 
 import json
 import shutil
+import time
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from ffksm_lite.collect import CollectConfig, CollectionMismatchError, collect_i
 from ffksm_lite.dataset import DatasetNotFinishedError, load_dataset
 from ffksm_lite.io import atomic_write_bytes
 from ffksm_lite.records import CorruptFileError
+from ffksm_lite.runlock import file_is_held
 
 CFG = CollectConfig(n_samples=30, seed=7)
 
@@ -218,5 +220,11 @@ def test_a_killed_parallel_collection_resumes(tmp_path, arm2, collection_in_anot
     proc = collection_in_another_process(out, 300, 4, records=20, timeout_s=60)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
+    # the workers die a moment after their parent (SIGKILL is delivered, then each process is torn
+    # down): until then their record logs are rightly refused as held by a live process (seen under
+    # load in CI), so the test waits for the locks to go, as a user re-running after a crash would
+    deadline = time.monotonic() + 30
+    while any(file_is_held(p) for p in (out / "collection").glob("*.rec")) and time.monotonic() < deadline:
+        time.sleep(0.1)
     assert not (out / "manifest.json").exists(), "the collection finished before it could be interrupted"
     _same(collect_in_sim(arm2, out, cfg, progress=False), reference)
