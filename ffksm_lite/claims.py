@@ -794,6 +794,19 @@ class Verdict:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    def line(self) -> str:
+        """One line a reader can take in: the figure and what it held."""
+        said = {True: "held", False: "NOT held", None: None}
+        parts = [f"floor {said[self.floor_held]}" if self.floor_held is not None else ""]
+        parts.append(f"target {'met' if self.target_met else 'missed'}" if self.target_met is not None else "")
+        value = "(none)" if self.value is None else f"{self.value:.4g}"
+        verdict = ", ".join(p for p in parts if p) or "reported only"
+        return f"{self.claim}{f' [{self.label}]' if self.label else ''} = {value}: {verdict}"
+
+    def _repr_pretty_(self, printer, cycle: bool) -> None:
+        """What a notebook cell ending in ``claims.check(...)`` shows (IPython's display hook)."""
+        printer.text(self.line())
+
 
 class ClaimFloorError(AssertionError):
     """A chapter's figure fell below the floor its claim asserts."""

@@ -60,9 +60,16 @@ def _convert(tex: str, display: str, where: str) -> str:
     if unknown:
         raise TexError(f"{where}: cannot render the equation {tex.strip()!r} (unknown TeX command {', '.join(unknown)})")
     # the TeX source travels with the rendering, as MathML's own annotation (copy-paste, screen readers)
-    annotation = f'<annotation encoding="application/x-tex">{html.escape(tex.strip())}</annotation>'
+    annotation = f'<annotation encoding="application/x-tex">{html.escape(" ".join(tex.split()))}</annotation>'
     m = re.fullmatch(r"(<math[^>]*>)(.*)(</math>)", mathml, flags=re.S)
-    return f"{m.group(1)}<semantics>{m.group(2)}{annotation}</semantics>{m.group(3)}" if m else mathml
+    mathml = f"{m.group(1)}<semantics>{m.group(2)}{annotation}</semantics>{m.group(3)}" if m else mathml
+    return _MARKDOWN_TEXT.sub(lambda t: t.group(0).translate(_AS_ENTITIES), mathml)
+
+
+# The MathML goes back into Markdown, whose parser would read `_` `*` `\` ... in its text (the TeX of
+# the annotation, an \text{}) as emphasis and escapes: as numeric entities they reach the page as typed.
+_MARKDOWN_TEXT = re.compile(r"(?<=>)[^<]+(?=<)")
+_AS_ENTITIES = {ord(c): f"&#{ord(c)};" for c in "\\_*`[]~$|"}
 
 
 def markdown_tex_to_mathml(text: str, where: str = "markdown") -> str:

@@ -132,3 +132,14 @@ def test_the_shipped_rows_are_all_registered_and_show_the_overlap():
     overlaps = [r for r in rows if r.claim == "test_overlap"]
     assert overlaps and all(r.values["test_overlap"] == 0 for r in overlaps)
     assert np.isfinite([v for r in rows for v in r.values.values() if v is not None]).all()
+
+
+def test_a_cell_ending_in_a_check_shows_one_readable_line():
+    from IPython.lib.pretty import pretty
+
+    from ffksm_lite.claims import Verdict
+
+    assert pretty(Verdict("om_mse_exact", 0.0031, "chapter 3 run", floor_held=True, target_met=False)) == (
+        "om_mse_exact [chapter 3 run] = 0.0031: floor held, target missed"
+    )
+    assert pretty(Verdict("x", None)) == "x = (none): reported only"
