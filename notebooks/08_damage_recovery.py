@@ -35,7 +35,9 @@
 # the new body. `ffksm_lite.experiments.damage_experiment` (the cell after the parameters) does
 # it all in the simulator: it collects fresh undamaged Arm 2 frames and a dataset of the bent arm,
 # scores a stream of undamaged then bent frames, fine-tunes the shipped Arm 2 models on the bent
-# arm's frames, and runs the spiral on the bent arm before and after.
+# arm's frames, and runs the spiral on the bent arm before and after. It prints warnings that the
+# robot differs from the models' training data (trained on 'arm2', this is 'arm3'): expected here,
+# since using Arm 2's models on the bent arm is the experiment, and asked for (`allow_mismatch`).
 
 # %% tags=["parameters"]
 profile = "book"
