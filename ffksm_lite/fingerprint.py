@@ -23,7 +23,7 @@ import ast
 import hashlib
 from pathlib import Path
 
-__all__ = ["PACKAGE", "code_cells", "code_sha256", "imported_modules", "chapter_key"]
+__all__ = ["PACKAGE", "code_cells", "code_sha256", "imported_modules", "inputs_sha256", "chapter_key"]
 
 PACKAGE = "ffksm_lite"
 
@@ -36,10 +36,10 @@ def code_cells(source: str | Path) -> list[str]:
     return [c.source for c in nb.cells if c.cell_type == "code"]
 
 
-def code_sha256(source: str | Path) -> str:
-    """SHA-256 of a notebook's code cells (its Markdown cells left out)."""
+def code_sha256(source: str | Path, cells: list[str] | None = None) -> str:
+    """SHA-256 of a notebook's code cells (its Markdown cells left out); ``cells``: already read."""
     h = hashlib.sha256()
-    for cell in code_cells(source):
+    for cell in code_cells(source) if cells is None else cells:
         h.update(cell.encode() + b"\0")
     return h.hexdigest()
 
@@ -77,10 +77,11 @@ def _imports(code: str, package: str | None, where: str) -> set[str]:
     return {n for n in names if n == PACKAGE or n.startswith(PACKAGE + ".")}
 
 
-def imported_modules(source: str | Path, root: Path) -> list[str]:
+def imported_modules(source: str | Path, root: Path, cells: list[str] | None = None) -> list[str]:
     """The package modules (paths relative to ``root``) a notebook imports, transitively, with the
-    ``__init__`` of every package on the way (importing ``a.b`` runs ``a/__init__.py``)."""
-    code = "\n".join(_strip_magics(c) for c in code_cells(source))
+    ``__init__`` of every package on the way (importing ``a.b`` runs ``a/__init__.py``); ``cells``:
+    its code cells, already read."""
+    code = "\n".join(_strip_magics(c) for c in (code_cells(source) if cells is None else cells))
     todo = sorted(_imports(code, None, str(source)))
     seen: dict[str, Path] = {}
     while todo:
@@ -104,24 +105,28 @@ def _strip_magics(cell: str) -> str:
     return "\n".join("" if ln.lstrip().startswith(("%", "!")) else ln for ln in cell.splitlines())
 
 
-def _data_files(root: Path) -> list[Path]:
-    """What every chapter may read besides its code: the pinned environment and the shipped data."""
+def inputs_sha256(root: Path) -> str:
+    """SHA-256 of what every chapter may read besides its code: the pinned environment and the
+    shipped data (all of ``data/``). The same for every chapter of a run: compute it once."""
     files = [root / "environment.txt"]
-    data = root / "data"
-    if data.is_dir():
-        files += sorted(p for p in data.rglob("*") if p.is_file())
-    return files
-
-
-def chapter_key(source: str | Path, profile: str, root: Path, read_keys: list[str] = ()) -> str:
-    """A chapter's content hash (see the module's docstring for what it covers and what not)."""
+    if (root / "data").is_dir():
+        files += sorted(p for p in (root / "data").rglob("*") if p.is_file())
     h = hashlib.sha256()
-    h.update(b"code\0" + code_sha256(source).encode() + b"\0profile\0" + profile.encode() + b"\0")
-    for rel in imported_modules(source, root):
-        h.update(rel.encode() + b"\0" + (root / rel).read_bytes() + b"\0")
-    for f in _data_files(root):
+    for f in files:
         if f.exists():
             h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def chapter_key(source: str | Path, profile: str, root: Path, read_keys: list[str] = (), inputs_sha: str | None = None) -> str:
+    """A chapter's content hash (see the module's docstring for what it covers and what not);
+    ``inputs_sha``: :func:`inputs_sha256` of ``root``, when the caller has it already."""
+    cells = code_cells(source)
+    h = hashlib.sha256()
+    h.update(b"code\0" + code_sha256(source, cells).encode() + b"\0profile\0" + profile.encode() + b"\0")
+    for rel in imported_modules(source, root, cells):
+        h.update(rel.encode() + b"\0" + (root / rel).read_bytes() + b"\0")
+    h.update(b"inputs\0" + (inputs_sha or inputs_sha256(root)).encode() + b"\0")
     for k in read_keys:
         h.update(b"reads\0" + k.encode() + b"\0")
     return h.hexdigest()

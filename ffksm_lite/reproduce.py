@@ -226,7 +226,7 @@ def run_book(
     its floors held and which of its targets were met (every notebook ends by asserting its
     claims' floors, :mod:`ffksm_lite.claims`) and the results table's rows that come from it.
     """
-    from .fingerprint import chapter_key
+    from .fingerprint import chapter_key, inputs_sha256
     from .machine import machine_info
     from .profiles import get_profile
     from .results import all_rows
@@ -243,7 +243,7 @@ def run_book(
         rec["ran_now"] = False  # until this invocation runs it
     reads = chapter_reads(root) if reads is None else reads
     selected = {p.stem for p in list_notebooks(only)}
-    failure, keys = None, {}
+    failure, keys, inputs_sha = None, {}, inputs_sha256(root)
 
     def save_state() -> None:
         atomic_write_json(state_path, {"format": STATE_FORMAT, "profile": profile, "notebooks": records})
@@ -252,13 +252,13 @@ def run_book(
         missing = [r for r in reads.get(nb.stem, []) if r not in keys]
         if missing:
             raise RunFolderError(f"book/toc.yml: {nb.stem} reads {', '.join(missing)}, which is not a chapter before it")
-        key = keys[nb.stem] = chapter_key(nb, profile, root, [keys[r] for r in reads.get(nb.stem, [])])
+        key = keys[nb.stem] = chapter_key(nb, profile, root, [keys[r] for r in reads.get(nb.stem, [])], inputs_sha)
         if nb.stem not in selected:
             continue
-        rec, executed = records.get(nb.stem), out / f"{nb.stem}.ipynb"
+        rec, executed, source_sha = records.get(nb.stem), out / f"{nb.stem}.ipynb", sha256_file(nb)
         if not force and rec and rec.get("key") == key and executed.exists():
-            if rec.get("source_sha256") != sha256_file(nb) and refresh_prose(nb, executed):
-                rec["source_sha256"] = sha256_file(nb)
+            if rec.get("source_sha256") != source_sha and refresh_prose(nb, executed):
+                rec["source_sha256"] = source_sha
                 save_state()
                 log.info(
                     "%s: only its prose changed since its run of %s: prose updated, not re-run", nb.stem, rec["finished_utc"]
@@ -268,7 +268,6 @@ def run_book(
             continue
         records.pop(nb.stem, None)
         save_state()
-        source_sha = sha256_file(nb)
         try:
             r = execute_notebook(nb, executed, {"profile": profile, "run_dir": str(out)}, cwd=out)
         except NotebookFailed as exc:

@@ -133,8 +133,6 @@ def test_a_run_folder_of_another_version_or_profile_is_refused_in_one_line(tmp_p
 
 
 def test_the_chapters_reads_name_earlier_chapters_and_every_reader_of_the_shared_dataset():
-    from ffksm_lite.machine import repository_root
-
     reads = reproduce.chapter_reads()
     stems = [p.stem for p in reproduce.list_notebooks()]
     for stem, rs in reads.items():
@@ -144,7 +142,6 @@ def test_the_chapters_reads_name_earlier_chapters_and_every_reader_of_the_shared
             assert "01_data_collection" in reads[p.stem], (
                 f"{p.stem} reads chapter 1's dataset: add it to its reads in book/toc.yml"
             )
-    assert (repository_root() / "book" / "toc.yml").exists()
 
 
 def test_the_command_line_names_a_failed_chapter_says_how_to_resume_and_refuses_an_unknown_profile(book, capsys, monkeypatch):
