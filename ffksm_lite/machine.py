@@ -46,7 +46,15 @@ def machine_info() -> dict:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
+    # the allocator settings ./dev exports change timings (benchmarks/allocator.py), never results
+    allocator = {k: v for k, v in sorted(os.environ.items()) if k.startswith("MALLOC_") and k.endswith("_")}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "allocator": allocator,
+    }
 
 
 def code_version(root: Path | None = None) -> dict:
