@@ -154,13 +154,18 @@ for direction, data in packets if emulated else []:
 #
 # The loop of chapter 1, unchanged (`ffksm_lite.rig.collect.collect_on_rig` runs
 # `ffksm_lite.collect.collect` on the rig): command a point of the 9 degree grid, read the joints
-# until every one is within 0.5 degree (capture the frame) or 1 s has passed (a collision: drop the
-# command, go back), chapter 1's rule
+# until every one is within 0.5 degree (capture the frame) or the timeout has passed (a collision:
+# drop the command, go back), chapter 1's rule
 #
 # $$\max_{k \in \{0,1,2,3\}} |\hat{A}_k(t_n) - A^{*}_k| \le 0.5^\circ,$$
 #
 # tested at every reading: the first reading that meets it captures the frame, unless a reading at
-# $t_n \ge 1\,\mathrm{s}$ has already failed it (a collision).
+# $t_n \ge t_{\mathrm{out}}$ has already failed it (a collision). In the simulator a joint moves at
+# once and $t_{\mathrm{out}}$ is the paper's 1 s; a servo needs time to get there (the ramp below),
+# so on a rig the 1 s starts after the longest ramp the babbling limits allow
+# (`ffksm_lite.rig.collect.rig_feedback_timeout_s`, my decision where the paper says only 1 s):
+#
+# $$t_{\mathrm{out}} = 1\,\mathrm{s} + \frac{\max_k (A_k^{\max} - A_k^{\min})}{180^\circ/\mathrm{s}} = 2\,\mathrm{s} \quad \text{for} \pm 90^\circ.$$
 #
 # On the bus (`ffksm_lite.rig.arm.ServoArmBackend`), a command $A^{*}$ becomes one `MOVE_TIME_WRITE`
 # per servo with the ticks $P_k$ above and the move time
@@ -171,10 +176,11 @@ for direction, data in packets if emulated else []:
 # $A^{\mathrm{prev}}$ the previous command (at connection, the pose read) and 180 degrees per second
 # the default `ServoArmConfig.speed_deg_s`; the servo ramps its set point over $T$. A reading
 # $\hat{A}_k(t_n)$ is one `POS_READ` per servo converted by `to_deg`, with 1/120 s between readings,
-# and $t_n$ is wall-clock time (`time.monotonic`). On a real bus the 1 s therefore includes the
-# ramp, which alone takes the whole second for a 180 degree move. The emulator's servos run 4 times
-# faster than the wall clock (`speed=4`), so there the ramp takes a quarter of $T$ and the 1 s leaves
-# them 4 s of their own time.
+# and $t_n$ is wall-clock time (`time.monotonic`). A 180 degree move ramps for the whole of 1 s, so a
+# timeout of 1 s from the command would drop every long free move as a collision on a real bus
+# (`tests/test_rig.py` shows it on the emulator at real-time speed); hence $t_{\mathrm{out}}$ above.
+# The emulator's servos here run 4 times faster than the wall clock (`speed=4`), so their ramp
+# takes a quarter of $T$.
 #
 # Each sample is appended to the record log as it comes and fsync'ed, so a pulled cable or a crash
 # loses at most the sample in flight; a servo that stops answering stops the run with one error

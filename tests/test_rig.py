@@ -158,3 +158,22 @@ def test_the_emulators_clutter_stands_out_of_every_arms_reach():
     for (dx, dy), size, _ in CLUTTER:
         nearest = np.hypot(max(abs(dx) - size[0] / 2, 0.0), max(abs(dy) - size[1] / 2, 0.0))
         assert nearest > 0.45  # the arms reach 0.34 m from J (the self-model's ball is 0.36 m)
+
+
+def test_a_full_range_free_move_on_a_real_time_bus_is_not_a_collision(calibration):
+    """At the emulator's real-time speed, a 180 degree move ramps for 1 s: the paper's 1 s from the
+    command would drop it as a collision; the rig's timeout counts 1 s after the ramp."""
+    from ffksm_lite.babble import move_with_feedback
+    from ffksm_lite.rig.arm import ServoArmConfig
+    from ffksm_lite.rig.collect import rig_feedback_timeout_s
+
+    limits = np.array([[-90.0, 90.0]] * 4)
+    timeout_s = rig_feedback_timeout_s(1.0, limits, ServoArmConfig())
+    assert timeout_s == pytest.approx(2.0)
+    left, right = np.array([-90.0, 0, 0, 0]), np.array([90.0, 0, 0, 0])
+    with ServoArmBackend("emulated://arm2?speed=1", calibration) as arm:
+        assert move_with_feedback(arm, left, 0.5, timeout_s).reached
+        assert not move_with_feedback(arm, right, 0.5, 1.0).reached  # the paper's 1 s counted from the command
+        assert move_with_feedback(arm, left, 0.5, timeout_s).reached
+        res = move_with_feedback(arm, right, 0.5, timeout_s)
+    assert res.reached and 0.9 <= res.elapsed_s < timeout_s

@@ -41,6 +41,7 @@ __all__ = [
     "open_rig",
     "camera_model_of",
     "collect_on_rig",
+    "rig_feedback_timeout_s",
     "simulator_truth",
     "load_camera_model",
 ]
@@ -122,6 +123,19 @@ def babbling_limits_deg(robot: RobotModel, calibration: RigCalibration) -> np.nd
     return limits
 
 
+def rig_feedback_timeout_s(timeout_s: float, limits_deg: np.ndarray, arm: ServoArmConfig) -> float:
+    """The feedback timeout on a rig: the paper's ``timeout_s`` after the slowest move's ramp.
+
+    A servo ramps its set point over the move time the command gives it (largest joint change /
+    ``arm.speed_deg_s``: a full 180 degrees takes 1 s at the default 180 degrees per second), so a
+    1 s timeout counted from the command would call every long free move a collision. In the
+    simulator a joint moves at once; on a rig the book waits ``timeout_s`` after the longest ramp
+    the babbling limits allow (my decision: the paper gives only the 1 s).
+    """
+    span_deg = float(np.max(np.asarray(limits_deg, dtype=float)[:, 1] - np.asarray(limits_deg, dtype=float)[:, 0]))
+    return timeout_s + span_deg / arm.speed_deg_s
+
+
 def collect_on_rig(
     setup: RigSetup,
     robot: RobotModel,
@@ -133,12 +147,15 @@ def collect_on_rig(
     """Babble on the rig into ``out_dir`` (resumable); the robot model describes the rig's arm.
 
     The babbling grid spans the robot model's joint limits cut to the calibration's (a rig's
-    calibration is the truth about what its servos may do). The manifest's scene records the
+    calibration is the truth about what its servos may do). A command not reached within
+    ``config.timeout_s`` after its longest possible ramp (:func:`rig_feedback_timeout_s`) is a
+    collision; the manifest records that whole timeout. The manifest's scene records the
     rig: the calibration and the frame transform (both must agree when a run resumes); the
     port is not recorded, so a resumed run may use another device name.
     """
     cfg = replace(config or CollectConfig(), fsync_every=1)
     limits = babbling_limits_deg(robot, setup.calibration)
+    cfg = replace(cfg, timeout_s=rig_feedback_timeout_s(cfg.timeout_s, limits, setup.arm))
     if not np.allclose(limits, robot.limits_deg, atol=1e-4):
         log.warning(
             "babbling inside the calibration's limits %s (the robot model allows %s)", limits.tolist(), robot.limits_deg.tolist()
