@@ -181,7 +181,7 @@ class PlannerConfig:
     """RRT in joint space with the self-model's collision test (chapter 7)."""
 
     max_nodes: int = option(3000, "nodes of the tree before giving up")
-    step_deg: float = option(10.0, "tree extension step (largest joint)")
+    step_deg: float = option(10.0, "tree extension step (Euclidean norm of the joint change, degrees)")
     edge_step_deg: float = option(2.0, "edges are checked every this many degrees (largest joint)")
     goal_bias: float = option(0.2, "share of extensions aimed at the goal")
     goal_tolerance_m: float = option(0.01, "end-effector distance (self-model) that counts as reaching the goal")
