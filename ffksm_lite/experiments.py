@@ -259,7 +259,8 @@ class SpiralResult:
     converged_fraction: float  # points whose IK loss fell below its threshold
     iterations_mean: float
     retried_points: int  # points solved again from map starts after the warm start failed
-    waypoints_reached_fraction: float  # waypoints the simulated motors reached
+    waypoints_reached_fraction: float  # waypoints the simulated motors reached (within 0.5 degree in 1 s)
+    settle_error_max_deg: float  # largest joint's distance from its command when read, over the waypoints
     true_error_mm: ErrorStats  # executed end effector (forward kinematics) to the target
     belief_error_mm: ErrorStats  # where the self-model believed the end effector was, to the target
     belief_vs_truth_mm: ErrorStats
@@ -347,6 +348,7 @@ def run_spiral(
         iterations_mean=float(sol["iterations"].mean()),
         retried_points=int(sol["retried"]),
         waypoints_reached_fraction=float(run["reached"].mean()),
+        settle_error_max_deg=float(run["settle_error_deg"].max()),
         true_error_mm=ErrorStats.of(err_true),
         belief_error_mm=ErrorStats.of(err_belief),
         belief_vs_truth_mm=ErrorStats.of(model_vs_truth),

@@ -237,7 +237,7 @@ def execute_trajectory(
     backend,
     robot,
     angles_deg: np.ndarray,
-    tol_deg: float = 0.1,
+    tol_deg: float = 0.5,
     timeout_s: float = 1.0,
     poll_s: float = 1.0 / 240.0,
     progress: bool = True,
@@ -246,8 +246,12 @@ def execute_trajectory(
 
     Each waypoint is commanded and held until every joint is within ``tol_deg`` (or ``timeout_s``
     passes: a waypoint not reached, e.g. blocked); then the joints are read and the end effector
-    is computed from them by forward kinematics. Returns ``measured_deg`` (N, 4),
-    ``true_world`` (N, 3) and ``reached`` (N,).
+    is computed from them by forward kinematics. ``tol_deg`` is the paper's capture rule (0.5
+    degree, as in babbling): pybullet's position motors settle up to about 0.11 degree off under
+    gravity (measured on Arm 2 along the book's spiral), so a tighter rule would count the
+    motors' droop as a waypoint not reached; the error is measured at the angles read either way.
+    Returns ``measured_deg`` (N, 4), ``true_world`` (N, 3), ``reached`` (N,) and
+    ``settle_error_deg`` (N,): the largest joint's distance from its command when it was read.
     """
     from .babble import move_with_feedback
 
@@ -257,4 +261,6 @@ def execute_trajectory(
         measured.append(res.angles_deg)
         true.append(robot.ee_position_world(np.radians(res.angles_deg)))
         reached.append(res.reached)
-    return {"measured_deg": np.array(measured), "true_world": np.array(true), "reached": np.array(reached)}
+    measured = np.array(measured)
+    settle = np.abs(measured - np.asarray(angles_deg, dtype=np.float64)).max(axis=1)
+    return {"measured_deg": measured, "true_world": np.array(true), "reached": np.array(reached), "settle_error_deg": settle}
