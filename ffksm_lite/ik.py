@@ -237,30 +237,31 @@ def execute_trajectory(
     backend,
     robot,
     angles_deg: np.ndarray,
-    tol_deg: float = 0.5,
+    tol_deg: float = 0.1,
     timeout_s: float = 1.0,
     poll_s: float = 1.0 / 240.0,
     progress: bool = True,
+    reached_deg: float = 0.5,
 ) -> dict:
     """Drive ``backend`` through the joint trajectory (N, 4); the true end effector at each waypoint.
 
-    Each waypoint is commanded and held until every joint is within ``tol_deg`` (or ``timeout_s``
-    passes: a waypoint not reached, e.g. blocked); then the joints are read and the end effector
-    is computed from them by forward kinematics. ``tol_deg`` is the paper's capture rule (0.5
-    degree, as in babbling): pybullet's position motors settle up to about 0.11 degree off under
-    gravity (measured on Arm 2 along the book's spiral), so a tighter rule would count the
-    motors' droop as a waypoint not reached; the error is measured at the angles read either way.
-    Returns ``measured_deg`` (N, 4), ``true_world`` (N, 3), ``reached`` (N,) and
-    ``settle_error_deg`` (N,): the largest joint's distance from its command when it was read.
+    Each waypoint is commanded and held until every joint is within ``tol_deg`` or ``timeout_s``
+    passes; then the joints are read and the end effector is computed from them by forward
+    kinematics. The waypoint counts as reached when every joint is then within ``reached_deg``,
+    the paper's capture rule (0.5 degree, as in babbling; a blocked arm stays degrees away):
+    pybullet's position motors settle up to about 0.11 degree off under gravity (measured on Arm 2
+    along the book's spiral), so ``tol_deg`` alone would count their droop as a waypoint not
+    reached, and reading at the first 0.5 degree reading would measure a moving arm. Returns
+    ``measured_deg`` (N, 4), ``true_world`` (N, 3), ``reached`` (N,) and ``settle_error_deg`` (N,):
+    the largest joint's distance from its command when it was read.
     """
     from .babble import move_with_feedback
 
-    measured, true, reached = [], [], []
+    measured, true = [], []
     for q in tqdm(np.asarray(angles_deg, dtype=np.float64), desc="execute", unit="waypoint", disable=not progress):
         res = move_with_feedback(backend, q, tol_deg, timeout_s, poll_s)
         measured.append(res.angles_deg)
         true.append(robot.ee_position_world(np.radians(res.angles_deg)))
-        reached.append(res.reached)
     measured = np.array(measured)
     settle = np.abs(measured - np.asarray(angles_deg, dtype=np.float64)).max(axis=1)
-    return {"measured_deg": measured, "true_world": np.array(true), "reached": np.array(reached), "settle_error_deg": settle}
+    return {"measured_deg": measured, "true_world": np.array(true), "reached": settle <= reached_deg, "settle_error_deg": settle}

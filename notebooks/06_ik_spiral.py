@@ -137,17 +137,19 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 # solutions; with none converged, the lowest loss).
 #
 # Executed (`ffksm_lite.ik.execute_trajectory`), each solution is commanded on the simulated arm and
-# held until every joint is within 0.5 degree (chapter 1's capture rule, the paper's) or 1 s passes;
-# the joints $\tilde{\theta}_n$ are then read and the true error is
+# held until every joint is within 0.1 degree or 1 s passes; the joints $\tilde{\theta}_n$ are then
+# read, the waypoint counts as reached if every joint is within 0.5 degree of its command (chapter 1's
+# capture rule, the paper's), and the true error is
 #
 # $$e_n = \lVert p_{\mathrm{FK}}(\tilde{\theta}_n) - x^*_n \rVert$$
 #
 # in mm, beside the self-model's belief $\lVert p_{ee}(\theta_n) - x^*_n \rVert$ and the gap between the
 # two, $\lVert p_{ee}(\theta_n) - p_{\mathrm{FK}}(\tilde{\theta}_n) \rVert$. Until a book run showed
-# otherwise the book held each waypoint to 0.1 degree: pybullet's position motors settle up to about
-# 0.11 degree off under gravity at some of the spiral's poses, and 6 of its 1,000 waypoints counted as
-# not reached although nothing blocked them. The error above is measured at the angles read, so
-# the rule decides only what counts as reached; the largest settling error is printed below.
+# otherwise the book also counted a waypoint as reached only within 0.1 degree: pybullet's position
+# motors settle up to about 0.11 degree off under gravity at some of the spiral's poses, and 6 of its
+# 1,000 waypoints counted as not reached although nothing blocked them. The error above is measured
+# at the angles read, so the rule decides only what counts as reached; the largest settling error is
+# printed below.
 
 # %%
 n_points = P.spiral_points
