@@ -132,8 +132,8 @@ def rig_feedback_timeout_s(timeout_s: float, limits_deg: np.ndarray, arm: ServoA
     simulator a joint moves at once; on a rig the book waits ``timeout_s`` after the longest ramp
     the babbling limits allow (my decision: the paper gives only the 1 s).
     """
-    span_deg = float(np.max(np.asarray(limits_deg, dtype=float)[:, 1] - np.asarray(limits_deg, dtype=float)[:, 0]))
-    return timeout_s + span_deg / arm.speed_deg_s
+    limits = np.asarray(limits_deg, dtype=float)
+    return timeout_s + float(np.max(limits[:, 1] - limits[:, 0])) / arm.speed_deg_s
 
 
 def collect_on_rig(
