@@ -9,7 +9,10 @@ it, on purpose:
 * the chapter's Markdown cells: prose does not change a figure, so editing an explanation or an
   equation re-runs nothing (``reproduce`` copies the new prose into the executed notebook);
 * package modules the chapter never imports: a change to the HTML builder, the CLI or the rig's
-  drivers re-runs no simulated chapter.
+  drivers re-runs no simulated chapter;
+* the other profiles: of ``ffksm_lite/profiles.py`` a chapter's key holds the values of the profile
+  it runs at (:func:`profile_sha256`), so making the ci profile smaller re-runs no book chapter.
+  Its metrics record the same (``ffksm_lite/profiles.py#profile=book``), so its figures stay current.
 
 :func:`code_sha256` is also what a chapter's metrics record as its own code, so a prose edit does
 not mark its figures stale either.
@@ -21,11 +24,25 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import importlib.util
+import sys
 from pathlib import Path
 
-__all__ = ["PACKAGE", "code_cells", "code_sha256", "imported_modules", "inputs_sha256", "chapter_key"]
+__all__ = [
+    "PACKAGE",
+    "PROFILES_MODULE",
+    "PROFILE_TAG",
+    "code_cells",
+    "code_sha256",
+    "imported_modules",
+    "inputs_sha256",
+    "profile_sha256",
+    "chapter_key",
+]
 
 PACKAGE = "ffksm_lite"
+PROFILES_MODULE = "ffksm_lite/profiles.py"
+PROFILE_TAG = "#profile="  # a recorded "ffksm_lite/profiles.py#profile=NAME" is the values of profile NAME
 
 
 def code_cells(source: str | Path) -> list[str]:
@@ -118,6 +135,24 @@ def inputs_sha256(root: Path) -> str:
     return h.hexdigest()
 
 
+def profile_sha256(root: Path, name: str) -> str:
+    """:meth:`~ffksm_lite.profiles.Profile.values_sha256` of profile ``name`` as ``root``'s
+    ``ffksm_lite/profiles.py`` defines it now (read from the file, not from the module this process
+    imported, which may be older)."""
+    path = Path(root) / PROFILES_MODULE
+    module_name = "_ffksm_profiles_snapshot"
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module  # dataclasses looks a class's module up while it is made
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        del sys.modules[module_name]
+    if name not in module.PROFILES:
+        raise ValueError(f"{path}: no profile {name!r} (it has {', '.join(module.PROFILES)})")
+    return module.PROFILES[name].values_sha256()
+
+
 def chapter_key(source: str | Path, profile: str, root: Path, read_keys: list[str] = (), inputs_sha: str | None = None) -> str:
     """A chapter's content hash (see the module's docstring for what it covers and what not);
     ``inputs_sha``: :func:`inputs_sha256` of ``root``, when the caller has it already."""
@@ -125,7 +160,8 @@ def chapter_key(source: str | Path, profile: str, root: Path, read_keys: list[st
     h = hashlib.sha256()
     h.update(b"code\0" + code_sha256(source, cells).encode() + b"\0profile\0" + profile.encode() + b"\0")
     for rel in imported_modules(source, root, cells):
-        h.update(rel.encode() + b"\0" + (root / rel).read_bytes() + b"\0")
+        content = profile_sha256(root, profile).encode() if rel == PROFILES_MODULE else (root / rel).read_bytes()
+        h.update(rel.encode() + b"\0" + content + b"\0")
     h.update(b"inputs\0" + (inputs_sha or inputs_sha256(root)).encode() + b"\0")
     for k in read_keys:
         h.update(b"reads\0" + k.encode() + b"\0")

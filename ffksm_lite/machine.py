@@ -131,7 +131,8 @@ def modules_changed(modules: dict[str, str] | None, root: Path | None = None) ->
     """Which of the recorded ``modules`` (path -> sha256) differ from this checkout's files now;
     every one of them when nothing was recorded (a figure of unknown code). A path ending in
     ``#code`` is a notebook whose code cells were recorded (:func:`ffksm_lite.fingerprint.code_sha256`):
-    editing its prose leaves its figures current."""
+    editing its prose leaves its figures current; ``ffksm_lite/profiles.py#profile=NAME`` is the
+    values of the profile the figure was measured at: editing another profile leaves it current."""
     if not modules:
         return ["(no code recorded)"]
     root = root or repository_root()
@@ -142,12 +143,18 @@ CODE_CELLS = "#code"  # a recorded path ending so is a notebook's code cells (it
 
 
 def _recorded_sha(root: Path, recorded: str) -> str | None:
-    path = root / recorded.removesuffix(CODE_CELLS)
+    from .fingerprint import PROFILE_TAG, code_sha256, profile_sha256
+
+    rel, tag, profile = recorded.partition(PROFILE_TAG)
+    path = root / rel.removesuffix(CODE_CELLS)
     if not path.exists():
         return None
+    if tag:
+        try:
+            return profile_sha256(root, profile)
+        except ValueError:  # the profile is gone
+            return None
     if recorded.endswith(CODE_CELLS):
-        from .fingerprint import code_sha256
-
         return code_sha256(path)
     return sha256_file(path)
 

@@ -13,11 +13,12 @@ from pathlib import Path
 from .io import atomic_write_json
 from .machine import CODE_CELLS, repository_root
 
-__all__ = ["HEADLESS_ENV", "CODE_SHA_ENV", "headless", "save_metrics"]
+__all__ = ["HEADLESS_ENV", "CODE_SHA_ENV", "PROFILE_ENV", "headless", "save_metrics"]
 
 
 HEADLESS_ENV = "FFKSM_HEADLESS"
 CODE_SHA_ENV = "FFKSM_CHAPTER_CODE_SHA256"  # "<chapter>=<sha of its code cells>", set for the kernel that runs it
+PROFILE_ENV = "FFKSM_PROFILE"  # the profile injected into the chapter that kernel runs
 
 
 def headless() -> bool:
@@ -31,7 +32,8 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
     """Write a chapter's measured figures to ``run_dir/metrics/<chapter>.json``, with the
     provenance of the measurement (code commit, package versions, machine) and the verdicts of
     its claims (a :class:`~ffksm_lite.claims.ClaimChecks`). The chapter's own code is recorded as
-    the hash of its code cells: a figure is stale once its code changes, not its prose."""
+    the hash of its code cells: a figure is stale once its code changes, not its prose; and, run by
+    ``reproduce`` or the tests, the profiles module as the values of the profile it ran at."""
     from .fingerprint import code_sha256
     from .machine import process_start_epoch, provenance
 
@@ -45,6 +47,7 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
         start = process_start_epoch()
         if start is not None and source.stat().st_mtime > start:
             prov["code"]["edited_during_run"].append(f"notebooks/{chapter}.py")
+    _record_profile_values(prov["code"]["modules"], os.environ.get(PROFILE_ENV))
     record = {
         "chapter": chapter,
         "machine": prov["machine"],
@@ -55,3 +58,18 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
         "claims": claims.to_list() if claims is not None else [],
     }
     return atomic_write_json(Path(run_dir) / "metrics" / f"{chapter}.json", record)
+
+
+def _record_profile_values(modules: dict[str, str], profile: str | None) -> None:
+    """Replace the profiles module's file hash in ``modules`` by the values of ``profile`` as this
+    kernel loaded them (``ffksm_lite/profiles.py#profile=NAME``): editing another profile leaves
+    the figure current. Left as it is when no profile was injected (a chapter run by hand)."""
+    import sys
+
+    from .fingerprint import PROFILE_TAG, PROFILES_MODULE
+
+    loaded = sys.modules.get("ffksm_lite.profiles")
+    if not profile or PROFILES_MODULE not in modules or loaded is None or profile not in loaded.PROFILES:
+        return
+    del modules[PROFILES_MODULE]
+    modules[f"{PROFILES_MODULE}{PROFILE_TAG}{profile}"] = loaded.PROFILES[profile].values_sha256()

@@ -11,6 +11,8 @@ Infrastructure of the book, not the paper: no chapter explains it; the README do
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import asdict, dataclass
 
 __all__ = ["Profile", "PROFILES", "get_profile"]
@@ -49,6 +51,11 @@ class Profile:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def values_sha256(self) -> str:
+        """SHA-256 of this profile's values: what a chapter run at this profile depends on of this
+        module (``ffksm_lite.fingerprint``), so that editing another profile re-runs nothing."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
 PROFILES = {

@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 
 from .io import atomic_write_json, atomic_write_text, read_json, sha256_file
 from .machine import repository_root
-from .notebooks import CODE_SHA_ENV, HEADLESS_ENV
+from .notebooks import CODE_SHA_ENV, HEADLESS_ENV, PROFILE_ENV
 
 __all__ = [
     "STATE_FORMAT",
@@ -100,13 +100,17 @@ def execute_notebook(source: Path, output: Path, parameters: dict, cwd: Path | N
     tmp_in = output.with_name(f".{output.stem}.input.ipynb")
     nbformat.write(nb, tmp_in)
     t0 = time.perf_counter()
-    saved = {k: os.environ.get(k) for k in ("MPLBACKEND", HEADLESS_ENV, CODE_SHA_ENV)}
+    saved = {k: os.environ.get(k) for k in ("MPLBACKEND", HEADLESS_ENV, CODE_SHA_ENV, PROFILE_ENV)}
     # The kernel inherits these: the inline backend renders figures into the notebook, the
     # notebook knows that no one is there to drag a slider (see notebooks.headless()), and its
-    # metrics record the code cells that ran, whatever happens to the file meanwhile.
+    # metrics record the code cells that ran, whatever happens to the file meanwhile, and the
+    # values of the profile it was given rather than the whole profiles module.
     os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
     os.environ[HEADLESS_ENV] = "1"
     os.environ[CODE_SHA_ENV] = f"{source.stem}={code_sha256(source)}"
+    os.environ.pop(PROFILE_ENV, None)
+    if "profile" in parameters:
+        os.environ[PROFILE_ENV] = str(parameters["profile"])
     try:
         papermill.execute_notebook(
             str(tmp_in),

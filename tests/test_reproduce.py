@@ -174,3 +174,43 @@ def test_a_figure_goes_stale_when_its_chapters_code_changes_not_its_prose(tmp_pa
     assert modules_changed(recorded, tmp_path) == ["notebooks/03_x.py#code"]
     nb.unlink()
     assert modules_changed(recorded, tmp_path) == ["notebooks/03_x.py#code"]
+
+
+def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(tmp_path, monkeypatch):
+    from ffksm_lite.fingerprint import PROFILE_TAG, PROFILES_MODULE, chapter_key, imported_modules
+    from ffksm_lite.machine import modules_changed, repository_root
+    from ffksm_lite.notebooks import PROFILE_ENV, save_metrics
+    from ffksm_lite.profiles import get_profile
+
+    root = repository_root()
+    nb = root / "notebooks" / "03_self_model.py"
+    fake = tmp_path / "repo"
+    (fake / "notebooks").mkdir(parents=True)
+    (fake / "notebooks" / nb.name).write_bytes(nb.read_bytes())
+    mods = imported_modules(nb, root)
+    assert PROFILES_MODULE in mods
+    for rel in mods:
+        (fake / rel).parent.mkdir(parents=True, exist_ok=True)
+        (fake / rel).write_bytes((root / rel).read_bytes())
+    src, profiles = fake / "notebooks" / nb.name, fake / PROFILES_MODULE
+    keys = {p: chapter_key(src, p, fake) for p in ("ci", "book")}
+    recorded = {f"{PROFILES_MODULE}{PROFILE_TAG}book": get_profile("book").values_sha256()}
+    assert modules_changed(recorded, fake) == []
+
+    ci_edit = profiles.read_text().replace("train_steps=300,", "train_steps=250,", 1)
+    assert ci_edit != profiles.read_text()
+    profiles.write_text(ci_edit)
+    assert chapter_key(src, "book", fake) == keys["book"] and chapter_key(src, "ci", fake) != keys["ci"]
+    assert modules_changed(recorded, fake) == []  # the book's figures stay current
+    profiles.write_text(profiles.read_text().replace("train_steps=4000,", "train_steps=3000,", 1))
+    assert chapter_key(src, "book", fake) != keys["book"]
+    assert modules_changed(recorded, fake) == [f"{PROFILES_MODULE}{PROFILE_TAG}book"]
+
+    # what a chapter records when `reproduce` (or the tests) gave it its profile, and by hand
+    monkeypatch.setenv(PROFILE_ENV, "ci")
+    modules = json.loads(save_metrics(tmp_path / "run", "03_self_model", {}).read_text())["code"]["modules"]
+    assert f"{PROFILES_MODULE}{PROFILE_TAG}ci" in modules and PROFILES_MODULE not in modules
+    assert modules_changed(modules, root) == []
+    monkeypatch.delenv(PROFILE_ENV)
+    modules = json.loads(save_metrics(tmp_path / "run", "03_self_model", {}).read_text())["code"]["modules"]
+    assert PROFILES_MODULE in modules  # no profile given: the whole module, as before
