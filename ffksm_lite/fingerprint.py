@@ -11,8 +11,9 @@ it, on purpose:
 * package modules the chapter never imports: a change to the HTML builder, the CLI or the rig's
   drivers re-runs no simulated chapter;
 * the other profiles: of ``ffksm_lite/profiles.py`` a chapter's key holds the values of the profile
-  it runs at (:func:`profile_sha256`), so making the ci profile smaller re-runs no book chapter.
-  Its metrics record the same (``ffksm_lite/profiles.py#profile=book``), so its figures stay current.
+  it runs at and the module's code (:func:`profile_sha256`), so making the ci profile smaller
+  re-runs no book chapter. Its metrics record the same (``ffksm_lite/profiles.py#profile=book``),
+  so its figures stay current.
 
 :func:`code_sha256` is also what a chapter's metrics record as its own code, so a prose edit does
 not mark its figures stale either.
@@ -24,8 +25,8 @@ from __future__ import annotations
 
 import ast
 import hashlib
-import importlib.util
 import sys
+import types
 from pathlib import Path
 
 __all__ = [
@@ -136,21 +137,36 @@ def inputs_sha256(root: Path) -> str:
 
 
 def profile_sha256(root: Path, name: str) -> str:
-    """:meth:`~ffksm_lite.profiles.Profile.values_sha256` of profile ``name`` as ``root``'s
-    ``ffksm_lite/profiles.py`` defines it now (read from the file, not from the module this process
-    imported, which may be older)."""
+    """What a chapter run at profile ``name`` depends on of ``root``'s ``ffksm_lite/profiles.py``,
+    as the file is now: that profile's values
+    (:meth:`~ffksm_lite.profiles.Profile.values_sha256`) and the module's source outside the
+    ``PROFILES`` table (the dataclass, ``get_profile``), so an edit of another profile's values
+    changes nothing and any other edit changes every profile's hash. Read from the file's text, not
+    from a cached import or its bytecode. Raises ValueError for a profile the file lacks."""
     path = Path(root) / PROFILES_MODULE
+    source = path.read_text(encoding="utf-8")
     module_name = "_ffksm_profiles_snapshot"
-    spec = importlib.util.spec_from_file_location(module_name, path)
-    module = importlib.util.module_from_spec(spec)
+    module = types.ModuleType(module_name)
     sys.modules[module_name] = module  # dataclasses looks a class's module up while it is made
     try:
-        spec.loader.exec_module(module)
+        exec(compile(source, str(path), "exec"), module.__dict__)
     finally:
         del sys.modules[module_name]
     if name not in module.PROFILES:
         raise ValueError(f"{path}: no profile {name!r} (it has {', '.join(module.PROFILES)})")
-    return module.PROFILES[name].values_sha256()
+    table = _assignment_of(ast.parse(source), "PROFILES", path)
+    lines = source.splitlines(keepends=True)
+    rest = "".join(lines[: table.lineno - 1] + lines[table.end_lineno :])
+    return hashlib.sha256(module.PROFILES[name].values_sha256().encode() + b"\0" + rest.encode()).hexdigest()
+
+
+def _assignment_of(tree: ast.Module, name: str, where: Path) -> ast.stmt:
+    """The module-level statement that assigns ``name``."""
+    for node in tree.body:
+        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
+        if any(isinstance(t, ast.Name) and t.id == name for t in targets):
+            return node
+    raise ValueError(f"{where}: no module-level {name} = ...")
 
 
 def chapter_key(source: str | Path, profile: str, root: Path, read_keys: list[str] = (), inputs_sha: str | None = None) -> str:

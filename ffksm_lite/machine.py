@@ -143,16 +143,18 @@ CODE_CELLS = "#code"  # a recorded path ending so is a notebook's code cells (it
 
 
 def _recorded_sha(root: Path, recorded: str) -> str | None:
-    from .fingerprint import PROFILE_TAG, code_sha256, profile_sha256
+    from .fingerprint import PROFILE_TAG, PROFILES_MODULE, code_sha256, profile_sha256
 
     rel, tag, profile = recorded.partition(PROFILE_TAG)
     path = root / rel.removesuffix(CODE_CELLS)
     if not path.exists():
         return None
     if tag:
+        if rel != PROFILES_MODULE:
+            return None  # not a key this book writes: of unknown code
         try:
             return profile_sha256(root, profile)
-        except ValueError:  # the profile is gone
+        except Exception:  # the profile is gone, or the file does not run now: of other code
             return None
     if recorded.endswith(CODE_CELLS):
         return code_sha256(path)

@@ -42,12 +42,12 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
     executed = os.environ.get(CODE_SHA_ENV, "").partition("=")
     if executed[0] == chapter:  # run by `reproduce` or the tests: the code cells it read when it started
         prov["code"]["modules"][f"notebooks/{chapter}.py{CODE_CELLS}"] = executed[2]
+        _record_profile_values(prov["code"]["modules"], os.environ.get(PROFILE_ENV))
     elif source.exists():  # run by hand (JupyterLab): the source now, unless it changed after the kernel started
         prov["code"]["modules"][f"notebooks/{chapter}.py{CODE_CELLS}"] = code_sha256(source)
         start = process_start_epoch()
         if start is not None and source.stat().st_mtime > start:
             prov["code"]["edited_during_run"].append(f"notebooks/{chapter}.py")
-    _record_profile_values(prov["code"]["modules"], os.environ.get(PROFILE_ENV))
     record = {
         "chapter": chapter,
         "machine": prov["machine"],
@@ -61,15 +61,18 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
 
 
 def _record_profile_values(modules: dict[str, str], profile: str | None) -> None:
-    """Replace the profiles module's file hash in ``modules`` by the values of ``profile`` as this
-    kernel loaded them (``ffksm_lite/profiles.py#profile=NAME``): editing another profile leaves
-    the figure current. Left as it is when no profile was injected (a chapter run by hand)."""
-    import sys
+    """Replace the profiles module's file hash in ``modules`` by what a chapter at ``profile``
+    depends on of it (``ffksm_lite/profiles.py#profile=NAME``, :func:`~ffksm_lite.fingerprint.profile_sha256`):
+    editing another profile's values leaves the figure current. Only for a chapter whose profile
+    its executor injected (``reproduce``, the tests: the same call that set this chapter's code
+    hash); an edit of the file during the run still marks the figure stale (``edited_during_run``)."""
+    from .fingerprint import PROFILE_TAG, PROFILES_MODULE, profile_sha256
 
-    from .fingerprint import PROFILE_TAG, PROFILES_MODULE
-
-    loaded = sys.modules.get("ffksm_lite.profiles")
-    if not profile or PROFILES_MODULE not in modules or loaded is None or profile not in loaded.PROFILES:
+    if not profile or PROFILES_MODULE not in modules:
+        return
+    try:
+        sha = profile_sha256(repository_root(), profile)
+    except ValueError:  # not one of the file's profiles: keep the whole file
         return
     del modules[PROFILES_MODULE]
-    modules[f"{PROFILES_MODULE}{PROFILE_TAG}{profile}"] = loaded.PROFILES[profile].values_sha256()
+    modules[f"{PROFILES_MODULE}{PROFILE_TAG}{profile}"] = sha

@@ -110,7 +110,7 @@ def execute_notebook(source: Path, output: Path, parameters: dict, cwd: Path | N
     os.environ[CODE_SHA_ENV] = f"{source.stem}={code_sha256(source)}"
     os.environ.pop(PROFILE_ENV, None)
     if "profile" in parameters:
-        os.environ[PROFILE_ENV] = str(parameters["profile"])
+        os.environ[PROFILE_ENV] = str(parameters["profile"])  # read only with this chapter's CODE_SHA_ENV
     try:
         papermill.execute_notebook(
             str(tmp_in),

@@ -177,10 +177,9 @@ def test_a_figure_goes_stale_when_its_chapters_code_changes_not_its_prose(tmp_pa
 
 
 def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(tmp_path, monkeypatch):
-    from ffksm_lite.fingerprint import PROFILE_TAG, PROFILES_MODULE, chapter_key, imported_modules
+    from ffksm_lite.fingerprint import PROFILE_TAG, PROFILES_MODULE, chapter_key, imported_modules, profile_sha256
     from ffksm_lite.machine import modules_changed, repository_root
-    from ffksm_lite.notebooks import PROFILE_ENV, save_metrics
-    from ffksm_lite.profiles import get_profile
+    from ffksm_lite.notebooks import CODE_SHA_ENV, PROFILE_ENV, save_metrics
 
     root = repository_root()
     nb = root / "notebooks" / "03_self_model.py"
@@ -194,9 +193,11 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
         (fake / rel).write_bytes((root / rel).read_bytes())
     src, profiles = fake / "notebooks" / nb.name, fake / PROFILES_MODULE
     keys = {p: chapter_key(src, p, fake) for p in ("ci", "book")}
-    recorded = {f"{PROFILES_MODULE}{PROFILE_TAG}book": get_profile("book").values_sha256()}
+    tagged = f"{PROFILES_MODULE}{PROFILE_TAG}book"
+    recorded = {tagged: profile_sha256(fake, "book")}
     assert modules_changed(recorded, fake) == []
 
+    # an edit of the ci values of the same size, at once (a stale bytecode cache would hide it)
     ci_edit = profiles.read_text().replace("train_steps=300,", "train_steps=250,", 1)
     assert ci_edit != profiles.read_text()
     profiles.write_text(ci_edit)
@@ -204,13 +205,30 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     assert modules_changed(recorded, fake) == []  # the book's figures stay current
     profiles.write_text(profiles.read_text().replace("train_steps=4000,", "train_steps=3000,", 1))
     assert chapter_key(src, "book", fake) != keys["book"]
-    assert modules_changed(recorded, fake) == [f"{PROFILES_MODULE}{PROFILE_TAG}book"]
+    assert modules_changed(recorded, fake) == [tagged]
+    # code outside the table (here get_profile) counts for every profile
+    profiles.write_text(profiles.read_text().replace("train_steps=3000,", "train_steps=4000,", 1))
+    assert chapter_key(src, "book", fake) == keys["book"] and modules_changed(recorded, fake) == []
+    profiles.write_text(profiles.read_text().replace("raise ValueError(", "raise KeyError(", 1))
+    assert chapter_key(src, "book", fake) != keys["book"] and modules_changed(recorded, fake) == [tagged]
+    profiles.write_text("PROFILES = {\n")  # a file that does not run now: of other code, not a crash
+    assert modules_changed(recorded, fake) == [tagged]
+    assert modules_changed({f"ffksm_lite/io.py{PROFILE_TAG}book": "0" * 64}, fake) == [f"ffksm_lite/io.py{PROFILE_TAG}book"]
 
-    # what a chapter records when `reproduce` (or the tests) gave it its profile, and by hand
+    # what a chapter records: the profile's part when its executor gave it (with its code hash),
+    # the whole file when run by hand, whatever FFKSM_PROFILE says
     monkeypatch.setenv(PROFILE_ENV, "ci")
+    monkeypatch.setenv(CODE_SHA_ENV, "03_self_model=" + "0" * 64)
     modules = json.loads(save_metrics(tmp_path / "run", "03_self_model", {}).read_text())["code"]["modules"]
     assert f"{PROFILES_MODULE}{PROFILE_TAG}ci" in modules and PROFILES_MODULE not in modules
-    assert modules_changed(modules, root) == []
-    monkeypatch.delenv(PROFILE_ENV)
+    assert modules_changed({k: v for k, v in modules.items() if not k.endswith("#code")}, root) == []
+    monkeypatch.delenv(CODE_SHA_ENV)
     modules = json.loads(save_metrics(tmp_path / "run", "03_self_model", {}).read_text())["code"]["modules"]
-    assert PROFILES_MODULE in modules  # no profile given: the whole module, as before
+    assert PROFILES_MODULE in modules and not any(PROFILE_TAG in k for k in modules)
+
+
+def test_the_executed_chapter_is_told_its_profile(tmp_path):
+    src = tmp_path / "01_env.py"
+    src.write_text(HEAD + 'import os\nPath(run_dir, "env.txt").write_text(os.environ.get("FFKSM_PROFILE", "unset"))\n')
+    reproduce.execute_notebook(src, tmp_path / "out.ipynb", {"profile": "ci", "run_dir": str(tmp_path)}, cwd=tmp_path)
+    assert (tmp_path / "env.txt").read_text() == "ci"
