@@ -502,6 +502,15 @@ _CLAIMS = (
         "self-model collision test: false alarms on random configurations",
         "lower",
         "share of free configurations called colliding (07_rrt_planning)",
+        target=0.03,
+        target_source="issue 16 target",
+    ),
+    Claim(
+        "collision_false_alarms_clear",
+        "self-model collision test: false alarms among configurations clear of the planner's margin",
+        "lower",
+        "share of the configurations with no link within the margin of an obstacle or the ground that are called "
+        "colliding: the model's own error, without the alarms the margin raises by design (07_rrt_planning)",
     ),
     Claim(
         "collision_misses",

@@ -373,6 +373,12 @@ class CollisionTestScore:
     free: int
     false_alarm_rate: float  # of the free configurations
     miss_rate: float  # of the colliding ones
+    # the test grows every obstacle (and the ground) by the planner's margin, so a configuration free
+    # but within the margin of something is called colliding by design; these count the alarms
+    # among the configurations clear of the margin too (no link within it), the model's own error
+    clear: int = 0  # truly free with the margin
+    false_alarms_clear: int = 0  # of those, believed colliding
+    false_alarm_rate_clear: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -471,6 +477,7 @@ def planning_experiment(
         believed = checker.collides(qs)
         check_rate = n_check_configs / (time.perf_counter() - t)
         truth = np.array([not truly_free(q) for q in qs])
+        clear = np.array([truly_free(q, margin_m) for q in qs])
         false_alarms, misses = int((believed & ~truth).sum()), int((~believed & truth).sum())
         agreement = CollisionTestScore(
             configs=n_check_configs,
@@ -481,6 +488,9 @@ def planning_experiment(
             free=int((~truth).sum()),
             false_alarm_rate=false_alarms / max(1, int((~truth).sum())),
             miss_rate=misses / max(1, int(truth.sum())),
+            clear=int(clear.sum()),
+            false_alarms_clear=int((believed & clear).sum()),
+            false_alarm_rate_clear=int((believed & clear).sum()) / max(1, int(clear.sum())),
         )
 
         problems = []

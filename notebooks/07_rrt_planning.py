@@ -127,7 +127,9 @@ for b in scene.boxes:
 # (false alarms, as a share of the free) and the colliding ones it calls free (misses, as a share of
 # the colliding), with pybullet's contact as the truth. That truth has no margin, so configurations
 # that only come within 2 cm of an obstacle or the ground count as false alarms: the margin makes
-# some by design.
+# some by design. So the chapter also counts the false alarms among the configurations *clear* of
+# the margin (no link within 2 cm of anything, by pybullet's distance query), which are the
+# self-model's own error.
 
 # %%
 result = planning_experiment(
@@ -142,7 +144,8 @@ c = result.collision_test
 print(
     f"collision test: {c.checks_per_s:.0f} configurations/s; on {c.configs} random configurations "
     f"{c.false_alarms} false alarms ({100 * c.false_alarm_rate:.1f}% of the free ones), "
-    f"{c.misses} misses ({100 * c.miss_rate:.1f}% of the colliding ones)"
+    f"{c.misses} misses ({100 * c.miss_rate:.1f}% of the colliding ones); among the {c.clear} clear of the "
+    f"{100 * result.margin_m:.0f} cm margin, {c.false_alarms_clear} false alarms ({100 * c.false_alarm_rate_clear:.1f}%)"
 )
 print(
     f"{result.problems} problems: {result.planned} planned, {round(result.free_rate * result.problems)} verified free on the "
@@ -205,6 +208,7 @@ claims.check("rrt_time_max_s", result.seconds_max, scale=scale)
 checked = f"{profile}, {c.configs} random configurations"
 claims.check("collision_false_alarms", c.false_alarm_rate, scale=checked)
 claims.check("collision_misses", c.miss_rate, scale=checked)
+claims.check("collision_false_alarms_clear", c.false_alarm_rate_clear, scale=checked)
 save_metrics(run, "07_rrt_planning", {"profile": profile, **{k: v for k, v in result.to_dict().items() if k != "rows"}}, claims)
 print(claims.summary())
 claims.assert_floors()
