@@ -259,7 +259,8 @@ class SpiralResult:
     converged_fraction: float  # points whose IK loss fell below its threshold
     iterations_mean: float
     retried_points: int  # points solved again from map starts after the warm start failed
-    waypoints_reached_fraction: float  # waypoints the simulated motors reached (within 0.5 degree in 1 s)
+    # waypoints whose every joint was within 0.5 degree when read (once settled to 0.1 degree, or at 1 s)
+    waypoints_reached_fraction: float
     settle_error_max_deg: float  # largest joint's distance from its command when read, over the waypoints
     true_error_mm: ErrorStats  # executed end effector (forward kinematics) to the target
     belief_error_mm: ErrorStats  # where the self-model believed the end effector was, to the target
@@ -479,6 +480,7 @@ def planning_experiment(
         truth = np.array([not truly_free(q) for q in qs])
         clear = np.array([truly_free(q, margin_m) for q in qs])
         false_alarms, misses = int((believed & ~truth).sum()), int((~believed & truth).sum())
+        false_alarms_clear = int((believed & clear).sum())
         agreement = CollisionTestScore(
             configs=n_check_configs,
             checks_per_s=check_rate,
@@ -489,8 +491,8 @@ def planning_experiment(
             false_alarm_rate=false_alarms / max(1, int((~truth).sum())),
             miss_rate=misses / max(1, int(truth.sum())),
             clear=int(clear.sum()),
-            false_alarms_clear=int((believed & clear).sum()),
-            false_alarm_rate_clear=int((believed & clear).sum()) / max(1, int(clear.sum())),
+            false_alarms_clear=false_alarms_clear,
+            false_alarm_rate_clear=false_alarms_clear / max(1, int(clear.sum())),
         )
 
         problems = []
