@@ -180,6 +180,7 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     from ffksm_lite.fingerprint import PROFILE_TAG, PROFILES_MODULE, chapter_key, imported_modules, profile_sha256
     from ffksm_lite.machine import modules_changed, repository_root
     from ffksm_lite.notebooks import CODE_SHA_ENV, PROFILE_ENV, save_metrics
+    from ffksm_lite.profiles import get_profile
 
     root = repository_root()
     nb = root / "notebooks" / "03_self_model.py"
@@ -203,11 +204,14 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     profiles.write_text(ci_edit)
     assert chapter_key(src, "book", fake) == keys["book"] and chapter_key(src, "ci", fake) != keys["ci"]
     assert modules_changed(recorded, fake) == []  # the book's figures stay current
-    profiles.write_text(profiles.read_text().replace("train_steps=4000,", "train_steps=3000,", 1))
+    book_steps = f"train_steps={get_profile('book').train_steps},"
+    text = profiles.read_text()
+    assert text.count(book_steps) == 1  # the book's value is unique in the table, so the edit below hits it
+    profiles.write_text(text.replace(book_steps, "train_steps=7.5,", 1))
     assert chapter_key(src, "book", fake) != keys["book"]
     assert modules_changed(recorded, fake) == [tagged]
     # code outside the table (here get_profile) counts for every profile
-    profiles.write_text(profiles.read_text().replace("train_steps=3000,", "train_steps=4000,", 1))
+    profiles.write_text(profiles.read_text().replace("train_steps=7.5,", book_steps, 1))
     assert chapter_key(src, "book", fake) == keys["book"] and modules_changed(recorded, fake) == []
     profiles.write_text(profiles.read_text().replace("raise ValueError(", "raise KeyError(", 1))
     assert chapter_key(src, "book", fake) != keys["book"] and modules_changed(recorded, fake) == [tagged]
