@@ -5,7 +5,8 @@ it between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md,
 times of the book run's ``summary.json`` between ``<!-- times:begin -->`` and ``<!-- times:end -->``,
 and the training-recipe ablation (``benchmarks/results/recipe_ablation.json``, written by
 ``benchmarks/recipe_ablation.py``) between ``<!-- ablation:begin -->`` and ``<!-- ablation:end -->``,
-and the shipped models' rows alone between ``<!-- shipped:begin -->`` and ``<!-- shipped:end -->``.
+and the shipped models' rows alone between ``<!-- shipped:begin -->`` and ``<!-- shipped:end -->``
+(the full table then leaves them out).
 
     ./dev run python benchmarks/update_readme.py [--run runs/book runs/ci] [--sections results times ablation shipped]
 """
@@ -91,7 +92,7 @@ def main() -> None:
     readme = repository_root() / "README.md"
     text = readme.read_text()
     if "results" in args.sections:
-        body = table(args.run)
+        body = table(args.run, shipped=SHIPPED_BEGIN not in text)  # not twice where they have their own block
         text = _replace(text, BEGIN, END, body)
         print(body)
     if "times" in args.sections:

@@ -104,18 +104,19 @@ def _load(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def rows(run: Path | list[Path], root: Path | None = None) -> list[list[str]]:
+def rows(run: Path | list[Path], root: Path | None = None, shipped: bool = True) -> list[list[str]]:
     """Every row's cells, in the table's column order (:data:`HEADER`); a chapter's metrics come
-    from the first of the run folders ``run`` that has them."""
-    return [r.cells() for r in all_rows(run, root)]
+    from the first of the run folders ``run`` that has them. ``shipped=False`` leaves out the
+    shipped models' rows (a README that shows them in a table of their own)."""
+    return [r.cells() for r in all_rows(run, root, shipped)]
 
 
-def all_rows(run: Path | list[Path], root: Path | None = None) -> list[Row]:
+def all_rows(run: Path | list[Path], root: Path | None = None, shipped: bool = True) -> list[Row]:
     root = root or repository_root()
     runs = [Path(r) for r in run] if isinstance(run, list) else [Path(run)]
     return [
         *chapter_rows(runs, ("01", "02"), root),
-        *shipped_rows(root),
+        *(shipped_rows(root) if shipped else []),
         *benchmark_rows(root),
         *chapter_rows(runs, tuple(f"{k:02d}" for k in range(3, 100)), root),  # every later chapter, 10 included
         *collect_speed_rows(root),
@@ -323,10 +324,10 @@ def _status(met) -> str:
     return "yes" if met else "**no**"
 
 
-def table(run, root: Path | None = None) -> str:
-    """The rows as a Markdown table."""
+def table(run, root: Path | None = None, shipped: bool = True) -> str:
+    """The rows as a Markdown table (``shipped``: as in :func:`rows`)."""
     lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows(run, root)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows(run, root, shipped)]
     if len(lines) == 2:
         lines.append("| (no results yet: run `./dev book` and the benchmarks) |" + " |" * (len(HEADER) - 1))
     return "\n".join(lines)

@@ -132,6 +132,10 @@ def test_the_shipped_rows_are_all_registered_and_show_the_overlap():
     overlaps = [r for r in rows if r.claim == "test_overlap"]
     assert overlaps and all(r.values["test_overlap"] == 0 for r in overlaps)
     assert np.isfinite([v for r in rows for v in r.values.values() if v is not None]).all()
+    # a README with its own block of these rows gets a full table without them (no row twice)
+    without = all_rows([ROOT / "runs" / "none"], shipped=False)
+    assert not [r for r in without if r.source.startswith("data/checkpoints")]
+    assert len(without) == len(all_rows([ROOT / "runs" / "none"])) - len(rows)
 
 
 def test_a_cell_ending_in_a_check_shows_one_readable_line():
