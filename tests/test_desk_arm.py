@@ -58,11 +58,14 @@ def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
     assert collected["samples"] == 120 and collected["checks"]["body_iou"] >= 0.9  # the paint's target
     seg = _run(capsys, "segment", ds_dir)
     assert seg["body_iou_mean"] >= 0.9 and seg["ee_iou_mean"] >= 0.5
-    # the book's recipe at a few hundred steps: the paper's restart trick gets it out of an all-black start
-    body = ["train", "--dataset", ds_dir, "--out", body_run, "--steps", 300, "--eval-every", 300, "--no-progress"]
+    # the book's recipe at a few hundred steps, on half its batch (chapter 10 trains this arm with
+    # the whole recipe at ci; here the command line's path is under test): the paper's restart trick
+    # gets it out of an all-black start
+    small = ["--images-per-batch", 16, "--no-progress"]
+    body = ["train", "--dataset", ds_dir, "--out", body_run, "--steps", 300, "--eval-every", 300, *small]
     assert main([str(a) for a in body]) == 0
     ee = ["train", "--dataset", ds_dir, "--out", ee_run, "--target", "ee", "--init-from", body_run, "--steps", 100]
-    assert main([str(a) for a in [*ee, "--eval-every", 100, "--no-progress"]]) == 0
+    assert main([str(a) for a in [*ee, "--eval-every", 100, *small]]) == 0
     capsys.readouterr()
     sm = load_checkpoint(body_run)
     assert sm.model.config.reach_m == 0.42  # the robot's reach (0.36 m would cut off its gripper)

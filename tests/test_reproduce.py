@@ -199,7 +199,8 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     assert modules_changed(recorded, fake) == []
 
     # an edit of the ci values of the same size, at once (a stale bytecode cache would hide it)
-    ci_edit = profiles.read_text().replace("train_steps=300,", "train_steps=250,", 1)
+    ci_steps = get_profile("ci").train_steps
+    ci_edit = profiles.read_text().replace(f"        train_steps={ci_steps},", f"        train_steps={ci_steps + 1},", 1)
     assert ci_edit != profiles.read_text()
     profiles.write_text(ci_edit)
     assert chapter_key(src, "book", fake) == keys["book"] and chapter_key(src, "ci", fake) != keys["ci"]
