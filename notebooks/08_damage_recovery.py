@@ -62,13 +62,17 @@ from ffksm_lite.train import load_checkpoint
 
 P = get_profile(profile)
 run = Path(run_dir)
+# the whole spiral, sampled more coarsely than in chapter 6 (as chapter 10 does): before recovery
+# the old model misleads the IK on the bent arm, so its points need restarts (at 100 points the
+# two spirals took 160 of this chapter's 280 s at ci)
+spiral_points = max(20, P.spiral_points // 5)
 res = damage_experiment(
     run / "damage",
     sizes=P.damage_sizes,
     steps=P.damage_steps,
     damaged_samples=P.damage_samples,
     stream_frames=P.damage_stream,
-    spiral_points=P.spiral_points,
+    spiral_points=spiral_points,
     eval_images=min(32, P.val_images),
 )
 
@@ -293,7 +297,7 @@ claims.check(
     "damage_spiral_after_over_before",
     after.true_error_mm.median / before.true_error_mm.median,
     f"end-effector model fine-tuned on {res.ee_finetune_samples} samples",
-    f"{profile}, {P.spiral_points} points",
+    f"{profile}, {spiral_points} points",
 )
 save_metrics(run, "08_damage_recovery", {"profile": profile, **summary}, claims)
 print(claims.summary())
