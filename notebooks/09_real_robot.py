@@ -74,9 +74,9 @@ run = Path(run_dir)
 work = run / "rig"
 work.mkdir(parents=True, exist_ok=True)
 emulated = port is None
-bus_url = "emulated://arm2?speed=4&clutter=1&lighting=0.05&noise=3" if emulated else port
+bus_url = "emulated://arm2?speed=8&clutter=1&lighting=0.05&noise=3" if emulated else port
 robot = load_robot("arm2")
-print("bus:", bus_url, "(emulated servos run 4x faster than the wall clock)" if emulated else "")
+print("bus:", bus_url, "(the emulated rig runs 8x faster than the wall clock)" if emulated else "")
 
 # %% [markdown]
 # ## The protocol, byte by byte
@@ -176,11 +176,13 @@ for direction, data in packets if emulated else []:
 # $A^{\mathrm{prev}}$ the previous command (at connection, the pose read) and 180 degrees per second
 # the default `ServoArmConfig.speed_deg_s`; the servo ramps its set point over $T$. A reading
 # $\hat{A}_k(t_n)$ is one `POS_READ` per servo converted by `to_deg`, with 1/120 s between readings,
-# and $t_n$ is wall-clock time (`time.monotonic`). A 180 degree move ramps for the whole of 1 s, so a
+# and $t_n$ is the rig's clock (`ServoArmBackend.now_s`: on a real port, `time.monotonic`). A 180 degree move ramps for the whole of 1 s, so a
 # timeout of 1 s from the command would drop every long free move as a collision on a real bus
 # (`tests/test_rig.py` shows it on the emulator at real-time speed); hence $t_{\mathrm{out}}$ above.
-# The emulator's servos here run 4 times faster than the wall clock (`speed=4`), so their ramp
-# takes a quarter of $T$.
+# The emulated rig here runs 8 times faster than the wall clock (`speed=8`). The host reads the
+# emulator's clock instead of the wall clock (`ServoArmBackend.now_s`), so $T$, the poll interval
+# and $t_{\mathrm{out}}$ are the emulated rig's seconds, as they would be a real rig's, and only
+# the wall-clock time shrinks (an eighth).
 #
 # Each sample is appended to the record log as it comes and fsync'ed, so a pulled cable or a crash
 # loses at most the sample in flight; a servo that stops answering stops the run with one error

@@ -177,3 +177,30 @@ def test_a_full_range_free_move_on_a_real_time_bus_is_not_a_collision(calibratio
         assert move_with_feedback(arm, left, 0.5, timeout_s).reached
         res = move_with_feedback(arm, right, 0.5, timeout_s)
     assert res.reached and 0.9 <= res.elapsed_s < timeout_s
+
+
+def test_a_fast_emulated_rig_keeps_the_rigs_seconds(calibration):
+    """At speed=8 the host reads the emulator's clock: a 90 degree move still ramps for 0.5 s of the
+    rig's time (a wall clock would see 0.06 s), and the rig's timeout is counted in those seconds."""
+    from ffksm_lite.babble import move_with_feedback
+    from ffksm_lite.rig.arm import ServoArmConfig
+    from ffksm_lite.rig.collect import rig_feedback_timeout_s
+
+    timeout_s = rig_feedback_timeout_s(1.0, np.array([[-90.0, 90.0]] * 4), ServoArmConfig())
+    with ServoArmBackend("emulated://arm2?speed=8", calibration) as arm:
+        emulator = arm.bus.port.emulator
+        res = move_with_feedback(arm, np.array([-90.0, 0, 0, 0]), 0.5, timeout_s)
+        assert arm.last_move_s == pytest.approx(0.5)
+        assert emulator.now_s() - arm.now_s() < 0.1  # one clock
+    assert res.reached and 0.45 <= res.elapsed_s < timeout_s
+
+
+def test_a_recording_waits_out_a_long_ramp_before_its_timeout(tmp_path, calibration):
+    """A 180 degree free move ramps for 1 s; the recording's 0.5 s timeout counts after the ramp,
+    so the arm is filmed arriving at the command instead of being left mid-move."""
+    with ServoArmBackend("emulated://arm2?speed=8", calibration) as arm:
+        arm.camera = EmulatorCamera(arm)
+        commands = [[-90.0, 0, 0, 0], [90.0, 0, 0, 0]]
+        rec = record_session(arm, commands, tmp_path / "rec", fps=15, hold_s=0.2, timeout_s=0.5, progress=False)
+    log = read_joint_log(rec.joint_log)
+    assert np.abs(log.angles_deg[-1] - commands[-1]).max() <= 0.5

@@ -7,6 +7,11 @@ manager, the servos' torque is released and the port closed on exit, on an excep
 Ctrl-C; a servo that stops answering raises :class:`~ffksm_lite.rig.bus.ServoBusError` (after the
 bus's bounded retries), which stops a collection with what it has already written kept.
 
+Time (``now_s``, ``wait_s``) is the wall clock on a real port. On an ``emulated://`` port it is the
+emulator's clock (:meth:`~ffksm_lite.rig.emulator.EmulatedServoBus.now_s`), which runs ``speed``
+times faster than the wall clock: the feedback loop's timeouts and poll intervals then mean on the
+emulated rig what they mean on a real one, and only the wall-clock time shrinks.
+
 Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
@@ -48,18 +53,21 @@ class ServoArmBackend:
         self.limits_deg = calibration.limits_deg
         self.bus: LXBus | None = None
         self._last_command_deg: np.ndarray | None = None
+        self._clock = None  # the emulator on an emulated:// port, else None (the wall clock)
+        self.last_move_s = 0.0  # the move time of the last command: how long its servos ramp
 
     def connect(self) -> None:
         if self.bus is not None:
             return
         self.bus = LXBus(self.port_name, self.config.bus)
+        self._clock = getattr(self.bus.port, "emulator", None)
         try:
             for j in self.calibration.joints:
                 self.bus.read_id(j.servo_id)  # every servo answers before anything moves
             self._last_command_deg = self.read_joints_deg()
         except BaseException:
             self.bus.close()
-            self.bus = None
+            self.bus, self._clock = None, None
             raise
 
     def disconnect(self) -> None:
@@ -74,7 +82,7 @@ class ServoArmBackend:
                     log.warning("could not release servo %d: %s", j.servo_id, exc)
         finally:
             self.bus.close()
-            self.bus = None
+            self.bus, self._clock = None, None
             if self.camera is not None:
                 self.camera.disconnect()
 
@@ -99,6 +107,7 @@ class ServoArmBackend:
         for j, t in zip(self.calibration.joints, ticks, strict=True):
             bus.move(j.servo_id, t, time_ms)
         self._last_command_deg = q
+        self.last_move_s = time_ms / 1000.0
 
     def read_joints_deg(self) -> np.ndarray:
         bus = self._bus()
@@ -111,7 +120,10 @@ class ServoArmBackend:
         return Capture(rgb, self.read_joints_deg(), self.now_s())
 
     def now_s(self) -> float:
-        return time.monotonic()
+        return time.monotonic() if self._clock is None else self._clock.now_s()
 
     def wait_s(self, dt_s: float) -> None:
-        time.sleep(max(0.0, dt_s))
+        if self._clock is None:
+            time.sleep(max(0.0, dt_s))
+        else:
+            self._clock.wait_s(dt_s)

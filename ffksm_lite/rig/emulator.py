@@ -6,8 +6,11 @@ hardware. Servo ``k + 1`` turns joint ``k`` of the simulated arm; its horn is mo
 offset and a sign (:class:`Mounting`, like a real arm's, so that a calibration is needed). A move
 command ramps the servo's set point over the commanded time; the simulated motor follows at its
 finite speed and torque, so the arm stalls where it collides, and a position read reports where
-the joint really is. Time is wall-clock time (scaled by ``speed``): the emulator steps the
-physics up to "now" whenever bytes arrive.
+the joint really is. Time is wall-clock time scaled by ``speed``: the emulator steps the physics
+up to "now" whenever bytes arrive. The host reads the same clock (:meth:`EmulatedServoBus.now_s`,
+:meth:`EmulatedServoBus.wait_s`, which :class:`~ffksm_lite.rig.arm.ServoArmBackend` uses on an
+emulated port), so that its timeouts and poll intervals are the emulated rig's seconds: a rig
+emulated at ``speed=4`` behaves as a real one at 1, in a quarter of the wall-clock time.
 
 Fault injection (URL options, seeded): ``drop`` (probability that a reply is lost), ``corrupt``
 (probability that a reply's checksum is wrong), ``dead`` (ids that never answer nor obey), ``echo``
@@ -124,6 +127,14 @@ class EmulatedServoBus:
     # --- time and physics --------------------------------------------------------------------
     def emulated_s(self) -> float:
         return (self._clock() - self._t0) * self.config.speed
+
+    def now_s(self) -> float:
+        """The emulated rig's clock, for the host: seconds of emulated time since the bus opened."""
+        return self.emulated_s()
+
+    def wait_s(self, dt_s: float) -> None:
+        """Let ``dt_s`` emulated seconds pass (``dt_s / speed`` of wall-clock time)."""
+        time.sleep(max(0.0, dt_s) / self.config.speed)
 
     def brightness(self) -> float:
         """The room's light now, relative to the scene's (1.0 without a ``lighting`` drift)."""

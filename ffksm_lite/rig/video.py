@@ -341,8 +341,11 @@ def record_session(
 ) -> RecordedSession:
     """Babble through ``commands_deg`` (K, 4) while filming at ``fps``; write video.avi, frames.csv, joints.csv.
 
-    Each command is held ``hold_s`` after every joint is within ``tol_deg`` of it, or given up after
-    ``timeout_s`` (a collision; the next command follows). Every frame is written with its time
+    Each command is held ``hold_s`` after every joint is within ``tol_deg`` of it, or given up
+    ``timeout_s`` after its servos' ramp ends (a collision; the next command follows). The ramp is
+    the move time the backend commanded (``last_move_s`` of
+    :class:`~ffksm_lite.rig.arm.ServoArmBackend`; none on a backend without one): counted from the
+    command, a 1 s timeout would drop every free move longer than 180 degrees per second allows. Every frame is written with its time
     and the joint reading taken with it (the backend's clock from the first frame). The video is
     lossless (FFV1); the files are written under temporary names and renamed when complete.
     One recording per folder: it holds the folder's lock (:mod:`ffksm_lite.runlock`).
@@ -382,7 +385,7 @@ def _record_session(backend, commands_deg, out: Path, fps, hold_s, timeout_s, to
     try:
         for cmd in tqdm(commands, desc="record", unit="command", disable=not progress):
             backend.command_joints_deg(cmd)
-            start, reached_at = backend.now_s(), None
+            start, reached_at = backend.now_s() + getattr(backend, "last_move_s", 0.0), None
             while True:
                 q = shoot()
                 now = backend.now_s()
