@@ -125,7 +125,7 @@ def ship(
     threshold, by_threshold, val = _choose_threshold(sm, ds, r)
     trained = {
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        **provenance(),
+        **provenance(profile=""),  # the shipped recipes read no profile
         "restarts": run_metrics.get("restarts"),
         "restart_log": run_metrics.get("restart_log"),
         "init_from": {"shipped": r.init_from, "model_sha256": sha256_file(init)} if init else None,
@@ -223,7 +223,7 @@ def score_shipped(
         )
         metrics["ee_error_mm"] = {**stats, "n": int(len(err)), "n_nothing_occupied": int(len(err) - len(ok))}
     metrics["eval_minutes"] = (time.perf_counter() - t0) / 60
-    metrics["scored"] = {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance()}
+    metrics["scored"] = {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **provenance(profile="")}
     if "trained" not in metrics:  # a checkpoint trained before the book recorded provenance
         metrics["trained"] = {
             "date_utc": old.get("date_utc"),
@@ -478,7 +478,9 @@ def planning_experiment(
         believed = checker.collides(qs)
         check_rate = n_check_configs / (time.perf_counter() - t)
         truth = np.array([not truly_free(q) for q in qs])
-        clear = np.array([truly_free(q, margin_m) for q in qs])
+        clear = np.zeros(n_check_configs, dtype=bool)  # only a free configuration can be clear of the margin
+        for i in np.flatnonzero(~truth):
+            clear[i] = truly_free(qs[i], margin_m)
         false_alarms, misses = int((believed & ~truth).sum()), int((~believed & truth).sum())
         false_alarms_clear = int((believed & clear).sum())
         agreement = CollisionTestScore(

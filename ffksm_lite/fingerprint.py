@@ -141,10 +141,14 @@ def profile_sha256(root: Path, name: str) -> str:
     as the file is now: that profile's values
     (:meth:`~ffksm_lite.profiles.Profile.values_sha256`) and the module's source outside the
     ``PROFILES`` table (the dataclass, ``get_profile``), so an edit of another profile's values
-    changes nothing and any other edit changes every profile's hash. Read from the file's text, not
-    from a cached import or its bytecode. Raises ValueError for a profile the file lacks."""
+    changes nothing and any other edit changes every profile's hash. ``name`` empty: a measurement
+    that reads no profile (the shipped models' training and scoring), which depends on the source
+    outside the table only, so no edit of the table's values makes it stale. Read from the file's
+    text, not from a cached import or its bytecode. Raises ValueError for a profile the file lacks."""
     path = Path(root) / PROFILES_MODULE
     source = path.read_text(encoding="utf-8")
+    if not name:
+        return hashlib.sha256(b"no profile\0" + _outside_table(source, path).encode()).hexdigest()
     module_name = "_ffksm_profiles_snapshot"
     module = types.ModuleType(module_name)
     sys.modules[module_name] = module  # dataclasses looks a class's module up while it is made
@@ -154,10 +158,15 @@ def profile_sha256(root: Path, name: str) -> str:
         del sys.modules[module_name]
     if name not in module.PROFILES:
         raise ValueError(f"{path}: no profile {name!r} (it has {', '.join(module.PROFILES)})")
+    rest = _outside_table(source, path)
+    return hashlib.sha256(module.PROFILES[name].values_sha256().encode() + b"\0" + rest.encode()).hexdigest()
+
+
+def _outside_table(source: str, path: Path) -> str:
+    """The profiles module's source less its ``PROFILES = {...}`` statement."""
     table = _assignment_of(ast.parse(source), "PROFILES", path)
     lines = source.splitlines(keepends=True)
-    rest = "".join(lines[: table.lineno - 1] + lines[table.end_lineno :])
-    return hashlib.sha256(module.PROFILES[name].values_sha256().encode() + b"\0" + rest.encode()).hexdigest()
+    return "".join(lines[: table.lineno - 1] + lines[table.end_lineno :])
 
 
 def _assignment_of(tree: ast.Module, name: str, where: Path) -> ast.stmt:

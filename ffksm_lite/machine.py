@@ -57,9 +57,15 @@ def machine_info() -> dict:
     }
 
 
-def code_version(root: Path | None = None) -> dict:
-    """The git commit of the code and whether tracked files differ from it (``dirty``).
+def code_version(root: Path | None = None, profile: str | None = None) -> dict:
+    """The git commit of the code and whether tracked files differ from it (``dirty``), and the
+    package modules this process imported (``modules``).
 
+    ``profile``: the profile the measurement ran at, recorded in place of the profiles module's
+    file (``ffksm_lite/profiles.py#profile=NAME``, :func:`~ffksm_lite.fingerprint.profile_sha256`):
+    editing another profile's values leaves the figure current. ``""``: a measurement that reads
+    no profile (the shipped models), current whatever the profiles' values. ``None``: the whole
+    file. An edit of the file during the run still marks the figure stale (``edited_during_run``).
     ``{"commit": None, ...}`` outside a git checkout (an installed package, an exported tree).
     """
     root = root or repository_root()
@@ -74,13 +80,31 @@ def code_version(root: Path | None = None) -> dict:
     commit = git("rev-parse", "HEAD")
     status = git("status", "--porcelain", "--untracked-files=no") if commit else None
     modules = loaded_modules_sha256(root)
+    edited = modules_edited_during_run(modules, root)
+    if profile is not None:
+        _tag_profiles_module(modules, profile, root)
     return {
         "commit": commit,
         "dirty": bool(status) if status is not None else None,
         "package_sha256": package_code_sha256(root),
         "modules": modules,
-        "edited_during_run": modules_edited_during_run(modules, root),
+        "edited_during_run": edited,
     }
+
+
+def _tag_profiles_module(modules: dict[str, str], profile: str, root: Path) -> None:
+    """Replace the profiles module's file hash in ``modules`` by what a measurement at ``profile``
+    depends on of it (see :func:`code_version`); a profile the file lacks keeps the whole file."""
+    from .fingerprint import PROFILE_TAG, PROFILES_MODULE, profile_sha256
+
+    if PROFILES_MODULE not in modules:
+        return
+    try:
+        sha = profile_sha256(root, profile)
+    except ValueError:
+        return
+    del modules[PROFILES_MODULE]
+    modules[f"{PROFILES_MODULE}{PROFILE_TAG}{profile}"] = sha
 
 
 def package_code_sha256(root: Path | None = None) -> str:
@@ -171,6 +195,7 @@ def package_versions(names: tuple[str, ...] = _VERSIONED) -> dict:
     return out
 
 
-def provenance(root: Path | None = None) -> dict:
-    """Code (commit, dirty), package versions and machine of a measurement."""
-    return {"code": code_version(root), "versions": package_versions(), "machine": machine_info()}
+def provenance(root: Path | None = None, profile: str | None = None) -> dict:
+    """Code (commit, dirty, modules: ``profile`` as in :func:`code_version`), package versions and
+    machine of a measurement."""
+    return {"code": code_version(root, profile), "versions": package_versions(), "machine": machine_info()}

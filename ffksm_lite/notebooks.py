@@ -37,12 +37,13 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
     from .fingerprint import code_sha256
     from .machine import process_start_epoch, provenance
 
-    prov = provenance()
     source = repository_root() / "notebooks" / f"{chapter}.py"
     executed = os.environ.get(CODE_SHA_ENV, "").partition("=")
-    if executed[0] == chapter:  # run by `reproduce` or the tests: the code cells it read when it started
+    # run by `reproduce` or the tests: the profile they injected; by hand, the profiles module whole
+    injected = os.environ.get(PROFILE_ENV) if executed[0] == chapter else None
+    prov = provenance(profile=injected or None)
+    if executed[0] == chapter:  # the code cells it read when it started
         prov["code"]["modules"][f"notebooks/{chapter}.py{CODE_CELLS}"] = executed[2]
-        _record_profile_values(prov["code"]["modules"], os.environ.get(PROFILE_ENV))
     elif source.exists():  # run by hand (JupyterLab): the source now, unless it changed after the kernel started
         prov["code"]["modules"][f"notebooks/{chapter}.py{CODE_CELLS}"] = code_sha256(source)
         start = process_start_epoch()
@@ -58,21 +59,3 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
         "claims": claims.to_list() if claims is not None else [],
     }
     return atomic_write_json(Path(run_dir) / "metrics" / f"{chapter}.json", record)
-
-
-def _record_profile_values(modules: dict[str, str], profile: str | None) -> None:
-    """Replace the profiles module's file hash in ``modules`` by what a chapter at ``profile``
-    depends on of it (``ffksm_lite/profiles.py#profile=NAME``, :func:`~ffksm_lite.fingerprint.profile_sha256`):
-    editing another profile's values leaves the figure current. Only for a chapter whose profile
-    its executor injected (``reproduce``, the tests: the same call that set this chapter's code
-    hash); an edit of the file during the run still marks the figure stale (``edited_during_run``)."""
-    from .fingerprint import PROFILE_TAG, PROFILES_MODULE, profile_sha256
-
-    if not profile or PROFILES_MODULE not in modules:
-        return
-    try:
-        sha = profile_sha256(repository_root(), profile)
-    except ValueError:  # not one of the file's profiles: keep the whole file
-        return
-    del modules[PROFILES_MODULE]
-    modules[f"{PROFILES_MODULE}{PROFILE_TAG}{profile}"] = sha

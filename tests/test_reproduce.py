@@ -197,6 +197,8 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     tagged = f"{PROFILES_MODULE}{PROFILE_TAG}book"
     recorded = {tagged: profile_sha256(fake, "book")}
     assert modules_changed(recorded, fake) == []
+    no_profile = f"{PROFILES_MODULE}{PROFILE_TAG}"  # a measurement that reads no profile (the shipped models)
+    unprofiled = {no_profile: profile_sha256(fake, "")}
 
     # an edit of the ci values of the same size, at once (a stale bytecode cache would hide it)
     ci_steps = get_profile("ci").train_steps
@@ -211,11 +213,13 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     profiles.write_text(text.replace(book_steps, "train_steps=7.5,", 1))
     assert chapter_key(src, "book", fake) != keys["book"]
     assert modules_changed(recorded, fake) == [tagged]
+    assert modules_changed(unprofiled, fake) == []  # no value of any profile makes it stale
     # code outside the table (here get_profile) counts for every profile
     profiles.write_text(profiles.read_text().replace("train_steps=7.5,", book_steps, 1))
     assert chapter_key(src, "book", fake) == keys["book"] and modules_changed(recorded, fake) == []
     profiles.write_text(profiles.read_text().replace("raise ValueError(", "raise KeyError(", 1))
     assert chapter_key(src, "book", fake) != keys["book"] and modules_changed(recorded, fake) == [tagged]
+    assert modules_changed(unprofiled, fake) == [no_profile]  # the module's code does
     profiles.write_text("PROFILES = {\n")  # a file that does not run now: of other code, not a crash
     assert modules_changed(recorded, fake) == [tagged]
     assert modules_changed({f"ffksm_lite/io.py{PROFILE_TAG}book": "0" * 64}, fake) == [f"ffksm_lite/io.py{PROFILE_TAG}book"]
@@ -230,6 +234,12 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     monkeypatch.delenv(CODE_SHA_ENV)
     modules = json.loads(save_metrics(tmp_path / "run", "03_self_model", {}).read_text())["code"]["modules"]
     assert PROFILES_MODULE in modules and not any(PROFILE_TAG in k for k in modules)
+    # what the shipped models' training and scoring record: the module less its table
+    from ffksm_lite.machine import provenance
+
+    modules = provenance(profile="")["code"]["modules"]
+    assert no_profile in modules and PROFILES_MODULE not in modules
+    assert modules_changed({no_profile: modules[no_profile]}, root) == []
 
 
 def test_the_executed_chapter_is_told_its_profile(tmp_path):
