@@ -3,6 +3,8 @@
 Reads a run folder's executed notebooks (papermill records each cell's duration in its metadata)
 and ``summary.json``; prints a table and writes ``benchmarks/results/book_time_<profile>.json``
 with the machine the run was made on. Nothing is re-run: it measures the run you point it at.
+``minutes`` is the book's time: the last invocation's wall-clock time when it ran every chapter
+(in lanes, less than the chapters' sum), else the sum of the chapters' times.
 
     ./dev run python benchmarks/book_time.py --run runs/book [--top 4]
 """
@@ -41,8 +43,15 @@ def main() -> None:
         executed = args.run / f"{n['notebook']}.ipynb"
         cells = cell_times(executed) if executed.exists() else []
         chapters.append({"notebook": n["notebook"], "seconds": n["seconds"], "ran_now": n.get("ran_now"), "cells": cells})
-    total = sum(c["seconds"] for c in chapters)
-    print(f"{summary['profile']} run {args.run}: {total / 60:.1f} min in all on {summary['machine'].get('cpu')}")
+    chapter_sum = sum(c["seconds"] for c in chapters)
+    all_now = all(c["ran_now"] for c in chapters) and summary.get("wall_seconds") is not None
+    total = summary["wall_seconds"] if all_now else chapter_sum
+    jobs = summary.get("jobs", 1)
+    print(
+        f"{summary['profile']} run {args.run}: {total / 60:.1f} min "
+        f"({'wall clock, ' + str(jobs) + ' lanes' if all_now else 'sum of the chapters'}; chapters' sum "
+        f"{chapter_sum / 60:.1f} min) on {summary['machine'].get('cpu')}"
+    )
     for c in sorted(chapters, key=lambda c: -c["seconds"]):
         print(f"  {c['notebook']:32s} {c['seconds'] / 60:5.1f} min")
         for cell in c["cells"][: args.top]:
@@ -55,6 +64,9 @@ def main() -> None:
             "profile": summary["profile"],
             "machine": summary["machine"],
             "minutes": total / 60,
+            "minutes_are": "wall clock" if all_now else "sum of the chapters",
+            "jobs": jobs,
+            "chapter_minutes_sum": chapter_sum / 60,
             "chapters": chapters,
         },
     )

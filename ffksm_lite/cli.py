@@ -462,6 +462,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--force", action="store_true", help="re-run notebooks whose inputs and code are unchanged (skipped otherwise)"
     )
+    p.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=None,
+        help="lanes: chapters run at once, each with cores / JOBS threads, a chapter once the chapters it reads are done "
+        "(default 2 on two cores or more, else 1; 1 runs them one after another)",
+    )
     p.add_argument("--no-html", action="store_true", help="do not build the HTML book (book/_build/html) after a successful run")
 
     p = sub.add_parser(
@@ -755,10 +762,11 @@ def _cmd_servo(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .reproduce import run_book
+    from .reproduce import default_jobs, run_book
 
     out = args.out or Path("runs") / args.profile
-    summary = run_book(args.profile, out, only=args.only, force=args.force)
+    jobs = default_jobs() if args.jobs is None else args.jobs
+    summary = run_book(args.profile, out, only=args.only, force=args.force, jobs=jobs)
     for n in summary["notebooks"]:
         missed = f"; targets missed: {', '.join(n['targets_missed'])}" if n.get("targets_missed") else ""
         print(
@@ -774,7 +782,7 @@ def _cmd_reproduce(args) -> int:
             f"fix it and run the same command again: it resumes at {failed}",
             file=sys.stderr,
         )
-    print(f"summary: {out / 'summary.json'}")
+    print(f"{summary['wall_seconds'] / 60:.1f} min in {jobs} lane{'s' if jobs > 1 else ''}; summary: {out / 'summary.json'}")
     if summary["ok"] and not args.no_html:
         from .htmlbook import build_html_book
 

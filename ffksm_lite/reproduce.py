@@ -9,14 +9,28 @@ its code cells, the profile, the package modules it imports, the shipped data, t
 reads from, ``reads`` in ``book/toc.yml``). A chapter whose prose alone changed is not re-run:
 its executed notebook takes the new Markdown cells, outputs kept.
 
+Lanes (``jobs`` > 1, the command line's default on two cores or more): independent chapters run
+at once, each in its own process with ``cores // jobs`` threads, a chapter starting once every
+chapter it reads has finished. On the book's 2-core machine two one-thread trainings do 1.19
+times the work of one two-thread training (``benchmarks/parallel_lanes.py``), and the
+single-threaded parts of a chapter (the simulator, the emulated rig) overlap the other lane's
+training. The next chapter to start is the one with the longest chain of work behind it (the
+durations of the folder's last run). A failing chapter lets the other lane's chapter finish and
+starts nothing new.
+
 Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import logging
 import os
 import re
+import signal
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +51,7 @@ __all__ = [
     "execute_notebook",
     "refresh_prose",
     "run_book",
+    "default_jobs",
 ]
 
 log = logging.getLogger(__name__)
@@ -216,19 +231,38 @@ def _read_state(out: Path, profile: str) -> dict:
     return state
 
 
+def default_jobs() -> int:
+    """The command line's lanes: two on a machine with two cores or more, else one."""
+    return 2 if _cores() >= 2 else 1
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def run_book(
-    profile: str, out: Path, only: list[str] | None = None, force: bool = False, reads: dict[str, list[str]] | None = None
+    profile: str,
+    out: Path,
+    only: list[str] | None = None,
+    force: bool = False,
+    reads: dict[str, list[str]] | None = None,
+    jobs: int = 1,
 ) -> dict:
-    """Execute the notebooks at ``profile`` into ``out``, in order; stops at the first failure.
+    """Execute the notebooks at ``profile`` into ``out``; stops at the first failure.
 
     A notebook whose content hash (:func:`ffksm_lite.fingerprint.chapter_key`, over the keys of
     the chapters it ``reads``, default :func:`chapter_reads`) matches the one recorded in
     ``out/state.json`` after its last successful run is skipped, unless ``force``; if only its
     prose changed, its executed notebook takes the new prose. ``only`` runs the notebooks whose
-    names start with one of its entries (the others keep their records). ``out/summary.json``
-    covers every notebook the run folder holds, run now or before: how long each took, whether
-    its floors held and which of its targets were met (every notebook ends by asserting its
-    claims' floors, :mod:`ffksm_lite.claims`) and the results table's rows that come from it.
+    names start with one of its entries (the others keep their records). ``jobs``: 1 runs them in
+    order in this process; more runs independent ones at once in lanes (the module's docstring).
+    ``out/summary.json`` covers every notebook the run folder holds, run now or before: how long
+    each took, whether its floors held and which of its targets were met (every notebook ends by
+    asserting its claims' floors, :mod:`ffksm_lite.claims`) and the results table's rows that come
+    from it; ``wall_seconds`` is this invocation's, ``jobs`` its lanes.
     """
     from .fingerprint import chapter_key, inputs_sha256
     from .machine import machine_info
@@ -236,6 +270,9 @@ def run_book(
     from .results import all_rows
 
     get_profile(profile)  # an unknown profile is refused before anything is written
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {jobs}")
+    t_start = time.perf_counter()
     root = repository_root()
     out = Path(out).resolve()
     state = _read_state(out, profile)
@@ -243,6 +280,7 @@ def run_book(
     state_path = out / "state.json"
     logging.getLogger("papermill").setLevel(logging.WARNING)  # its per-cell INFO lines drown the progress bar
     records = state.get("notebooks", {})
+    last_seconds = {stem: rec.get("seconds") for stem, rec in records.items()}
     for rec in records.values():
         rec["ran_now"] = False  # until this invocation runs it
     reads = chapter_reads(root) if reads is None else reads
@@ -252,7 +290,8 @@ def run_book(
     def save_state() -> None:
         atomic_write_json(state_path, {"format": STATE_FORMAT, "profile": profile, "notebooks": records})
 
-    for nb in tqdm(list_notebooks(), desc=f"book ({profile})", unit="notebook"):
+    todo = []  # (notebook, key) to run now, in chapter order
+    for nb in list_notebooks():
         missing = [r for r in reads.get(nb.stem, []) if r not in keys]
         if missing:
             raise RunFolderError(f"book/toc.yml: {nb.stem} reads {', '.join(missing)}, which is not a chapter before it")
@@ -270,24 +309,40 @@ def run_book(
             else:
                 log.info("%s unchanged since its run of %s: skipped", nb.stem, rec.get("finished_utc"))
             continue
-        records.pop(nb.stem, None)
-        save_state()
-        try:
-            r = execute_notebook(nb, executed, {"profile": profile, "run_dir": str(out)}, cwd=out)
-        except NotebookFailed as exc:
-            failure = {"notebook": nb.stem, "error": str(exc)}
-            log.error("%s failed:\n%s", nb.stem, exc)
-            break
+        todo.append((nb, key))
+
+    def finished(nb: Path, key: str, seconds: float, output: str) -> None:
         records[nb.stem] = {
             "key": key,
-            "source_sha256": source_sha,
-            "seconds": round(r.seconds, 1),
-            "output": r.output,
+            "source_sha256": sha256_file(nb),
+            "seconds": round(seconds, 1),
+            "output": output,
             "ran_now": True,
             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         }
         save_state()
-        log.info("%s done in %.1f s", nb.stem, r.seconds)
+        log.info("%s done in %.1f s", nb.stem, seconds)
+
+    params = {"profile": profile, "run_dir": str(out)}
+    with tqdm(total=len(todo), desc=f"book ({profile})", unit="notebook") as bar:
+        if jobs == 1:
+            for nb, key in todo:
+                records.pop(nb.stem, None)
+                save_state()
+                try:
+                    r = execute_notebook(nb, out / f"{nb.stem}.ipynb", params, cwd=out)
+                except NotebookFailed as exc:
+                    failure = {"notebook": nb.stem, "error": str(exc)}
+                    log.error("%s failed:\n%s", nb.stem, exc)
+                    break
+                finished(nb, key, r.seconds, r.output)
+                bar.update()
+        else:
+            for nb, _ in todo:
+                records.pop(nb.stem, None)
+            save_state()
+            failure = _run_lanes(todo, reads, last_seconds, out, params, jobs, finished, bar)
+    table = all_rows(out)
     table = all_rows(out)
     notebooks = [
         {
@@ -304,8 +359,88 @@ def run_book(
         "ok": failure is None,
         "machine": machine_info(),
         "seconds_total": round(sum(n["seconds"] for n in notebooks), 1),
+        "wall_seconds": round(time.perf_counter() - t_start, 1),
+        "jobs": jobs,
         "notebooks": notebooks,
         "failure": failure,
     }
     atomic_write_json(out / "summary.json", summary)
     return summary
+
+
+def _run_lanes(todo, reads, last_seconds, out: Path, params: dict, jobs: int, finished, bar) -> dict | None:
+    """Run ``todo`` [(notebook, key)] in ``jobs`` lanes of child processes; the failure, or None."""
+    threads = max(1, _cores() // jobs)
+    pending = {nb.stem: (nb, key) for nb, key in todo}
+    # a chapter waits for the chapters it reads that run now (the others' outputs are there already)
+    waits = {stem: {r for r in reads.get(stem, []) if r in pending} for stem in pending}
+    readers = {stem: [s for s in pending if stem in waits[s]] for stem in pending}
+    chain: dict[str, float] = {}
+
+    def chain_s(stem: str) -> float:  # its own last duration and the longest chain of its readers
+        if stem not in chain:
+            own = last_seconds.get(stem) or 1.0
+            chain[stem] = own + max((chain_s(r) for r in readers[stem]), default=0.0)
+        return chain[stem]
+
+    running: dict[str, tuple[subprocess.Popen, Path, Path, str]] = {}  # stem -> process, result file, notebook, key
+    failure = None
+    try:
+        while pending or running:
+            ready = [s for s in pending if not waits[s]]
+            while failure is None and ready and len(running) < jobs:
+                stem = max(ready, key=lambda s: (chain_s(s), -list(pending).index(s)))
+                ready.remove(stem)
+                nb, key = pending.pop(stem)
+                result = out / f".{stem}.result.json"
+                result.unlink(missing_ok=True)
+                env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+                cmd = [sys.executable, "-m", "ffksm_lite.reproduce", str(nb), str(out / f"{stem}.ipynb"), json.dumps(params)]
+                proc = subprocess.Popen([*cmd, str(result)], cwd=out, env=env, start_new_session=True)
+                running[stem] = (proc, result, nb, key)
+                log.info("%s started (%d threads, %d running)", stem, threads, len(running))
+            if failure is not None and not running:
+                break
+            if not running:
+                raise RunFolderError(f"chapters waiting on each other: {', '.join(sorted(pending))} (book/toc.yml reads)")
+            time.sleep(0.5)
+            for stem, (proc, result, nb, key) in list(running.items()):
+                if proc.poll() is None:
+                    continue
+                del running[stem]
+                got = read_json(result) if result.exists() else {"error": f"its process exited with {proc.returncode}"}
+                result.unlink(missing_ok=True)
+                if "error" in got:
+                    failure = failure or {"notebook": stem, "error": got["error"]}
+                    log.error("%s failed:\n%s", stem, got["error"])
+                    continue
+                finished(nb, key, got["seconds"], got["output"])
+                bar.update()
+                for r in readers[stem]:
+                    waits[r].discard(stem)
+            if failure is not None:
+                pending.clear()  # nothing new starts; the chapters running finish and are kept
+    finally:
+        for proc, *_ in running.values():  # interrupted: stop the lanes, kernels included (each resumes from its start)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGTERM)
+        for proc, *_ in running.values():
+            proc.wait()
+    return failure
+
+
+def _execute_child(argv: list[str]) -> int:
+    """A lane's chapter: ``SOURCE OUTPUT PARAMETERS_JSON RESULT_JSON``; the result holds the
+    chapter's seconds and output, or its failure."""
+    source, output, params, result = Path(argv[0]), Path(argv[1]), json.loads(argv[2]), Path(argv[3])
+    try:
+        r = execute_notebook(source, output, params, cwd=Path.cwd())
+    except NotebookFailed as exc:
+        atomic_write_json(result, {"error": str(exc)})
+        return 1
+    atomic_write_json(result, {"seconds": r.seconds, "output": r.output})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_execute_child(sys.argv[1:]))

@@ -247,3 +247,25 @@ def test_the_executed_chapter_is_told_its_profile(tmp_path):
     src.write_text(HEAD + 'import os\nPath(run_dir, "env.txt").write_text(os.environ.get("FFKSM_PROFILE", "unset"))\n')
     reproduce.execute_notebook(src, tmp_path / "out.ipynb", {"profile": "ci", "run_dir": str(tmp_path)}, cwd=tmp_path)
     assert (tmp_path / "env.txt").read_text() == "ci"
+
+
+def test_lanes_run_independent_chapters_at_once_after_what_they_read(book):
+    """Two lanes: 02 starts only once 01 (which it reads) is done; 03 reads nothing and runs beside
+    them; each kernel gets cores // 2 threads; a rerun skips all three."""
+    src, out = book
+    (src / "03_third.py").write_text(HEAD + 'import os\nPath(run_dir, "threads.txt").write_text(os.environ["OMP_NUM_THREADS"])\n')
+    s = reproduce.run_book("ci", out, reads=READS, jobs=2)
+    assert s["ok"] and s["jobs"] == 2 and _ran(s) == {"01_first": True, "02_second": True, "03_third": True}
+    assert (out / "threads.txt").read_text() == str(max(1, reproduce._cores() // 2))
+    assert s["wall_seconds"] > 0 and not list(out.glob(".*.result.json"))
+    assert _ran(reproduce.run_book("ci", out, reads=READS, jobs=2)) == {"01_first": False, "02_second": False, "03_third": False}
+
+
+def test_a_failing_chapter_in_a_lane_starts_nothing_new_and_keeps_what_finished(book):
+    src, out = book
+    (src / "01_first.py").write_text(HEAD + 'raise RuntimeError("the claim does not hold")\n')
+    (src / "03_third.py").write_text(HEAD + "x = 1\n")
+    s = reproduce.run_book("ci", out, reads=READS, jobs=2)
+    assert not s["ok"] and s["failure"]["notebook"] == "01_first" and "the claim does not hold" in s["failure"]["error"]
+    assert "02_second" not in _ran(s)  # it reads the failed chapter: never started
+    assert _ran(s)["03_third"] is True  # started beside 01 in the other lane, finished and kept
