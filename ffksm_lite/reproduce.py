@@ -15,7 +15,7 @@ chapter it reads has finished. On the book's 2-core machine two one-thread train
 times the work of one two-thread training (``benchmarks/parallel_lanes.py``), and the
 single-threaded parts of a chapter (the simulator, the emulated rig) overlap the other lane's
 training. The next chapter to start is the one with the longest chain of work behind it (the
-durations of the folder's last run). A failing chapter lets the other lane's chapter finish and
+durations of the folder's last run, else those of ``benchmarks/results/book_time_<profile>.json``). A failing chapter lets the other lane's chapter finish and
 starts nothing new.
 
 Infrastructure of the book, not the paper: no chapter explains it; the README does.
@@ -280,7 +280,7 @@ def run_book(
     state_path = out / "state.json"
     logging.getLogger("papermill").setLevel(logging.WARNING)  # its per-cell INFO lines drown the progress bar
     records = state.get("notebooks", {})
-    last_seconds = {stem: rec.get("seconds") for stem, rec in records.items()}
+    last_seconds = {**_measured_seconds(root, profile), **{stem: rec.get("seconds") for stem, rec in records.items()}}
     for rec in records.values():
         rec["ran_now"] = False  # until this invocation runs it
     reads = chapter_reads(root) if reads is None else reads
@@ -366,6 +366,16 @@ def run_book(
     }
     atomic_write_json(out / "summary.json", summary)
     return summary
+
+
+def _measured_seconds(root: Path, profile: str) -> dict[str, float]:
+    """Each chapter's seconds in the book-time measurement of ``profile`` the repository holds
+    (``benchmarks/results/book_time_<profile>.json``): the lanes' durations for a fresh folder."""
+    path = root / "benchmarks" / "results" / f"book_time_{profile}.json"
+    try:
+        return {c["notebook"]: float(c["seconds"]) for c in read_json(path)["chapters"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
 
 
 def _run_lanes(todo, reads, last_seconds, out: Path, params: dict, jobs: int, finished, bar) -> dict | None:
