@@ -43,10 +43,15 @@ def times_table(run: Path) -> str:
     s = json.loads(path.read_text())
     m = s.get("machine", {})
     cells = " | ".join(f"{n['notebook'][:2]}: {n['seconds'] / 60:.1f}" for n in s["notebooks"])
-    return (
-        f"Minutes per chapter of the last `{s['profile']}` run ({m.get('cpu', '?')}, {m.get('cores', '?')} cores, no GPU), "
-        f"{s['seconds_total'] / 60:.0f} min in all: {cells}."
-    )
+    where = f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores, no GPU"
+    jobs = s.get("jobs", 1)
+    if jobs > 1 and all(n.get("ran_now") for n in s["notebooks"]):  # one invocation ran them all, in lanes
+        return (
+            f"Minutes per chapter of the last `{s['profile']}` run ({where}), {s['wall_seconds'] / 60:.0f} min in all "
+            f"on the wall clock in {jobs} lanes of {max(1, m.get('cores', jobs) // jobs)} thread(s) each "
+            f"(the chapters' own times add up to {s['seconds_total'] / 60:.0f} min): {cells}."
+        )
+    return f"Minutes per chapter of the last `{s['profile']}` run ({where}), {s['seconds_total'] / 60:.0f} min in all: {cells}."
 
 
 def shipped_table() -> str:
