@@ -11,12 +11,13 @@ its executed notebook takes the new Markdown cells, outputs kept.
 
 Lanes (``jobs`` > 1, the command line's default on two cores or more): independent chapters run
 at once, each in its own process with ``cores // jobs`` threads, a chapter starting once every
-chapter it reads has finished. On the book's 2-core machine two one-thread trainings do 1.19
-times the work of one two-thread training (``benchmarks/parallel_lanes.py``), and the
-single-threaded parts of a chapter (the simulator, the emulated rig) overlap the other lane's
-training. The next chapter to start is the one with the longest chain of work behind it (the
-durations of the folder's last run, else those of ``benchmarks/results/book_time_<profile>.json``). A failing chapter lets the other lane's chapter finish and
-starts nothing new.
+chapter it reads has finished, so that a chapter's single-threaded parts (the simulator, the
+emulated rig) overlap the other lane's training. On the book's 2-core machine a training chapter
+in a lane takes about twice its time alone on both cores (the README's book time), so the lanes
+buy little there; ``benchmarks/parallel_lanes.py`` measures the pair against one training. The
+next chapter to start is the one with the longest chain of work behind it (the durations of the
+folder's last run, else those of ``benchmarks/results/book_time_<profile>.json``). A failing
+chapter lets the other lane's chapter finish and starts nothing new.
 
 Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
@@ -290,7 +291,7 @@ def run_book(
     def save_state() -> None:
         atomic_write_json(state_path, {"format": STATE_FORMAT, "profile": profile, "notebooks": records})
 
-    todo = []  # (notebook, key) to run now, in chapter order
+    todo, source_shas = [], {}  # (notebook, key) to run now, in chapter order; their sources' hashes
     for nb in list_notebooks():
         missing = [r for r in reads.get(nb.stem, []) if r not in keys]
         if missing:
@@ -310,11 +311,12 @@ def run_book(
                 log.info("%s unchanged since its run of %s: skipped", nb.stem, rec.get("finished_utc"))
             continue
         todo.append((nb, key))
+        source_shas[nb.stem] = source_sha  # the source as it was when the run started
 
     def finished(nb: Path, key: str, seconds: float, output: str) -> None:
         records[nb.stem] = {
             "key": key,
-            "source_sha256": sha256_file(nb),
+            "source_sha256": source_shas[nb.stem],
             "seconds": round(seconds, 1),
             "output": output,
             "ran_now": True,
@@ -342,7 +344,6 @@ def run_book(
                 records.pop(nb.stem, None)
             save_state()
             failure = _run_lanes(todo, reads, last_seconds, out, params, jobs, finished, bar)
-    table = all_rows(out)
     table = all_rows(out)
     notebooks = [
         {
