@@ -313,6 +313,10 @@ def run_book(
         todo.append((nb, key))
         source_shas[nb.stem] = source_sha  # the source as it was when the run started
 
+    def starting(nb: Path) -> None:  # its old record goes only when it starts: a failure before keeps it
+        records.pop(nb.stem, None)
+        save_state()
+
     def finished(nb: Path, key: str, seconds: float, output: str) -> None:
         records[nb.stem] = {
             "key": key,
@@ -329,8 +333,7 @@ def run_book(
     with tqdm(total=len(todo), desc=f"book ({profile})", unit="notebook") as bar:
         if jobs == 1:
             for nb, key in todo:
-                records.pop(nb.stem, None)
-                save_state()
+                starting(nb)
                 try:
                     r = execute_notebook(nb, out / f"{nb.stem}.ipynb", params, cwd=out)
                 except NotebookFailed as exc:
@@ -340,10 +343,7 @@ def run_book(
                 finished(nb, key, r.seconds, r.output)
                 bar.update()
         else:
-            for nb, _ in todo:
-                records.pop(nb.stem, None)
-            save_state()
-            failure = _run_lanes(todo, reads, last_seconds, out, params, jobs, finished, bar)
+            failure = _run_lanes(todo, reads, last_seconds, out, params, jobs, starting, finished, bar)
     table = all_rows(out)
     notebooks = [
         {
@@ -379,10 +379,11 @@ def _measured_seconds(root: Path, profile: str) -> dict[str, float]:
         return {}
 
 
-def _run_lanes(todo, reads, last_seconds, out: Path, params: dict, jobs: int, finished, bar) -> dict | None:
+def _run_lanes(todo, reads, last_seconds, out: Path, params: dict, jobs: int, starting, finished, bar) -> dict | None:
     """Run ``todo`` [(notebook, key)] in ``jobs`` lanes of child processes; the failure, or None."""
     threads = max(1, _cores() // jobs)
     pending = {nb.stem: (nb, key) for nb, key in todo}
+    order = {stem: i for i, stem in enumerate(pending)}  # chapter order breaks ties
     # a chapter waits for the chapters it reads that run now (the others' outputs are there already)
     waits = {stem: {r for r in reads.get(stem, []) if r in pending} for stem in pending}
     readers = {stem: [s for s in pending if stem in waits[s]] for stem in pending}
@@ -400,9 +401,10 @@ def _run_lanes(todo, reads, last_seconds, out: Path, params: dict, jobs: int, fi
         while pending or running:
             ready = [s for s in pending if not waits[s]]
             while failure is None and ready and len(running) < jobs:
-                stem = max(ready, key=lambda s: (chain_s(s), -list(pending).index(s)))
+                stem = max(ready, key=lambda s: (chain_s(s), -order[s]))
                 ready.remove(stem)
                 nb, key = pending.pop(stem)
+                starting(nb)
                 result = out / f".{stem}.result.json"
                 result.unlink(missing_ok=True)
                 env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}

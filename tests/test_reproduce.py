@@ -263,9 +263,10 @@ def test_lanes_run_independent_chapters_at_once_after_what_they_read(book):
 
 def test_a_failing_chapter_in_a_lane_starts_nothing_new_and_keeps_what_finished(book):
     src, out = book
-    (src / "01_first.py").write_text(HEAD + 'raise RuntimeError("the claim does not hold")\n')
     (src / "03_third.py").write_text(HEAD + "x = 1\n")
-    s = reproduce.run_book("ci", out, reads=READS, jobs=2)
+    assert reproduce.run_book("ci", out, reads=READS, jobs=2)["ok"]
+    (src / "01_first.py").write_text(HEAD + 'raise RuntimeError("the claim does not hold")\n')
+    s = reproduce.run_book("ci", out, reads=READS, force=True, jobs=2)
     assert not s["ok"] and s["failure"]["notebook"] == "01_first" and "the claim does not hold" in s["failure"]["error"]
-    assert "02_second" not in _ran(s)  # it reads the failed chapter: never started
+    assert _ran(s)["02_second"] is False  # it reads the failed chapter: never started, its last record kept
     assert _ran(s)["03_third"] is True  # started beside 01 in the other lane, finished and kept

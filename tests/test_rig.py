@@ -191,7 +191,7 @@ def test_a_fast_emulated_rig_keeps_the_rigs_seconds(calibration):
         emulator = arm.bus.port.emulator
         res = move_with_feedback(arm, np.array([-90.0, 0, 0, 0]), 0.5, timeout_s)
         assert arm.last_move_s == pytest.approx(0.5)
-        assert emulator.now_s() - arm.now_s() < 0.1  # one clock
+        assert abs(emulator.now_s() - arm.now_s()) < 0.1  # one clock (the wall clock's reading is hours)
     assert res.reached and 0.45 <= res.elapsed_s < timeout_s
 
 
