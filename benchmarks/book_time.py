@@ -15,6 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
+from ffksm_lite.hardware import describe_speed
 from ffksm_lite.io import atomic_write_json
 from ffksm_lite.machine import repository_root
 
@@ -51,6 +52,7 @@ def main() -> None:
         f"{summary['profile']} run {args.run}: {total / 60:.1f} min "
         f"({'wall clock, ' + str(jobs) + ' lanes' if all_now else 'sum of the chapters'}; chapters' sum "
         f"{chapter_sum / 60:.1f} min) on {summary['machine'].get('cpu')}"
+        + (f" ({describe_speed(summary.get('speed'))})" if summary.get("speed") else " (a run from before the speed probe)")
     )
     for c in sorted(chapters, key=lambda c: -c["seconds"]):
         print(f"  {c['notebook']:32s} {c['seconds'] / 60:5.1f} min")
@@ -63,6 +65,7 @@ def main() -> None:
             "run": str(args.run),
             "profile": summary["profile"],
             "machine": summary["machine"],
+            "speed": summary.get("speed"),
             "minutes": total / 60,
             "minutes_are": "wall clock" if all_now else "sum of the chapters",
             "jobs": jobs,

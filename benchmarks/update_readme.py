@@ -17,6 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
+from ffksm_lite.hardware import describe_speed
 from ffksm_lite.io import atomic_write_text
 from ffksm_lite.machine import repository_root
 from ffksm_lite.results import HEADER, shipped_rows, table
@@ -43,7 +44,8 @@ def times_table(run: Path) -> str:
     s = json.loads(path.read_text())
     m = s.get("machine", {})
     cells = " | ".join(f"{n['notebook'][:2]}: {n['seconds'] / 60:.1f}" for n in s["notebooks"])
-    where = f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores, no GPU"
+    speed = describe_speed(s.get("speed"))
+    where = f"{m.get('cpu', '?')}{f' ({speed})' if speed else ''}, {m.get('cores', '?')} cores, no GPU"
     jobs = s.get("jobs", 1)
     if jobs > 1 and all(n.get("ran_now") for n in s["notebooks"]):  # one invocation ran them all, in lanes
         return (

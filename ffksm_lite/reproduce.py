@@ -263,9 +263,12 @@ def run_book(
     ``out/summary.json`` covers every notebook the run folder holds, run now or before: how long
     each took, whether its floors held and which of its targets were met (every notebook ends by
     asserting its claims' floors, :mod:`ffksm_lite.claims`) and the results table's rows that come
-    from it; ``wall_seconds`` is this invocation's, ``jobs`` its lanes.
+    from it; ``wall_seconds`` is this invocation's, ``jobs`` its lanes, ``speed`` the machine's
+    (:func:`ffksm_lite.hardware.speed_probe`, measured before any chapter starts), without which
+    a book time cannot be compared with another machine's.
     """
     from .fingerprint import chapter_key, inputs_sha256
+    from .hardware import speed_probe
     from .machine import machine_info
     from .profiles import get_profile
     from .results import all_rows
@@ -273,6 +276,7 @@ def run_book(
     get_profile(profile)  # an unknown profile is refused before anything is written
     if jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {jobs}")
+    speed = speed_probe()
     t_start = time.perf_counter()
     root = repository_root()
     out = Path(out).resolve()
@@ -359,6 +363,7 @@ def run_book(
         "run_dir": str(out),
         "ok": failure is None,
         "machine": machine_info(),
+        "speed": speed,
         "seconds_total": round(sum(n["seconds"] for n in notebooks), 1),
         "wall_seconds": round(time.perf_counter() - t_start, 1),
         "jobs": jobs,

@@ -23,6 +23,18 @@ from pathlib import Path
 """
 
 
+PROBED = {"cpu": {"name": "a test's CPU"}, "gemm_gflops_by_threads": {"1": 1.0}}
+
+
+@pytest.fixture(autouse=True)
+def quick_speed_probe(monkeypatch):
+    """The machine's speed probe takes about a second; these tests check only that its record lands
+    in the summary (tests/test_hardware.py measures it)."""
+    from ffksm_lite import hardware
+
+    monkeypatch.setattr(hardware, "speed_probe", lambda: PROBED)
+
+
 @pytest.fixture()
 def book(tmp_path, monkeypatch):
     src = tmp_path / "notebooks"
@@ -58,6 +70,7 @@ def test_unchanged_notebooks_are_skipped_and_changes_rerun_what_reads_them(book)
     assert _ran(reproduce.run_book("ci", out, only=["02"], reads=READS)) == {"01_first": False, "02_second": False}
     summary = json.loads((out / "summary.json").read_text())
     assert [n["notebook"] for n in summary["notebooks"]] == ["01_first", "02_second"] and summary["seconds_total"] > 0
+    assert summary["speed"] == PROBED  # the machine's speed, measured by run_book before any chapter
     with pytest.raises(ValueError, match="profile 'ci'"):
         reproduce.run_book("book", out)
     assert _ran(reproduce.run_book("ci", out, reads={})) == {"01_first": False, "02_second": True}  # its inputs changed

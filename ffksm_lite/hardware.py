@@ -1,0 +1,134 @@
+"""How fast this machine is, measured: which CPU it is, and how fast it multiplies the training
+step's matrices.
+
+A CPU's name alone hides its generation. Two sessions of this book ran its test suite on
+machines that both call themselves "AMD EPYC", the same code on both: 12.3 minutes on one, 32.5
+on the other (chapter 4 at ci scale: 229 s against 670 s). A book time (``reproduce``'s
+``summary.json``) or a benchmark can only be compared with another if it says which machine it
+ran on. So this module records the CPU's vendor, family, model and stepping, its clock and its
+vector units, and one measurement:
+
+* ``gemm_gflops``: the float32 throughput of the training step's largest matrix product (one
+  batch of 32 images x 64 rays x 24 samples through a 128-wide layer: (49,152 x 128) @
+  (128 x 128)), at the given number of threads. A training step's matrix products take about
+  four fifths of its time (``benchmarks/train_step.py``), so the book's training chapters scale
+  with this figure. It drifts on a shared machine (15 and 29 GFLOP/s on one thread within half
+  an hour here): one reading says how fast the machine was then, not for a whole run.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+__all__ = ["cpu_identity", "gemm_gflops", "speed_probe", "describe_speed", "TRAIN_STEP_GEMM"]
+
+#: (rows, inner, columns) of the book's training step's largest matrix product
+TRAIN_STEP_GEMM = (32 * 64 * 24, 128, 128)
+
+#: vector and matrix units that change how fast torch runs on a CPU, as /proc/cpuinfo names them
+_UNITS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile", "asimd", "sve")
+
+
+def cpu_identity(cpuinfo: str | None = None) -> dict:
+    """The first CPU's identity from ``/proc/cpuinfo`` (or the text given): name, vendor, family,
+    model and stepping (numbers, as the kernel prints them), clock in MHz, and which of the units
+    torch uses it has. Keys it cannot read are ``None`` (another OS, a container without /proc)."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            cpuinfo = ""
+    first: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        if not line.strip():
+            if first:
+                break  # the first processor's block is enough: the cores of a VM are alike
+            continue
+        key, _, value = line.partition(":")
+        first.setdefault(key.strip(), value.strip())
+
+    def number(key: str) -> int | None:
+        try:
+            return int(first[key], 0)
+        except (KeyError, ValueError):
+            return None
+
+    try:
+        mhz = round(float(first["cpu MHz"]))
+    except (KeyError, ValueError):
+        mhz = None
+    flags = set((first.get("flags") or first.get("Features") or "").split())
+    return {
+        "name": first.get("model name"),
+        "vendor": first.get("vendor_id"),
+        "family": number("cpu family"),
+        "model": number("model"),
+        "stepping": number("stepping"),
+        "mhz": mhz,
+        "units": [u for u in _UNITS if u in flags],
+    }
+
+
+def gemm_gflops(threads: int, shape: tuple[int, int, int] = TRAIN_STEP_GEMM, min_seconds: float = 0.25) -> float:
+    """Float32 GFLOP/s of ``(rows x inner) @ (inner x columns)`` with ``threads`` torch threads:
+    the best of a few timed repetitions after a warm-up, at least ``min_seconds`` in all. The
+    thread count torch had before is restored."""
+    import torch
+
+    if threads < 1:
+        raise ValueError(f"threads must be at least 1, got {threads}")
+    rows, inner, cols = shape
+    before = torch.get_num_threads()
+    g = torch.Generator().manual_seed(0)
+    a, b = torch.randn(rows, inner, generator=g), torch.randn(inner, cols, generator=g)
+    out = torch.empty(rows, cols)
+    try:
+        torch.set_num_threads(threads)
+        torch.mm(a, b, out=out)
+        best, spent = float("inf"), 0.0
+        while spent < min_seconds or best == float("inf"):
+            t0 = time.perf_counter()
+            torch.mm(a, b, out=out)
+            dt = time.perf_counter() - t0
+            best, spent = min(best, dt), spent + dt
+    finally:
+        torch.set_num_threads(before)
+    return 2.0 * rows * inner * cols / best / 1e9
+
+
+def speed_probe(threads: int | None = None, min_seconds: float = 0.25) -> dict:
+    """The CPU's identity and the training step's matrix product's GFLOP/s at one thread and at
+    ``threads`` (default: torch's, every core), rounded to one decimal: about a second."""
+    import torch
+
+    threads = threads or torch.get_num_threads()
+    gflops = {"1": round(gemm_gflops(1, min_seconds=min_seconds), 1)}
+    if threads > 1:
+        gflops[str(threads)] = round(gemm_gflops(threads, min_seconds=min_seconds), 1)
+    return {"cpu": cpu_identity(), "gemm": "x".join(map(str, TRAIN_STEP_GEMM)), "gemm_gflops_by_threads": gflops}
+
+
+def describe_speed(speed: dict | None) -> str:
+    """One line for a reader: ``speed_probe``'s record as the CPU's identity and its GFLOP/s,
+    e.g. "family 23 model 1, 2.0 GHz, avx2 fma; the step's matrix product 28.6 GFLOP/s on 1
+    thread, 51.3 on 2". An empty string for a record from before the probe existed."""
+    if not speed:
+        return ""
+    cpu = speed.get("cpu") or {}
+    parts = []
+    if cpu.get("family") is not None:
+        parts.append(f"family {cpu['family']} model {cpu.get('model')}")
+    if cpu.get("mhz"):
+        parts.append(f"{cpu['mhz'] / 1000:.1f} GHz")
+    if cpu.get("units"):
+        parts.append(" ".join(cpu["units"]))
+    by_threads = sorted((int(k), v) for k, v in (speed.get("gemm_gflops_by_threads") or {}).items())
+    if by_threads:
+        first, *rest = by_threads
+        text = f"the step's matrix product {first[1]:.1f} GFLOP/s on {first[0]} thread{'s' if first[0] > 1 else ''}"
+        text += "".join(f", {g:.1f} on {t}" for t, g in rest)
+        parts[-1:] = [f"{parts[-1]}; {text}"] if parts else [text]
+    return ", ".join(parts)

@@ -1,0 +1,66 @@
+"""`hardware`: the CPU's identity read from /proc/cpuinfo's text, and the matrix-product probe."""
+
+import pytest
+import torch
+
+from ffksm_lite.hardware import cpu_identity, describe_speed, gemm_gflops, speed_probe
+
+ZEN = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 23
+model\t\t: 1
+model name\t: AMD EPYC
+stepping\t: 2
+cpu MHz\t\t: 1996.249
+flags\t\t: fpu sse sse2 avx fma avx2 bmi2
+
+processor\t: 1
+vendor_id\t: GenuineIntel
+cpu family\t: 6
+model\t\t: 143
+model name\t: another core's block, never read
+"""
+
+ARM = """processor\t: 0
+BogoMIPS\t: 243.75
+Features\t: fp asimd evtstrm sve
+CPU implementer\t: 0x41
+"""
+
+
+def test_the_first_processors_block_is_read_with_its_numbers_and_units():
+    assert cpu_identity(ZEN) == {
+        "name": "AMD EPYC",
+        "vendor": "AuthenticAMD",
+        "family": 23,
+        "model": 1,
+        "stepping": 2,
+        "mhz": 1996,
+        "units": ["avx2", "fma"],
+    }
+
+
+def test_what_a_cpuinfo_lacks_is_none_and_arm_features_are_units():
+    arm = cpu_identity(ARM)
+    assert arm["units"] == ["asimd", "sve"] and arm["family"] is None and arm["mhz"] is None and arm["name"] is None
+    assert cpu_identity("") == {k: ([] if k == "units" else None) for k in cpu_identity(ZEN)}
+
+
+def test_the_probe_measures_and_gives_back_the_thread_count():
+    before = torch.get_num_threads()
+    gflops = gemm_gflops(1, shape=(512, 64, 64), min_seconds=0.01)
+    assert gflops > 0 and torch.get_num_threads() == before
+    with pytest.raises(ValueError, match="at least 1"):
+        gemm_gflops(0)
+    probe = speed_probe(threads=2, min_seconds=0.01)
+    assert set(probe["gemm_gflops_by_threads"]) == {"1", "2"} and probe["cpu"] == cpu_identity()
+
+
+def test_a_reader_gets_one_line_and_an_old_record_none():
+    speed = {"cpu": cpu_identity(ZEN), "gemm_gflops_by_threads": {"2": 51.34, "1": 28.6}}
+    assert describe_speed(speed) == (
+        "family 23 model 1, 2.0 GHz, avx2 fma; the step's matrix product 28.6 GFLOP/s on 1 thread, 51.3 on 2"
+    )
+    assert describe_speed(None) == "" and describe_speed({"gemm_gflops_by_threads": {"1": 3.0}}) == (
+        "the step's matrix product 3.0 GFLOP/s on 1 thread"
+    )
