@@ -18,6 +18,7 @@ from pathlib import Path
 from ffksm_lite.hardware import describe_speed
 from ffksm_lite.io import atomic_write_json
 from ffksm_lite.machine import repository_root
+from ffksm_lite.reproduce import book_minutes
 
 
 def cell_times(executed: Path) -> list[dict]:
@@ -45,11 +46,11 @@ def main() -> None:
         cells = cell_times(executed) if executed.exists() else []
         chapters.append({"notebook": n["notebook"], "seconds": n["seconds"], "ran_now": n.get("ran_now"), "cells": cells})
     chapter_sum = sum(c["seconds"] for c in chapters)
-    all_now = all(c["ran_now"] for c in chapters) and summary.get("wall_seconds") is not None
-    total = summary["wall_seconds"] if all_now else chapter_sum
+    minutes, minutes_are = book_minutes(summary)
+    all_now = minutes_are == "wall clock"
     jobs = summary.get("jobs", 1)
     print(
-        f"{summary['profile']} run {args.run}: {total / 60:.1f} min "
+        f"{summary['profile']} run {args.run}: {minutes:.1f} min "
         f"({'wall clock, ' + str(jobs) + ' lanes' if all_now else 'sum of the chapters'}; chapters' sum "
         f"{chapter_sum / 60:.1f} min) on {summary['machine'].get('cpu')}"
         + (f" ({describe_speed(summary.get('speed'))})" if summary.get("speed") else " (a run from before the speed probe)")
@@ -66,8 +67,8 @@ def main() -> None:
             "profile": summary["profile"],
             "machine": summary["machine"],
             "speed": summary.get("speed"),
-            "minutes": total / 60,
-            "minutes_are": "wall clock" if all_now else "sum of the chapters",
+            "minutes": minutes,
+            "minutes_are": minutes_are,
             "jobs": jobs,
             "chapter_minutes_sum": chapter_sum / 60,
             "chapters": chapters,

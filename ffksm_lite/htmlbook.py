@@ -22,6 +22,7 @@ Infrastructure of the book, not the paper: no chapter explains it; the README do
 from __future__ import annotations
 
 import html
+import json
 import logging
 import re
 import shutil
@@ -274,6 +275,26 @@ def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, 
     return body, res.get("outputs", {}), uncaptioned
 
 
+def _run_line(run_dir: Path) -> str:
+    """A sentence on how long the run took and on what machine (its summary.json), or ""."""
+    from .hardware import describe_speed
+    from .reproduce import book_minutes
+
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
+        minutes, what = book_minutes(summary)
+        machine = summary.get("machine", {})
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return ""
+    speed = describe_speed(summary.get("speed"))
+    where = f"{machine.get('cpu', 'an unrecorded CPU')}{f' ({speed})' if speed else ''}, {machine.get('cores', '?')} cores"
+    lanes = f" in {summary['jobs']} lanes" if what == "wall clock" and summary.get("jobs", 1) > 1 else ""
+    return html.escape(
+        f" Its {summary.get('profile', '?')} profile took {minutes:.1f} min ({what}{lanes}) on {where}: "
+        "timings in the chapters are that machine's."
+    )
+
+
 def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root: Path | None = None) -> BookBuild:
     """Build the HTML book from ``run_dir``'s executed notebooks into ``out_dir`` (default book/_build/html)."""
     import nbformat
@@ -313,7 +334,7 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
     intro_html += (
         "<h2>Chapters</h2><ol>" + "".join(f'<li><a href="{h}">{html.escape(t)}</a></li>' for h, t in pages[1:-1]) + "</ol>"
     )
-    intro_html += f"<p>Built from the run folder <code>{html.escape(str(run_dir))}</code>.</p>"
+    intro_html += f"<p>Built from the run folder <code>{html.escape(str(run_dir))}</code>.{_run_line(run_dir)}</p>"
     atomic_write_text(tmp / "index.html", _standalone(toc.get("title", "ffksm-book"), intro_html, pages, "index.html"))
     for c in chapters:
         stem, href = c["file"], f"{c['file']}.html"

@@ -53,6 +53,7 @@ __all__ = [
     "refresh_prose",
     "run_book",
     "default_jobs",
+    "book_minutes",
 ]
 
 log = logging.getLogger(__name__)
@@ -372,6 +373,18 @@ def run_book(
     }
     atomic_write_json(out / "summary.json", summary)
     return summary
+
+
+def book_minutes(summary: dict) -> tuple[float, str]:
+    """A run folder's book time from its ``summary.json``: (minutes, what they are). The last
+    invocation's wall clock when it ran every chapter (in lanes that is less than the chapters'
+    sum), else the chapters' own times added up (chapters run by earlier invocations, or resumed)."""
+    notebooks = summary.get("notebooks", [])
+    chapter_sum = sum(n["seconds"] for n in notebooks)
+    every_now = bool(notebooks) and all(n.get("ran_now") for n in notebooks) and summary.get("wall_seconds") is not None
+    if every_now:
+        return summary["wall_seconds"] / 60, "wall clock"
+    return chapter_sum / 60, "sum of the chapters"
 
 
 def _measured_seconds(root: Path, profile: str) -> dict[str, float]:

@@ -93,11 +93,36 @@ class Row:
         }
 
 
-def _stale(code: dict | None, root: Path) -> bool:
+#: the module that makes and scores the shipped models (``ship``, ``score_shipped``)
+SHIPPED_CODE = "ffksm_lite.experiments"
+
+
+def _stale(code: dict | None, root: Path, judged: set[str] | None = None) -> bool:
     """Measured with other code: a package module the measurement imported differs now, or was
-    edited while it ran, or no code was recorded."""
+    edited while it ran, or no code was recorded. ``judged``: only these modules (paths) of the
+    record count; the others were imported by the process but cannot change the figure."""
     code = code or {}
-    return bool(code.get("edited_during_run")) or bool(modules_changed(code.get("modules"), root))
+    modules, edited = code.get("modules"), code.get("edited_during_run") or []
+    if judged is not None:
+        modules = {p: sha for p, sha in (modules or {}).items() if p.partition("#")[0] in judged}
+        edited = [p for p in edited if p.partition("#")[0] in judged]
+    return bool(edited) or bool(modules_changed(modules, root))
+
+
+def shipped_code(root: Path) -> set[str]:
+    """The package modules whose code makes the shipped models' figures: :data:`SHIPPED_CODE` and
+    what it imports, transitively (:func:`~ffksm_lite.fingerprint.imported_modules`, its imports
+    inside functions included), as a chapter's figures are judged by the modules its code imports.
+
+    The shipped models were trained and scored through the command line (``ship NAME
+    [--rescore]``), whose process also imported the command line itself, the HTML book's builder
+    and the rig's command line: their records list those modules too, but the command line only
+    passes folders to ``ship`` (the recipes live in ``ffksm_lite.shipped``), so an edit of them
+    leaves the shipped figures current.
+    """
+    from .fingerprint import imported_modules
+
+    return set(imported_modules(SHIPPED_CODE, root, cells=[f"import {SHIPPED_CODE}"]))
 
 
 def _load(path: Path) -> dict | None:
@@ -168,7 +193,7 @@ def shipped_rows(root: Path | None = None) -> list[Row]:
     """Rows from the shipped checkpoints' metrics.json (``python -m ffksm_lite ship NAME [--rescore]``),
     read into fields (:class:`~ffksm_lite.shipped.ShippedMetrics`): a missing entry fails here, naming it."""
     root = root or repository_root()
-    out = []
+    out, judged = [], shipped_code(root)
     for name in ("arm2_body", "arm1_body", "arm2_ee"):
         path = root / "data" / "checkpoints" / name / "metrics.json"
         if not path.exists():
@@ -178,7 +203,7 @@ def shipped_rows(root: Path | None = None) -> list[Row]:
             continue
         r, mse, scored, ov = m.recipe, m.mse, m.scored, m.overlap
         where, src = f"{scored['machine']['cpu']}, {scored['date_utc'][:10]}", f"data/checkpoints/{name}/metrics.json"
-        stale = _stale(scored.get("code"), root)
+        stale = _stale(scored.get("code"), root, judged)
         trained = f"trained on {int(round(r.train_samples * 5 / 6 * 0.8))} images, {r.steps} steps in {m.train_minutes:.0f} min"
         fresh = (
             f"{mse.OM.n} off-grid poses (nearest training pose {ov.min_deg:.1f} deg at least, median "

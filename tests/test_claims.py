@@ -147,3 +147,28 @@ def test_a_cell_ending_in_a_check_shows_one_readable_line():
         "om_mse_exact [chapter 3 run] = 0.0031: floor held, target missed"
     )
     assert pretty(Verdict("x", None)) == "x = (none): reported only"
+
+
+def test_a_shipped_row_is_judged_by_the_code_that_made_it_not_by_the_command_line(tmp_path):
+    import hashlib
+
+    from ffksm_lite.results import _stale, shipped_code
+
+    made_by = shipped_code(ROOT)
+    assert {"ffksm_lite/experiments.py", "ffksm_lite/train.py", "ffksm_lite/shipped.py", "ffksm_lite/model.py"} <= made_by
+    assert not made_by & {"ffksm_lite/cli.py", "ffksm_lite/htmlbook.py", "ffksm_lite/rig/cli.py", "ffksm_lite/reproduce.py"}
+    (tmp_path / "ffksm_lite").mkdir()
+    sha = {}
+    for name in ("train.py", "cli.py"):
+        (tmp_path / "ffksm_lite" / name).write_text(f"# {name}\n")
+        sha[f"ffksm_lite/{name}"] = hashlib.sha256((tmp_path / "ffksm_lite" / name).read_bytes()).hexdigest()
+    judged = {"ffksm_lite/train.py"}
+    record = {"modules": dict(sha)}
+    assert not _stale(record, tmp_path, judged) and not _stale(record, tmp_path)
+    (tmp_path / "ffksm_lite" / "cli.py").write_text("# the command line, edited\n")
+    assert not _stale(record, tmp_path, judged) and _stale(record, tmp_path)  # judged by train.py alone
+    assert not _stale({**record, "edited_during_run": ["ffksm_lite/cli.py"]}, tmp_path, judged)
+    assert _stale({**record, "edited_during_run": ["ffksm_lite/train.py"]}, tmp_path, judged)
+    (tmp_path / "ffksm_lite" / "train.py").write_text("# the trainer, edited\n")
+    assert _stale(record, tmp_path, judged)
+    assert _stale({"modules": {"ffksm_lite/cli.py": sha["ffksm_lite/cli.py"]}}, tmp_path, judged)  # nothing judged: unknown

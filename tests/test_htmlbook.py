@@ -32,6 +32,27 @@ def test_a_chapter_with_an_error_output_is_refused_and_missing_ones_are_marked(t
         build_html_book(tmp_path / "nope", tmp_path / "html3")
 
 
+def test_the_introduction_says_how_long_the_run_took_and_on_what_machine(tmp_path):
+    import json
+
+    run = tmp_path / "run"
+    run.mkdir()
+    nbformat.write(_nb([]), run / "01_data_collection.ipynb")
+    build_html_book(run, tmp_path / "html")
+    assert "took" not in (tmp_path / "html" / "index.html").read_text()  # no summary.json: nothing said
+    speed = {"cpu": {"family": 23, "model": 1, "mhz": 1996, "units": ["avx2"]}, "gemm_gflops_by_threads": {"1": 28.6}}
+    notebooks = [{"notebook": "01_data_collection", "seconds": 120.0, "ran_now": True}]
+    summary = {"profile": "ci", "machine": {"cpu": "AMD EPYC", "cores": 2}, "speed": speed, "wall_seconds": 90.0, "jobs": 2}
+    (run / "summary.json").write_text(json.dumps({**summary, "notebooks": notebooks}))
+    build_html_book(run, tmp_path / "html")
+    intro = (tmp_path / "html" / "index.html").read_text()
+    assert "Its ci profile took 1.5 min (wall clock in 2 lanes) on AMD EPYC (family 23 model 1, 2.0 GHz, avx2; " in intro
+    notebooks[0]["ran_now"] = False  # run by an earlier invocation: the chapters' sum, not this one's wall clock
+    (run / "summary.json").write_text(json.dumps({**summary, "notebooks": notebooks}))
+    build_html_book(run, tmp_path / "html")
+    assert "took 2.0 min (sum of the chapters) on" in (tmp_path / "html" / "index.html").read_text()
+
+
 PNG = "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg=="
 
 
