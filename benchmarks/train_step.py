@@ -22,15 +22,17 @@ book's recipe (``TrainConfig()``'s batch: 32 images x 64 rays x 24 samples) and 
   points placed and moved to X', rendered, loss, backward, Adam), timed per step by its callback
   after a warm-up, evaluation excluded.
 
-The variants are timed in rounds, each round running the floor and every variant once. This
-machine is shared and its speed drifts (the same product ran at 15 and at 29 GFLOP/s on one
-thread within half an hour), so: the floor and each step time are the fastest round's (the least
-disturbed); a variant's ratio to the book's model is the median over the rounds of the two times
-measured in the same round; the whole training step is the 10th percentile of its steps' times.
-Only figures from one run, compared as ratios, mean anything. A variant here is a measurement,
-not the package's code: one that pays is a change for ``ffksm_lite.model``, to be made where a
-fresh book run follows (every chapter's figures depend on that module). Results:
-``benchmarks/results/train_step.json``, with the machine (:func:`ffksm_lite.hardware.speed_probe`).
+The floor and the variants are timed in rounds, each round running each of them once, starting
+with another one each round. This machine is shared and its speed drifts (the same product ran at
+15 and at 29 GFLOP/s on one thread within half an hour), so a ratio is the median over the rounds
+of two times measured in the same round (the model's step over the floor, a variant over the
+book's model), with the range of the first; times are medians over the rounds. The whole
+training step (its median over ``--train-steps`` steps) is compared with the mean of two floors
+measured just before and just after it. Only figures from one run, compared as ratios, mean
+anything. A variant here is a measurement, not the package's code: one that pays is a change for
+``ffksm_lite.model``, to be made where a fresh book run follows (every chapter's figures depend
+on that module). Results: ``benchmarks/results/train_step.json``, with the machine
+(:func:`ffksm_lite.hardware.speed_probe`).
 
     ./dev run python benchmarks/train_step.py [--dataset runs/book/datasets/arm2_n3000_s0_w2] [--rounds 7]
 """
@@ -153,7 +155,7 @@ def check_same_numbers(make) -> float:
 
 
 def train_step_ms(dataset: str, cfg: TrainConfig, steps: int, warmup: int) -> float:
-    """The 10th percentile of the ms per step of :func:`train` on ``dataset``, after ``warmup`` steps."""
+    """The median ms per step of :func:`train` on ``dataset``, after ``warmup`` steps."""
     from ffksm_lite.dataset import load_dataset
     from ffksm_lite.train import train
 
@@ -176,7 +178,7 @@ def train_step_ms(dataset: str, cfg: TrainConfig, steps: int, warmup: int) -> fl
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     gaps = [b - a for a, b in zip(ticks[warmup:], ticks[warmup + 1 :], strict=False)]
-    return statistics.quantiles(gaps, n=10)[0] * 1000
+    return statistics.median(gaps) * 1000
 
 
 def main() -> None:
@@ -186,6 +188,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=5, help="steps per variant per round")
     ap.add_argument("--train-steps", type=int, default=40, help="steps of the whole training step timed (after 10 of warm-up)")
     args = ap.parse_args()
+    if args.rounds < 1 or args.steps < 1 or args.train_steps < 2:
+        ap.error("--rounds and --steps must be at least 1, --train-steps at least 2")
     t0 = time.perf_counter()
     speed = speed_probe()
     cfg = TrainConfig(eval_every=10**9, checkpoint_every=10**9, crop_steps=0, restart_check_step=0)
@@ -197,39 +201,51 @@ def main() -> None:
     steps = {name: make(*flags)[2] for name, flags in VARIANTS.items()}
     for f in steps.values():
         f()  # warm-up
-    times: dict[str, list[float]] = {name: [] for name in VARIANTS}
-    floors = []
-    for _ in range(args.rounds):
-        floors.append(gemm_floor_ms(FFKSM(ModelConfig(reach_m=0.36)), n_points, repeats=3))
-        for name, f in steps.items():
+
+    def floor_ms() -> float:
+        return gemm_floor_ms(FFKSM(ModelConfig(reach_m=0.36)), n_points, repeats=3)
+
+    times: dict[str, list[float]] = {name: [] for name in ("floor", *VARIANTS)}
+    for r in range(args.rounds):
+        order = list(times)
+        for name in order[r % len(order) :] + order[: r % len(order)]:  # each round starts elsewhere
+            if name == "floor":
+                times["floor"].append(floor_ms())
+                continue
             t = time.perf_counter()
             for _ in range(args.steps):
-                f()
+                steps[name]()
             times[name].append((time.perf_counter() - t) / args.steps * 1000)
-    floor = min(floors)
-    model_ms = {name: round(min(v), 1) for name, v in times.items()}
+
+    def paired(name: str, over: str) -> float:
+        return statistics.median(a / b for a, b in zip(times[name], times[over], strict=True))
+
+    floor = statistics.median(times["floor"])
+    ratios = [a / b for a, b in zip(times["book"], times["floor"], strict=True)]
+    model_ms = {name: round(statistics.median(times[name]), 1) for name in VARIANTS}
     result = {
         "benchmark": "train_step",
         "points_per_step": n_points,
         "threads": torch.get_num_threads(),
         "gemm_floor_ms": round(floor, 1),
-        "gemm_floor_ms_by_round": [round(f, 1) for f in floors],
         "model_step_ms": model_ms,
-        "model_step_ms_by_round": {name: [round(t, 1) for t in v] for name, v in times.items()},
-        "model_over_floor": round(model_ms["book"] / floor, 2),
-        "variant_over_book": {
-            name: round(statistics.median(t / b for t, b in zip(v, times["book"], strict=True)), 3) for name, v in times.items()
-        },
+        "ms_by_round": {name: [round(t, 1) for t in v] for name, v in times.items()},
+        "model_over_floor": round(paired("book", "floor"), 2),
+        "model_over_floor_range": [round(min(ratios), 2), round(max(ratios), 2)],
+        "variant_over_book": {name: round(paired(name, "book"), 3) for name in VARIANTS},
         "variants_max_relative_difference": worst,
         "rounds": args.rounds,
         "steps_per_round": args.steps,
     }
     if args.dataset:
+        before = floor_ms()
         train_ms = train_step_ms(args.dataset, cfg, args.train_steps, warmup=10)
+        after = floor_ms()
         result.update(
             dataset=args.dataset,
             train_step_ms=round(train_ms, 1),
-            train_over_floor=round(train_ms / floor, 2),
+            train_floor_ms_before_after=[round(before, 1), round(after, 1)],
+            train_over_floor=round(train_ms / ((before + after) / 2), 2),
         )
     result.update(speed=speed, machine=machine_info(), code=code_version(), benchmark_s=round(time.perf_counter() - t0, 1))
     print(json.dumps({k: v for k, v in result.items() if k not in ("code", "machine")}, indent=1))

@@ -20,6 +20,7 @@ from pathlib import Path
 from ffksm_lite.hardware import describe_speed
 from ffksm_lite.io import atomic_write_text
 from ffksm_lite.machine import repository_root
+from ffksm_lite.reproduce import book_minutes
 from ffksm_lite.results import HEADER, shipped_rows, table
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
@@ -47,9 +48,10 @@ def times_table(run: Path) -> str:
     speed = describe_speed(s.get("speed"))
     where = f"{m.get('cpu', '?')}{f' ({speed})' if speed else ''}, {m.get('cores', '?')} cores, no GPU"
     jobs = s.get("jobs", 1)
-    if jobs > 1 and all(n.get("ran_now") for n in s["notebooks"]):  # one invocation ran them all, in lanes
+    minutes, what = book_minutes(s)
+    if what == "wall clock" and jobs > 1:  # one invocation ran them all, in lanes
         return (
-            f"Minutes per chapter of the last `{s['profile']}` run ({where}), {s['wall_seconds'] / 60:.0f} min in all "
+            f"Minutes per chapter of the last `{s['profile']}` run ({where}), {minutes:.0f} min in all "
             f"on the wall clock in {jobs} lanes of {max(1, m.get('cores', jobs) // jobs)} thread(s) each "
             f"(the chapters' own times add up to {s['seconds_total'] / 60:.0f} min): {cells}."
         )

@@ -1,19 +1,19 @@
 """How fast this machine is, measured: which CPU it is, and how fast it multiplies the training
 step's matrices.
 
-A CPU's name alone hides its generation. Two sessions of this book ran its test suite on
-machines that both call themselves "AMD EPYC", the same code on both: 12.3 minutes on one, 32.5
-on the other (chapter 4 at ci scale: 229 s against 670 s). A book time (``reproduce``'s
+A CPU's name alone does not tell two machines apart. Two sessions of this book ran its test
+suite on machines that both call themselves "AMD EPYC", the same code on both: 12.3 minutes on
+one, 32.5 on the other (chapter 4 at ci scale: 229 s against 670 s). A book time (``reproduce``'s
 ``summary.json``) or a benchmark can only be compared with another if it says which machine it
-ran on. So this module records the CPU's vendor, family, model and stepping, its clock and its
-vector units, and one measurement:
+ran on, and how fast that machine was. So this module records the CPU's vendor, family, model and
+stepping, its clock when probed and its vector units, and one measurement:
 
 * ``gemm_gflops``: the float32 throughput of the training step's largest matrix product (one
   batch of 32 images x 64 rays x 24 samples through a 128-wide layer: (49,152 x 128) @
-  (128 x 128)), at the given number of threads. A training step's matrix products take about
-  four fifths of its time (``benchmarks/train_step.py``), so the book's training chapters scale
-  with this figure. It drifts on a shared machine (15 and 29 GFLOP/s on one thread within half
-  an hour here): one reading says how fast the machine was then, not for a whole run.
+  (128 x 128)), at the given number of threads. Matrix products take most of a training step's
+  time (``benchmarks/train_step.py`` measures how much), so the book's training chapters scale
+  with this figure. It drifts on a shared machine (15 and 29 GFLOP/s on one thread within half an hour
+  here): one reading says how fast the machine was then, not for a whole run.
 
 Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
@@ -34,8 +34,8 @@ _UNITS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile", "asim
 
 def cpu_identity(cpuinfo: str | None = None) -> dict:
     """The first CPU's identity from ``/proc/cpuinfo`` (or the text given): name, vendor, family,
-    model and stepping (numbers, as the kernel prints them), clock in MHz, and which of the units
-    torch uses it has. Keys it cannot read are ``None`` (another OS, a container without /proc)."""
+    model and stepping (numbers, as the kernel prints them), clock in MHz when read (it changes
+    under frequency scaling), and which of the units torch uses it has. Keys it cannot read are ``None`` (another OS, a container without /proc)."""
     if cpuinfo is None:
         try:
             cpuinfo = Path("/proc/cpuinfo").read_text()

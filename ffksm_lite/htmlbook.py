@@ -276,22 +276,28 @@ def _chapter_html(nb, stem: str, title: str, pages, current: str) -> tuple[str, 
 
 
 def _run_line(run_dir: Path) -> str:
-    """A sentence on how long the run took and on what machine (its summary.json), or ""."""
+    """A sentence on how long the run took and on what machine (its summary.json), or "" for a run
+    folder without a readable one."""
     from .hardware import describe_speed
     from .reproduce import book_minutes
 
     try:
         summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
         minutes, what = book_minutes(summary)
-        machine = summary.get("machine", {})
+        machine, jobs = summary.get("machine") or {}, summary.get("jobs") or 1
+        speed = describe_speed(summary.get("speed"))
+        where = f"{machine.get('cpu', 'an unrecorded CPU')}{f' ({speed})' if speed else ''}, {machine.get('cores', '?')} cores"
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return ""
-    speed = describe_speed(summary.get("speed"))
-    where = f"{machine.get('cpu', 'an unrecorded CPU')}{f' ({speed})' if speed else ''}, {machine.get('cores', '?')} cores"
-    lanes = f" in {summary['jobs']} lanes" if what == "wall clock" and summary.get("jobs", 1) > 1 else ""
+    if what == "wall clock":  # one invocation ran every chapter: one machine
+        lanes = f" in {jobs} lanes" if jobs > 1 else ""
+        return html.escape(
+            f" Its {summary.get('profile', '?')} profile took {minutes:.1f} min (wall clock{lanes}) on {where}: "
+            "the timings in the chapters are that machine's."
+        )
     return html.escape(
-        f" Its {summary.get('profile', '?')} profile took {minutes:.1f} min ({what}{lanes}) on {where}: "
-        "timings in the chapters are that machine's."
+        f" Its chapters' own times at the {summary.get('profile', '?')} profile add up to {minutes:.1f} min; some ran "
+        f"in earlier invocations, perhaps on other machines (the last ran on {where})."
     )
 
 

@@ -115,10 +115,11 @@ def shipped_code(root: Path) -> set[str]:
     inside functions included), as a chapter's figures are judged by the modules its code imports.
 
     The shipped models were trained and scored through the command line (``ship NAME
-    [--rescore]``), whose process also imported the command line itself, the HTML book's builder
-    and the rig's command line: their records list those modules too, but the command line only
-    passes folders to ``ship`` (the recipes live in ``ffksm_lite.shipped``), so an edit of them
-    leaves the shipped figures current.
+    [--rescore]``), whose process also imported the command line itself (``__main__``, ``cli``,
+    ``profiles`` for its options), the HTML book's builder and the rig's command line: their
+    records list those modules too, but the command line only passes folders to ``ship`` (the
+    recipes live in ``ffksm_lite.shipped``), so an edit of them leaves the shipped figures
+    current. Only the scoring's record is judged: a re-score renews the rows.
     """
     from .fingerprint import imported_modules
 

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from ffksm_lite.hardware import cpu_identity, describe_speed, gemm_gflops, speed_probe
+from ffksm_lite.hardware import TRAIN_STEP_GEMM, cpu_identity, describe_speed, gemm_gflops, speed_probe
 
 ZEN = """processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -48,12 +48,27 @@ def test_what_a_cpuinfo_lacks_is_none_and_arm_features_are_units():
 
 def test_the_probe_measures_and_gives_back_the_thread_count():
     before = torch.get_num_threads()
-    gflops = gemm_gflops(1, shape=(512, 64, 64), min_seconds=0.01)
-    assert gflops > 0 and torch.get_num_threads() == before
+    try:
+        torch.set_num_threads(3)  # neither the suite's one thread nor the probe's counts
+        gflops = gemm_gflops(1, shape=(512, 64, 64), min_seconds=0.01)
+        assert gflops > 0 and torch.get_num_threads() == 3
+        probe = speed_probe(threads=2, min_seconds=0.01)
+        assert torch.get_num_threads() == 3
+    finally:
+        torch.set_num_threads(before)
     with pytest.raises(ValueError, match="at least 1"):
         gemm_gflops(0)
-    probe = speed_probe(threads=2, min_seconds=0.01)
-    assert set(probe["gemm_gflops_by_threads"]) == {"1", "2"} and probe["cpu"] == cpu_identity()
+    assert set(probe["gemm_gflops_by_threads"]) == {"1", "2"}
+    without_clock = {k: v for k, v in cpu_identity().items() if k != "mhz"}  # the clock changes between reads
+    assert {k: v for k, v in probe["cpu"].items() if k != "mhz"} == without_clock
+
+
+def test_the_probed_product_is_the_training_steps_largest():
+    from ffksm_lite.model import ModelConfig
+    from ffksm_lite.train import TrainConfig
+
+    t, m = TrainConfig(), ModelConfig()
+    assert TRAIN_STEP_GEMM == (t.images_per_batch * t.rays_per_image * t.samples_per_ray, m.coord_width, m.coord_width)
 
 
 def test_a_reader_gets_one_line_and_an_old_record_none():

@@ -47,10 +47,15 @@ def test_the_introduction_says_how_long_the_run_took_and_on_what_machine(tmp_pat
     build_html_book(run, tmp_path / "html")
     intro = (tmp_path / "html" / "index.html").read_text()
     assert "Its ci profile took 1.5 min (wall clock in 2 lanes) on AMD EPYC (family 23 model 1, 2.0 GHz, avx2; " in intro
+    assert "the timings in the chapters are that machine&#x27;s." in intro
     notebooks[0]["ran_now"] = False  # run by an earlier invocation: the chapters' sum, not this one's wall clock
     (run / "summary.json").write_text(json.dumps({**summary, "notebooks": notebooks}))
     build_html_book(run, tmp_path / "html")
-    assert "took 2.0 min (sum of the chapters) on" in (tmp_path / "html" / "index.html").read_text()
+    intro = (tmp_path / "html" / "index.html").read_text()
+    assert "add up to 2.0 min; some ran in earlier invocations" in intro and "the last ran on AMD EPYC" in intro
+    (run / "summary.json").write_text(json.dumps({**summary, "machine": None, "speed": [1], "notebooks": notebooks}))
+    build_html_book(run, tmp_path / "html")  # a malformed summary.json is not the book's to refuse: nothing said
+    assert "add up to" not in (tmp_path / "html" / "index.html").read_text()
 
 
 PNG = "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg=="
