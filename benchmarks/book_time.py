@@ -47,11 +47,10 @@ def main() -> None:
         chapters.append({"notebook": n["notebook"], "seconds": n["seconds"], "ran_now": n.get("ran_now"), "cells": cells})
     chapter_sum = sum(c["seconds"] for c in chapters)
     minutes, minutes_are = book_minutes(summary)
-    all_now = minutes_are == "wall clock"
     jobs = summary.get("jobs", 1)
     print(
         f"{summary['profile']} run {args.run}: {minutes:.1f} min "
-        f"({'wall clock, ' + str(jobs) + ' lanes' if all_now else 'sum of the chapters'}; chapters' sum "
+        f"({minutes_are}{f', {jobs} lanes' if minutes_are == 'wall clock' else ''}; chapters' sum "
         f"{chapter_sum / 60:.1f} min) on {summary['machine'].get('cpu')}"
         + (f" ({describe_speed(summary.get('speed'))})" if summary.get("speed") else " (a run from before the speed probe)")
     )

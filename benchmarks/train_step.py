@@ -53,7 +53,7 @@ from torch import nn
 from ffksm_lite.hardware import speed_probe
 from ffksm_lite.io import atomic_write_json
 from ffksm_lite.machine import code_version, machine_info, repository_root
-from ffksm_lite.model import FFKSM, ModelConfig, positional_encoding
+from ffksm_lite.model import FFKSM, ModelConfig, occupancy, positional_encoding
 from ffksm_lite.train import TrainConfig
 
 
@@ -87,15 +87,14 @@ def _seconds(f) -> float:
 
 
 def points_variant(model: FFKSM, X_virtual: torch.Tensor, image_bias: torch.Tensor, fused_bias: bool) -> tuple:
-    """``FFKSM.points`` (fused_bias=False) or its fused-bias rewrite: the same numbers."""
+    """``FFKSM.points`` itself (fused_bias=False), or its rewrite with the kinematic bias added
+    inside the product that forms the predictive module's first layer: the same numbers."""
+    if not fused_bias:
+        return model.points(X_virtual, image_bias)
     cfg = model.config
     c = model.coord_encoder(positional_encoding(X_virtual / cfg.reach_m, cfg.n_frequencies))
     W_c = model.head_in.weight[:, : cfg.coord_width]
-    if fused_bias:
-        first = torch.baddbmm(image_bias[:, None, :], c, W_c.T.expand(len(c), -1, -1))
-    else:
-        first = c @ W_c.T + image_bias[:, None, :]
-    return model.heads(first)
+    return model.heads(torch.baddbmm(image_bias[:, None, :], c, W_c.T.expand(len(c), -1, -1)))
 
 
 def _set_inplace(model: FFKSM, inplace: bool) -> None:
@@ -125,7 +124,7 @@ def model_step_factory(cfg: TrainConfig, seed: int = 0):
 
         def forward():
             vis, raw = points_variant(model, X, model.image_bias(angles), fused)
-            return torch.mean((vis * (1 - torch.exp(-torch.relu(raw))) - target) ** 2)
+            return torch.mean((occupancy(vis, raw) - target) ** 2)
 
         def step():
             loss = forward()
@@ -202,8 +201,10 @@ def main() -> None:
     for f in steps.values():
         f()  # warm-up
 
+    shapes_of = FFKSM(ModelConfig(reach_m=0.36))
+
     def floor_ms() -> float:
-        return gemm_floor_ms(FFKSM(ModelConfig(reach_m=0.36)), n_points, repeats=3)
+        return gemm_floor_ms(shapes_of, n_points, repeats=3)
 
     times: dict[str, list[float]] = {name: [] for name in ("floor", *VARIANTS)}
     for r in range(args.rounds):
@@ -230,7 +231,7 @@ def main() -> None:
         "gemm_floor_ms": round(floor, 1),
         "model_step_ms": model_ms,
         "ms_by_round": {name: [round(t, 1) for t in v] for name, v in times.items()},
-        "model_over_floor": round(paired("book", "floor"), 2),
+        "model_over_floor": round(statistics.median(ratios), 2),
         "model_over_floor_range": [round(min(ratios), 2), round(max(ratios), 2)],
         "variant_over_book": {name: round(paired(name, "book"), 3) for name in VARIANTS},
         "variants_max_relative_difference": worst,

@@ -126,9 +126,9 @@ def describe_speed(speed: dict | None) -> str:
     if cpu.get("units"):
         parts.append(" ".join(cpu["units"]))
     by_threads = sorted((int(k), v) for k, v in (speed.get("gemm_gflops_by_threads") or {}).items())
-    if by_threads:
-        first, *rest = by_threads
-        text = f"the step's matrix product {first[1]:.1f} GFLOP/s on {first[0]} thread{'s' if first[0] > 1 else ''}"
-        text += "".join(f", {g:.1f} on {t}" for t, g in rest)
-        parts[-1:] = [f"{parts[-1]}; {text}"] if parts else [text]
-    return ", ".join(parts)
+    if not by_threads:
+        return ", ".join(parts)
+    (t1, g1), *rest = by_threads
+    gemm = f"the step's matrix product {g1:.1f} GFLOP/s on {t1} thread{'s' if t1 > 1 else ''}"
+    gemm += "".join(f", {g:.1f} on {t}" for t, g in rest)
+    return "; ".join(filter(None, (", ".join(parts), gemm)))

@@ -277,11 +277,11 @@ def run_book(
     get_profile(profile)  # an unknown profile is refused before anything is written
     if jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {jobs}")
-    speed = speed_probe()
     t_start = time.perf_counter()
     root = repository_root()
     out = Path(out).resolve()
-    state = _read_state(out, profile)
+    state = _read_state(out, profile)  # a run folder of another profile or version is refused first
+    speed = speed_probe()
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / "state.json"
     logging.getLogger("papermill").setLevel(logging.WARNING)  # its per-cell INFO lines drown the progress bar
