@@ -18,9 +18,12 @@ book's recipe (``TrainConfig()``'s batch: 32 images x 64 rays x 24 samples) and 
   - ``inplace_relu``: the ReLUs overwrite their inputs (no new activation tensor);
   - ``both``: the two together;
 
+* ``bf16``: the book's model step under bfloat16 autocast, as :mod:`ffksm_lite.precision`'s
+  ``"on"`` policy trains (other numbers by design: its loss's relative difference from float32 is
+  reported, not checked);
 * ``train``: with ``--dataset``, the whole step of :func:`ffksm_lite.train.train` (rays drawn,
   points placed and moved to X', rendered, loss, backward, Adam), timed per step by its callback
-  after a warm-up, evaluation excluded.
+  after a warm-up, evaluation excluded, in float32 and in bfloat16 (``bf16="off"`` and ``"on"``).
 
 The floor and the variants are timed in rounds, each round running each of them once, starting
 with another one each round. This machine is shared and its speed drifts (the same product ran at
@@ -45,6 +48,7 @@ import shutil
 import statistics
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -116,15 +120,17 @@ def model_step_factory(cfg: TrainConfig, seed: int = 0):
     angles = (torch.rand(B, 2, generator=g) * 2 - 1) * 1.5
     target = torch.rand(B, P, generator=g)
 
-    def make(fused: bool, inplace: bool):
+    def make(fused: bool, inplace: bool, bf16: bool = False):
         model = FFKSM(base.config)
         model.load_state_dict(base.state_dict())
         _set_inplace(model, inplace)
         opt = torch.optim.Adam(model.parameters(), cfg.lr)
 
         def forward():
-            vis, raw = points_variant(model, X, model.image_bias(angles), fused)
-            return torch.mean((occupancy(vis, raw) - target) ** 2)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                vis, raw = points_variant(model, X, model.image_bias(angles), fused)
+                occ = occupancy(vis, raw)
+            return torch.mean((occ.float() - target) ** 2)
 
         def step():
             loss = forward()
@@ -198,6 +204,8 @@ def main() -> None:
     if worst > 1e-4:
         raise SystemExit(f"a variant computes other numbers than the book's model (relative difference {worst:.2g})")
     steps = {name: make(*flags)[2] for name, flags in VARIANTS.items()}
+    steps["bf16"] = make(False, False, bf16=True)[2]
+    bf16_loss_difference = abs(float(make(False, False, True)[1]() / make(False, False)[1]() - 1))
     for f in steps.values():
         f()  # warm-up
 
@@ -206,7 +214,7 @@ def main() -> None:
     def floor_ms() -> float:
         return gemm_floor_ms(shapes_of, n_points, repeats=3)
 
-    times: dict[str, list[float]] = {name: [] for name in ("floor", *VARIANTS)}
+    times: dict[str, list[float]] = {name: [] for name in ("floor", *steps)}
     for r in range(args.rounds):
         order = list(times)
         for name in order[r % len(order) :] + order[: r % len(order)]:  # each round starts elsewhere
@@ -223,7 +231,7 @@ def main() -> None:
 
     floor = statistics.median(times["floor"])
     ratios = [a / b for a, b in zip(times["book"], times["floor"], strict=True)]
-    model_ms = {name: round(statistics.median(times[name]), 1) for name in VARIANTS}
+    model_ms = {name: round(statistics.median(times[name]), 1) for name in steps}
     result = {
         "benchmark": "train_step",
         "points_per_step": n_points,
@@ -233,20 +241,24 @@ def main() -> None:
         "ms_by_round": {name: [round(t, 1) for t in v] for name, v in times.items()},
         "model_over_floor": round(statistics.median(ratios), 2),
         "model_over_floor_range": [round(min(ratios), 2), round(max(ratios), 2)],
-        "variant_over_book": {name: round(paired(name, "book"), 3) for name in VARIANTS},
+        "variant_over_book": {name: round(paired(name, "book"), 3) for name in steps},
         "variants_max_relative_difference": worst,
+        "bf16_loss_relative_difference": bf16_loss_difference,
         "rounds": args.rounds,
         "steps_per_round": args.steps,
     }
     if args.dataset:
         before = floor_ms()
-        train_ms = train_step_ms(args.dataset, cfg, args.train_steps, warmup=10)
+        train_ms = train_step_ms(args.dataset, replace(cfg, bf16="off"), args.train_steps, warmup=10)
         after = floor_ms()
+        train_bf16_ms = train_step_ms(args.dataset, replace(cfg, bf16="on"), args.train_steps, warmup=10)
         result.update(
             dataset=args.dataset,
             train_step_ms=round(train_ms, 1),
             train_floor_ms_before_after=[round(before, 1), round(after, 1)],
             train_over_floor=round(train_ms / ((before + after) / 2), 2),
+            train_step_bf16_ms=round(train_bf16_ms, 1),
+            train_bf16_over_float32=round(train_bf16_ms / train_ms, 2),
         )
     result.update(speed=speed, machine=machine_info(), code=code_version(), benchmark_s=round(time.perf_counter() - t0, 1))
     print(json.dumps({k: v for k, v in result.items() if k not in ("code", "machine")}, indent=1))
@@ -254,7 +266,8 @@ def main() -> None:
         f"matrix-product floor {floor:.0f} ms/step at {result['threads']} threads; the model's step {model_ms['book']:.0f} ms "
         f"({result['model_over_floor']:.2f} x the floor)"
         + (
-            f"; the whole training step {result['train_step_ms']:.0f} ms ({result['train_over_floor']:.2f} x)"
+            f"; the whole training step {result['train_step_ms']:.0f} ms ({result['train_over_floor']:.2f} x), "
+            f"{result['train_step_bf16_ms']:.0f} ms in bfloat16"
             if args.dataset
             else ""
         )

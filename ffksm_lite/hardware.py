@@ -14,6 +14,9 @@ stepping, its clock when probed and its vector units, and one measurement:
   time (``benchmarks/train_step.py`` measures how much), so the book's training chapters scale
   with this figure. It drifts on a shared machine (15 and 29 GFLOP/s on one thread within half an hour
   here): one reading says how fast the machine was then, not for a whole run.
+* the same product in bfloat16, on a CPU where :mod:`ffksm_lite.precision`'s ``"auto"`` policy
+  trains in bfloat16 (AMX or AVX-512 BF16 units): there the book's training scales with that
+  figure instead (815 against 146 GFLOP/s in float32 on both cores of a Zen 5 EPYC).
 
 Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
@@ -72,19 +75,25 @@ def cpu_identity(cpuinfo: str | None = None) -> dict:
     }
 
 
-def gemm_gflops(threads: int, shape: tuple[int, int, int] = TRAIN_STEP_GEMM, min_seconds: float = 0.25) -> float:
-    """Float32 GFLOP/s of ``(rows x inner) @ (inner x columns)`` with ``threads`` torch threads:
+def gemm_gflops(
+    threads: int, shape: tuple[int, int, int] = TRAIN_STEP_GEMM, min_seconds: float = 0.25, dtype: str = "float32"
+) -> float:
+    """GFLOP/s of ``(rows x inner) @ (inner x columns)`` in ``dtype`` (``"float32"`` or
+    ``"bfloat16"``) with ``threads`` torch threads:
     the best of a few timed repetitions after a warm-up, at least ``min_seconds`` in all. The
     thread count torch had before is restored."""
     import torch
 
     if threads < 1:
         raise ValueError(f"threads must be at least 1, got {threads}")
+    if dtype not in ("float32", "bfloat16"):
+        raise ValueError(f"dtype must be float32 or bfloat16, got {dtype!r}")
     rows, inner, cols = shape
     before = torch.get_num_threads()
     g = torch.Generator().manual_seed(0)
-    a, b = torch.randn(rows, inner, generator=g), torch.randn(inner, cols, generator=g)
-    out = torch.empty(rows, cols)
+    kind = getattr(torch, dtype)
+    a, b = torch.randn(rows, inner, generator=g).to(kind), torch.randn(inner, cols, generator=g).to(kind)
+    out = torch.empty(rows, cols, dtype=kind)
     try:
         torch.set_num_threads(threads)
         torch.mm(a, b, out=out)
@@ -100,15 +109,24 @@ def gemm_gflops(threads: int, shape: tuple[int, int, int] = TRAIN_STEP_GEMM, min
 
 
 def speed_probe(threads: int | None = None, min_seconds: float = 0.25) -> dict:
-    """The CPU's identity and the training step's matrix product's GFLOP/s at one thread and at
-    ``threads`` (default: torch's, every core), rounded to one decimal: about a second."""
+    """The CPU's identity and the training step's matrix product's float32 GFLOP/s at one thread
+    and at ``threads`` (default: torch's, every core), rounded to one decimal, and its bfloat16
+    GFLOP/s too (``gemm_bf16_gflops_by_threads``) on a CPU with native bfloat16 units: about a
+    second for each."""
     import torch
 
+    from .precision import cpu_has_native_bf16
+
     threads = threads or torch.get_num_threads()
-    gflops = {"1": round(gemm_gflops(1, min_seconds=min_seconds), 1)}
-    if threads > 1:
-        gflops[str(threads)] = round(gemm_gflops(threads, min_seconds=min_seconds), 1)
-    return {"cpu": cpu_identity(), "gemm": "x".join(map(str, TRAIN_STEP_GEMM)), "gemm_gflops_by_threads": gflops}
+    cpu = cpu_identity()
+    out = {"cpu": cpu, "gemm": "x".join(map(str, TRAIN_STEP_GEMM))}
+    dtypes = {"gemm_gflops_by_threads": "float32"}
+    if cpu_has_native_bf16():  # where the "auto" policy trains in bfloat16
+        dtypes["gemm_bf16_gflops_by_threads"] = "bfloat16"
+    for key, dtype in dtypes.items():
+        counts = (1, threads) if threads > 1 else (1,)
+        out[key] = {str(t): round(gemm_gflops(t, min_seconds=min_seconds, dtype=dtype), 1) for t in counts}
+    return out
 
 
 def describe_speed(speed: dict | None) -> str:
@@ -125,10 +143,16 @@ def describe_speed(speed: dict | None) -> str:
         parts.append(f"{cpu['mhz'] / 1000:.1f} GHz")
     if cpu.get("units"):
         parts.append(" ".join(cpu["units"]))
-    by_threads = sorted((int(k), v) for k, v in (speed.get("gemm_gflops_by_threads") or {}).items())
-    if not by_threads:
-        return ", ".join(parts)
-    (t1, g1), *rest = by_threads
-    gemm = f"the step's matrix product {g1:.1f} GFLOP/s on {t1} thread{'s' if t1 > 1 else ''}"
-    gemm += "".join(f", {g:.1f} on {t}" for t, g in rest)
+
+    def rates(key: str) -> str:
+        by_threads = sorted((int(k), v) for k, v in (speed.get(key) or {}).items())
+        if not by_threads:
+            return ""
+        (t1, g1), *rest = by_threads
+        return f"{g1:.1f} GFLOP/s on {t1} thread{'s' if t1 > 1 else ''}" + "".join(f", {g:.1f} on {t}" for t, g in rest)
+
+    fp32, bf16 = rates("gemm_gflops_by_threads"), rates("gemm_bf16_gflops_by_threads")
+    gemm = f"the step's matrix product {fp32}" if fp32 else ""
+    if gemm and bf16:
+        gemm += f" (bfloat16: {bf16})"
     return "; ".join(filter(None, (", ".join(parts), gemm)))

@@ -14,6 +14,7 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
+from .hardware import cpu_identity
 from .io import sha256_file
 
 __all__ = [
@@ -38,6 +39,9 @@ def repository_root() -> Path:
 
 
 def machine_info() -> dict:
+    """The CPU's name and identity (:func:`~ffksm_lite.hardware.cpu_identity`: two machines that
+    both call themselves "AMD EPYC" ran the book's tests at 12 and 32 minutes), its core count,
+    Python, the platform and the allocator settings."""
     cpu = platform.processor() or "unknown"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -50,6 +54,7 @@ def machine_info() -> dict:
     allocator = {k: v for k, v in sorted(os.environ.items()) if k.startswith("MALLOC_") and k.endswith("_")}
     return {
         "cpu": cpu,
+        "cpu_identity": cpu_identity(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "platform": platform.platform(),

@@ -1,13 +1,22 @@
 """One bfloat16 policy for every place the self-model runs: training, the volume query, the
 collision test, the viewer.
 
-A policy is ``"auto"`` (bfloat16 matmuls on CPUs with AMX units, float32 elsewhere), ``"on"``
-(bfloat16 on any CPU) or ``"off"`` (float32). bfloat16 only ever applies on the CPU (autocast);
-on a GPU every policy runs float32. The sums along rays and the occupancy are float32 either way
-(:func:`~ffksm_lite.model.occupancy`). Measured on this book's machine (README): bfloat16 speeds
-training up about 1.5x on AMX and changes occupancy values by about 1e-2.
+A policy is ``"auto"`` (bfloat16 matmuls on CPUs that multiply bfloat16 natively, float32
+elsewhere), ``"on"`` (bfloat16 on any CPU) or ``"off"`` (float32). bfloat16 only ever applies on
+the CPU (autocast); on a GPU every policy runs float32. The sums along rays and the occupancy are
+float32 either way (:func:`~ffksm_lite.model.occupancy`).
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does. Chapter 3 measures what bfloat16 buys.
+Which CPUs ``"auto"`` picks, measured (README): a CPU whose /proc/cpuinfo lists AMX
+(``amx_bf16``: Intel Sapphire Rapids and later) or AVX-512 BF16 (``avx512_bf16``: Intel Cooper
+Lake, AMD Zen 4 and later). On an Intel Xeon with AMX bfloat16 trained the recipe about 1.5
+times faster; on a 2-core AMD EPYC of family 26 (Zen 5) the training step's largest matrix product
+ran at 815 GFLOP/s in bfloat16 against 146 in float32 on both cores, and the model's training step
+took less than half its float32 time (``benchmarks/train_step.py``). A CPU with neither has no
+bfloat16 product instructions, so ``"auto"`` keeps float32 there. bfloat16 changes occupancy values by about
+1e-2; the shipped models were trained in it (on the Xeon) and every chapter's claims are asserted
+under whichever policy the machine resolves.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """
 
 from __future__ import annotations
@@ -16,17 +25,27 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["BF16_POLICIES", "check_bf16", "use_bf16", "cpu_has_amx"]
+__all__ = ["BF16_POLICIES", "NATIVE_BF16_UNITS", "check_bf16", "use_bf16", "cpu_has_native_bf16"]
 
 BF16_POLICIES = ("auto", "on", "off")
 
+#: /proc/cpuinfo flags of units that multiply bfloat16 matrices natively (oneDNN uses either)
+NATIVE_BF16_UNITS = ("amx_bf16", "avx512_bf16")
 
-def cpu_has_amx() -> bool:
-    """Whether this CPU has AMX units for bfloat16 (Linux: ``amx_bf16`` in /proc/cpuinfo)."""
-    try:
-        return "amx_bf16" in Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
+
+def cpu_has_native_bf16(cpuinfo: str | None = None) -> bool:
+    """Whether this CPU (or the /proc/cpuinfo text given) lists a unit of :data:`NATIVE_BF16_UNITS`
+    in its flags. False where /proc/cpuinfo cannot be read (another OS)."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return False
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() == "flags":
+            return any(unit in value.split() for unit in NATIVE_BF16_UNITS)
+    return False
 
 
 def check_bf16(policy: str) -> str:
@@ -41,4 +60,4 @@ def use_bf16(policy: str, device: torch.device | str) -> bool:
     check_bf16(policy)
     if torch.device(device).type != "cpu" or policy == "off":
         return False
-    return policy == "on" or cpu_has_amx()
+    return policy == "on" or cpu_has_native_bf16()

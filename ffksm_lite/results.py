@@ -24,7 +24,7 @@ from .claims import claim
 from .machine import modules_changed, repository_root
 from .shipped import ShippedMetrics
 
-__all__ = ["Row", "rows", "table", "HEADER"]
+__all__ = ["Row", "rows", "table", "HEADER", "machine_name"]
 
 HEADER = ("claim", "paper (source)", "bars", "this book", "floor held?", "target met?", "scale", "machine, date", "source")
 
@@ -166,12 +166,21 @@ def _fmt(value: float | None) -> str:
     return f"{value:.4g}" if abs(value) < 1000 else f"{value:.0f}"
 
 
+def machine_name(machine: dict) -> str:
+    """The CPU's name, and its family and model where the record has them: "AMD EPYC (family 26
+    model 2)". Records from before :func:`~ffksm_lite.machine.machine_info` read them give the name."""
+    ident = machine.get("cpu_identity") or {}
+    if ident.get("family") is None:
+        return machine["cpu"]
+    return f"{machine['cpu']} (family {ident['family']} model {ident.get('model')})"
+
+
 def chapter_rows(runs: list[Path], prefixes: tuple[str, ...], root: Path | None = None) -> list[Row]:
     """One row per claim a chapter checked (its metrics' ``claims``), in the order it checked them."""
     root = root or repository_root()
     out = []
     for rec in _chapter_records(runs, prefixes):
-        where = f"{rec['machine']['cpu']}, {rec['date_utc'][:10]}"
+        where = f"{machine_name(rec['machine'])}, {rec['date_utc'][:10]}"
         stale = _stale(rec.get("code"), root)
         profile = rec["metrics"].get("profile", "?")
         for v in rec.get("claims", []):
@@ -203,7 +212,7 @@ def shipped_rows(root: Path | None = None) -> list[Row]:
         if m.scored is None:
             continue
         r, mse, scored, ov = m.recipe, m.mse, m.scored, m.overlap
-        where, src = f"{scored['machine']['cpu']}, {scored['date_utc'][:10]}", f"data/checkpoints/{name}/metrics.json"
+        where, src = f"{machine_name(scored['machine'])}, {scored['date_utc'][:10]}", f"data/checkpoints/{name}/metrics.json"
         stale = _stale(scored.get("code"), root, judged)
         trained = f"trained on {int(round(r.train_samples * 5 / 6 * 0.8))} images, {r.steps} steps in {m.train_minutes:.0f} min"
         fresh = (
@@ -262,7 +271,8 @@ def shipped_rows(root: Path | None = None) -> list[Row]:
 
 
 def _bench_where(b: dict) -> str:
-    return f"{b['machine']['cpu']} ({b['machine']['cores']} cores, {b.get('torch_threads', '?')} threads), {b['date_utc'][:10]}"
+    m = b["machine"]
+    return f"{machine_name(m)} ({m['cores']} cores, {b.get('torch_threads', '?')} threads), {b['date_utc'][:10]}"
 
 
 def benchmark_rows(root: Path | None = None) -> list[Row]:
@@ -335,7 +345,7 @@ def collect_speed_rows(root: Path | None = None) -> list[Row]:
             f"{e['samples_per_s']:.0f} samples/s",
             {"collect_speed": e["samples_per_s"]},
             f"{e['samples']} samples",
-            f"{b['machine']['cpu']} ({b['machine']['cores']} cores), {b['date_utc'][:10]}",
+            f"{machine_name(b['machine'])} ({b['machine']['cores']} cores), {b['date_utc'][:10]}",
             "benchmarks/collect_speed.py",
             f"{e['workers']} worker(s)",
             _stale(b.get("code"), root),

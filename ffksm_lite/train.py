@@ -125,7 +125,9 @@ class TrainConfig:
     checkpoint_every_s: float = option(
         300.0, "... and at least every this many seconds; Ctrl-C or SIGTERM also saves one, after the step in flight"
     )
-    bf16: str = option("auto", "bfloat16 matmuls: auto = on CPUs with AMX units, float32 elsewhere", choices=BF16_POLICIES)
+    bf16: str = option(
+        "auto", "bfloat16 matmuls: auto = on CPUs with AMX or AVX-512 BF16 units, float32 elsewhere", choices=BF16_POLICIES
+    )
     device: str = option("auto", "cpu, cuda, cuda:N or auto (CUDA when present)")
 
     def __post_init__(self):

@@ -73,7 +73,7 @@ class PoseViewer:
 
     def frame(self, q_deg) -> ViewerFrame:
         """One view. The rendered silhouette is the OM sum along the rays of the same volume query
-        that gives the 3D points (one pass of the network, bfloat16 where the CPU has AMX); the true
+        that gives the 3D points (one pass of the network, bfloat16 where the CPU multiplies it natively); the true
         body is drawn as points sampled on its surface."""
         from .query import VolumeConfig, volume_query
 

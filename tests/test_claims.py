@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ffksm_lite.claims import CLAIMS, Claim, ClaimChecks, ClaimFloorError, claim
-from ffksm_lite.machine import code_version, loaded_modules_sha256, modules_changed, provenance
-from ffksm_lite.results import Row, all_rows, chapter_rows
+from ffksm_lite.machine import code_version, loaded_modules_sha256, machine_info, modules_changed, provenance
+from ffksm_lite.results import Row, all_rows, chapter_rows, machine_name
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -172,3 +172,11 @@ def test_a_shipped_row_is_judged_by_the_code_that_made_it_not_by_the_command_lin
     (tmp_path / "ffksm_lite" / "train.py").write_text("# the trainer, edited\n")
     assert _stale(record, tmp_path, judged)
     assert _stale({"modules": {"ffksm_lite/cli.py": sha["ffksm_lite/cli.py"]}}, tmp_path, judged)  # nothing judged: unknown
+
+
+def test_a_rows_machine_names_its_cpu_family_and_model_where_recorded():
+    old = {"cpu": "AMD EPYC", "cores": 2}  # recorded before machine_info read the CPU's identity
+    assert machine_name(old) == "AMD EPYC"
+    new = {**old, "cpu_identity": {"family": 26, "model": 2, "units": ["avx512_bf16"]}}
+    assert machine_name(new) == "AMD EPYC (family 26 model 2)"
+    assert machine_info()["cpu_identity"]["units"] is not None

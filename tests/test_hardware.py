@@ -79,3 +79,25 @@ def test_a_reader_gets_one_line_and_an_old_record_none():
     assert describe_speed(None) == "" and describe_speed({"gemm_gflops_by_threads": {"1": 3.0}}) == (
         "the step's matrix product 3.0 GFLOP/s on 1 thread"
     )
+
+
+def test_bfloat16_rates_are_read_beside_the_float32_ones():
+    gflops = gemm_gflops(1, shape=(512, 64, 64), min_seconds=0.01, dtype="bfloat16")
+    assert gflops > 0
+    with pytest.raises(ValueError, match="float32 or bfloat16"):
+        gemm_gflops(1, dtype="float16")
+    speed = {
+        "cpu": cpu_identity(ZEN),
+        "gemm_gflops_by_threads": {"1": 89.9, "2": 176.4},
+        "gemm_bf16_gflops_by_threads": {"1": 420.0, "2": 814.8},
+    }
+    assert describe_speed(speed).endswith(
+        "the step's matrix product 89.9 GFLOP/s on 1 thread, 176.4 on 2 (bfloat16: 420.0 GFLOP/s on 1 thread, 814.8 on 2)"
+    )
+
+
+def test_the_probe_measures_bfloat16_exactly_where_auto_trains_in_it():
+    from ffksm_lite.precision import use_bf16
+
+    probe = speed_probe(threads=1, min_seconds=0.01)
+    assert ("gemm_bf16_gflops_by_threads" in probe) == use_bf16("auto", "cpu")
