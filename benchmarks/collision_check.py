@@ -4,9 +4,9 @@
 
 Draws ``--configs`` random configurations in the joint limits, times the collision test on them
 in one batch with every grid point (the reference) and coarse to fine (the planner's), in
-float32 and in bfloat16 (on CPUs with AMX; elsewhere both rows run float32), and counts the
-configurations where a variant disagrees with the float32 reference. The issue asks for a test
-fast enough for RRT. Writes benchmarks/results/collision_check.json.
+float32 and in bfloat16 (the ``"auto"`` policy: on CPUs with AMX or AVX-512 BF16; elsewhere both
+rows run float32), and counts the configurations where a variant disagrees with the float32
+reference. The issue asks for a test fast enough for RRT. Writes benchmarks/results/collision_check.json.
 """
 
 from __future__ import annotations
