@@ -11,10 +11,12 @@ Which CPUs ``"auto"`` picks, measured (README): a CPU whose /proc/cpuinfo lists 
 Lake, AMD Zen 4 and later). On an Intel Xeon with AMX bfloat16 trained the recipe about 1.5
 times faster; on a 2-core AMD EPYC of family 26 (Zen 5) the training step's largest matrix product
 ran at 815 GFLOP/s in bfloat16 against 146 in float32 on both cores, and the model's training step
-took less than half its float32 time (``benchmarks/train_step.py``). A CPU with neither has no
+took less than half its float32 time, and on one of family 25 model 17 (Zen 4) 0.52 of it
+(``benchmarks/train_step.py``). A CPU with neither has no
 bfloat16 product instructions, so ``"auto"`` keeps float32 there. bfloat16 changes occupancy values by about
 1e-2; the shipped models were trained in it (on the Xeon) and every chapter's claims are asserted
-under whichever policy the machine resolves.
+under whichever policy the machine resolves. A training's learning curve (its validation MSE)
+is scored in the training's precision; the chapters' test scores always in float32.
 
 Infrastructure of the book, not the paper: no chapter explains it; the README does.
 """

@@ -24,6 +24,9 @@ __all__ = ["ViewGeometry", "SelfModel", "SetupMismatchError", "setup_of_dataset"
 
 log = logging.getLogger(__name__)
 
+INFERENCE_CHUNK_POINTS = 8192  # points per network call when rendering without gradients (render_rays_chunked)
+GPU_CHUNK_POINTS = 1 << 18  # at least this many on a GPU
+
 
 @dataclass
 class ViewGeometry:
@@ -96,12 +99,38 @@ class SelfModel:
         pix = RENDERERS[self.renderer](vis.view(B, R, n_samples), raw.view(B, R, n_samples), dt, self.grid.reference_spacing_m)
         return torch.where(self.grid.hits[pixel_index], pix, torch.zeros_like(pix))
 
-    def render_images(self, angles_deg, n_samples: int = 64, chunk_rays: int = 4096, fast: bool = True) -> torch.Tensor:
+    def render_rays_chunked(
+        self, angles_rad: torch.Tensor, pixel_index: torch.Tensor, n_samples: int, chunk_points: int = INFERENCE_CHUNK_POINTS
+    ) -> torch.Tensor:
+        """:meth:`render_rays` at the midpoints, ``chunk_points`` points per network call (inference).
+
+        The same pixels (B, R), computed a few thousand points at a time: a call's activations
+        (points x 128 floats per layer) then stay near the core instead of streaming through memory.
+        ``benchmarks/render_chunks.py`` measures the sizes against one call per image (the coarse
+        pass of a batch of images was one call of up to 300,000 points before);
+        ``tests/test_model.py`` checks that the pixels do not depend on the size. A GPU, which
+        wants large calls, takes at least ``GPU_CHUNK_POINTS`` (the 4,096 rays of 64 samples per
+        call of before).
+        """
+        B, R = pixel_index.shape
+        if self.device.type != "cpu":
+            chunk_points = max(chunk_points, GPU_CHUNK_POINTS)
+        rays = max(1, chunk_points // max(1, B * n_samples))
+        if R <= rays:
+            return self.render_rays(angles_rad, pixel_index, n_samples)
+        return torch.cat([self.render_rays(angles_rad, pixel_index[:, s : s + rays], n_samples) for s in range(0, R, rays)], 1)
+
+    @torch.no_grad()
+    def render_images(
+        self, angles_deg, n_samples: int = 64, chunk_points: int = INFERENCE_CHUNK_POINTS, fast: bool = True
+    ) -> torch.Tensor:
         """Whole silhouettes (B, H, W) at joint angles (B, 4) in degrees; rays that miss the ball are 0.
 
         ``fast``: coarse to fine (:meth:`active_pixels`): only pixels near where a coarse pass
         sees the robot are rendered with all ``n_samples``, the rest are 0. ``fast=False``
-        renders every pixel (the reference).
+        renders every pixel (the reference). ``chunk_points``: points per network call (speed,
+        not results: :meth:`render_rays_chunked`). Without gradients: training renders with
+        :meth:`render_rays`.
         """
         angles = torch.as_tensor(np.radians(np.asarray(angles_deg, dtype=np.float64)), dtype=torch.float32, device=self.device)
         angles = angles.reshape(-1, 4)
@@ -110,19 +139,21 @@ class SelfModel:
         hits = self.grid.hits
         if not fast:
             hit_idx = torch.nonzero(hits).squeeze(1)
-            for s in range(0, len(hit_idx), chunk_rays):
-                idx = hit_idx[s : s + chunk_rays]
-                out[:, idx] = self.render_rays(angles, idx.expand(len(angles), -1), n_samples)
+            out[:, hit_idx] = self.render_rays_chunked(angles, hit_idx.expand(len(angles), -1), n_samples, chunk_points)
             return out.view(-1, H, W)
-        for b, idx in enumerate(self.active_pixels(angles)):
-            for s in range(0, len(idx), chunk_rays):
-                part = idx[s : s + chunk_rays]
-                out[b, part] = self.render_rays(angles[b : b + 1], part[None], n_samples)[0]
+        for b, idx in enumerate(self.active_pixels(angles, chunk_points=chunk_points)):
+            out[b, idx] = self.render_rays_chunked(angles[b : b + 1], idx[None], n_samples, chunk_points)[0]
         return out.view(-1, H, W)
 
     @torch.no_grad()
     def active_pixels(
-        self, angles_rad: torch.Tensor, stride: int = 3, n_samples: int = 32, threshold: float = 0.02, dilate_px: int = 3
+        self,
+        angles_rad: torch.Tensor,
+        stride: int = 3,
+        n_samples: int = 32,
+        threshold: float = 0.02,
+        dilate_px: int = 3,
+        chunk_points: int = INFERENCE_CHUNK_POINTS,
     ) -> list[torch.Tensor]:
         """The coarse pass: for each pose (B, 4) in radians, the pixel indices worth rendering in full.
 
@@ -134,7 +165,7 @@ class SelfModel:
         rows, cols = torch.meshgrid(torch.arange(stride // 2, H, stride), torch.arange(stride // 2, W, stride), indexing="ij")
         coarse_idx = (rows * W + cols).reshape(-1).to(self.device)
         coarse_idx = coarse_idx[hits[coarse_idx]]
-        coarse = self.render_rays(angles_rad, coarse_idx.expand(len(angles_rad), -1), n_samples)
+        coarse = self.render_rays_chunked(angles_rad, coarse_idx.expand(len(angles_rad), -1), n_samples, chunk_points)
         offsets = torch.arange(-dilate_px, dilate_px + 1, device=self.device)
         out = []
         for b in range(len(angles_rad)):

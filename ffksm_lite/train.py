@@ -680,7 +680,8 @@ def _train(
                     continue
             if dist.main and (step % cfg.eval_every == 0 or step == cfg.steps):
                 t_eval = time.perf_counter()
-                mse = float(evaluate_mse(sm, ds.angles_deg[val_idx], masks[val_idx], cfg.eval_samples).mean())
+                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):  # the learning curve in the training's precision
+                    mse = float(evaluate_mse(sm, ds.angles_deg[val_idx], masks[val_idx], cfg.eval_samples).mean())
                 eval_s += time.perf_counter() - t_eval
                 wall_s = time.perf_counter() - t_start
                 history.append(

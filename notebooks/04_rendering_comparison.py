@@ -128,11 +128,17 @@ for name, fn in RENDERERS.items():
 #
 # Only the renderer differs. The restart trick applies to all four (a model still black at the
 # check is re-initialised, at most three times); the number of restarts is part of the result.
+# The check comes when the central-crop start ends (step 200; halfway in shorter runs), not at
+# step 500 as in chapter 3: a VR run that collapses is black by then (in the sixteenth session's
+# book run both VR renderers restarted twice, each time still at the black MSE at step 200), and
+# every step before the check is lost with the seed.
 
 # %%
 results, predictions = {}, {}
 for name in RENDERERS:
-    cfg = TrainConfig(steps=P.compare_steps, renderer=name, eval_every=max(P.compare_steps // 4, 50), eval_images=8)
+    cfg = TrainConfig(
+        steps=P.compare_steps, renderer=name, eval_every=max(P.compare_steps // 4, 50), eval_images=8, restart_check_step=200
+    )
     folder = run / "renderers" / name
     sm = train(ds, folder, cfg)
     metrics = json.loads((folder / "metrics.json").read_text())

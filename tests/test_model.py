@@ -196,6 +196,22 @@ def test_coarse_to_fine_rendering_equals_rendering_every_pixel(small_dataset):
     torch.testing.assert_close(fast, plain)
 
 
+def test_rendering_in_chunks_gives_the_pixels_of_one_pass(small_dataset):
+    """The points per network call are speed, not results: silhouettes rendered a few hundred
+    points at a time equal those of one pass over every point, coarse to fine and in full."""
+    torch.manual_seed(3)
+    sm = SelfModel(
+        FFKSM(ModelConfig(init_density_bias=1.0).for_robot(small_dataset.robot)), ViewGeometry.from_dataset(small_dataset)
+    )
+    angles = np.array([[10.0, 20.0, -30.0, 40.0], [-40.0, 60.0, 50.0, -20.0]])
+    for fast in (True, False):
+        one_pass = sm.render_images(angles, fast=fast, chunk_points=10**9)
+        chunked = sm.render_images(angles, fast=fast, chunk_points=300)
+        assert one_pass.max() > 0.1  # something is rendered
+        torch.testing.assert_close(chunked, one_pass)
+    assert not sm.render_images(angles).requires_grad  # inference: no graph kept
+
+
 def test_edge_band_is_the_dilation_minus_the_erosion(rng):
     from scipy import ndimage
 
