@@ -1,0 +1,123 @@
+"""How long CI takes: ``.ci/run`` on a clean clone of the current commit, timed and recorded.
+
+    ./dev run python benchmarks/ci_time.py [--durations 30] [--keep]
+
+CI runs ``.ci/run`` on a fresh clone (2 cores, no GPU). This script does exactly that: it clones
+HEAD into a temporary folder (uncommitted changes are not in it, which the result records), runs
+``bash .ci/run`` there (the set-up of ``.venv``, ruff, then the README's test command) with
+pytest's ``--durations`` added through ``PYTEST_ADDOPTS``, and records the wall clock of the
+whole run, pytest's own time for the tests (its summary line), the counts, the slowest tests and
+the machine, probed just before (:func:`ffksm_lite.hardware.speed_probe`). Writes
+``benchmarks/results/ci_time.json`` and, so that the history survives the next run, appends the
+same record to ``benchmarks/results/ci_time_history.jsonl``. Issue 17's target is 12 minutes of
+tests. Nothing else should run on the machine meanwhile: two heavy jobs on two cores slow each
+other by more than half.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ffksm_lite.hardware import speed_probe
+from ffksm_lite.io import atomic_write_json
+from ffksm_lite.machine import machine_info, repository_root
+
+SUMMARY = re.compile(
+    r"^=*\s*(?P<counts>\d+ (?:passed|failed|error)[^=]*?) in (?P<seconds>[0-9.]+)s(?: \((?P<clock>[0-9:]+)\))?\s*=*$"
+)
+DURATION = re.compile(r"^(?P<seconds>[0-9.]+)s (?P<phase>call|setup|teardown)\s+(?P<test>\S+)")
+
+
+def parse_pytest(output: str) -> dict:
+    """pytest's final counts and seconds, and its ``--durations`` lines, from its output."""
+    summary = None
+    for line in output.splitlines():
+        m = SUMMARY.search(line)
+        if m:
+            summary = m
+    counts = {}
+    if summary:
+        for part in summary["counts"].split(","):
+            n, _, what = part.strip().partition(" ")
+            if n.isdigit():
+                counts[what] = int(n)
+    durations = [
+        {"seconds": float(m["seconds"]), "phase": m["phase"], "test": m["test"]}
+        for m in (DURATION.match(ln.strip()) for ln in output.splitlines())
+        if m
+    ]
+    return {"counts": counts, "tests_s": float(summary["seconds"]) if summary else None, "slowest": durations}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--durations", type=int, default=30, help="slowest tests recorded")
+    ap.add_argument("--keep", action="store_true", help="keep the clone (its folder is printed)")
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "ci_time.json")
+    args = ap.parse_args()
+    root = repository_root()
+    commit = subprocess.run(
+        ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    dirty = bool(
+        subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True
+        ).stdout.strip()
+    )
+    speed = speed_probe()
+    folder = Path(tempfile.mkdtemp(prefix="ffksm_ci_"))
+    clone = folder / "clone"
+    try:
+        subprocess.run(["git", "clone", "-q", str(root), str(clone)], check=True)
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "PYTHONPATH"))}
+        env["PYTEST_ADDOPTS"] = f"{env.get('PYTEST_ADDOPTS', '')} --durations={args.durations}".strip()
+        t0 = time.perf_counter()
+        run = subprocess.run(["bash", ".ci/run"], cwd=clone, env=env, capture_output=True, text=True)
+        wall_s = time.perf_counter() - t0
+    finally:
+        if not args.keep:
+            shutil.rmtree(folder, ignore_errors=True)
+    output = run.stdout + run.stderr
+    parsed = parse_pytest(output)
+    result = {
+        "benchmark": "ci_time",
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "commit": commit,
+        "uncommitted_changes_left_out": dirty,
+        "returncode": run.returncode,
+        "wall_s": round(wall_s, 1),
+        "tests_s": parsed["tests_s"],
+        "tests_minutes": round(parsed["tests_s"] / 60, 1) if parsed["tests_s"] else None,
+        "target_tests_minutes": 12,
+        "counts": parsed["counts"],
+        "slowest": parsed["slowest"],
+        "speed": speed,
+        "machine": machine_info(),
+    }
+    if run.returncode != 0:
+        result["output_tail"] = output[-4000:]
+    atomic_write_json(args.out, result)
+    history = args.out.with_name(args.out.stem + "_history.jsonl")
+    with history.open("a", encoding="utf-8") as f:
+        f.write(json.dumps({k: v for k, v in result.items() if k != "output_tail"}) + "\n")
+    print(
+        f".ci/run on a clean clone of {commit[:7]}: rc {run.returncode}, {parsed['counts']}, "
+        f"tests {result['tests_minutes']} min, {wall_s / 60:.1f} min with the set-up"
+        + (f" (kept in {clone})" if args.keep else "")
+    )
+    for d in parsed["slowest"][:10]:
+        print(f"  {d['seconds']:7.1f} s  {d['phase']:8s} {d['test']}")
+    sys.exit(run.returncode)
+
+
+if __name__ == "__main__":
+    main()
