@@ -103,12 +103,13 @@ def main() -> None:
         "speed": speed,
         "machine": machine_info(),
     }
-    if run.returncode != 0:
-        result["output_tail"] = output[-4000:]
+    if run.returncode != 0:  # pytest's report is on stdout; stderr is mostly pip's set-up
+        result["output_tail"] = run.stdout[-6000:]
+        result["stderr_tail"] = run.stderr[-1500:]
     atomic_write_json(args.out, result)
     history = args.out.with_name(args.out.stem + "_history.jsonl")
     with history.open("a", encoding="utf-8") as f:
-        f.write(json.dumps({k: v for k, v in result.items() if k != "output_tail"}) + "\n")
+        f.write(json.dumps({k: v for k, v in result.items() if not k.endswith("_tail")}) + "\n")
     print(
         f".ci/run on a clean clone of {commit[:7]}: rc {run.returncode}, {parsed['counts']}, "
         f"tests {result['tests_minutes']} min, {wall_s / 60:.1f} min with the set-up"

@@ -197,7 +197,7 @@ def test_coarse_to_fine_rendering_equals_rendering_every_pixel(small_dataset):
 
 
 def test_rendering_in_chunks_gives_the_pixels_of_one_pass(small_dataset):
-    """The points per network call are speed, not results: silhouettes rendered a few hundred
+    """The points per network call are speed, not results: silhouettes rendered a few thousand
     points at a time equal those of one pass over every point, coarse to fine and in full."""
     torch.manual_seed(3)
     sm = SelfModel(
@@ -205,8 +205,8 @@ def test_rendering_in_chunks_gives_the_pixels_of_one_pass(small_dataset):
     )
     angles = np.array([[10.0, 20.0, -30.0, 40.0], [-40.0, 60.0, 50.0, -20.0]])
     for fast in (True, False):
-        one_pass = sm.render_images(angles, fast=fast, chunk_points=10**9)
-        chunked = sm.render_images(angles, fast=fast, chunk_points=300)
+        one_pass = sm.render_images(angles, n_samples=16, fast=fast, chunk_points=10**9)
+        chunked = sm.render_images(angles, n_samples=16, fast=fast, chunk_points=3000)
         assert one_pass.max() > 0.1  # something is rendered
         torch.testing.assert_close(chunked, one_pass)
     assert not sm.render_images(angles).requires_grad  # inference: no graph kept

@@ -4,9 +4,10 @@ Also checks that every py:percent notebook and its paired .ipynb hold the same c
 
 Under pytest-xdist (`-n 2`, the default in pyproject.toml) the chapters run in one run folder shared
 by the workers, as `reproduce` uses one: a chapter that reads another's outputs (`reads` in
-book/toc.yml: the arm2 dataset of chapter 1) runs on the same worker after it (an xdist group),
-independent chapters run wherever a worker is free, and the HTML book is built once every
-chapter's test has finished.
+book/toc.yml: the arm2 dataset of chapter 1) waits until that chapter's test has passed (its xdist
+group would keep it on the same worker, but the pinned versions do not honour groups:
+`_wait_for_chapters`), independent chapters run wherever a worker is free, and the HTML book is
+built once every chapter's test has finished.
 """
 
 import os
@@ -80,8 +81,10 @@ def run_dir(tmp_path_factory):
 @pytest.mark.parametrize(
     "py", [pytest.param(p, marks=pytest.mark.xdist_group(GROUP[p.stem])) for p in NOTEBOOKS], ids=lambda p: p.stem
 )
-def test_notebook_runs_and_its_claims_hold(py, run_dir):
+def test_notebook_runs_and_its_claims_hold(py, run_dir, request):
     done = run_dir / ".tests" / py.stem
+    selected = _selected_chapters(request)
+    _wait_for_chapters(run_dir, [r for r in chapter_reads().get(py.stem, []) if r in selected])
     try:
         execute_notebook(py, run_dir / f"{py.stem}.ipynb", {"profile": "ci", "run_dir": str(run_dir)}, cwd=run_dir)
     except NotebookFailed as exc:
@@ -93,14 +96,31 @@ def test_notebook_runs_and_its_claims_hold(py, run_dir):
     done.with_suffix(".passed").touch()
 
 
-def _wait_for_every_chapter(run_dir: Path) -> None:
-    """Until every chapter's test has passed; skips if one failed (its own test says why)."""
+def _selected_chapters(request) -> set[str]:
+    """The chapters whose notebook test this pytest session runs."""
+    return {
+        item.callspec.params["py"].stem
+        for item in request.session.items
+        if getattr(item, "originalname", "") == "test_notebook_runs_and_its_claims_hold"
+    }
+
+
+def _wait_for_chapters(run_dir: Path, stems: list[str]) -> None:
+    """Until the tests of the chapters ``stems`` have passed; skips if one failed (its own test says why).
+
+    A chapter waits for the chapters it reads (chapter 3 for chapter 1's dataset) whichever
+    worker runs them: pytest-xdist 3.8's ``loadgroup`` does not keep an ``xdist_group`` on one
+    worker under pytest 9.2, both pinned (it still writes the node id pytest 9.2 no longer reads:
+    pytest-dev/pytest-xdist#1386). In the seventeenth session a group's tests ran on both
+    workers and chapter 3 found chapter 1 still collecting its dataset. A worker runs its tests
+    in collection order, and a chapter reads only chapters before it, so the wait cannot be on a
+    test queued behind it."""
     deadline = time.monotonic() + BOOK_WAIT_S
     while True:
-        failed = [p.stem for p in NOTEBOOKS if (run_dir / ".tests" / f"{p.stem}.failed").exists()]
+        failed = [s for s in stems if (run_dir / ".tests" / f"{s}.failed").exists()]
         if failed:
             pytest.skip(f"chapters failed, the book is not built from them: {', '.join(failed)}")
-        waiting = [p.stem for p in NOTEBOOKS if not (run_dir / ".tests" / f"{p.stem}.passed").exists()]
+        waiting = [s for s in stems if not (run_dir / ".tests" / f"{s}.passed").exists()]
         if not waiting:
             return
         if time.monotonic() > deadline:
@@ -128,14 +148,9 @@ def test_the_html_book_builds_from_the_ci_run(run_dir, tmp_path, request):
     from ffksm_lite.htmlbook import build_html_book, load_toc
     from ffksm_lite.texmath import has_tex
 
-    selected = {
-        item.callspec.params["py"].stem
-        for item in request.session.items
-        if getattr(item, "originalname", "") == "test_notebook_runs_and_its_claims_hold"
-    }
-    if selected != {p.stem for p in NOTEBOOKS}:
+    if _selected_chapters(request) != {p.stem for p in NOTEBOOKS}:
         pytest.skip("the book is built only in a run that executes every chapter")
-    _wait_for_every_chapter(run_dir)
+    _wait_for_chapters(run_dir, [p.stem for p in NOTEBOOKS])
     build = build_html_book(run_dir, tmp_path / "html")
     assert not build.missing, f"chapters the ci run did not execute: {build.missing}"
     chapters = [c["file"] for c in load_toc()["chapters"]]
