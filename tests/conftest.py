@@ -18,6 +18,20 @@ if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
         os.environ.setdefault(_var, _threads)
 
 
+def pytest_collection_modifyitems(config, items):
+    """The book's chapters first, in the book's order, and the HTML-book test last.
+
+    The chapters are the suite's longest tests: started first, the short unit tests fill the gaps
+    around them instead of a chapter finishing alone at the end. The HTML-book test waits for
+    every chapter, and a worker that waits runs nothing else: placed among the unit tests it had
+    waited 258 s in the seventeenth session's CI (tests/test_notebooks.py says why the chapters'
+    xdist groups do not order them)."""
+    chapters = [i for i in items if getattr(i, "originalname", "") == "test_notebook_runs_and_its_claims_hold"]
+    html = [i for i in items if getattr(i, "originalname", "") == "test_the_html_book_builds_from_the_ci_run"]
+    first_last = {id(i) for i in chapters + html}
+    items[:] = chapters + [i for i in items if id(i) not in first_last] + html
+
+
 @pytest.fixture(scope="session")
 def arm2():
     from ffksm_lite.robots import load_robot
