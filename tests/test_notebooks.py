@@ -119,7 +119,7 @@ def _wait_for_chapters(run_dir: Path, stems: list[str]) -> None:
     while True:
         failed = [s for s in stems if (run_dir / ".tests" / f"{s}.failed").exists()]
         if failed:
-            pytest.skip(f"chapters failed, the book is not built from them: {', '.join(failed)}")
+            pytest.skip(f"chapters this test needs failed (their own tests say why): {', '.join(failed)}")
         waiting = [s for s in stems if not (run_dir / ".tests" / f"{s}.passed").exists()]
         if not waiting:
             return
