@@ -29,7 +29,7 @@ from pathlib import Path
 
 from ffksm_lite.hardware import speed_probe
 from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import machine_info, repository_root
+from ffksm_lite.machine import code_version, machine_info, repository_root
 
 SUMMARY = re.compile(
     r"^=*\s*(?P<counts>\d+ (?:passed|failed|error)[^=]*?) in (?P<seconds>[0-9.]+)s(?: \((?P<clock>[0-9:]+)\))?\s*=*$"
@@ -65,14 +65,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "ci_time.json")
     args = ap.parse_args()
     root = repository_root()
-    commit = subprocess.run(
-        ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
-    ).stdout.strip()
-    dirty = bool(
-        subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True
-        ).stdout.strip()
-    )
+    code = code_version(root)  # the commit the clone gets, and whether the tree has changes it leaves out
+    commit, dirty = code["commit"], code["dirty"]
     speed = speed_probe()
     folder = Path(tempfile.mkdtemp(prefix="ffksm_ci_"))
     clone = folder / "clone"
