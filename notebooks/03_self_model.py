@@ -327,7 +327,7 @@ if ablation:
 
 # %%
 rows = []
-val_idx = ds.indices("val")[:8]
+val_idx = ds.indices("val")[: min(8, P.val_images)]
 for crop_steps in (200, 0):
     for seed in range(P.ablation_seeds):
         c = TrainConfig(
@@ -336,7 +336,7 @@ for crop_steps in (200, 0):
             restart_check_step=0,
             seed=seed,
             eval_every=P.ablation_steps,
-            eval_images=16,
+            eval_images=min(16, P.val_images),
         )
         m = train(ds, run / "tricks" / f"crop{crop_steps}_seed{seed}", c, progress=False)
         with torch.no_grad():

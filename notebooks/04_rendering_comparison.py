@@ -137,7 +137,11 @@ for name, fn in RENDERERS.items():
 results, predictions = {}, {}
 for name in RENDERERS:
     cfg = TrainConfig(
-        steps=P.compare_steps, renderer=name, eval_every=max(P.compare_steps // 4, 50), eval_images=8, restart_check_step=200
+        steps=P.compare_steps,
+        renderer=name,
+        eval_every=max(P.compare_steps // 4, 50),
+        eval_images=min(8, P.val_images),
+        restart_check_step=200,
     )
     folder = run / "renderers" / name
     sm = train(ds, folder, cfg)
