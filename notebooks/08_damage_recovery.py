@@ -64,8 +64,8 @@ P = get_profile(profile)
 run = Path(run_dir)
 # the whole spiral, sampled more coarsely than in chapter 6 (as chapter 10 does): before recovery
 # the old model misleads the IK on the bent arm, so its points need restarts (at 100 points the
-# two spirals took 160 of this chapter's 280 s at ci, and at 20 points 94 of its 176 s)
-spiral_points = max(10, P.spiral_points // 5)
+# two spirals took 160 of this chapter's 280 s at ci)
+spiral_points = max(20, P.spiral_points // 5)
 res = damage_experiment(
     run / "damage",
     sizes=P.damage_sizes,
