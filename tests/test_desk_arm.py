@@ -58,14 +58,16 @@ def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
     assert collected["samples"] == 120 and collected["checks"]["body_iou"] >= 0.9  # the paint's target
     seg = _run(capsys, "segment", ds_dir)
     assert seg["body_iou_mean"] >= 0.9 and seg["ee_iou_mean"] >= 0.5
-    # the book's recipe at a few hundred steps, on half its batch (chapter 10 trains this arm with
-    # the whole recipe at ci; here the command line's path is under test): the paper's restart trick
-    # gets it out of an all-black start
-    small = ["--images-per-batch", 16, "--no-progress"]
-    body = ["train", "--dataset", ds_dir, "--out", body_run, "--steps", 300, "--eval-every", 300, *small]
+    # the command line's path is under test here, not learning: a short run on half the batch with
+    # the restart check off (chapter 10 trains this arm with the whole recipe at ci and asserts that
+    # it learns, better than all black and than the nearest neighbour, on fresh off-grid poses)
+    small = ["--images-per-batch", 16, "--restart-check-step", 0, "--no-progress"]
+    body = ["train", "--dataset", ds_dir, "--out", body_run, "--steps", 80, "--eval-every", 40, *small]
     assert main([str(a) for a in body]) == 0
-    ee = ["train", "--dataset", ds_dir, "--out", ee_run, "--target", "ee", "--init-from", body_run, "--steps", 100]
-    assert main([str(a) for a in [*ee, "--eval-every", 100, *small]]) == 0
+    ee = ["train", "--dataset", ds_dir, "--out", ee_run, "--target", "ee", "--init-from", body_run, "--steps", 30]
+    assert main([str(a) for a in [*ee, "--eval-every", 30, *small]]) == 0
+    history = json.loads((body_run / "metrics.json").read_text())["history"]
+    assert [h["step"] for h in history] == [40, 80] and all(np.isfinite(h["val_mse"]) for h in history)
     capsys.readouterr()
     sm = load_checkpoint(body_run)
     assert sm.model.config.reach_m == 0.42  # the robot's reach (0.36 m would cut off its gripper)
@@ -86,7 +88,7 @@ def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
         == 0
     )
     ev = json.loads((tmp_path / "ev.json").read_text())
-    assert np.isfinite(ev["OM"]["mean"]) and ev["OM"]["mean"] < ev["black"]["mean"]  # a floor: better than all black
+    assert all(np.isfinite(ev[k]["mean"]) for k in ("OM", "NN", "black")) and ev["OM"]["n"] == 6
     res = spiral_experiment_own(
         ee_run,
         load_dataset(ds_dir),
