@@ -4,7 +4,8 @@ Reads a run folder's executed notebooks (papermill records each cell's duration 
 and ``summary.json``; prints a table and writes ``benchmarks/results/book_time_<profile>.json``
 with the machine the run was made on. Nothing is re-run: it measures the run you point it at.
 ``minutes`` is the book's time: the last invocation's wall-clock time when it ran every chapter
-(in lanes, less than the chapters' sum), else the sum of the chapters' times.
+(in lanes, less than the chapters' sum), else the sum of the chapters' times. A run into a folder
+that held an earlier one (its datasets and trainings reused) is printed but not written.
 
     ./dev run python benchmarks/book_time.py --run runs/book [--top 4]
 """
@@ -18,7 +19,7 @@ from pathlib import Path
 from ffksm_lite.hardware import describe_speed
 from ffksm_lite.io import atomic_write_json
 from ffksm_lite.machine import repository_root
-from ffksm_lite.reproduce import book_minutes
+from ffksm_lite.reproduce import USED_FOLDER, book_minutes
 
 
 def cell_times(executed: Path) -> list[dict]:
@@ -59,6 +60,9 @@ def main() -> None:
         for cell in c["cells"][: args.top]:
             print(f"      cell {cell['cell']:3d} {cell['seconds'] / 60:5.1f} min  {cell['first_line']}")
     out = repository_root() / "benchmarks" / "results" / f"book_time_{summary['profile']}.json"
+    if minutes_are == USED_FOLDER:  # the record is the book's time, and its chapters' seconds order reproduce's lanes
+        print(f"not written to {out}: run the book into a new folder (./dev book --out DIR) to measure its time")
+        return
     atomic_write_json(
         out,
         {

@@ -20,7 +20,7 @@ from pathlib import Path
 from ffksm_lite.hardware import describe_speed
 from ffksm_lite.io import atomic_write_text
 from ffksm_lite.machine import repository_root
-from ffksm_lite.reproduce import book_minutes
+from ffksm_lite.reproduce import USED_FOLDER, book_minutes
 from ffksm_lite.results import HEADER, shipped_rows, table
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
@@ -49,6 +49,10 @@ def times_table(run: Path) -> str:
     where = f"{m.get('cpu', '?')}{f' ({speed})' if speed else ''}, {m.get('cores', '?')} cores, no GPU"
     jobs = s.get("jobs", 1)
     minutes, what = book_minutes(s)
+    if what == USED_FOLDER:  # its chapters' seconds are what was left after reusing an earlier run's work
+        return (
+            f"Minutes per chapter of the last `{s['profile']}` run ({where}), {minutes:.0f} min in all, on the {what}: {cells}."
+        )
     if what == "wall clock" and jobs > 1:  # one invocation ran them all, in lanes
         return (
             f"Minutes per chapter of the last `{s['profile']}` run ({where}), {minutes:.0f} min in all "

@@ -279,7 +279,7 @@ def _run_line(run_dir: Path) -> str:
     """A sentence on how long the run took and on what machine (its summary.json), or "" for a run
     folder without a readable one."""
     from .hardware import describe_speed
-    from .reproduce import book_minutes
+    from .reproduce import USED_FOLDER, book_minutes
 
     try:
         summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
@@ -294,6 +294,10 @@ def _run_line(run_dir: Path) -> str:
         return html.escape(
             f" Its {summary.get('profile', '?')} profile took {minutes:.1f} min (wall clock{lanes}) on {where}: "
             "the timings in the chapters are that machine's."
+        )
+    if what == USED_FOLDER:
+        return html.escape(
+            f" Its {summary.get('profile', '?')} profile's last run took {minutes:.1f} min on the {what}, on {where}."
         )
     return html.escape(
         f" Its chapters' own times at the {summary.get('profile', '?')} profile add up to {minutes:.1f} min; some ran "

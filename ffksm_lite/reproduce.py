@@ -264,7 +264,8 @@ def run_book(
     ``out/summary.json`` covers every notebook the run folder holds, run now or before: how long
     each took, whether its floors held and which of its targets were met (every notebook ends by
     asserting its claims' floors, :mod:`ffksm_lite.claims`) and the results table's rows that come
-    from it; ``wall_seconds`` is this invocation's, ``jobs`` its lanes, ``speed`` the machine's
+    from it; ``wall_seconds`` is this invocation's, ``fresh_folder`` whether ``out`` was empty
+    before it (:func:`book_minutes`), ``jobs`` its lanes, ``speed`` the machine's
     (:func:`ffksm_lite.hardware.speed_probe`, measured before any chapter starts), without which
     a book time cannot be compared with another machine's.
     """
@@ -281,6 +282,7 @@ def run_book(
     root = repository_root()
     out = Path(out).resolve()
     state = _read_state(out, profile)  # a run folder of another profile or version is refused first
+    fresh_folder = not (out.is_dir() and any(out.iterdir()))  # else datasets and finished trainings may be reused
     speed = speed_probe()
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / "state.json"
@@ -367,6 +369,7 @@ def run_book(
         "speed": speed,
         "seconds_total": round(sum(n["seconds"] for n in notebooks), 1),
         "wall_seconds": round(time.perf_counter() - t_start, 1),
+        "fresh_folder": fresh_folder,
         "jobs": jobs,
         "notebooks": notebooks,
         "failure": failure,
@@ -375,15 +378,22 @@ def run_book(
     return summary
 
 
+USED_FOLDER = "wall clock in a folder that held an earlier run (its datasets and finished trainings reused: not a book time)"
+
+
 def book_minutes(summary: dict) -> tuple[float, str]:
     """A run folder's book time from its ``summary.json``: (minutes, what they are). The last
-    invocation's wall clock when it ran every chapter (in lanes that is less than the chapters'
-    sum), else the chapters' own times added up (chapters run by earlier invocations, or resumed)."""
+    invocation's wall clock when it ran every chapter in a fresh folder (in lanes that is less
+    than the chapters' sum); the same, called :data:`USED_FOLDER`, when the folder held an earlier
+    run, whose datasets and finished trainings the chapters reuse (in the eighteenth session every
+    chapter re-ran that way in 11.9 min, against the fresh run's 37.5); else the chapters' own times
+    added up (chapters run by earlier invocations, or resumed). A summary from before
+    ``fresh_folder`` was recorded counts as fresh."""
     notebooks = summary.get("notebooks", [])
     chapter_sum = sum(n["seconds"] for n in notebooks)
     every_now = bool(notebooks) and all(n.get("ran_now") for n in notebooks) and summary.get("wall_seconds") is not None
     if every_now:
-        return summary["wall_seconds"] / 60, "wall clock"
+        return summary["wall_seconds"] / 60, "wall clock" if summary.get("fresh_folder", True) else USED_FOLDER
     return chapter_sum / 60, "sum of the chapters"
 
 

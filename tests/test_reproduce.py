@@ -57,8 +57,10 @@ READS = {"02_second": ["01_first"]}
 def test_unchanged_notebooks_are_skipped_and_changes_rerun_what_reads_them(book):
     src, out = book
     s = reproduce.run_book("ci", out, reads=READS)
-    assert s["ok"] and _ran(s) == {"01_first": True, "02_second": True}
-    assert _ran(reproduce.run_book("ci", out, reads=READS)) == {"01_first": False, "02_second": False}
+    assert s["ok"] and _ran(s) == {"01_first": True, "02_second": True} and s["fresh_folder"]
+    assert reproduce.book_minutes(s) == (s["wall_seconds"] / 60, "wall clock")
+    again = reproduce.run_book("ci", out, reads=READS)
+    assert _ran(again) == {"01_first": False, "02_second": False} and not again["fresh_folder"]
     (src / "02_second.py").write_text((src / "02_second.py").read_text() + "x = 1\n")
     assert _ran(reproduce.run_book("ci", out, reads=READS)) == {"01_first": False, "02_second": True}
     (src / "01_first.py").write_text((src / "01_first.py").read_text() + "y = 2\n")
@@ -66,7 +68,10 @@ def test_unchanged_notebooks_are_skipped_and_changes_rerun_what_reads_them(book)
         "01_first": True,
         "02_second": True,
     }  # the chain: 02 reads 01's output
-    assert _ran(reproduce.run_book("ci", out, force=True, reads=READS)) == {"01_first": True, "02_second": True}
+    forced = reproduce.run_book("ci", out, force=True, reads=READS)
+    assert _ran(forced) == {"01_first": True, "02_second": True}
+    # every chapter ran, but in a folder that held their outputs: a book time only in a fresh folder
+    assert reproduce.book_minutes(forced) == (forced["wall_seconds"] / 60, reproduce.USED_FOLDER)
     assert _ran(reproduce.run_book("ci", out, only=["02"], reads=READS)) == {"01_first": False, "02_second": False}
     summary = json.loads((out / "summary.json").read_text())
     assert [n["notebook"] for n in summary["notebooks"]] == ["01_first", "02_second"] and summary["seconds_total"] > 0
