@@ -54,11 +54,14 @@ __all__ = [
     "run_book",
     "default_jobs",
     "book_minutes",
+    "USED_FOLDER",
 ]
 
 log = logging.getLogger(__name__)
 
 STATE_FORMAT = 2  # of a run folder's state.json; 1 (no "format") keyed each chapter on the whole package
+# what book_minutes calls a run of every chapter into a folder that held an earlier run
+USED_FOLDER = "wall clock in a folder that held an earlier run (its datasets and finished trainings reused: not a book time)"
 
 
 class NotebookFailed(RuntimeError):
@@ -376,9 +379,6 @@ def run_book(
     }
     atomic_write_json(out / "summary.json", summary)
     return summary
-
-
-USED_FOLDER = "wall clock in a folder that held an earlier run (its datasets and finished trainings reused: not a book time)"
 
 
 def book_minutes(summary: dict) -> tuple[float, str]:
