@@ -386,7 +386,7 @@ def book_minutes(summary: dict) -> tuple[float, str]:
     invocation's wall clock when it ran every chapter in a fresh folder (in lanes that is less
     than the chapters' sum); the same, called :data:`USED_FOLDER`, when the folder held an earlier
     run, whose datasets and finished trainings the chapters reuse (in the eighteenth session every
-    chapter re-ran that way in 11.9 min, against the fresh run's 37.5); else the chapters' own times
+    chapter re-ran that way in 11.9 min, against 37.5 and 33.7 for fresh runs); else the chapters' own times
     added up (chapters run by earlier invocations, or resumed). A summary from before
     ``fresh_folder`` was recorded counts as fresh."""
     notebooks = summary.get("notebooks", [])
