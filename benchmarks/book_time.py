@@ -16,10 +16,10 @@ import argparse
 import json
 from pathlib import Path
 
-from ffksm_lite.hardware import describe_speed
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import repository_root
-from ffksm_lite.reproduce import USED_FOLDER, book_minutes
+from ffksm_lite.book.hardware import describe_speed
+from ffksm_lite.book.reproduce import USED_FOLDER, book_minutes
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import repository_root
 
 
 def cell_times(executed: Path) -> list[dict]:

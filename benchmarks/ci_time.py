@@ -7,7 +7,7 @@ HEAD into a temporary folder (uncommitted changes are not in it, which the resul
 ``bash .ci/run`` there (the set-up of ``.venv``, ruff, then the README's test command) with
 pytest's ``--durations`` added through ``PYTEST_ADDOPTS``, and records the wall clock of the
 whole run, pytest's own time for the tests (its summary line), the counts, the slowest tests and
-the machine, probed just before (:func:`ffksm_lite.hardware.speed_probe`). Writes
+the machine, probed just before (:func:`ffksm_lite.book.hardware.speed_probe`). Writes
 ``benchmarks/results/ci_time.json`` and, so that the history survives the next run, appends the
 same record to ``benchmarks/results/ci_time_history.jsonl``. Issue 17's target is 12 minutes of
 tests. Nothing else should run on the machine meanwhile: two heavy jobs on two cores slow each
@@ -27,9 +27,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from ffksm_lite.hardware import speed_probe
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import code_version, machine_info, repository_root
+from ffksm_lite.book.hardware import speed_probe
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import code_version, machine_info, repository_root
 
 SUMMARY = re.compile(
     r"^=*\s*(?P<counts>\d+ (?:passed|failed|error)[^=]*?) in (?P<seconds>[0-9.]+)s(?: \((?P<clock>[0-9:]+)\))?\s*=*$"

@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ffksm_lite.babble import BabbleSchedule, move_with_feedback, retreat
-from ffksm_lite.collect import CollectConfig, collect_in_sim
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import provenance
-from ffksm_lite.robots import load_robot
-from ffksm_lite.sim import SimBackend
+from ffksm_lite.collection.babble import BabbleSchedule, move_with_feedback, retreat
+from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import provenance
+from ffksm_lite.robot.arms import load_robot
+from ffksm_lite.robot.sim import SimBackend
 
 AUTHORS_IMAGES_PER_S = (50, 75)
 

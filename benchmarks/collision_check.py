@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import provenance
-from ffksm_lite.plan import CollisionChecker, load_scene
-from ffksm_lite.shipped import data_dir, load_shipped
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import provenance
+from ffksm_lite.selfmodel.shipped import data_dir, load_shipped
+from ffksm_lite.tasks.rrt import CollisionChecker, load_scene
 
 
 def main() -> None:

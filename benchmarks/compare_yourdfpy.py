@@ -1,6 +1,6 @@
 """The book's description reader beside yourdfpy, a maintained URDF library (issue 15's question).
 
-Reads the desk arm (``ffksm_lite.desk_arm``, expanded from its xacro) with both, compares every
+Reads the desk arm (``ffksm_lite.robot.desk_arm``, expanded from its xacro) with both, compares every
 link's forward kinematics at random poses, then gives both the same broken descriptions and
 records what each does. yourdfpy is not a dependency of the book (it pulls trimesh's optional
 extras); install it into the environment to run this: ``./dev run pip install yourdfpy lxml``.
@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ffksm_lite.description import DescriptionOptions, load_description
-from ffksm_lite.desk_arm import PACKAGE_NAME, write_desk_arm_package
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import machine_info
-from ffksm_lite.urdf import RobotDescriptionError, parse_urdf
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import machine_info
+from ffksm_lite.robot.description import DescriptionOptions, load_description
+from ffksm_lite.robot.desk_arm import PACKAGE_NAME, write_desk_arm_package
+from ffksm_lite.robot.urdf import RobotDescriptionError, parse_urdf
 
 OUT = Path(__file__).resolve().parent / "results" / "yourdfpy_comparison.json"
 

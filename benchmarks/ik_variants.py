@@ -2,12 +2,12 @@
 
     ./dev run python benchmarks/ik_variants.py [--points 100] [--rounds 2]
 
-Chapter 6's spiral (``ffksm_lite.experiments.spiral_experiment`` with the shipped ``arm2_ee``
+Chapter 6's spiral (``ffksm_lite.tasks.experiments.spiral_experiment`` with the shipped ``arm2_ee``
 model, executed in pybullet) solved three ways, at one thread (what a chapter gets in one of the
 book's two lanes), in rounds that start with another variant each time (the machine's speed
 drifts):
 
-* ``plain``: the book's IK (:func:`ffksm_lite.ik.solve_ik`);
+* ``plain``: the book's IK (:func:`ffksm_lite.tasks.ik.solve_ik`);
 * ``frozen_weights``: the same with the model's parameters set not to require gradients during
   each solve, so that the backward pass computes the angles' gradient only;
 * ``bf16``: the end-effector estimate's network passes under bfloat16 autocast (the occupancy
@@ -31,11 +31,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import ffksm_lite.experiments as experiments
-import ffksm_lite.ik as ik
-import ffksm_lite.query as query
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import provenance
+import ffksm_lite.selfmodel.query as query
+import ffksm_lite.tasks.experiments as experiments
+import ffksm_lite.tasks.ik as ik
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import provenance
 
 
 @contextlib.contextmanager

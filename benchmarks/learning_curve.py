@@ -22,7 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from ffksm_lite.machine import repository_root  # noqa: E402
+from ffksm_lite.provenance import repository_root  # noqa: E402
 
 
 def main() -> None:

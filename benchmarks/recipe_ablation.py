@@ -23,12 +23,12 @@ import json
 import time
 from pathlib import Path
 
-from ffksm_lite.dataset import load_dataset
-from ffksm_lite.evaluate import choose_occupancy_threshold, evaluate_3d
-from ffksm_lite.io import atomic_write_json, read_json
-from ffksm_lite.machine import provenance, repository_root
-from ffksm_lite.model import ModelConfig
-from ffksm_lite.train import TrainConfig, evaluate_mse, load_checkpoint, train
+from ffksm_lite.collection.dataset import load_dataset
+from ffksm_lite.files import atomic_write_json, read_json
+from ffksm_lite.provenance import provenance, repository_root
+from ffksm_lite.selfmodel.evaluate import choose_occupancy_threshold, evaluate_3d
+from ffksm_lite.selfmodel.model import ModelConfig
+from ffksm_lite.selfmodel.train import TrainConfig, evaluate_mse, load_checkpoint, train
 
 #: the shipped recipe before this ablation: the paper's OM, rays drawn uniformly (5% on the silhouette)
 PAPER_OM = {"renderer": "om", "edge_fraction": 0.0}

@@ -3,7 +3,7 @@
     ./dev run python benchmarks/render_chunks.py            # the shipped arm2 whole-body model
 
 Every test score, validation curve and damage score of the book renders silhouettes with
-:meth:`ffksm_lite.selfmodel.SelfModel.render_images` (coarse to fine, 64 samples per ray). Its
+:meth:`ffksm_lite.selfmodel.view.SelfModel.render_images` (coarse to fine, 64 samples per ray). Its
 ``chunk_points`` sets how many points go through the network in one call; this script renders
 ``--images`` random poses at each size, in rounds that start with another size each time (the
 machine's speed drifts), at one thread (what a chapter gets in one of the book's two lanes) and
@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import provenance
-from ffksm_lite.shipped import load_shipped
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import provenance
+from ffksm_lite.selfmodel.shipped import load_shipped
 
 ONE_CALL = 10**9  # points per call that no image reaches: one call per image, as before chunking
 SIZES = (ONE_CALL, 65536, 16384, 8192, 4096, 2048)

@@ -16,11 +16,11 @@ import json
 import time
 from pathlib import Path
 
-from ffksm_lite.dataset import load_dataset
-from ffksm_lite.evaluate import evaluate_model
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import provenance
-from ffksm_lite.train import load_checkpoint
+from ffksm_lite.collection.dataset import load_dataset
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import provenance
+from ffksm_lite.selfmodel.evaluate import evaluate_model
+from ffksm_lite.selfmodel.train import load_checkpoint
 
 
 def main() -> None:

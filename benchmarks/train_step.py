@@ -18,10 +18,10 @@ book's recipe (``TrainConfig()``'s batch: 32 images x 64 rays x 24 samples) and 
   - ``inplace_relu``: the ReLUs overwrite their inputs (no new activation tensor);
   - ``both``: the two together;
 
-* ``bf16``: the book's model step under bfloat16 autocast, as :mod:`ffksm_lite.precision`'s
+* ``bf16``: the book's model step under bfloat16 autocast, as :mod:`ffksm_lite.selfmodel.precision`'s
   ``"on"`` policy trains (other numbers by design: its loss's relative difference from float32 is
   reported, not checked);
-* ``train``: with ``--dataset``, the whole step of :func:`ffksm_lite.train.train` (rays drawn,
+* ``train``: with ``--dataset``, the whole step of :func:`ffksm_lite.selfmodel.train.train` (rays drawn,
   points placed and moved to X', rendered, loss, backward, Adam), timed per step by its callback
   after a warm-up, evaluation excluded, in float32 and in bfloat16 (``bf16="off"`` and ``"on"``).
 
@@ -33,9 +33,9 @@ book's model), with the range of the first; times are medians over the rounds. T
 training step (its median over ``--train-steps`` steps) is compared with the mean of two floors
 measured just before and just after it. Only figures from one run, compared as ratios, mean
 anything. A variant here is a measurement, not the package's code: one that pays is a change for
-``ffksm_lite.model``, to be made where a fresh book run follows (every chapter's figures depend
+``ffksm_lite.selfmodel.model``, to be made where a fresh book run follows (every chapter's figures depend
 on that module). Results: ``benchmarks/results/train_step.json``, with the machine
-(:func:`ffksm_lite.hardware.speed_probe`).
+(:func:`ffksm_lite.book.hardware.speed_probe`).
 
     ./dev run python benchmarks/train_step.py [--dataset runs/book/datasets/arm2_n3000_s0_w2] [--rounds 7]
 """
@@ -54,11 +54,11 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ffksm_lite.hardware import speed_probe
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import code_version, machine_info, repository_root
-from ffksm_lite.model import FFKSM, ModelConfig, occupancy, positional_encoding
-from ffksm_lite.train import TrainConfig
+from ffksm_lite.book.hardware import speed_probe
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import code_version, machine_info, repository_root
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig, occupancy, positional_encoding
+from ffksm_lite.selfmodel.train import TrainConfig
 
 
 def per_point_layers(model: FFKSM) -> list[tuple[int, int]]:
@@ -161,8 +161,8 @@ def check_same_numbers(make) -> float:
 
 def train_step_ms(dataset: str, cfg: TrainConfig, steps: int, warmup: int) -> float:
     """The median ms per step of :func:`train` on ``dataset``, after ``warmup`` steps."""
-    from ffksm_lite.dataset import load_dataset
-    from ffksm_lite.train import train
+    from ffksm_lite.collection.dataset import load_dataset
+    from ffksm_lite.selfmodel.train import train
 
     ds = load_dataset(dataset)
     ticks: list[float] = []

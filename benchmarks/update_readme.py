@@ -1,6 +1,6 @@
 """Regenerate the README's results table from measured figures (never typed by hand).
 
-The table is :mod:`ffksm_lite.results` (the book's results page shows the same one); this writes
+The table is :mod:`ffksm_lite.book.results` (the book's results page shows the same one); this writes
 it between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md, the chapter
 times of the book run's ``summary.json`` between ``<!-- times:begin -->`` and ``<!-- times:end -->``,
 and the training-recipe ablation (``benchmarks/results/recipe_ablation.json``, written by
@@ -17,11 +17,11 @@ import argparse
 import json
 from pathlib import Path
 
-from ffksm_lite.hardware import describe_speed
-from ffksm_lite.io import atomic_write_text
-from ffksm_lite.machine import repository_root
-from ffksm_lite.reproduce import USED_FOLDER, book_minutes
-from ffksm_lite.results import HEADER, shipped_rows, table
+from ffksm_lite.book.hardware import describe_speed
+from ffksm_lite.book.reproduce import USED_FOLDER, book_minutes
+from ffksm_lite.book.results import HEADER, shipped_rows, table
+from ffksm_lite.files import atomic_write_text
+from ffksm_lite.provenance import repository_root
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 TIMES_BEGIN, TIMES_END = "<!-- times:begin -->", "<!-- times:end -->"

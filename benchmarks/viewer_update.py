@@ -19,9 +19,9 @@ import matplotlib
 import numpy as np
 import torch
 
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import provenance
-from ffksm_lite.viewer import PoseViewer
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import provenance
+from ffksm_lite.viz.viewer import PoseViewer
 
 
 def main() -> None:

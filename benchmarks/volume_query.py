@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ffksm_lite.io import atomic_write_json
-from ffksm_lite.machine import provenance
-from ffksm_lite.query import VolumeConfig, volume_query
-from ffksm_lite.shipped import load_shipped
+from ffksm_lite.files import atomic_write_json
+from ffksm_lite.provenance import provenance
+from ffksm_lite.selfmodel.query import VolumeConfig, volume_query
+from ffksm_lite.selfmodel.shipped import load_shipped
 
 
 def _time(fn, repeats: int) -> list[float]:

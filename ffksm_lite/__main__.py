@@ -5,7 +5,7 @@ Infrastructure of the book, not the paper: no chapter explains it; the README do
 
 import sys
 
-from .cli import main
+from ffksm_lite.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -44,15 +44,15 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ffksm_lite import viz
-from ffksm_lite.babble import BabbleSchedule, move_with_feedback
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.collect import book_dataset
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
-from ffksm_lite.robots import ARM_NAMES, ArmDimensions, load_robot
-from ffksm_lite.segment import mask_iou
-from ffksm_lite.sim import SimBackend
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.collection.babble import BabbleSchedule, move_with_feedback
+from ffksm_lite.collection.collect import book_dataset
+from ffksm_lite.collection.segment import mask_iou
+from ffksm_lite.robot.arms import ARM_NAMES, ArmDimensions, load_robot
+from ffksm_lite.robot.sim import SimBackend
+from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -61,7 +61,7 @@ print(P)
 # %% [markdown]
 # ## The three arms
 #
-# Each arm is generated as a URDF from a handful of parameters (`ffksm_lite.robots`). All share a
+# Each arm is generated as a URDF from a handful of parameters (`ffksm_lite.robot.arms`). All share a
 # base with a yaw joint A0 and a pitch joint A1 whose axes meet at the point **J**, 0.10 m above the
 # floor; then two more joints A2, A3 and an end effector. Arm 1's third motor is turned 90 degrees
 # (A2 turns about x instead of y); Arm 3's forearm is bent by 30 degrees. The parts the pitch joint
@@ -84,7 +84,7 @@ for name, robot in robots.items():
             sim.set_joints_deg(q)
             images.append(sim.capture().rgb)
             titles.append(f"{name} {q}")
-fig = viz.show_images(images, titles, ncols=len(poses_deg), size=2.2, suptitle="The arms as the camera sees them")
+fig = plots.show_images(images, titles, ncols=len(poses_deg), size=2.2, suptitle="The arms as the camera sees them")
 
 # %% [markdown]
 # **Figure 1.1.** The three arms as the fixed camera renders them (100x100 RGB): one row per arm
@@ -96,11 +96,11 @@ fig = viz.show_images(images, titles, ncols=len(poses_deg), size=2.2, suptitle="
 # %% [markdown]
 # ## The camera
 #
-# The camera is a pinhole model (`ffksm_lite.pinhole.PinholeCamera`) whose intrinsics and pose are
+# The camera is a pinhole model (`ffksm_lite.robot.camera.PinholeCamera`) whose intrinsics and pose are
 # written into every dataset, so that the self-model can cast a ray through each pixel. The paper
 # gives no formula for this step, only that the pixels are mapped "into a 3D space using a
 # perspective transformation, which accounts for the camera's intrinsic parameters". The book's
-# camera (`ffksm_lite.pinhole.look_at`) stands at $C = J + (1, 0, 0)\,\mathrm{m}$, looks at J with
+# camera (`ffksm_lite.robot.camera.look_at`) stands at $C = J + (1, 0, 0)\,\mathrm{m}$, looks at J with
 # the world's z axis up, and has square pixels. Its rotation $R$ has as columns the camera's x
 # (right), y (down) and z (forward) axes in world coordinates, OpenCV's convention. For a vertical
 # field of view $\phi = 42^\circ$ and $W \times H = 100 \times 100$ pixels its intrinsics are
@@ -142,7 +142,7 @@ claims.check("camera_centre_error", max(abs(depth[0] - 1.0), abs(u[0] - cam.cx),
 #
 # The paper: "When a joint reaches within 0.5 degrees of its target position, the camera captures
 # and saves the frame. If a joint fails to reach this threshold within one second, we interpret this
-# as a collision, halting movement in that direction." `ffksm_lite.babble.move_with_feedback` sends
+# as a collision, halting movement in that direction." `ffksm_lite.collection.babble.move_with_feedback` sends
 # the command $A^{*}$ once, then reads the joints, $\hat{A}(t_n)$ at the time $t_n$ since the
 # command on the backend's clock (the simulation's here, the wall clock on a rig), one reading per
 # polling interval (1/240 s in this demonstration, 1/120 s in a collection). The first reading with
@@ -151,7 +151,7 @@ claims.check("camera_centre_error", max(abs(depth[0] - 1.0), abs(u[0] - cam.cx),
 #
 # ends the move as reached, and the frame is captured; a reading taken at $t_n \ge 1\,\mathrm{s}$
 # that does not meet it ends the move as a collision. The book asks all four joints to be within the
-# tolerance. In a collection (`ffksm_lite.collect`) a collision's command is dropped and logged, and
+# tolerance. In a collection (`ffksm_lite.collection.collect`) a collision's command is dropped and logged, and
 # the arm goes back to the last command it reached (older ones, then home, if contact holds it), so
 # motion "in that direction" stops. Here the forearm is driven into the floor. The shaded bands are
 # the 0.5 degree capture windows.
@@ -166,7 +166,7 @@ with SimBackend(arm2) as sim:
         key = f"{label}: reached={res.reached} after {res.elapsed_s:.2f} s"
         traces[key], targets[key] = trace, target
         reached.append(res.reached)
-fig = viz.plot_joint_traces(traces, targets, arm2.joint_names, tol_deg=0.5, timeout_s=1.0)
+fig = plots.plot_joint_traces(traces, targets, arm2.joint_names, tol_deg=0.5, timeout_s=1.0)
 claims.check("feedback_rule_outcomes", reached == [True, False])
 
 # %% [markdown]
@@ -182,13 +182,13 @@ claims.check("feedback_rule_outcomes", reached == [True, False])
 #
 # The paper "discretized the action space using a 9-degree interval". Each joint takes the values
 # from its lower limit $\ell_k$ in steps of 9 degrees up to its upper limit $h_k$
-# (`ffksm_lite.babble.grid_values_deg`), which for limits of $\pm 90^\circ$ gives 21 values a joint:
+# (`ffksm_lite.collection.babble.grid_values_deg`), which for limits of $\pm 90^\circ$ gives 21 values a joint:
 #
 # $$\mathcal{G} = \prod_{k=0}^{3} \{\ell_k + 9 i \mid i = 0, 1, \dots, \lfloor (h_k - \ell_k)/9 \rfloor\}
 # = \{-90, -81, \dots, 90\}^4, \qquad |\mathcal{G}| = 21^4 = 194\,481.$$
 #
 # The commands are a seeded random order of the grid, cut into blocks of 100 and each block
-# traversed in snake order (`ffksm_lite.babble.BabbleSchedule.command`): with $\pi$ a seeded random
+# traversed in snake order (`ffksm_lite.collection.babble.BabbleSchedule.command`): with $\pi$ a seeded random
 # permutation of the grid's points, command $k$ is the $(k \bmod 100)$-th of the block
 # $\{\pi(100 b), \dots, \pi(100 b + 99)\}$, $b = \lfloor k / 100 \rfloor$, sorted by the reflected
 # rank of each point's grid indices $(i_0, i_1, i_2, i_3)$,
@@ -243,7 +243,7 @@ print("manifest keys:", sorted(m))
 
 # %%
 idx = np.random.default_rng(0).choice(len(ds), 12, replace=False)
-fig = viz.show_images(
+fig = plots.show_images(
     ds.rgb[idx],
     [str(np.round(ds.angles_deg[i]).astype(int)) for i in idx],
     ncols=6,
@@ -266,7 +266,7 @@ fig = viz.show_images(
 #   (within a pixel or two: the cube's centre can be hidden behind another link);
 # * no dropped (colliding) command appears among the samples, and the splits are 8:2 plus a held-out test set.
 #
-# Each check is a claim of the book's registry (`ffksm_lite.claims`): the chapter asserts its
+# Each check is a claim of the book's registry (`ffksm_lite.book.claims`): the chapter asserts its
 # *floor* and reports whether its *target* is met (here the two are the same bar).
 
 # %%

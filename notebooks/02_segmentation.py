@@ -44,12 +44,12 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ffksm_lite import viz
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.collect import book_dataset
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
-from ffksm_lite.segment import SegmentConfig, mask_iou, segment_frames
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.collection.collect import book_dataset
+from ffksm_lite.collection.segment import SegmentConfig, mask_iou, segment_frames
+from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -63,17 +63,17 @@ print(f"{len(frames)} frames of {ds.manifest['robot']['name']} scored against th
 # The paper gives the rule in words: "A threshold of 0.15 in RGB channels was used to segment the
 # robot body. For the blue end-effector on Robot Arms 2 and 3, a threshold of 0.4 was applied for
 # pixel distance to the blue color", against a background "synthesized from these median values".
-# `ffksm_lite.segment.segment_frames` computes it on frames $I_n$ whose pixel values $I_{n,c}(p)$
+# `ffksm_lite.collection.segment.segment_frames` computes it on frames $I_n$ whose pixel values $I_{n,c}(p)$
 # (pixel $p$, channel $c \in \{R, G, B\}$) are the 8-bit values divided by 255. The background is
 # the per-pixel, per-channel median over a set $S$ of up to 500 frames spread evenly over the video
-# (here over the frames this chapter scores; `ffksm_lite.segment.median_background`):
+# (here over the frames this chapter scores; `ffksm_lite.collection.segment.median_background`):
 #
 # $$B_c(p) = \operatorname{median}_{n \in S} I_{n,c}(p).$$
 #
 # The body mask reads "a threshold of 0.15 in RGB channels" as the largest per-channel difference
-# from the background (README, "The 0.15 threshold"; `ffksm_lite.segment.segment_body`), and the
+# from the background (README, "The 0.15 threshold"; `ffksm_lite.collection.segment.segment_body`), and the
 # end-effector mask takes the Euclidean distance to pure blue, with no background
-# (`ffksm_lite.segment.segment_ee`):
+# (`ffksm_lite.collection.segment.segment_ee`):
 #
 # $$M_n(p) = \left[ \max_{c} |I_{n,c}(p) - B_c(p)| > 0.15 \right],
 # \qquad E_n(p) = \left[ \lVert I_n(p) - (0, 0, 1) \rVert_2 < 0.4 \right],$$
@@ -85,8 +85,8 @@ print(f"{len(frames)} frames of {ds.manifest['robot']['name']} scored against th
 literal = SegmentConfig(background="median")
 bg_literal, body_literal, ee_literal = segment_frames(frames, literal)
 i = int(np.argmax(ds.gt_ee[: len(frames)].sum(axis=(1, 2))))  # a frame where the end effector shows well
-fig = viz.show_images(
-    [frames[i], bg_literal, body_literal[i], ee_literal[i], viz.mask_comparison(body_literal[i], ds.gt_body[i])],
+fig = plots.show_images(
+    [frames[i], bg_literal, body_literal[i], ee_literal[i], plots.mask_comparison(body_literal[i], ds.gt_body[i])],
     [
         "raw frame",
         "median background",
@@ -136,8 +136,8 @@ fig.tight_layout()
 #
 # The fix keeps the paper's thresholds and its median, but leaves out of each pixel's median the
 # frames in which that pixel shows robot paint (black: every channel below 0.15; blue: within 0.4
-# of pure blue; `ffksm_lite.segment.painted`). The background becomes
-# (`ffksm_lite.segment.median_unpainted_background`)
+# of pure blue; `ffksm_lite.collection.segment.painted`). The background becomes
+# (`ffksm_lite.collection.segment.median_unpainted_background`)
 #
 # $$B_c(p) = \operatorname{median} \{ I_{n,c}(p) \mid n \in S,\; \lnot P_n(p) \},
 # \qquad P_n(p) = \left[ \max_{c} I_{n,c}(p) < 0.15 \right] \lor E_n(p),$$
@@ -152,13 +152,13 @@ fig.tight_layout()
 # %%
 robust = SegmentConfig()
 bg_robust, body_robust, ee_robust = segment_frames(frames, robust)
-fig = viz.show_images(
+fig = plots.show_images(
     [
         bg_robust,
         body_robust[i],
-        viz.mask_comparison(body_robust[i], ds.gt_body[i]),
+        plots.mask_comparison(body_robust[i], ds.gt_body[i]),
         ee_robust[i],
-        viz.mask_comparison(ee_robust[i], ds.gt_ee[i]),
+        plots.mask_comparison(ee_robust[i], ds.gt_ee[i]),
     ],
     ["robust median background", "body mask", "body vs exact", "end-effector mask", "end effector vs exact"],
     ncols=5,
@@ -177,7 +177,7 @@ fig = viz.show_images(
 # ## Intersection over union against the exact masks
 #
 # Each frame's segmented mask $M$ is scored against the exact mask $T$ that pybullet renders for
-# it (`ffksm_lite.segment.mask_iou`):
+# it (`ffksm_lite.collection.segment.mask_iou`):
 #
 # $$\mathrm{IoU}(M, T) = \frac{|M \cap T|}{|M \cup T|},$$
 #

@@ -41,18 +41,18 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from ffksm_lite import viz
-from ffksm_lite.body import RobotBody
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.collect import book_dataset
-from ffksm_lite.evaluate import evaluate_model
-from ffksm_lite.machine import repository_root
-from ffksm_lite.model import FFKSM, ModelConfig
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
-from ffksm_lite.render import render_om, render_om_clip
-from ffksm_lite.train import TrainConfig, train
-from ffksm_lite.transforms import world_to_virtual
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.collection.collect import book_dataset
+from ffksm_lite.provenance import repository_root
+from ffksm_lite.robot.body import RobotBody
+from ffksm_lite.robot.transforms import world_to_virtual
+from ffksm_lite.selfmodel.evaluate import evaluate_model
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
+from ffksm_lite.selfmodel.render import render_om, render_om_clip
+from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -65,8 +65,8 @@ print(f"{len(ds.indices('train'))} training images, {len(ds.indices('test'))} te
 #
 # The camera never moves, but the first two joints (yaw A0 and pitch A1) swing the rest of the arm
 # about J, the point where their axes meet. Undoing them maps every query point into the frame
-# those joints would have at zero (`ffksm_lite.transforms.world_to_virtual`, called below;
-# training and rendering use its batched torch twin `ffksm_lite.rays.world_to_virtual_torch`):
+# those joints would have at zero (`ffksm_lite.robot.transforms.world_to_virtual`, called below;
+# training and rendering use its batched torch twin `ffksm_lite.selfmodel.rays.world_to_virtual_torch`):
 #
 # $$X' = R_{\mathrm{pitch}}(A_1)^\top R_{\mathrm{yaw}}(A_0)^\top (X - J),$$
 #
@@ -135,7 +135,7 @@ claims.check("xprime_spread_m", spread_m)
 # $$(\sigma_{ijk}\alpha_{ijk}) = P(C(X'_{ijk}), K(A_2, A_3)),$$
 #
 # a coordinate encoder $C$, a kinematic encoder $K$ and a predictive module $P$. The book's
-# `ffksm_lite.model.FFKSM` (built below) computes, for each point,
+# `ffksm_lite.selfmodel.model.FFKSM` (built below) computes, for each point,
 #
 # $$(a, B) = P\left(C\left(\gamma(X' / r)\right), K\left(\gamma(A_2, A_3)\right)\right),
 # \quad \alpha = \frac{1}{1 + e^{-a}}, \quad \sigma = 1 - \exp(-\mathrm{ReLU}(B)).$$
@@ -144,9 +144,9 @@ claims.check("xprime_spread_m", spread_m)
 # farthest moving geometry from J plus 5%, 0.36 m for arm2), so that $X'/r$ lies in $[-1, 1]$;
 # the angles are in radians. The density is the paper's
 # $\sigma_{ijk} = 1 - \exp(-\mathrm{ReLU}(B_{ijk}))$, with $B$ the second raw output
-# (`ffksm_lite.model.density_from_raw`); the paper does not say how visibility is held in
+# (`ffksm_lite.selfmodel.model.density_from_raw`); the paper does not say how visibility is held in
 # $[0, 1]$, and the book uses a sigmoid of the first raw output $a$. Both encoders start with
-# the positional encoding (`ffksm_lite.model.positional_encoding`), with 5 frequencies applied to
+# the positional encoding (`ffksm_lite.selfmodel.model.positional_encoding`), with 5 frequencies applied to
 # each component:
 #
 # $$\gamma(x) = \left(x, \sin(2^0 \pi x), \ldots, \sin(2^4 \pi x), \cos(2^0 \pi x), \ldots, \cos(2^4 \pi x)\right),$$
@@ -176,14 +176,14 @@ claims.check("model_size_kb", model.size_bytes() / 1000)
 # ball of radius $r$ around J (the robot cannot be elsewhere; a ray that misses the ball is a
 # black pixel): one sample in each of $M$ equal strata of width
 # $\delta_{ij} = (t_{\mathrm{far}} - t_{\mathrm{near}}) / M$, at a random point of it in training
-# and at its midpoint in evaluation (`ffksm_lite.rays.sample_along`). The sum is written as a
+# and at its midpoint in evaluation (`ffksm_lite.selfmodel.rays.sample_along`). The sum is written as a
 # Riemann sum in units of a fixed reference spacing, 64 samples across the ball's diameter (the
 # paper queries 64 points along each ray through the robot's space),
 # $\delta_{\mathrm{ref}} = 2r/64$ (1.125 cm for $r$ = 0.36 m):
 #
 # $$s_{ij} = \frac{\delta_{ij}}{\delta_{\mathrm{ref}}} \sum_{k=1}^{M} \alpha_{ijk} \sigma_{ijk}$$
 #
-# (`ffksm_lite.render.render_om`). With 64 samples on a ray through J, $\delta = \delta_{\mathrm{ref}}$
+# (`ffksm_lite.selfmodel.render.render_om`). With 64 samples on a ray through J, $\delta = \delta_{\mathrm{ref}}$
 # and $s$ is the paper's sum; with any $M$ it approximates the same integral
 # $\frac{1}{\delta_{\mathrm{ref}}} \int \alpha \sigma \, dt$ along the chord, so training with 24
 # samples and evaluating with 64 mean the same pixel, up to the sum's discretisation. For a ray
@@ -209,7 +209,7 @@ for M in (16, 24, 64, 256):
 # piled up at its surface). OM's body is therefore hollow and blurred, and its silhouette edge
 # pays for it.
 #
-# The book clips the pixel at one (`ffksm_lite.render.render_om_clip`; the README's decision
+# The book clips the pixel at one (`ffksm_lite.selfmodel.render.render_om_clip`; the README's decision
 # "The book's pixel: OM clipped at one"):
 #
 # $$\hat{p}_{ij} = \min(1, s_{ij}),$$
@@ -241,7 +241,7 @@ for M in (16, 24, 64, 256):
 #
 # $$\mathcal{L} = \frac{1}{W \times H} \sum_{i=1}^{W} \sum_{j=1}^{H} (\mathrm{Pred}_{ij} - \mathrm{GT}_{ij})^2,$$
 #
-# taken by `ffksm_lite.train.train` over the step's rays rather than over one whole image: with
+# taken by `ffksm_lite.selfmodel.train.train` over the step's rays rather than over one whole image: with
 # $\mathcal{R}$ the 32 x 64 drawn pairs of an image $n$ and a pixel $(i, j)$, each ray
 # rendered with 24 stratified samples,
 #
@@ -249,7 +249,7 @@ for M in (16, 24, 64, 256):
 #
 # where $\hat{p}$ is the clipped pixel above (the renderer's pixel, with another renderer) and
 # GT the segmented mask of chapter 2 (0 or 1). Validation and test scores
-# (`ffksm_lite.train.evaluate_mse`, `ffksm_lite.evaluate.evaluate_model`) are the paper's
+# (`ffksm_lite.selfmodel.train.evaluate_mse`, `ffksm_lite.selfmodel.evaluate.evaluate_model`) are the paper's
 # per-image $\mathcal{L}$ over all 100 x 100 pixels, rendered with 64 midpoint samples.
 
 # %%
@@ -369,7 +369,7 @@ for k in ("OM", "NN", "RS", "black"):  # "OM": the self-model, whichever rendere
 print(f"self-model / NN = {s['OM_over_NN']:.2f};  silhouette IoU of the self-model (threshold 0.5): {s['OM_iou']['mean']:.3f}")
 test_idx = ds.indices("test")[: P.eval_images]
 show = np.arange(min(6, len(test_idx)))
-fig = viz.show_images(
+fig = plots.show_images(
     [*np.clip(ev.predictions[show], 0, 1), *ds.body_mask[test_idx[show]]],
     [f"model {np.round(ds.angles_deg[test_idx[i]]).astype(int)}" for i in show] + ["truth"] * len(show),
     ncols=len(show),

@@ -51,14 +51,14 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ffksm_lite import viz
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.collect import book_dataset
-from ffksm_lite.evaluate import evaluate_model
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
-from ffksm_lite.render import RENDERERS
-from ffksm_lite.train import TrainConfig, train
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.collection.collect import book_dataset
+from ffksm_lite.selfmodel.evaluate import evaluate_model
+from ffksm_lite.selfmodel.render import RENDERERS
+from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 
@@ -77,17 +77,17 @@ for name, fn in RENDERERS.items():
 # ## The four renderers
 #
 # Notation as in chapter 3: for the $M$ samples $k$ of one pixel's ray,
-# $\sigma_k = 1 - \exp(-\mathrm{ReLU}(B_k))$ is the density (`ffksm_lite.model.density_from_raw`)
+# $\sigma_k = 1 - \exp(-\mathrm{ReLU}(B_k))$ is the density (`ffksm_lite.selfmodel.model.density_from_raw`)
 # and $\alpha_k$ the visibility (the paper's "Model Architecture" names; its section
 # on NeRF rendering swaps them, writing $\alpha$ for density and $\sigma$ for visibility),
 # $\delta$ the spacing of the ray's samples (its chord through the ball around J over $M$) and
 # $\delta_{\mathrm{ref}}$ the paper's spacing, 64 samples across the ball's diameter. Every
-# renderer (`ffksm_lite.render.RENDERERS`, which `ffksm_lite.train.train` picks from by name
+# renderer (`ffksm_lite.selfmodel.render.RENDERERS`, which `ffksm_lite.selfmodel.train.train` picks from by name
 # below) returns a black pixel for a ray that misses the ball.
 #
-# **OM** (`ffksm_lite.render.render_om`), the paper's
+# **OM** (`ffksm_lite.selfmodel.render.render_om`), the paper's
 # $\mathrm{Pred}_{ij} = \sum_{k=1}^{M} \sigma_{ijk} \alpha_{ijk}$ as a Riemann sum in units of
-# $\delta_{\mathrm{ref}}$, and **OM clipped** (`ffksm_lite.render.render_om_clip`), the book's:
+# $\delta_{\mathrm{ref}}$, and **OM clipped** (`ffksm_lite.selfmodel.render.render_om_clip`), the book's:
 #
 # $$s = \frac{\delta}{\delta_{\mathrm{ref}}} \sum_{k=1}^{M} \alpha_k \sigma_k, \qquad \hat{p} = \min(1, s),$$
 #
@@ -100,7 +100,7 @@ for name, fn in RENDERERS.items():
 #
 # Read literally, with the visibility in the product, that is OM itself. The paper introduces
 # VR "questioning if a singular output—volume density—might suffice", so the book reads it as
-# density alone (`ffksm_lite.render.render_vr`, the visibility output ignored; the README's
+# density alone (`ffksm_lite.selfmodel.render.render_vr`, the visibility output ignored; the README's
 # decision "VR and VR+AT"):
 #
 # $$p^{\mathrm{VR}} = \frac{\delta}{\delta_{\mathrm{ref}}} \sum_{k=1}^{M} \sigma_k.$$
@@ -111,7 +111,7 @@ for name, fn in RENDERERS.items():
 #
 # names the transmittance $T(t)$, and then writes the pixel, "similar to the VR method", as the
 # sum of visibility x density, without $T$. The book reads it as NeRF's compositing
-# (`ffksm_lite.render.render_vr_at`, the visibility output ignored):
+# (`ffksm_lite.selfmodel.render.render_vr_at`, the visibility output ignored):
 #
 # $$\tilde{\sigma}_k = 1 - \exp\left(-\mathrm{ReLU}(B_k)\,\frac{\delta}{\delta_{\mathrm{ref}}}\right), \qquad T_k = \prod_{l=1}^{k-1} (1 - \tilde{\sigma}_l),
 # \qquad p^{\mathrm{AT}} = \sum_{k=1}^{M} T_k \tilde{\sigma}_k = 1 - \prod_{k=1}^{M} (1 - \tilde{\sigma}_k).$$
@@ -177,7 +177,7 @@ for name in RENDERERS:
     titles += [_label(name)] * len(show)
 images += list(ds.body_mask[test_idx[show]])
 titles += ["truth"] * len(show)
-fig = viz.show_images(images, titles, ncols=len(show), size=1.9, cmap="gray")
+fig = plots.show_images(images, titles, ncols=len(show), size=1.9, cmap="gray")
 
 # %% [markdown]
 # **Figure 4.1.** The same held-out test poses (up to five, one per column) rendered by the model

@@ -42,16 +42,16 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ffksm_lite import viz
-from ffksm_lite.body import RobotBody
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.collect import CollectConfig, collect_in_sim
-from ffksm_lite.evaluate import end_effector_errors_mm, evaluate_3d, nearest_neighbour_rendered, training_overlap
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
-from ffksm_lite.query import VolumeConfig, true_occupancy, volume_query
-from ffksm_lite.robots import load_robot
-from ffksm_lite.shipped import load_shipped, load_train_poses
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
+from ffksm_lite.robot.arms import load_robot
+from ffksm_lite.robot.body import RobotBody
+from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm, evaluate_3d, nearest_neighbour_rendered, training_overlap
+from ffksm_lite.selfmodel.query import VolumeConfig, true_occupancy, volume_query
+from ffksm_lite.selfmodel.shipped import load_shipped, load_train_poses
+from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -72,15 +72,15 @@ for name, (_, m) in models.items():
 # training run; an off-grid set shares none (the recorded distance from each test pose to the
 # nearest training pose is printed). Scores against the segmented masks, as in the paper.
 #
-# The score (`ffksm_lite.evaluate.evaluate_model`) is the paper's training loss used as a metric:
+# The score (`ffksm_lite.selfmodel.evaluate.evaluate_model`) is the paper's training loss used as a metric:
 # the per-pixel MSE of one test image of $W \times H = 100 \times 100$ pixels, pixel values in
 # $[0, 1]$,
 #
 # $$\mathrm{MSE} = \frac{1}{W \times H} \sum_{i=1}^{W} \sum_{j=1}^{H} (\mathrm{Pred}_{ij} - \mathrm{GT}_{ij})^2 ;$$
 #
 # a bar is its mean over the test images, its error bar the standard deviation over them, as in
-# the paper's Fig. 5. OM's pixel (`ffksm_lite.selfmodel.SelfModel.render_images`, with the book's
-# `ffksm_lite.render.render_om_clip`) sums occupancy, density $\sigma$ times visibility $\alpha$,
+# the paper's Fig. 5. OM's pixel (`ffksm_lite.selfmodel.view.SelfModel.render_images`, with the book's
+# `ffksm_lite.selfmodel.render.render_om_clip`) sums occupancy, density $\sigma$ times visibility $\alpha$,
 # over 64 samples at the midpoints of equal steps along the ray's chord through the ball of radius
 # $r = 0.36$ m around J:
 #
@@ -94,7 +94,7 @@ for name, (_, m) in models.items():
 # sampling"). Pixels farther than 3 pixels from where a coarse pass (every third pixel, 32 samples)
 # sees the robot are left at 0.
 #
-# The baselines (`ffksm_lite.evaluate.baseline_mse`) copy one of the $N$ segmented training images
+# The baselines (`ffksm_lite.selfmodel.evaluate.baseline_mse`) copy one of the $N$ segmented training images
 # $\mathrm{GT}_n$, taken at joint angles $a_n$ (degrees), for a test pose $a$:
 #
 # $$\mathrm{RS}(a) = \mathrm{GT}_{u}, \quad u \text{ drawn uniformly from } \{1, \dots, N\};
@@ -136,10 +136,10 @@ fig.tight_layout()
 # a training one.
 #
 # The MSE is the one above, against the exact masks. The re-rendered baseline
-# (`ffksm_lite.evaluate.nearest_neighbour_rendered`) keeps the paper's choice of neighbour,
+# (`ffksm_lite.selfmodel.evaluate.nearest_neighbour_rendered`) keeps the paper's choice of neighbour,
 # $n^* = \operatorname{argmin}_{n} \lVert a - a_n \rVert_2$ over the training split, and takes the
 # simulator's exact silhouette at $a_{n^*}$ (clipped to the joint limits) instead of the stored
-# image. The overlap check (`ffksm_lite.evaluate.training_overlap`) measures a test pose's distance
+# image. The overlap check (`ffksm_lite.selfmodel.evaluate.training_overlap`) measures a test pose's distance
 # to the training run, its training and validation poses, by the largest joint difference, so that
 # "within 0.5 degree" means every joint within the capture tolerance:
 #
@@ -204,7 +204,7 @@ for name, (sm, m) in models.items():
 # was chosen on validation poses (never test ones) when each model was shipped, by the best voxel IoU.
 # Green: the query points the model calls occupied; black: the true body at the same points.
 #
-# The volume query (`ffksm_lite.query.volume_query`) asks about the paper's
+# The volume query (`ffksm_lite.selfmodel.query.volume_query`) asks about the paper's
 # $W \times H \times M = 100 \times 100 \times 64$ points, the samples the rendering above uses: on
 # the ray of pixel $(i, j)$, from the camera centre $o$ along the unit direction $d_{ij}$,
 #
@@ -219,7 +219,7 @@ for name, (sm, m) in models.items():
 #
 # The paper's set keeps the points of non-zero density, $\sigma > 0$ (chapter 6 quotes it). Rays that
 # miss the ball, and those the coarse pass finds far from the robot, hold occupancy 0. The true
-# body (`ffksm_lite.query.true_occupancy`) is the set of the same points inside the simulator's solid
+# body (`ffksm_lite.selfmodel.query.true_occupancy`) is the set of the same points inside the simulator's solid
 # geometry of the modelled links (for the end-effector model, its link only).
 
 # %%
@@ -234,7 +234,7 @@ for row, name in enumerate(("arm1_body", "arm2_body", "arm2_ee")):
         v = volume_query(sm, pose, VolumeConfig(threshold=m["occupancy_threshold"]["chosen"]))
         truth = true_occupancy(body, v.points_world, pose, links)
         ax = fig.add_subplot(3, 3, 3 * row + col + 1, projection="3d")
-        viz.morphology_3d(ax, v.occupied_points(), v.points_world[truth], f"{name} {np.round(pose).astype(int)}")
+        plots.morphology_3d(ax, v.occupied_points(), v.points_world[truth], f"{name} {np.round(pose).astype(int)}")
 fig.tight_layout()
 
 # %% [markdown]
@@ -250,8 +250,8 @@ fig.tight_layout()
 #
 # Voxel IoU over the 640,000 query points of each pose, and the symmetric Chamfer distance (the
 # mean of the two mean nearest-neighbour distances) between the predicted occupied points $P$
-# ($Q_{\mathrm{occupied}}$ above) and the true ones $T$ (`ffksm_lite.evaluate.evaluate_3d`, with
-# `ffksm_lite.query.voxel_iou` and `ffksm_lite.query.chamfer_mm`):
+# ($Q_{\mathrm{occupied}}$ above) and the true ones $T$ (`ffksm_lite.selfmodel.evaluate.evaluate_3d`, with
+# `ffksm_lite.selfmodel.query.voxel_iou` and `ffksm_lite.selfmodel.query.chamfer_mm`):
 #
 # $$\mathrm{IoU} = \frac{|P \cap T|}{|P \cup T|}, \qquad
 # d_{\mathrm{CD}} = \frac{1}{2} \left( \frac{1}{|P|} \sum_{p \in P} \min_{t \in T} \lVert p - t \rVert +
@@ -287,8 +287,8 @@ for name in ("arm1_body", "arm2_body"):
 # the robot believes its end effector is: the occupancy-weighted mean of the points that model
 # calls occupied. Truth: the centre of the end-effector link's geometry, from forward kinematics.
 #
-# The estimate is the one IK uses in chapter 6 (`ffksm_lite.query.EndEffectorModel`, called by
-# `ffksm_lite.evaluate.end_effector_errors_mm`). It is not taken on the camera's rays but on a grid
+# The estimate is the one IK uses in chapter 6 (`ffksm_lite.selfmodel.query.EndEffectorModel`, called by
+# `ffksm_lite.selfmodel.evaluate.end_effector_errors_mm`). It is not taken on the camera's rays but on a grid
 # $G$ of points fixed in the virtual frame X', where only $A_2$ and $A_3$ move the body: a 15 mm grid
 # over the ball finds the end effector, then a cube of 4 mm spacing and 36 mm half-width around that
 # first estimate (19 x 19 x 19 points, rebuilt when the estimate moves more than 8 mm from its
@@ -350,7 +350,7 @@ save_metrics(
 # %% [markdown]
 # ## The claims
 #
-# Each figure above was checked against its claim in the registry (`ffksm_lite.claims`); the
+# Each figure above was checked against its claim in the registry (`ffksm_lite.book.claims`); the
 # chapter asserts the floors and reports the targets:
 #
 # * no fresh pose lies within 0.5 degree of a training pose (asserted: 0);
@@ -377,7 +377,7 @@ claims.assert_floors()
 # %%
 from IPython.display import display
 
-from ffksm_lite.viewer import PoseViewer
+from ffksm_lite.viz.viewer import PoseViewer
 
 viewer = PoseViewer("arm2_body")
 start = (0.0, 20.0, -30.0, 30.0)
@@ -393,7 +393,7 @@ viewer.figure(first)  # the starting pose, as a static figure (what the HTML boo
 # The two silhouettes should match, edges included, and the green should fill the black.
 
 # %%
-from ffksm_lite.notebooks import headless
+from ffksm_lite.book.chapter import headless
 
 if not headless():  # in JupyterLab: drag the sliders (executed headless, the static figure above stands)
     display(viewer.widget(start))

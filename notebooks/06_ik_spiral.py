@@ -25,7 +25,7 @@
 # end effector and the target until it is below 1e-5 m^2, or 1000 iterations pass. Along the
 # spiral each point starts from the previous solution. Where that warm start stalls in a local
 # minimum, the solver restarts from the configurations the model itself maps nearest to the
-# target (`ffksm_lite.ik.map_starts`: the self-model puts the end effector at J + R(A0, A1) e'(A2, A3),
+# target (`ffksm_lite.tasks.ik.map_starts`: the self-model puts the end effector at J + R(A0, A1) e'(A2, A3),
 # and a coarse table of e' is cheap), and keeps the converged one nearest the previous
 # configuration.
 #
@@ -42,11 +42,11 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.experiments import spiral_experiment
-from ffksm_lite.ik import SPIRAL_OFFSET_M, spiral_paper_frame
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.tasks.experiments import spiral_experiment
+from ffksm_lite.tasks.ik import SPIRAL_OFFSET_M, spiral_paper_frame
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -54,14 +54,14 @@ run = Path(run_dir)
 # %% [markdown]
 # ## The spiral (Extended Data Fig. 4)
 #
-# 1000 points, $t$ evenly spaced over $[0, 4\pi]$ (`ffksm_lite.ik.spiral_paper_frame`), in metres:
+# 1000 points, $t$ evenly spaced over $[0, 4\pi]$ (`ffksm_lite.tasks.ik.spiral_paper_frame`), in metres:
 #
 # $$x = 0.01\, t + 0.02, \qquad y = 0.008\, t \sin t, \qquad z = 0.008\, t \cos t + 0.08 .$$
 #
 # The paper prints the third equation as "$y = 0.008 \times t \times \cos(t) + 0.08$"; its text calls
 # it the z-coordinate, so it means z. It is given in the paper robot's frame, and its near end is
 # closer to the base than the book's arm can reach, so the book moves it by a fixed offset into
-# Arm 2's workspace (`ffksm_lite.ik.spiral_world`, checked against the true kinematics in
+# Arm 2's workspace (`ffksm_lite.tasks.ik.spiral_world`, checked against the true kinematics in
 # `tests/test_ik.py`): the $n$-th of $N$ targets is
 #
 # $$x^*_n = \left(x(t_n), y(t_n), z(t_n)\right) + (0.08, 0, 0.14),
@@ -92,7 +92,7 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 # $$Q_{occupied} = \{q \in Q \mid \sigma(q) > 0\},
 # \qquad p_{ee}(\theta) = \frac{1}{|Q_{occupied}|} \sum_{q \in Q_{occupied}} q .$$
 #
-# The book's (`ffksm_lite.query.EndEffectorModel.world`, measured against forward kinematics in
+# The book's (`ffksm_lite.selfmodel.query.EndEffectorModel.world`, measured against forward kinematics in
 # chapter 5) weighs the points of a grid $G$ fixed in the virtual frame X' (4 mm apart around the
 # end effector) by their occupancy above the model's threshold $\tau$, and rotates the result into
 # the world, for $\theta = (A_0, A_1, A_2, A_3)$ in radians:
@@ -106,7 +106,7 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 # the images fix (chapter 5; README, "The end effector"). The book's $p_{ee}$ is differentiable in all
 # four angles: in $A_0$ and $A_1$ through the rotation, in $A_2$ and $A_3$ through the network.
 #
-# IK for one target $x^*$ (`ffksm_lite.ik.solve_ik`) minimises
+# IK for one target $x^*$ (`ffksm_lite.tasks.ik.solve_ik`) minimises
 #
 # $$\mathcal{L}(\theta) = \lVert p_{ee}(\theta) - x^* \rVert^2$$
 #
@@ -127,16 +127,16 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 # the threshold as "10e-5", read as ${10}^{-5}$ (literally ${10}^{-4}$; as a mean over coordinates that
 # would stop up to 17 mm from the target).
 #
-# Along the spiral (`ffksm_lite.ik.solve_trajectory`) point $n$ starts from the solution of point
+# Along the spiral (`ffksm_lite.tasks.ik.solve_trajectory`) point $n$ starts from the solution of point
 # $n - 1$, the first from $(0, 30, 45, 45)$ degrees. A point whose warm start does not converge is
-# retried from up to four map starts (`ffksm_lite.ik.map_starts`: the configurations of a 10 degree
+# retried from up to four map starts (`ffksm_lite.tasks.ik.map_starts`: the configurations of a 10 degree
 # grid, at least 30 degrees apart, that minimise
 # $\lVert J + R_{\mathrm{yaw}}(A_0) R_{\mathrm{pitch}}(A_1)\, e'(A_2, A_3) - x^* \rVert$ over a coarse table
 # of the end effector $e'$ in X'), and of the converged tries the one that moves least
 # is kept, $\operatorname{argmin} \max_j |\theta_j - \theta_{n-1,j}|$ (the paper's rule for several
 # solutions; with none converged, the lowest loss).
 #
-# Executed (`ffksm_lite.ik.execute_trajectory`), each solution is commanded on the simulated arm and
+# Executed (`ffksm_lite.tasks.ik.execute_trajectory`), each solution is commanded on the simulated arm and
 # held until every joint is within 0.1 degree or 1 s passes; the joints $\tilde{\theta}_n$ are then
 # read, the waypoint counts as reached if every joint is within 0.5 degree of its command (chapter 1's
 # capture rule, the paper's), and the true error is

@@ -34,12 +34,12 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.experiments import planning_experiment
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.plan import PlannerConfig, load_scene
-from ffksm_lite.profiles import get_profile
-from ffksm_lite.shipped import data_dir
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.selfmodel.shipped import data_dir
+from ffksm_lite.tasks.experiments import planning_experiment
+from ffksm_lite.tasks.rrt import PlannerConfig, load_scene
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -52,7 +52,7 @@ for b in scene.boxes:
 # %% [markdown]
 # ## The collision test, the goal and RRT
 #
-# The whole-body model's collision test (`ffksm_lite.plan.CollisionChecker`) asks the model about a
+# The whole-body model's collision test (`ffksm_lite.tasks.rrt.CollisionChecker`) asks the model about a
 # grid $G$ of points 1 cm apart inside every obstacle box grown by the margin $m$ (a point $x$ with
 # $|x_k - c_k| \le s_k / 2 + m$ on each axis $k$, for a box of centre $c$ and size $s$) and inside the
 # layer from the ground up to $m$, keeping the points within the reach $r$ of J. A configuration
@@ -76,7 +76,7 @@ for b in scene.boxes:
 # "provides heuristics and guides the trajectory generation process"; here its guidance is that goal
 # configuration, and the goal-biased sampling below that pulls the tree toward it.
 #
-# RRT (`ffksm_lite.plan.plan_rrt`) searches joint space in degrees with a seeded generator. It first
+# RRT (`ffksm_lite.tasks.rrt.plan_rrt`) searches joint space in degrees with a seeded generator. It first
 # tries the straight edge from the start to the goal; otherwise, at every extension, with
 # $\mathcal{T}$ the tree,
 #
@@ -112,10 +112,10 @@ for b in scene.boxes:
 # ends within 2 cm of the goal, a tolerance fixed before measuring (the planner stops when the
 # self-model *believes* it is within 1 cm).
 #
-# The problems (`ffksm_lite.experiments.planning_experiment`): two configurations $a$ and $b$ drawn
+# The problems (`ffksm_lite.tasks.experiments.planning_experiment`): two configurations $a$ and $b$ drawn
 # uniformly from $[-90, 90]^4$ degrees, kept when both are free on the true robot with the margin
 # (pybullet's closest points); the start is $a$, the goal $x_{\mathrm{goal}} = p_{\mathrm{FK}}(b)$. The
-# verification (`ffksm_lite.plan.verify_on_robot`) resamples the plan every 0.5 degree of the largest
+# verification (`ffksm_lite.tasks.rrt.verify_on_robot`) resamples the plan every 0.5 degree of the largest
 # joint, sets each configuration in pybullet and fails at the first contact with an obstacle, the
 # ground (other than the base) or the robot itself. With $\tilde{\theta}_K$ the joints read at the
 # plan's last configuration,

@@ -20,7 +20,7 @@
 #
 # The damage is Arm 2 with its second link bent (the book's `arm3`). The paper 3D-prints a bent
 # link for its real arm and gives no angle; the book bends the forearm (A2 to A3, length
-# $L_2 = 0.12$ m) by $\beta = 30$ degrees at mid-length (`ffksm_lite.robots.make_arm`): the
+# $L_2 = 0.12$ m) by $\beta = 30$ degrees at mid-length (`ffksm_lite.robot.arms.make_arm`): the
 # proximal half stays straight and the distal half turns by $\beta$ about the link's $x$ axis, so
 # in the forearm's frame the joint A3 moves from $(0, 0, L_2)$ to
 #
@@ -32,7 +32,7 @@
 # The robot keeps comparing the silhouette its self-model predicts for the measured joint angles
 # with the one its camera segments; when that divergence rises above what undamaged frames show,
 # it has noticed. It then fine-tunes its self-model on a few post-damage samples, and plans with
-# the new body. `ffksm_lite.experiments.damage_experiment` (the cell after the parameters) does
+# the new body. `ffksm_lite.tasks.experiments.damage_experiment` (the cell after the parameters) does
 # it all in the simulator: it collects fresh undamaged Arm 2 frames and a dataset of the bent arm,
 # scores a stream of undamaged then bent frames, fine-tunes the shipped Arm 2 models on the bent
 # arm's frames, and runs the spiral on the bent arm before and after. It prints warnings that the
@@ -49,16 +49,16 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ffksm_lite import viz
-from ffksm_lite.body import RobotBody
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.experiments import damage_experiment
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
-from ffksm_lite.query import VolumeConfig, true_occupancy, volume_query
-from ffksm_lite.robots import load_robot
-from ffksm_lite.shipped import load_shipped
-from ffksm_lite.train import load_checkpoint
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.robot.arms import load_robot
+from ffksm_lite.robot.body import RobotBody
+from ffksm_lite.selfmodel.query import VolumeConfig, true_occupancy, volume_query
+from ffksm_lite.selfmodel.shipped import load_shipped
+from ffksm_lite.selfmodel.train import load_checkpoint
+from ffksm_lite.tasks.experiments import damage_experiment
+from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -79,7 +79,7 @@ res = damage_experiment(
 # %% [markdown]
 # ## Detection
 #
-# `ffksm_lite.damage.frame_scores` scores a frame, joint angles $A$ and segmented mask $M$ of
+# `ffksm_lite.tasks.detection.frame_scores` scores a frame, joint angles $A$ and segmented mask $M$ of
 # $H \times W$ pixels, against the silhouette $\hat{I}(A)$ that the shipped Arm 2 body model
 # renders for those angles (`SelfModel.render_images`: 64 samples per ray, coarse to fine, with the
 # model's own renderer, clipped OM; chapter 3). The paper names this divergence without a formula;
@@ -96,7 +96,7 @@ res = damage_experiment(
 # followed by $n$ frames of the bent arm (the first $n$ test frames of its collection), so the link
 # is bent at frame $t_d = n$ (frames counted from 0; $D_t$ is the score of frame $t$). The
 # threshold is a quantile of the score on the other $n$ frames of the Arm 2 collection (the
-# validation frames $D^{\mathrm{val}}_v$), and `ffksm_lite.damage.detect`
+# validation frames $D^{\mathrm{val}}_v$), and `ffksm_lite.tasks.detection.detect`
 # declares damage at the first frame from $t_d$ on above it; frames before $t_d$ above it are
 # false alarms:
 #
@@ -105,7 +105,7 @@ res = damage_experiment(
 #
 # with $Q_{0.995}$ numpy's linearly interpolated quantile (for $n \le 201$ it lies between the two
 # largest validation scores); the delay printed is $t^{*} - t_d$. How well a score separates the
-# two halves of the stream, whatever the threshold, is the ROC AUC (`ffksm_lite.damage.roc_auc`,
+# two halves of the stream, whatever the threshold, is the ROC AUC (`ffksm_lite.tasks.detection.roc_auc`,
 # the Mann-Whitney statistic, computed from ranks with ties averaged; here $n_{-} = n_{+} = n$):
 #
 # $$\mathrm{AUC} = \frac{1}{n_{-} n_{+}} \sum_{a \in \mathrm{bent}} \sum_{b \in \mathrm{undamaged}}
@@ -154,7 +154,7 @@ for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected
 # %% [markdown]
 # ## Recovery (Fig. 4B): divergence on held-out damaged frames while fine-tuning
 #
-# For each $N$ of `P.damage_sizes`, `ffksm_lite.train.train` with `init_from` (the shipped Arm 2
+# For each $N$ of `P.damage_sizes`, `ffksm_lite.selfmodel.train.train` with `init_from` (the shipped Arm 2
 # body model's weights $\theta_0$) and `train_images=N` fine-tunes on the first $N$ training frames
 # of the bent arm, with chapter 3's loss and recipe (its renderer, edge rays and central-crop start
 # included): every step draws $B = 32$ of those frames at random and $R = 64$ rays from each, and
@@ -199,12 +199,12 @@ for n, r in res.recovery.items():
 # %% [markdown]
 # ## Fig. 4C: the believed body over the damaged one, before and after
 #
-# Chapter 5's volume query (`ffksm_lite.query.volume_query`, the 100 x 100 x 64 samples of the
+# Chapter 5's volume query (`ffksm_lite.selfmodel.query.volume_query`, the 100 x 100 x 64 samples of the
 # camera's rays) at one pose, $A = (20, 30, 40, -30)$ degrees: a point is believed occupied where
 # visibility times density exceeds the threshold $\tau_{\mathrm{occ}}$ shipped with the Arm 2 body
 # model (the fine-tuned model keeps that model's renderer, so the same threshold applies to both).
 # The truth is the set of those points inside the bent arm's moving links
-# (`ffksm_lite.query.true_occupancy`).
+# (`ffksm_lite.selfmodel.query.true_occupancy`).
 
 # %%
 arm3 = load_robot("arm3")
@@ -217,7 +217,7 @@ fig = plt.figure(figsize=(9, 4))
 for k, (label, sm) in enumerate((("before", before_sm), (f"after ({largest} samples)", after_sm))):
     v = volume_query(sm, pose, VolumeConfig(threshold=threshold))
     truth = true_occupancy(RobotBody(arm3), v.points_world, pose, arm3.moving_links)
-    viz.morphology_3d(fig.add_subplot(1, 2, k + 1, projection="3d"), v.occupied_points(), v.points_world[truth], label)
+    plots.morphology_3d(fig.add_subplot(1, 2, k + 1, projection="3d"), v.occupied_points(), v.points_world[truth], label)
 fig.tight_layout()
 
 # %% [markdown]
@@ -231,7 +231,7 @@ fig.tight_layout()
 # ## Planning again: the spiral on the damaged arm
 #
 # Chapter 6's spiral and gradient IK, through two end-effector models
-# (`ffksm_lite.experiments.run_spiral`): the shipped Arm 2 one, and that model fine-tuned on the
+# (`ffksm_lite.tasks.experiments.run_spiral`): the shipped Arm 2 one, and that model fine-tuned on the
 # bent arm's blue end-effector masks (`train` with `target="ee"`, on the largest $N$ of at most
 # 1,000, for the same number of steps); both use the shipped end-effector threshold. Each solved
 # joint trajectory is executed on the bent arm in the simulator, and the error at target $p^{*}_k$

@@ -52,21 +52,21 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ffksm_lite.babble import UniformSchedule
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.collect import CollectConfig
-from ffksm_lite.evaluate import evaluate_model
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.collection.babble import UniformSchedule
+from ffksm_lite.collection.collect import CollectConfig
+from ffksm_lite.collection.segment import mask_iou
 from ffksm_lite.rig.bus import LXBus
 from ffksm_lite.rig.calibration import calibrate_at_zero, load_calibration
 from ffksm_lite.rig.collect import RigSetup, collect_on_rig, load_camera_model, open_rig, simulator_truth
 from ffksm_lite.rig.protocol import Command, PacketReader, encode, pack_u16
 from ffksm_lite.rig.video import IngestConfig, ingest_video, record_session
-from ffksm_lite.robots import load_robot
-from ffksm_lite.segment import mask_iou
-from ffksm_lite.train import TrainConfig, train
-from ffksm_lite.viz import show_images
+from ffksm_lite.robot.arms import load_robot
+from ffksm_lite.selfmodel.evaluate import evaluate_model
+from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.viz.plots import show_images
 
 logging.getLogger("ffksm_lite").setLevel(logging.WARNING)
 P = get_profile(profile)
@@ -153,7 +153,7 @@ for direction, data in packets if emulated else []:
 # ## Babbling on the rig
 #
 # The loop of chapter 1, unchanged (`ffksm_lite.rig.collect.collect_on_rig` runs
-# `ffksm_lite.collect.collect` on the rig): command a point of the 9 degree grid, read the joints
+# `ffksm_lite.collection.collect.collect` on the rig): command a point of the 9 degree grid, read the joints
 # until every one is within 0.5 degree (capture the frame) or the timeout has passed (a collision:
 # drop the command, go back), chapter 1's rule
 #

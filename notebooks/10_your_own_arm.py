@@ -19,11 +19,11 @@
 # *Paper: Methods "Robot Arm Design" (a 4-DOF arm, yaw and pitch at the base); the authors
 # released their arm as a ROS description package.*
 #
-# Chapters 1 to 9 ran on the book's own arms, written by `ffksm_lite.robots`. A researcher who
+# Chapters 1 to 9 ran on the book's own arms, written by `ffksm_lite.robot.arms`. A researcher who
 # reproduces the paper will first try it on the arm on their desk, and will bring its description
 # the way robot descriptions are published: a ROS description package with xacro sources,
 # `package://` meshes in millimetres, a continuous base joint, a gripper. This chapter runs the
-# book on such a package, `desk_arm_description` (written here by `ffksm_lite.desk_arm` with
+# book on such a package, `desk_arm_description` (written here by `ffksm_lite.robot.desk_arm` with
 # trimesh; nothing is copied from anywhere), with the same commands a researcher runs:
 #
 # ```
@@ -53,18 +53,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ffksm_lite.claims import ClaimChecks
-from ffksm_lite.collect import CollectConfig, collect_in_sim
-from ffksm_lite.description import DescriptionOptions, load_description
-from ffksm_lite.desk_arm import write_desk_arm_package
-from ffksm_lite.evaluate import evaluate_model
-from ffksm_lite.experiments import spiral_experiment_own
-from ffksm_lite.framing import check_collection
-from ffksm_lite.notebooks import save_metrics
-from ffksm_lite.profiles import get_profile
-from ffksm_lite.sim import SceneConfig, SimBackend
-from ffksm_lite.train import TrainConfig, train
-from ffksm_lite.viz import show_images
+from ffksm_lite.book.chapter import save_metrics
+from ffksm_lite.book.claims import ClaimChecks
+from ffksm_lite.book.profiles import get_profile
+from ffksm_lite.collection.checks import check_collection
+from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
+from ffksm_lite.robot.description import DescriptionOptions, load_description
+from ffksm_lite.robot.desk_arm import write_desk_arm_package
+from ffksm_lite.robot.sim import SceneConfig, SimBackend
+from ffksm_lite.selfmodel.evaluate import evaluate_model
+from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.tasks.experiments import spiral_experiment_own
+from ffksm_lite.viz.plots import show_images
 
 logging.getLogger("ffksm_lite").setLevel(logging.WARNING)
 P = get_profile(profile)
@@ -152,7 +152,7 @@ if urdf is None:  # what the desk arm's package describes, read without an edit 
 # default the robot is recoloured like the book's arms (static parts grey, everything the pitch
 # joint carries black, the end-effector link blue, textures off; `--paint keep` keeps its own).
 # Every collection ends by scoring its segmentation against the simulator's exact masks
-# (`ffksm_lite.framing.check_collection`, with `ffksm_lite.segment.mask_iou`): per frame, with
+# (`ffksm_lite.collection.checks.check_collection`, with `ffksm_lite.collection.segment.mask_iou`): per frame, with
 # $S$ the segmented mask and $G$ the exact one,
 #
 # $$\mathrm{IoU}(S, G) = \frac{\lvert S \cap G \rvert}{\lvert S \cup G \rvert},$$
@@ -210,7 +210,7 @@ if urdf is None:  # what the desk arm's own colours do; your description's may s
 # The camera sits 1 m from J, aimed at J, with the paper's 42 degree vertical view, which frames the
 # book's arms; the collection above reports the share of frames whose silhouette touches the image
 # border (has a pixel in its first or last row or column), and the camera distance that keeps the
-# whole reach ball in view (`ffksm_lite.framing.distance_to_frame_m`). A ball of radius $r$ whose
+# whole reach ball in view (`ffksm_lite.collection.checks.distance_to_frame_m`). A ball of radius $r$ whose
 # centre lies $d$ away on the optical axis fills a cone of half-angle $\arcsin(r/d)$, so with
 # $\varphi$ the narrower half-angle of the view (an image of $W \times H$ pixels, focal lengths
 # $f_x, f_y$ in pixels)
@@ -291,14 +291,14 @@ show_images(
 # As chapter 6 does for arm2: the end-effector model is fine-tuned from the whole-body one on the
 # blue masks (`train` with `target="ee"` and `init_from`), and its occupancy threshold $\tau$ is
 # the candidate with the best mean voxel IoU against the end-effector link on validation poses
-# (`ffksm_lite.evaluate.choose_occupancy_threshold`, called by
-# `ffksm_lite.experiments.spiral_experiment_own`). The paper's end effector is the mean of the
+# (`ffksm_lite.selfmodel.evaluate.choose_occupancy_threshold`, called by
+# `ffksm_lite.tasks.experiments.spiral_experiment_own`). The paper's end effector is the mean of the
 # query points the model fills, for joint angles $\theta$:
 #
 # $$Q_{\mathrm{occupied}} = \{q \in Q \mid \sigma(q) > 0\}, \qquad
 # p_{\mathrm{ee}}(\theta) = \frac{1}{\lvert Q_{\mathrm{occupied}} \rvert} \sum_{q \in Q_{\mathrm{occupied}}} q .$$
 #
-# The book's (`ffksm_lite.query.EndEffectorModel`; README, "The end effector") weighs each point
+# The book's (`ffksm_lite.selfmodel.query.EndEffectorModel`; README, "The end effector") weighs each point
 # by its occupancy $o$ (visibility times density, not density alone) above the threshold, so that
 # the estimate and its gradient move continuously, and computes it in $X'$, on grid points whose
 # coordinate features are cached, before turning it into the world:
@@ -308,7 +308,7 @@ show_images(
 #
 # with $q$ on a 4 mm grid filling a 72 mm cube around a first estimate from a 15 mm grid over the
 # reach ball (the cube is rebuilt when the estimate moves 8 mm from its centre). Gradient IK
-# (`ffksm_lite.ik.solve_trajectory`, chapter 6) lowers $L(A) = \lVert \hat{p}_{\mathrm{ee}}(A) - p^{*} \rVert^2$
+# (`ffksm_lite.tasks.ik.solve_trajectory`, chapter 6) lowers $L(A) = \lVert \hat{p}_{\mathrm{ee}}(A) - p^{*} \rVert^2$
 # with Adam (learning rate 0.04, the angles clipped to the limits after every step) until
 # $L < 10^{-5}\ \mathrm{m}^2$, 1000 iterations pass or the loss stalls, each target starting from
 # the previous solution. The targets are chapter 6's spiral, $x = 0.01\,t + 0.02$,

@@ -34,7 +34,7 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session")
 def arm2():
-    from ffksm_lite.robots import load_robot
+    from ffksm_lite.robot.arms import load_robot
 
     return load_robot("arm2")
 
@@ -42,7 +42,7 @@ def arm2():
 @pytest.fixture(scope="session")
 def small_dataset(tmp_path_factory, arm2):
     """60 arm2 samples, collected once; tests must not modify it."""
-    from ffksm_lite.collect import CollectConfig, collect_in_sim
+    from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
 
     out = tmp_path_factory.mktemp("data") / "arm2_small"
     return collect_in_sim(arm2, out, CollectConfig(n_samples=60, seed=3), progress=False)
@@ -60,8 +60,8 @@ def collection_in_another_process():
 
     def start(out, n_samples: int, seed: int, records: int, timeout_s: float = 90.0) -> subprocess.Popen:
         code = (
-            "from ffksm_lite.collect import CollectConfig, collect_in_sim\n"
-            "from ffksm_lite.robots import load_robot\n"
+            "from ffksm_lite.collection.collect import CollectConfig, collect_in_sim\n"
+            "from ffksm_lite.robot.arms import load_robot\n"
             "if __name__ == '__main__':\n"
             f"    collect_in_sim(load_robot('arm2'), {str(out)!r}, CollectConfig(n_samples={n_samples}, seed={seed}, workers=2), "
             "progress=False)\n"

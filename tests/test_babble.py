@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.babble import BabbleSchedule, grid_values_deg
+from ffksm_lite.collection.babble import BabbleSchedule, grid_values_deg
 
 LIMITS = np.array([[-90.0, 90.0]] * 4)
 

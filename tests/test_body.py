@@ -3,9 +3,9 @@
 import numpy as np
 import trimesh
 
-from ffksm_lite.body import RobotBody
-from ffksm_lite.sim import SimBackend
-from ffksm_lite.urdf import parse_urdf
+from ffksm_lite.robot.body import RobotBody
+from ffksm_lite.robot.sim import SimBackend
+from ffksm_lite.robot.urdf import parse_urdf
 
 
 def test_ray_casting_the_true_body_reproduces_pybullets_mask(arm2, rng):
@@ -56,7 +56,7 @@ def test_primitive_containment_closed_forms(arm2):
 
 def test_mesh_geometry_agrees_with_the_primitive(tmp_path, rng):
     """A URDF whose link is a mesh file gives the same occupancy as the same box as a primitive."""
-    from ffksm_lite.robots import make_arm
+    from ffksm_lite.robot.arms import make_arm
 
     text = make_arm("arm2").to_urdf()
     trimesh.creation.box(extents=(0.039, 0.039, 0.039)).export(tmp_path / "ee.stl")
@@ -64,7 +64,7 @@ def test_mesh_geometry_agrees_with_the_primitive(tmp_path, rng):
     assert text.count(marker) == 2  # the end effector's visual and collision
     meshed = text.replace(marker, '<mesh filename="ee.stl"/>', 1)
     (tmp_path / "arm.urdf").write_text(meshed)
-    from ffksm_lite.urdf import load_urdf
+    from ffksm_lite.robot.urdf import load_urdf
 
     m_mesh = load_urdf(tmp_path / "arm.urdf", ee_link="end_effector")
     m_box = parse_urdf(text, ee_link="end_effector")

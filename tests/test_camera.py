@@ -4,8 +4,8 @@ import numpy as np
 import pybullet
 import pytest
 
-from ffksm_lite.pinhole import PinholeCamera, look_at
-from ffksm_lite.transforms import rot_z
+from ffksm_lite.robot.camera import PinholeCamera, look_at
+from ffksm_lite.robot.transforms import rot_z
 
 
 @pytest.fixture
@@ -82,7 +82,7 @@ def test_rays_reproduce_the_rendered_silhouette_only_with_the_measured_offset(cl
         centre = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.15, 0.15), 0.1 + rng.uniform(-0.15, 0.15)])
         R = rot_z(rng.uniform(0, np.pi))
         col = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=client)
-        from ffksm_lite.transforms import matrix_to_quat
+        from ffksm_lite.robot.transforms import matrix_to_quat
 
         body = pybullet.createMultiBody(0, -1, col, centre.tolist(), matrix_to_quat(R).tolist(), physicsClientId=client)
         for sampling in scores:

@@ -75,7 +75,7 @@ def test_video_file_frames_come_back_as_rgb_and_the_end_is_an_error(tmp_path):
 def test_emulated_camera_renders_the_rig_and_a_dead_camera_is_an_error():
     from ffksm_lite.rig.arm import ServoArmBackend
     from ffksm_lite.rig.calibration import paper_calibration
-    from ffksm_lite.robots import load_robot
+    from ffksm_lite.robot.arms import load_robot
 
     with ServoArmBackend("emulated://arm2", paper_calibration(load_robot("arm2").joint_names)) as arm:
         frame = EmulatorCamera(arm, transform=FrameTransform(size=(50, 50))).read()

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ffksm_lite.claims import CLAIMS, Claim, ClaimChecks, ClaimFloorError, claim
-from ffksm_lite.machine import code_version, loaded_modules_sha256, machine_info, modules_changed, provenance
-from ffksm_lite.results import Row, all_rows, chapter_rows, machine_name
+from ffksm_lite.book.claims import CLAIMS, Claim, ClaimChecks, ClaimFloorError, claim
+from ffksm_lite.book.results import Row, all_rows, chapter_rows, machine_name
+from ffksm_lite.provenance import code_version, loaded_modules_sha256, machine_info, modules_changed, provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -85,15 +85,15 @@ def test_provenance_names_the_commit_the_versions_and_the_code_that_ran():
     if (ROOT / ".git").exists():
         assert re.fullmatch(r"[0-9a-f]{40}", code_version()["commit"]) and isinstance(code_version()["dirty"], bool)
     mods = loaded_modules_sha256()
-    assert "ffksm_lite/claims.py" in mods and "ffksm_lite/machine.py" in mods
+    assert "ffksm_lite/book/claims.py" in mods and "ffksm_lite/provenance.py" in mods
     assert all(p.startswith("ffksm_lite/") for p in mods)
-    assert modules_changed({**mods, "ffksm_lite/claims.py": "0" * 64}) == ["ffksm_lite/claims.py"]
+    assert modules_changed({**mods, "ffksm_lite/book/claims.py": "0" * 64}) == ["ffksm_lite/book/claims.py"]
     assert modules_changed({}) and modules_changed(None)  # nothing recorded: of unknown code
 
 
 def test_a_row_measured_with_other_code_is_stale(tmp_path):
-    (tmp_path / "ffksm_lite").mkdir()
-    mod = tmp_path / "ffksm_lite" / "evaluate.py"
+    (tmp_path / "ffksm_lite" / "selfmodel").mkdir(parents=True)
+    mod = tmp_path / "ffksm_lite" / "selfmodel" / "evaluate.py"
     mod.write_text("x = 1\n")
     import hashlib
 
@@ -105,7 +105,7 @@ def test_a_row_measured_with_other_code_is_stale(tmp_path):
         "machine": {"cpu": "cpu"},
         "date_utc": "2026-12-15T00:00:00Z",
         "metrics": {"profile": "ci"},
-        "code": {"modules": {"ffksm_lite/evaluate.py": sha}},
+        "code": {"modules": {"ffksm_lite/selfmodel/evaluate.py": sha}},
         "claims": [{"claim": "voxel_iou", "value": 0.6, "label": "arm2", "scale": "ci, 8 poses"}],
     }
     (metrics / "05_x.json").write_text(json.dumps(record))
@@ -114,8 +114,8 @@ def test_a_row_measured_with_other_code_is_stale(tmp_path):
     mod.write_text("x = 2\n")
     (row,) = chapter_rows([tmp_path / "run"], ("05",), tmp_path)
     assert row.stale and row.cells()[3].startswith("**stale**")
-    record["code"]["edited_during_run"] = ["ffksm_lite/evaluate.py"]  # the file changed while the measurement ran
-    record["code"]["modules"]["ffksm_lite/evaluate.py"] = hashlib.sha256(mod.read_bytes()).hexdigest()
+    record["code"]["edited_during_run"] = ["ffksm_lite/selfmodel/evaluate.py"]  # the file changed while the measurement ran
+    record["code"]["modules"]["ffksm_lite/selfmodel/evaluate.py"] = hashlib.sha256(mod.read_bytes()).hexdigest()
     (metrics / "05_x.json").write_text(json.dumps(record))
     assert chapter_rows([tmp_path / "run"], ("05",), tmp_path)[0].stale
     record.pop("code")
@@ -141,7 +141,7 @@ def test_the_shipped_rows_are_all_registered_and_show_the_overlap():
 def test_a_cell_ending_in_a_check_shows_one_readable_line():
     from IPython.lib.pretty import pretty
 
-    from ffksm_lite.claims import Verdict
+    from ffksm_lite.book.claims import Verdict
 
     assert pretty(Verdict("om_mse_exact", 0.0031, "chapter 3 run", floor_held=True, target_met=False)) == (
         "om_mse_exact [chapter 3 run] = 0.0031: floor held, target missed"
@@ -152,26 +152,38 @@ def test_a_cell_ending_in_a_check_shows_one_readable_line():
 def test_a_shipped_row_is_judged_by_the_code_that_made_it_not_by_the_command_line(tmp_path):
     import hashlib
 
-    from ffksm_lite.results import _stale, shipped_code
+    from ffksm_lite.book.results import _stale, shipped_code
 
     made_by = shipped_code(ROOT)
-    assert {"ffksm_lite/experiments.py", "ffksm_lite/train.py", "ffksm_lite/shipped.py", "ffksm_lite/model.py"} <= made_by
-    assert not made_by & {"ffksm_lite/cli.py", "ffksm_lite/htmlbook.py", "ffksm_lite/rig/cli.py", "ffksm_lite/reproduce.py"}
-    (tmp_path / "ffksm_lite").mkdir()
+    assert {
+        "ffksm_lite/tasks/experiments.py",
+        "ffksm_lite/selfmodel/train.py",
+        "ffksm_lite/selfmodel/shipped.py",
+        "ffksm_lite/selfmodel/model.py",
+    } <= made_by
+    assert not made_by & {
+        "ffksm_lite/cli/__init__.py",
+        "ffksm_lite/book/htmlbook.py",
+        "ffksm_lite/rig/cli.py",
+        "ffksm_lite/book/reproduce.py",
+    }
     sha = {}
-    for name in ("train.py", "cli.py"):
+    for name in ("selfmodel/train.py", "cli/__init__.py"):
+        (tmp_path / "ffksm_lite" / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / "ffksm_lite" / name).write_text(f"# {name}\n")
         sha[f"ffksm_lite/{name}"] = hashlib.sha256((tmp_path / "ffksm_lite" / name).read_bytes()).hexdigest()
-    judged = {"ffksm_lite/train.py"}
+    judged = {"ffksm_lite/selfmodel/train.py"}
     record = {"modules": dict(sha)}
     assert not _stale(record, tmp_path, judged) and not _stale(record, tmp_path)
-    (tmp_path / "ffksm_lite" / "cli.py").write_text("# the command line, edited\n")
+    (tmp_path / "ffksm_lite" / "cli" / "__init__.py").write_text("# the command line, edited\n")
     assert not _stale(record, tmp_path, judged) and _stale(record, tmp_path)  # judged by train.py alone
-    assert not _stale({**record, "edited_during_run": ["ffksm_lite/cli.py"]}, tmp_path, judged)
-    assert _stale({**record, "edited_during_run": ["ffksm_lite/train.py"]}, tmp_path, judged)
-    (tmp_path / "ffksm_lite" / "train.py").write_text("# the trainer, edited\n")
+    assert not _stale({**record, "edited_during_run": ["ffksm_lite/cli/__init__.py"]}, tmp_path, judged)
+    assert _stale({**record, "edited_during_run": ["ffksm_lite/selfmodel/train.py"]}, tmp_path, judged)
+    (tmp_path / "ffksm_lite" / "selfmodel" / "train.py").write_text("# the trainer, edited\n")
     assert _stale(record, tmp_path, judged)
-    assert _stale({"modules": {"ffksm_lite/cli.py": sha["ffksm_lite/cli.py"]}}, tmp_path, judged)  # nothing judged: unknown
+    assert _stale(
+        {"modules": {"ffksm_lite/cli/__init__.py": sha["ffksm_lite/cli/__init__.py"]}}, tmp_path, judged
+    )  # nothing judged: unknown
 
 
 def test_a_rows_machine_names_its_cpu_family_and_model_where_recorded():

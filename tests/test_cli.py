@@ -76,7 +76,7 @@ def test_segment_refuses_a_folder_that_is_no_dataset(tmp_path, capsys):
 def test_export_urdf(tmp_path):
     path = tmp_path / "arm1.urdf"
     assert main(["export-urdf", "--robot", "arm1", "--out", str(path)]) == 0
-    from ffksm_lite.urdf import load_urdf
+    from ffksm_lite.robot.urdf import load_urdf
 
     assert load_urdf(path).joint_names == ("A0_yaw", "A1_pitch", "A2", "A3")
 
@@ -89,8 +89,8 @@ def test_python_dash_m_entry_point():
 def test_ship_prints_the_fields_of_its_typed_metrics(monkeypatch, capsys):
     """`ship NAME --rescore` prints what score_shipped returns (a ShippedMetrics); the scoring itself
     takes minutes and is exercised by `python -m ffksm_lite ship NAME --rescore`, not here."""
-    from ffksm_lite import experiments
-    from ffksm_lite.shipped import ShippedMetrics, shipped_dir
+    from ffksm_lite.selfmodel.shipped import ShippedMetrics, shipped_dir
+    from ffksm_lite.tasks import experiments
 
     metrics = ShippedMetrics.read(shipped_dir() / "arm2_ee" / "metrics.json")
     monkeypatch.setattr(experiments, "score_shipped", lambda *a, **k: metrics)

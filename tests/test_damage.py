@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.damage import detect, roc_auc
+from ffksm_lite.tasks.detection import detect, roc_auc
 
 
 def test_roc_auc_closed_forms():
@@ -29,7 +29,7 @@ def test_detection_delay_and_false_alarms():
 def test_frame_scores_mse_and_pixels_wrong_against_hand_values():
     import torch
 
-    from ffksm_lite.damage import frame_scores
+    from ffksm_lite.tasks.detection import frame_scores
 
     pred = np.array([[[0.6, 0.4], [0.0, 1.0]], [[0.5, 0.5], [0.9, 0.1]]], dtype=np.float32)
     masks = np.array([[[1, 0], [0, 1]], [[1, 1], [1, 0]]], dtype=bool)

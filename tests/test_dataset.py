@@ -7,10 +7,10 @@ import time
 import numpy as np
 import pytest
 
-from ffksm_lite.collect import CollectConfig, CollectionMismatchError, collect_in_sim
-from ffksm_lite.dataset import DatasetNotFinishedError, load_dataset
-from ffksm_lite.io import atomic_write_bytes
-from ffksm_lite.records import CorruptFileError
+from ffksm_lite.collection.collect import CollectConfig, CollectionMismatchError, collect_in_sim
+from ffksm_lite.collection.dataset import DatasetNotFinishedError, load_dataset
+from ffksm_lite.collection.records import CorruptFileError
+from ffksm_lite.files import atomic_write_bytes
 from ffksm_lite.runlock import file_is_held
 
 CFG = CollectConfig(n_samples=30, seed=7)
@@ -22,8 +22,8 @@ class Interrupt(Exception):
 
 def _interrupted(robot, out, after):
     """Collect until ``after`` samples are in, then raise as a crash would."""
-    from ffksm_lite.collect import collect
-    from ffksm_lite.sim import SimBackend
+    from ffksm_lite.collection.collect import collect
+    from ffksm_lite.robot.sim import SimBackend
 
     def stop(n):
         if n >= after:
@@ -35,7 +35,7 @@ def _interrupted(robot, out, after):
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    from ffksm_lite.robots import load_robot
+    from ffksm_lite.robot.arms import load_robot
 
     return collect_in_sim(load_robot("arm2"), tmp_path_factory.mktemp("ref") / "ds", CFG, progress=False)
 
@@ -47,7 +47,7 @@ def _same(a, b):
     physics reaches each command by a slightly different path: readings differ by at most the
     capture tolerance on either side, and the silhouettes by a few edge pixels.
     """
-    from ffksm_lite.segment import mask_iou
+    from ffksm_lite.collection.segment import mask_iou
 
     np.testing.assert_array_equal(a.angles_cmd_deg, b.angles_cmd_deg)
     np.testing.assert_array_equal(a.split, b.split)
@@ -104,7 +104,14 @@ def test_damage_inside_the_record_log_is_cut_off_and_the_collection_resumes(tmp_
     _interrupted(arm2, out, after=10)
     rec = out / "collection" / "samples.rec"
     good = rec.read_bytes()
-    from ffksm_lite.records import COLLISION_PAYLOAD_BYTES, KIND_COLLISION, KIND_SAMPLE, RECORD_HEADER_BYTES, RecordLayout, scan
+    from ffksm_lite.collection.records import (
+        COLLISION_PAYLOAD_BYTES,
+        KIND_COLLISION,
+        KIND_SAMPLE,
+        RECORD_HEADER_BYTES,
+        RecordLayout,
+        scan,
+    )
 
     layout = RecordLayout(100, 100, True)
     records, _, _ = scan(rec, layout)
@@ -186,7 +193,7 @@ def test_atomic_write_leaves_the_old_file_when_interrupted(tmp_path):
     class Boom(Exception):
         pass
 
-    from ffksm_lite.io import atomic_write_with
+    from ffksm_lite.files import atomic_write_with
 
     def write(f):
         f.write(b"half")

@@ -7,11 +7,11 @@ import shutil
 import numpy as np
 import pytest
 
-from ffksm_lite.description import DescriptionOptions, load_description, parse_assignments
-from ffksm_lite.desk_arm import PACKAGE_NAME, write_desk_arm_package
-from ffksm_lite.sim import SimBackend
-from ffksm_lite.transforms import matrix_to_rpy, rpy_to_matrix
-from ffksm_lite.urdf import RobotDescriptionError
+from ffksm_lite.robot.description import DescriptionOptions, load_description, parse_assignments
+from ffksm_lite.robot.desk_arm import PACKAGE_NAME, write_desk_arm_package
+from ffksm_lite.robot.sim import SimBackend
+from ffksm_lite.robot.transforms import matrix_to_rpy, rpy_to_matrix
+from ffksm_lite.robot.urdf import RobotDescriptionError
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_reach_is_the_farthest_moving_geometry_plus_five_percent(desk_xacro):
 
 
 def test_the_book_arms_keep_their_reach():
-    from ffksm_lite.robots import load_robot
+    from ffksm_lite.robot.arms import load_robot
 
     assert [load_robot(n).reach_ball_m() for n in ("arm1", "arm2", "arm3")] == [0.36, 0.36, 0.36]
 
@@ -95,8 +95,8 @@ def test_paper_paint_and_kept_colours(desk_xacro):
     assert rgba["base_link"] == rgba["turntable"] == {(0.55, 0.55, 0.55, 1.0)}
     assert rgba["upper_arm"] == rgba["forearm"] == rgba["finger_left"] == {(0.06, 0.06, 0.06, 1.0)}
     assert rgba["palm"] == {(0.05, 0.15, 1.0, 1.0)}
-    from ffksm_lite.description import _PAPER_COLORS
-    from ffksm_lite.robots import COLORS_RGBA
+    from ffksm_lite.robot.arms import COLORS_RGBA
+    from ffksm_lite.robot.description import _PAPER_COLORS
 
     assert _PAPER_COLORS == {"static": COLORS_RGBA["grey"], "moving": COLORS_RGBA["black"], "ee": COLORS_RGBA["blue"]}
     kept = load_description(desk_xacro, DescriptionOptions(paint="keep"))
@@ -129,7 +129,7 @@ def test_dae_and_obj_meshes_with_their_scale(desk_urdf):
     """Meshes as trimesh reads them (DAE through pycollada): the simulator and the exact body see them."""
     import trimesh
 
-    from ffksm_lite.shapes import shape_mesh
+    from ffksm_lite.robot.shapes import shape_mesh
 
     meshes = desk_urdf.parent.parent / "meshes"
     palm = trimesh.load(meshes / "palm.stl", force="mesh")
@@ -212,7 +212,7 @@ def test_matrix_to_rpy_inverts_rpy_to_matrix():
 
 def test_cli_refuses_before_writing_and_the_dataset_records_the_description(desk_xacro, tmp_path, capsys):
     from ffksm_lite.cli import main
-    from ffksm_lite.dataset import load_dataset
+    from ffksm_lite.collection.dataset import load_dataset
 
     out = tmp_path / "ds"
     argv = ["collect", "--urdf", str(desk_xacro), "--out", str(out), "--no-progress"]

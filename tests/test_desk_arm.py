@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ffksm_lite.cli import main
-from ffksm_lite.desk_arm import write_desk_arm_package
+from ffksm_lite.robot.desk_arm import write_desk_arm_package
 
 
 def _run(capsys, *argv) -> dict:
@@ -44,10 +44,10 @@ def test_kept_colours_are_warned_about(desk_xacro, tmp_path, capsys):
 
 
 def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
-    from ffksm_lite.dataset import load_dataset
-    from ffksm_lite.experiments import spiral_experiment_own
-    from ffksm_lite.ik import IKConfig
-    from ffksm_lite.train import load_checkpoint
+    from ffksm_lite.collection.dataset import load_dataset
+    from ffksm_lite.selfmodel.train import load_checkpoint
+    from ffksm_lite.tasks.experiments import spiral_experiment_own
+    from ffksm_lite.tasks.ik import IKConfig
 
     ds_dir, body_run, ee_run = tmp_path / "ds", tmp_path / "body", tmp_path / "ee"
     collected = _run(

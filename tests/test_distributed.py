@@ -6,7 +6,7 @@ import sys
 
 import torch
 
-from ffksm_lite.model import FFKSM, ModelConfig
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
 
 
 def _train(cmd_prefix, dataset, out):

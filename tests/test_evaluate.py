@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from ffksm_lite.babble import BabbleSchedule, UniformSchedule, make_schedule
-from ffksm_lite.dataset import SPLITS, Dataset
-from ffksm_lite.evaluate import (
+from ffksm_lite.collection.babble import BabbleSchedule, UniformSchedule, make_schedule
+from ffksm_lite.collection.dataset import SPLITS, Dataset
+from ffksm_lite.selfmodel.evaluate import (
     OverlappingTestSetError,
     baseline_mse,
     evaluate_model,
@@ -17,7 +17,7 @@ from ffksm_lite.evaluate import (
     nearest_pose_distance_deg,
     training_overlap,
 )
-from ffksm_lite.query import chamfer_mm, voxel_iou
+from ffksm_lite.selfmodel.query import chamfer_mm, voxel_iou
 
 TRAIN_DEG = np.array([[0.0, 0, 0, 0], [10, 0, 0, 0], [0, 20, 0, 0], [0, 0, 30, 0]])
 
@@ -84,7 +84,7 @@ def _dataset(angles_deg, split, segmented, exact=None, cls=Dataset) -> Dataset:
 def stand_in_setup(monkeypatch):
     """The stand-in model and datasets below have no camera or robot; their setup is taken as matching
     (the setup check itself is tested in tests/test_reliability.py)."""
-    from ffksm_lite import evaluate
+    from ffksm_lite.selfmodel import evaluate
 
     monkeypatch.setattr(evaluate, "require_same_setup", lambda *a, **k: {})
 
@@ -136,7 +136,8 @@ def test_voxel_iou_and_chamfer_on_known_shapes():
 
 
 def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
-    from ffksm_lite import experiments, shipped
+    from ffksm_lite.selfmodel import shipped
+    from ffksm_lite.tasks import experiments
 
     seen = {}
 

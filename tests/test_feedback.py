@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.babble import move_with_feedback
-from ffksm_lite.collect import CollectConfig, collect
-from ffksm_lite.robots import ArmDimensions, make_arm
-from ffksm_lite.sim import SimBackend
-from ffksm_lite.urdf import parse_urdf
+from ffksm_lite.collection.babble import move_with_feedback
+from ffksm_lite.collection.collect import CollectConfig, collect
+from ffksm_lite.robot.arms import ArmDimensions, make_arm
+from ffksm_lite.robot.sim import SimBackend
+from ffksm_lite.robot.urdf import parse_urdf
 
 
 def test_a_free_command_is_reached_within_half_a_degree(arm2):

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from ffksm_lite.hardware import TRAIN_STEP_GEMM, cpu_identity, describe_speed, gemm_gflops, speed_probe
+from ffksm_lite.book.hardware import TRAIN_STEP_GEMM, cpu_identity, describe_speed, gemm_gflops, speed_probe
 
 ZEN = """processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -64,8 +64,8 @@ def test_the_probe_measures_and_gives_back_the_thread_count():
 
 
 def test_the_probed_product_is_the_training_steps_largest():
-    from ffksm_lite.model import ModelConfig
-    from ffksm_lite.train import TrainConfig
+    from ffksm_lite.selfmodel.model import ModelConfig
+    from ffksm_lite.selfmodel.train import TrainConfig
 
     t, m = TrainConfig(), ModelConfig()
     assert TRAIN_STEP_GEMM == (t.images_per_batch * t.rays_per_image * t.samples_per_ray, m.coord_width, m.coord_width)
@@ -97,7 +97,7 @@ def test_bfloat16_rates_are_read_beside_the_float32_ones():
 
 
 def test_the_probe_measures_bfloat16_exactly_where_auto_trains_in_it():
-    from ffksm_lite.precision import use_bf16
+    from ffksm_lite.selfmodel.precision import use_bf16
 
     probe = speed_probe(threads=1, min_seconds=0.01)
     assert ("gemm_bf16_gflops_by_threads" in probe) == use_bf16("auto", "cpu")

@@ -3,7 +3,7 @@
 import nbformat
 import pytest
 
-from ffksm_lite.htmlbook import BookBuildError, build_html_book
+from ffksm_lite.book.htmlbook import BookBuildError, build_html_book
 
 
 def _nb(outputs):
@@ -82,7 +82,7 @@ def test_equations_become_mathml_figures_get_their_captions_as_alt_and_rows_link
 
     from bs4 import BeautifulSoup
 
-    from ffksm_lite.texmath import has_tex
+    from ffksm_lite.book.texmath import has_tex
 
     run = tmp_path / "run"
     (run / "metrics").mkdir(parents=True)

@@ -6,10 +6,10 @@ import numpy as np
 import torch
 from scipy.optimize import least_squares
 
-from ffksm_lite.ik import IKConfig, map_starts, solve_ik, solve_trajectory, spiral_paper_frame, spiral_world
-from ffksm_lite.model import FFKSM, ModelConfig
-from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
-from ffksm_lite.selfmodel import SelfModel, ViewGeometry
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
+from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
+from ffksm_lite.selfmodel.view import SelfModel, ViewGeometry
+from ffksm_lite.tasks.ik import IKConfig, map_starts, solve_ik, solve_trajectory, spiral_paper_frame, spiral_world
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "scenes" / "spiral_paper_frame.csv"
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.robots import ArmDimensions, load_robot, make_arm
-from ffksm_lite.sim import SimBackend
-from ffksm_lite.urdf import load_urdf
+from ffksm_lite.robot.arms import ArmDimensions, load_robot, make_arm
+from ffksm_lite.robot.sim import SimBackend
+from ffksm_lite.robot.urdf import load_urdf
 
 
 @pytest.mark.parametrize("arm", ["arm1", "arm2", "arm3"])

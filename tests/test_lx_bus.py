@@ -4,14 +4,14 @@ the calibration, and the servo arm backend under the book's feedback loop."""
 import numpy as np
 import pytest
 
-from ffksm_lite.babble import move_with_feedback
+from ffksm_lite.collection.babble import move_with_feedback
 from ffksm_lite.rig.arm import ServoArmBackend
 from ffksm_lite.rig.bus import BusConfig, LXBus, ServoBusError
 from ffksm_lite.rig.calibration import JointCalibration, RigCalibration, load_calibration, paper_calibration
 from ffksm_lite.rig.cameras import EmulatorCamera
 from ffksm_lite.rig.emulator import Mounting
 from ffksm_lite.rig.protocol import Command, encode
-from ffksm_lite.robots import load_robot
+from ffksm_lite.robot.arms import load_robot
 
 QUICK = BusConfig(timeout_s=0.02, retries=3)
 

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 import torch
 
-from ffksm_lite import transforms as tf
-from ffksm_lite.model import FFKSM, ModelConfig, positional_encoding
-from ffksm_lite.pinhole import look_at
-from ffksm_lite.rays import RayGrid, sample_along, world_to_virtual_torch
-from ffksm_lite.render import render_om, render_om_clip, render_vr, render_vr_at
-from ffksm_lite.selfmodel import SelfModel, ViewGeometry
+from ffksm_lite.robot import transforms as tf
+from ffksm_lite.robot.camera import look_at
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig, positional_encoding
+from ffksm_lite.selfmodel.rays import RayGrid, sample_along, world_to_virtual_torch
+from ffksm_lite.selfmodel.render import render_om, render_om_clip, render_vr, render_vr_at
+from ffksm_lite.selfmodel.view import SelfModel, ViewGeometry
 
 
 def test_positional_encoding_dimensions_as_in_the_paper():
@@ -79,7 +79,7 @@ def test_clipped_om_is_om_up_to_one_and_still_lowers_a_background_pixel_above_on
     assert torch.all(g_one[0] < 0) and torch.all(g_one[1:] == 0)
     assert torch.all(g_zero > 0)
     # the clip itself, above one: a gradient that lowers the pixel passes, one that raises it does not
-    from ffksm_lite.render import _ClipFromAbove
+    from ffksm_lite.selfmodel.render import _ClipFromAbove
 
     s = torch.tensor([0.5, 1.5, 2.0], requires_grad=True)
     (down,) = torch.autograd.grad(_ClipFromAbove.apply(s), s, torch.ones(3))
@@ -138,7 +138,7 @@ def test_rendering_is_differentiable_in_the_joint_angles(small_dataset):
 
 
 def test_training_runs_checkpoints_and_resumes_to_the_same_weights(tmp_path, small_dataset):
-    from ffksm_lite.train import TrainConfig, load_checkpoint, train
+    from ffksm_lite.selfmodel.train import TrainConfig, load_checkpoint, train
 
     cfg = TrainConfig(
         steps=12,
@@ -215,7 +215,7 @@ def test_rendering_in_chunks_gives_the_pixels_of_one_pass(small_dataset):
 def test_edge_band_is_the_dilation_minus_the_erosion(rng):
     from scipy import ndimage
 
-    from ffksm_lite.train import _edge_band
+    from ffksm_lite.selfmodel.train import _edge_band
 
     masks = np.zeros((3, 30, 40), bool)
     masks[0, 5:20, 8:30] = True
@@ -229,7 +229,7 @@ def test_edge_band_is_the_dilation_minus_the_erosion(rng):
 
 
 def test_edge_rays_start_near_the_silhouettes_edge_and_the_rest_are_drawn_as_before():
-    from ffksm_lite.train import RaySampler, _edge_band
+    from ffksm_lite.selfmodel.train import RaySampler, _edge_band
 
     masks = np.zeros((5, 20, 20), bool)
     for i in range(5):
@@ -251,7 +251,7 @@ def test_edge_rays_start_near_the_silhouettes_edge_and_the_rest_are_drawn_as_bef
 def test_the_ray_sampler_draws_what_it_drew_before_edge_rays_existed():
     """Golden rays from the sampler of commit 22bf178 (before edge rays): a run of the paper's recipe
     (--edge-fraction 0) still trains on the same batches."""
-    from ffksm_lite.train import RaySampler
+    from ffksm_lite.selfmodel.train import RaySampler
 
     masks = np.zeros((5, 20, 20), bool)
     for i in range(5):
@@ -277,7 +277,7 @@ def test_the_ray_sampler_draws_what_it_drew_before_edge_rays_existed():
 
 
 def test_a_run_from_before_edge_rays_existed_resumes_as_it_was_trained():
-    from ffksm_lite.train import TrainConfig, _config_differences
+    from ffksm_lite.selfmodel.train import TrainConfig, _config_differences
 
     old = {"train_config": {k: v for k, v in TrainConfig(edge_fraction=0.0).to_dict().items() if not k.startswith("edge")}}
     assert _config_differences(old, {"train_config": TrainConfig(edge_fraction=0.0).to_dict()}) == []

@@ -18,7 +18,7 @@ import jupytext
 import nbformat
 import pytest
 
-from ffksm_lite.reproduce import NotebookFailed, chapter_reads, execute_notebook, list_notebooks
+from ffksm_lite.book.reproduce import NotebookFailed, chapter_reads, execute_notebook, list_notebooks
 
 NOTEBOOKS = list_notebooks()
 NB_DIR = Path(__file__).resolve().parents[1] / "notebooks"
@@ -145,8 +145,8 @@ def test_the_html_book_builds_from_the_ci_run(run_dir, tmp_path, request):
 
     from bs4 import BeautifulSoup
 
-    from ffksm_lite.htmlbook import build_html_book, load_toc
-    from ffksm_lite.texmath import has_tex
+    from ffksm_lite.book.htmlbook import build_html_book, load_toc
+    from ffksm_lite.book.texmath import has_tex
 
     if _selected_chapters(request) != {p.stem for p in NOTEBOOKS}:
         pytest.skip("the book is built only in a run that executes every chapter")

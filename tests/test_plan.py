@@ -6,10 +6,19 @@ import numpy as np
 import pytest
 import torch
 
-from ffksm_lite.model import FFKSM, ModelConfig
-from ffksm_lite.plan import Box, CollisionChecker, PlannerConfig, Scene, load_scene, path_length_deg, plan_rrt, verify_on_robot
-from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
-from ffksm_lite.selfmodel import SelfModel, ViewGeometry
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
+from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
+from ffksm_lite.selfmodel.view import SelfModel, ViewGeometry
+from ffksm_lite.tasks.rrt import (
+    Box,
+    CollisionChecker,
+    PlannerConfig,
+    Scene,
+    load_scene,
+    path_length_deg,
+    plan_rrt,
+    verify_on_robot,
+)
 
 BALL_VIRTUAL = torch.tensor([0.0, 0.0, 0.25])  # a 4 cm ball 25 cm above J, in X'
 
@@ -72,7 +81,7 @@ def test_rrt_plans_around_an_obstacle_and_reaches_the_goal(small_dataset):
 
 
 def test_verification_finds_contact_with_an_obstacle(arm2):
-    from ffksm_lite.sim import SimBackend
+    from ffksm_lite.robot.sim import SimBackend
 
     with SimBackend(arm2) as sim:
         sim.add_box((0.0, 0.0, 0.40), (0.08, 0.08, 0.04))  # where the upright arm's tip is

@@ -2,7 +2,7 @@
 
 import pytest
 
-from ffksm_lite.precision import cpu_has_native_bf16, use_bf16
+from ffksm_lite.selfmodel.precision import cpu_has_native_bf16, use_bf16
 
 
 def cpuinfo(flags: str) -> str:

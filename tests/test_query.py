@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from ffksm_lite.model import FFKSM, ModelConfig
-from ffksm_lite.query import VolumeConfig, chamfer_mm, end_effector_world, true_occupancy, volume_query, voxel_iou
-from ffksm_lite.selfmodel import SelfModel, ViewGeometry
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
+from ffksm_lite.selfmodel.query import VolumeConfig, chamfer_mm, end_effector_world, true_occupancy, volume_query, voxel_iou
+from ffksm_lite.selfmodel.view import SelfModel, ViewGeometry
 
 
 def _ball_model(small_dataset, centre_virtual, radius_m=0.04):
@@ -48,7 +48,7 @@ def test_a_volume_renders_the_image_its_model_renders(small_dataset, renderer):
 
 def test_end_effector_is_the_centre_of_the_occupied_ball(small_dataset):
     """The ball sits at X' = c; in the world it is at J + R(A0, A1) c (closed form)."""
-    from ffksm_lite.transforms import rot_axis
+    from ffksm_lite.robot.transforms import rot_axis
 
     c = np.array([0.05, 0.0, 0.18])
     sm = _ball_model(small_dataset, c)
@@ -68,7 +68,7 @@ def test_nan_angles_are_refused(small_dataset):
 
 def test_true_occupancy_of_the_query_points_matches_the_simulators_mask(small_dataset):
     """Rays whose query points hit the true moving body are (almost) the pixels of the exact mask."""
-    from ffksm_lite.body import RobotBody
+    from ffksm_lite.robot.body import RobotBody
 
     sm = _ball_model(small_dataset, [0.0, 0.0, 0.0])
     ds = small_dataset
@@ -95,8 +95,8 @@ def test_metrics_closed_forms():
 
 def test_end_effector_model_uses_the_models_own_occupancy_and_is_differentiable(small_dataset):
     """Its cached-feature occupancy equals SelfModel.occupancy; its gradient matches finite differences."""
-    from ffksm_lite.model import ModelConfig
-    from ffksm_lite.query import EndEffectorConfig, EndEffectorModel
+    from ffksm_lite.selfmodel.model import ModelConfig
+    from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
 
     torch.manual_seed(2)
     sm = SelfModel(
@@ -119,7 +119,7 @@ def test_end_effector_model_uses_the_models_own_occupancy_and_is_differentiable(
     ee.coarse_features, ee.fine = ee.coarse, None
     a = torch.tensor([0.2, -0.3, 0.4, 0.1], requires_grad=True)
     e = ee.world(a)
-    from ffksm_lite.rays import first_two_joints_rotation
+    from ffksm_lite.selfmodel.rays import first_two_joints_rotation
 
     with torch.no_grad():
         expected = sm.J + first_two_joints_rotation(a[None], sm.yaw_axis, sm.pitch_axis)[0] @ centre(a[2:])

@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 import torch
 
-from ffksm_lite.checkpoint import CheckpointError, read_checkpoint
 from ffksm_lite.cli import main
-from ffksm_lite.collect import CollectConfig, CollectionMismatchError, collect_in_sim
-from ffksm_lite.dataset import load_dataset
-from ffksm_lite.records import CorruptFileError
+from ffksm_lite.collection.collect import CollectConfig, CollectionMismatchError, collect_in_sim
+from ffksm_lite.collection.dataset import load_dataset
+from ffksm_lite.collection.records import CorruptFileError
 from ffksm_lite.runlock import LOCK_NAME, RunFolderBusyError, run_lock
-from ffksm_lite.train import TrainConfig, TrainingDiverged, TrainingInterrupted, load_checkpoint, train
+from ffksm_lite.selfmodel.checkpoint import CheckpointError, read_checkpoint
+from ffksm_lite.selfmodel.train import TrainConfig, TrainingDiverged, TrainingInterrupted, load_checkpoint, train
 
 TINY = dict(
     images_per_batch=4,
@@ -104,7 +104,7 @@ def test_a_crafted_checkpoint_runs_no_code_anywhere(tmp_path, small_dataset, tin
 
 
 def test_the_books_checkpoints_load_as_plain_data(tiny_model):
-    from ffksm_lite.shipped import RECIPES, load_shipped, shipped_dir
+    from ffksm_lite.selfmodel.shipped import RECIPES, load_shipped, shipped_dir
 
     read_checkpoint(tiny_model / "checkpoint.pt", required=("model", "optimizer", "rng", "trained_on"))
     for name in RECIPES:
@@ -197,7 +197,7 @@ def test_ctrl_c_at_step_26_of_300_saves_and_resumes_at_26(tmp_path, small_datase
 
 
 def test_a_nan_loss_stops_with_its_step_and_keeps_the_last_good_checkpoint(tmp_path, small_dataset, monkeypatch):
-    from ffksm_lite import train as train_module
+    from ffksm_lite.selfmodel import train as train_module
 
     cfg = TrainConfig(steps=40, eval_every=1000, checkpoint_every=10, **TINY)
     plain_forward = train_module._BatchRenderer.forward
@@ -328,8 +328,8 @@ def test_scan_retries_a_noisy_bus_and_fails_loudly_on_bad_replies(capsys):
 # 6. The camera, image size and robot must match -----------------------------------------------------
 @pytest.fixture(scope="module")
 def other_setups(tmp_path_factory, arm2):
-    from ffksm_lite.robots import load_robot
-    from ffksm_lite.sim import SceneConfig
+    from ffksm_lite.robot.arms import load_robot
+    from ffksm_lite.robot.sim import SceneConfig
 
     root = tmp_path_factory.mktemp("setups")
     cfg = CollectConfig(n_samples=12, seed=3)
@@ -351,8 +351,8 @@ def other_setups(tmp_path_factory, arm2):
 def test_a_dataset_from_another_setup_is_refused_or_warned(
     tmp_path, small_dataset, tiny_model, other_setups, what, says, capsys, caplog
 ):
-    from ffksm_lite.evaluate import evaluate_model
-    from ffksm_lite.selfmodel import SetupMismatchError
+    from ffksm_lite.selfmodel.evaluate import evaluate_model
+    from ffksm_lite.selfmodel.view import SetupMismatchError
 
     sm, other = load_checkpoint(tiny_model), other_setups[what]
     with pytest.raises(SetupMismatchError, match=says):
@@ -372,7 +372,7 @@ def test_a_dataset_from_another_setup_is_refused_or_warned(
 
 # 7. A description that is no tree ---------------------------------------------------------------------
 def test_a_link_with_two_parents_or_a_cycle_is_refused_at_once(arm2):
-    from ffksm_lite.urdf import RobotDescriptionError, parse_urdf
+    from ffksm_lite.robot.urdf import RobotDescriptionError, parse_urdf
 
     text = arm2.urdf_text
     pitch = next(j for j in arm2.joints if j.name == arm2.joint_names[1])
@@ -393,9 +393,9 @@ def test_a_link_with_two_parents_or_a_cycle_is_refused_at_once(arm2):
 def test_a_dataset_of_a_meshed_robot_loads_from_another_folder(tmp_path):
     import trimesh
 
-    from ffksm_lite.robots import make_arm
-    from ffksm_lite.sim import SimBackend
-    from ffksm_lite.urdf import load_urdf
+    from ffksm_lite.robot.arms import make_arm
+    from ffksm_lite.robot.sim import SimBackend
+    from ffksm_lite.robot.urdf import load_urdf
 
     src = tmp_path / "description"
     (src / "meshes").mkdir(parents=True)
@@ -434,8 +434,8 @@ def test_a_manifest_without_a_checksum_is_refused(tmp_path, small_dataset):
 
 
 def _rewrite_arrays(ds_dir: Path, edit) -> None:
-    from ffksm_lite.dataset import _npz_bytes
-    from ffksm_lite.io import sha256_file
+    from ffksm_lite.collection.dataset import _npz_bytes
+    from ffksm_lite.files import sha256_file
 
     with np.load(ds_dir / "arrays.npz") as z:
         a = {k: z[k] for k in z.files}
@@ -513,7 +513,7 @@ def test_evaluate_refuses_no_images(n, capsys):
 
 # Found by review: the cases around the fixes ------------------------------------------------------
 def test_an_interrupted_resplit_leaves_a_consistent_dataset(tmp_path, small_dataset, caplog):
-    from ffksm_lite.dataset import PENDING, resplit_dataset
+    from ffksm_lite.collection.dataset import PENDING, resplit_dataset
 
     ds_dir = _copy(small_dataset, tmp_path / "ds")
     before = load_dataset(ds_dir)
@@ -554,7 +554,7 @@ def test_fine_tuning_uses_the_datasets_geometry_and_resumes_without_its_init_fil
 
 
 def test_numpy_scalars_in_a_checkpoint_become_plain_numbers(tmp_path):
-    from ffksm_lite.checkpoint import save_checkpoint
+    from ffksm_lite.selfmodel.checkpoint import save_checkpoint
 
     save_checkpoint(tmp_path / "c.pt", {"model": {}, "model_config": {}, "loss": np.float64(0.5), "n": np.int64(3)})
     state = read_checkpoint(tmp_path / "c.pt")
@@ -562,8 +562,8 @@ def test_numpy_scalars_in_a_checkpoint_become_plain_numbers(tmp_path):
 
 
 def test_a_missing_collision_mesh_is_refused_when_the_description_is_read(tmp_path):
-    from ffksm_lite.robots import make_arm
-    from ffksm_lite.urdf import RobotDescriptionError, load_urdf
+    from ffksm_lite.robot.arms import make_arm
+    from ffksm_lite.robot.urdf import RobotDescriptionError, load_urdf
 
     text = make_arm("arm2").to_urdf()
     marker = '<box size="0.039 0.039 0.039"/>'
@@ -574,9 +574,9 @@ def test_a_missing_collision_mesh_is_refused_when_the_description_is_read(tmp_pa
 
 
 def test_a_dataset_has_no_manifest_until_every_file_it_lists_is_written(tmp_path, small_dataset, monkeypatch):
-    from ffksm_lite import dataset as dataset_mod
-    from ffksm_lite.dataset import DatasetNotFinishedError, finish_dataset
-    from ffksm_lite.segment import SegmentConfig
+    from ffksm_lite.collection import dataset as dataset_mod
+    from ffksm_lite.collection.dataset import DatasetNotFinishedError, finish_dataset
+    from ffksm_lite.collection.segment import SegmentConfig
 
     with np.load(small_dataset.path / "arrays.npz") as z:
         arrays = {k: z[k] for k in z.files}
@@ -599,8 +599,8 @@ def test_a_dataset_has_no_manifest_until_every_file_it_lists_is_written(tmp_path
 
 
 def test_a_capture_read_outside_the_limits_is_dropped_not_kept(tmp_path, arm2, caplog):
-    from ffksm_lite.collect import collect
-    from ffksm_lite.sim import SimBackend
+    from ffksm_lite.collection.collect import collect
+    from ffksm_lite.robot.sim import SimBackend
 
     class Drifting(SimBackend):
         """The simulator, whose reading taken with the 3rd frame lies 5 deg past a joint limit."""

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from ffksm_lite import reproduce
+from ffksm_lite.book import reproduce
 
 HEAD = """# ---
 # jupyter:
@@ -30,7 +30,7 @@ PROBED = {"cpu": {"name": "a test's CPU"}, "gemm_gflops_by_threads": {"1": 1.0}}
 def quick_speed_probe(monkeypatch):
     """The machine's speed probe takes about a second; these tests check only that its record lands
     in the summary (tests/test_hardware.py measures it)."""
-    from ffksm_lite import hardware
+    from ffksm_lite.book import hardware
 
     monkeypatch.setattr(hardware, "speed_probe", lambda: PROBED)
 
@@ -40,7 +40,7 @@ def book(tmp_path, monkeypatch):
     src = tmp_path / "notebooks"
     src.mkdir()
     (src / "01_first.py").write_text(
-        HEAD + 'from ffksm_lite.notebooks import headless\nassert headless()\nPath(run_dir, "first.txt").write_text(profile)\n'
+        HEAD + 'from ffksm_lite.book.chapter import headless\nassert headless()\nPath(run_dir, "first.txt").write_text(profile)\n'
     )
     (src / "02_second.py").write_text(HEAD + 'assert Path(run_dir, "first.txt").read_text() == profile\n')
     monkeypatch.setattr(reproduce, "notebooks_dir", lambda: src)
@@ -115,25 +115,36 @@ def test_a_prose_change_reruns_nothing_and_reaches_the_executed_notebook(book):
 
 
 def test_a_module_the_chapter_does_not_import_changes_nothing(tmp_path):
-    from ffksm_lite.fingerprint import chapter_key, imported_modules
-    from ffksm_lite.machine import repository_root
+    from ffksm_lite.book.fingerprint import chapter_key, imported_modules
+    from ffksm_lite.provenance import repository_root
 
     root = repository_root()
     nb = root / "notebooks" / "03_self_model.py"
     mods = imported_modules(nb, root)
-    assert {"ffksm_lite/__init__.py", "ffksm_lite/train.py", "ffksm_lite/model.py", "ffksm_lite/io.py"} <= set(mods)
-    assert "ffksm_lite/htmlbook.py" not in mods and "ffksm_lite/cli.py" not in mods and "ffksm_lite/reproduce.py" not in mods
+    assert {
+        "ffksm_lite/__init__.py",
+        "ffksm_lite/selfmodel/train.py",
+        "ffksm_lite/selfmodel/model.py",
+        "ffksm_lite/files.py",
+    } <= set(mods)
+    assert (
+        "ffksm_lite/book/htmlbook.py" not in mods
+        and "ffksm_lite/cli/__init__.py" not in mods
+        and "ffksm_lite/book/reproduce.py" not in mods
+    )
     fake = tmp_path / "repo"
     (fake / "notebooks").mkdir(parents=True)
     (fake / "notebooks" / "03_self_model.py").write_bytes(nb.read_bytes())
-    for rel in mods + ["ffksm_lite/htmlbook.py"]:
+    for rel in mods + ["ffksm_lite/book/htmlbook.py"]:
         (fake / rel).parent.mkdir(parents=True, exist_ok=True)
         (fake / rel).write_bytes((root / rel).read_bytes())
     src = fake / "notebooks" / "03_self_model.py"
     key = chapter_key(src, "ci", fake)
-    (fake / "ffksm_lite" / "htmlbook.py").write_text("# the builder changed\n")
+    (fake / "ffksm_lite" / "book" / "htmlbook.py").write_text("# the builder changed\n")
     assert chapter_key(src, "ci", fake) == key
-    (fake / "ffksm_lite" / "train.py").write_text((fake / "ffksm_lite" / "train.py").read_text() + "\n# changed\n")
+    (fake / "ffksm_lite" / "selfmodel" / "train.py").write_text(
+        (fake / "ffksm_lite" / "selfmodel" / "train.py").read_text() + "\n# changed\n"
+    )
     assert chapter_key(src, "ci", fake) != key
     assert chapter_key(src, "book", fake) != chapter_key(src, "ci", fake)
     assert chapter_key(src, "ci", fake, ["a"]) != chapter_key(src, "ci", fake, ["b"])
@@ -178,8 +189,8 @@ def test_the_command_line_names_a_failed_chapter_says_how_to_resume_and_refuses_
 
 
 def test_a_figure_goes_stale_when_its_chapters_code_changes_not_its_prose(tmp_path):
-    from ffksm_lite.fingerprint import code_sha256
-    from ffksm_lite.machine import modules_changed
+    from ffksm_lite.book.fingerprint import code_sha256
+    from ffksm_lite.provenance import modules_changed
 
     nb = tmp_path / "notebooks" / "03_x.py"
     nb.parent.mkdir()
@@ -195,10 +206,10 @@ def test_a_figure_goes_stale_when_its_chapters_code_changes_not_its_prose(tmp_pa
 
 
 def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(tmp_path, monkeypatch):
-    from ffksm_lite.fingerprint import PROFILE_TAG, PROFILES_MODULE, chapter_key, imported_modules, profile_sha256
-    from ffksm_lite.machine import modules_changed, repository_root
-    from ffksm_lite.notebooks import CODE_SHA_ENV, PROFILE_ENV, save_metrics
-    from ffksm_lite.profiles import get_profile
+    from ffksm_lite.book.chapter import CODE_SHA_ENV, PROFILE_ENV, save_metrics
+    from ffksm_lite.book.fingerprint import PROFILE_TAG, PROFILES_MODULE, chapter_key, imported_modules, profile_sha256
+    from ffksm_lite.book.profiles import get_profile
+    from ffksm_lite.provenance import modules_changed, repository_root
 
     root = repository_root()
     nb = root / "notebooks" / "03_self_model.py"
@@ -240,7 +251,7 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     assert modules_changed(unprofiled, fake) == [no_profile]  # the module's code does
     profiles.write_text("PROFILES = {\n")  # a file that does not run now: of other code, not a crash
     assert modules_changed(recorded, fake) == [tagged]
-    assert modules_changed({f"ffksm_lite/io.py{PROFILE_TAG}book": "0" * 64}, fake) == [f"ffksm_lite/io.py{PROFILE_TAG}book"]
+    assert modules_changed({f"ffksm_lite/files.py{PROFILE_TAG}book": "0" * 64}, fake) == [f"ffksm_lite/files.py{PROFILE_TAG}book"]
 
     # what a chapter records: the profile's part when its executor gave it (with its code hash),
     # the whole file when run by hand, whatever FFKSM_PROFILE says
@@ -253,7 +264,7 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     modules = json.loads(save_metrics(tmp_path / "run", "03_self_model", {}).read_text())["code"]["modules"]
     assert PROFILES_MODULE in modules and not any(PROFILE_TAG in k for k in modules)
     # what the shipped models' training and scoring record: the module less its table
-    from ffksm_lite.machine import provenance
+    from ffksm_lite.provenance import provenance
 
     modules = provenance(profile="")["code"]["modules"]
     assert no_profile in modules and PROFILES_MODULE not in modules

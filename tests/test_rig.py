@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.collect import CollectConfig, collect
-from ffksm_lite.records import KIND_SAMPLE, RecordLayout, scan
+from ffksm_lite.collection.collect import CollectConfig, collect
+from ffksm_lite.collection.records import KIND_SAMPLE, RecordLayout, scan
+from ffksm_lite.collection.segment import mask_iou
 from ffksm_lite.rig.arm import ServoArmBackend
 from ffksm_lite.rig.bus import ServoBusError
 from ffksm_lite.rig.calibration import load_calibration
 from ffksm_lite.rig.cameras import Camera, CameraBase, CameraError, EmulatorCamera
 from ffksm_lite.rig.collect import RigSetup, collect_on_rig, open_rig, simulator_truth
 from ffksm_lite.rig.video import IngestConfig, JointLog, ingest_video, read_joint_log, record_session, still_frames
-from ffksm_lite.robots import load_robot
-from ffksm_lite.segment import mask_iou
+from ffksm_lite.robot.arms import load_robot
 
 ROOM = "emulated://arm2?speed=4&clutter=1&lighting=0.05"
 
@@ -117,8 +117,8 @@ def test_joint_logs_with_errors_name_the_file_and_line(tmp_path):
 
 
 def test_a_recorded_video_and_joint_log_become_a_dataset_that_matches_the_truth(tmp_path, calibration):
-    from ffksm_lite.babble import BabbleSchedule
-    from ffksm_lite.pinhole import PinholeCamera
+    from ffksm_lite.collection.babble import BabbleSchedule
+    from ffksm_lite.robot.camera import PinholeCamera
 
     robot = load_robot("arm2")
     schedule = BabbleSchedule(robot.limits_deg, 9.0, seed=6)
@@ -163,7 +163,7 @@ def test_the_emulators_clutter_stands_out_of_every_arms_reach():
 def test_a_full_range_free_move_on_a_real_time_bus_is_not_a_collision(calibration):
     """At the emulator's real-time speed, a 180 degree move ramps for 1 s: the paper's 1 s from the
     command would drop it as a collision; the rig's timeout counts 1 s after the ramp."""
-    from ffksm_lite.babble import move_with_feedback
+    from ffksm_lite.collection.babble import move_with_feedback
     from ffksm_lite.rig.arm import ServoArmConfig
     from ffksm_lite.rig.collect import rig_feedback_timeout_s
 
@@ -182,7 +182,7 @@ def test_a_full_range_free_move_on_a_real_time_bus_is_not_a_collision(calibratio
 def test_a_fast_emulated_rig_keeps_the_rigs_seconds(calibration):
     """At speed=8 the host reads the emulator's clock: a 90 degree move still ramps for 0.5 s of the
     rig's time (a wall clock would see 0.06 s), and the rig's timeout is counted in those seconds."""
-    from ffksm_lite.babble import move_with_feedback
+    from ffksm_lite.collection.babble import move_with_feedback
     from ffksm_lite.rig.arm import ServoArmConfig
     from ffksm_lite.rig.collect import rig_feedback_timeout_s
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.segment import (
+from ffksm_lite.collection.segment import (
     SegmentConfig,
     mask_iou,
     median_background,

@@ -53,7 +53,7 @@ def test_no_module_imports_one_that_imports_it_back():
 
     cycles = sorted({tuple(sorted((m, d))) for m, deps in graph.items() for d in deps if reaches(d, m)})
     assert not cycles, f"import cycles: {cycles}"
-    assert graph["ffksm_lite.urdf"] and "ffksm_lite.body" not in graph["ffksm_lite.urdf"]  # the old cycle
+    assert graph["ffksm_lite.robot.urdf"] and "ffksm_lite.robot.body" not in graph["ffksm_lite.robot.urdf"]  # the old cycle
 
 
 def _configs():
@@ -103,8 +103,8 @@ def test_the_readme_package_table_matches_the_tree():
 
 def test_the_command_line_is_made_from_the_configs():
     from ffksm_lite.cli import build_parser
-    from ffksm_lite.options import help_of
-    from ffksm_lite.train import TrainConfig
+    from ffksm_lite.config import help_of
+    from ffksm_lite.selfmodel.train import TrainConfig
 
     train = next(a for a in build_parser()._actions if a.dest == "verb").choices["train"]
     options = {a.dest: a for a in train._actions}

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from ffksm_lite.texmath import TexError, has_tex, markdown_tex_to_mathml
+from ffksm_lite.book.texmath import TexError, has_tex, markdown_tex_to_mathml
 
 
 def test_inline_and_displayed_equations_become_mathml_with_their_tex_kept():

@@ -4,8 +4,8 @@ import numpy as np
 import pybullet
 import pytest
 
-from ffksm_lite import transforms as tf
-from ffksm_lite.sim import SimBackend
+from ffksm_lite.robot import transforms as tf
+from ffksm_lite.robot.sim import SimBackend
 
 
 def test_rotations_are_orthonormal_and_right_handed(rng):
@@ -43,7 +43,7 @@ def test_invert_and_apply(rng):
 @pytest.mark.parametrize("arm", ["arm1", "arm2", "arm3"])
 def test_virtual_frame_undoes_the_first_two_joints_in_pybullet(arm, rng):
     """A point fixed on the upper arm has the same X' whatever A0 and A1 are (pybullet's poses)."""
-    from ffksm_lite.robots import load_robot
+    from ffksm_lite.robot.arms import load_robot
 
     robot = load_robot(arm)
     P_link = np.array([0.01, -0.02, 0.09])  # a point on the upper arm, in its link frame

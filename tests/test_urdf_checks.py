@@ -4,9 +4,9 @@ import re
 
 import pytest
 
-from ffksm_lite.robots import make_arm
-from ffksm_lite.sim import SimBackend
-from ffksm_lite.urdf import RobotDescriptionError, load_urdf
+from ffksm_lite.robot.arms import make_arm
+from ffksm_lite.robot.sim import SimBackend
+from ffksm_lite.robot.urdf import RobotDescriptionError, load_urdf
 
 
 @pytest.fixture

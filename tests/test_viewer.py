@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from ffksm_lite.segment import mask_iou
-from ffksm_lite.viewer import PoseViewer
+from ffksm_lite.collection.segment import mask_iou
+from ffksm_lite.viz.viewer import PoseViewer
 
 
 def test_a_viewer_update_matches_the_true_body_and_the_sliders_redraw():

@@ -6,7 +6,7 @@ and ``cameras/`` apart:
 * :mod:`~ffksm_lite.rig.protocol`: the LX serial packets (bytes, checksums, a streaming reader);
 * :mod:`~ffksm_lite.rig.bus`: the driver over pyserial (validated replies, bounded retries, scans);
 * :mod:`~ffksm_lite.rig.calibration`: ticks <-> degrees per joint and the limits enforced before sending;
-* :mod:`~ffksm_lite.rig.arm`: four servos and a camera behind :class:`~ffksm_lite.backend.RobotBackend`;
+* :mod:`~ffksm_lite.rig.arm`: four servos and a camera behind :class:`~ffksm_lite.robot.backend.RobotBackend`;
 * :mod:`~ffksm_lite.rig.cameras`: the :class:`~ffksm_lite.rig.cameras.Camera` protocol, OpenCV devices
   and video files, image folders, the emulated camera, the rig's crop / rotate / resize;
 * :mod:`~ffksm_lite.rig.emulator` and :mod:`~ffksm_lite.rig.protocol_emulated`: a byte-level emulated

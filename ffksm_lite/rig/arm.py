@@ -1,6 +1,6 @@
-"""The real arm behind :class:`~ffksm_lite.backend.RobotBackend`: LX bus servos and a camera.
+"""The real arm behind :class:`~ffksm_lite.robot.backend.RobotBackend`: LX bus servos and a camera.
 
-The babbling and feedback loop (:mod:`ffksm_lite.babble`) drives this class exactly as it drives
+The babbling and feedback loop (:mod:`ffksm_lite.collection.babble`) drives this class exactly as it drives
 the simulator. Angles go through the rig's calibration (:mod:`ffksm_lite.rig.calibration`), which
 refuses anything outside the joint limits before a byte is sent. Safety: used as a context
 manager, the servos' torque is released and the port closed on exit, on an exception and on
@@ -23,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..backend import Capture, check_joint_command
-from ..options import option
-from .bus import BusConfig, LXBus, ServoBusError
-from .calibration import RigCalibration
+from ffksm_lite.config import option
+from ffksm_lite.rig.bus import BusConfig, LXBus, ServoBusError
+from ffksm_lite.rig.calibration import RigCalibration
+from ffksm_lite.robot.backend import Capture, check_joint_command
 
 __all__ = ["ServoArmConfig", "ServoArmBackend"]
 

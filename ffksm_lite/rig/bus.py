@@ -19,8 +19,8 @@ import logging
 import time
 from dataclasses import dataclass
 
-from ..options import option
-from .protocol import BROADCAST_ID, REPLY_PARAMS, Command, Packet, PacketReader, encode, pack_u16, s16, u16
+from ffksm_lite.config import option
+from ffksm_lite.rig.protocol import BROADCAST_ID, REPLY_PARAMS, Command, Packet, PacketReader, encode, pack_u16, s16, u16
 
 __all__ = ["ServoBusError", "BusConfig", "LXBus", "open_port"]
 

@@ -19,8 +19,8 @@ import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..io import atomic_write_json, read_json
-from .protocol import TICKS_PER_DEG
+from ffksm_lite.files import atomic_write_json, read_json
+from ffksm_lite.rig.protocol import TICKS_PER_DEG
 
 __all__ = ["JointCalibration", "RigCalibration", "load_calibration", "paper_calibration", "calibrate_at_zero"]
 

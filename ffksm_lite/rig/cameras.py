@@ -1,7 +1,7 @@
 """Cameras for a real rig: one small interface, several sources, and the per-rig frame transform.
 
 Every camera speaks the :class:`Camera` protocol, beside the robot's
-:class:`~ffksm_lite.backend.RobotBackend`: ``connect()``, ``read() -> rgb`` ((H, W, 3) uint8,
+:class:`~ffksm_lite.robot.backend.RobotBackend`: ``connect()``, ``read() -> rgb`` ((H, W, 3) uint8,
 already transformed), ``disconnect()``, and a context manager; ``read`` raises :class:`CameraError`
 (saying which camera and what happened) when no frame comes after ``retries`` more tries. Sources: :class:`OpenCVCamera` (a device index or path, or a video file,
 through OpenCV), :class:`ImageFolderCamera` (a folder of images, in name order) and
@@ -82,7 +82,7 @@ class FrameTransform:
 
 @runtime_checkable
 class Camera(Protocol):
-    """What the rig needs of a camera, beside :class:`~ffksm_lite.backend.RobotBackend`: connect,
+    """What the rig needs of a camera, beside :class:`~ffksm_lite.robot.backend.RobotBackend`: connect,
     read one RGB frame (H, W, 3) uint8 after the rig's :class:`FrameTransform`, disconnect; a
     context manager that connects and disconnects. ``read`` raises :class:`CameraError` (naming the
     camera) when no frame comes after its retries."""

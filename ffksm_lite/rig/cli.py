@@ -82,13 +82,13 @@ def add_servo_parser(sub) -> None:
 
 
 def _bus(args):
-    from .bus import BusConfig, LXBus
+    from ffksm_lite.rig.bus import BusConfig, LXBus
 
     return LXBus(args.port, BusConfig(timeout_s=args.timeout_ms / 1000.0, retries=args.retries))
 
 
 def _release(bus, ids) -> None:
-    from .bus import ServoBusError
+    from ffksm_lite.rig.bus import ServoBusError
 
     for i in ids:
         try:
@@ -98,7 +98,7 @@ def _release(bus, ids) -> None:
 
 
 def run_servo(args: argparse.Namespace) -> int:
-    from .calibration import calibrate_at_zero, load_calibration
+    from ffksm_lite.rig.calibration import calibrate_at_zero, load_calibration
 
     with _bus(args) as bus:
         if args.servo_verb == "scan":
@@ -159,7 +159,7 @@ def run_servo(args: argparse.Namespace) -> int:
             print(f"servo {args.id} is now servo {bus.read_id(args.new_id)}")
             return 0
         if args.servo_verb == "calibrate":
-            from ..robots import load_robot
+            from ffksm_lite.robot.arms import load_robot
 
             names = args.joint_names or list(load_robot("arm2").joint_names)
             _release(bus, args.id)

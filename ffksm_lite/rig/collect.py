@@ -3,9 +3,9 @@
 A rig is a serial port (a device such as ``/dev/ttyUSB0``, or ``emulated://arm2?...`` for the
 book's emulator), the calibration file of its four servos (``servo calibrate``), a camera (a device
 index, a video device path, or ``emulated`` for the emulator's view) with the rig's crop, rotation
-and resize, and the camera's pose and intrinsics (a :class:`~ffksm_lite.pinhole.PinholeCamera` JSON
+and resize, and the camera's pose and intrinsics (a :class:`~ffksm_lite.robot.camera.PinholeCamera` JSON
 file; the emulator knows its own). :func:`collect_on_rig` opens it as a
-:class:`~ffksm_lite.rig.arm.ServoArmBackend` and runs :func:`ffksm_lite.collect.collect` on it:
+:class:`~ffksm_lite.rig.arm.ServoArmBackend` and runs :func:`ffksm_lite.collection.collect.collect` on it:
 samples are appended to the record log as they come (flushed and fsync'ed one by one here), a
 servo that stops answering or a camera that gives no frame stops the run with one clear error,
 the torque is released and the port closed, and the same call resumes it.
@@ -26,14 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..collect import CollectConfig, collect
-from ..dataset import Dataset
-from ..io import read_json
-from ..pinhole import PinholeCamera
-from ..urdf import RobotModel
-from .arm import ServoArmBackend, ServoArmConfig
-from .calibration import RigCalibration
-from .cameras import EmulatorCamera, FrameTransform, open_camera
+from ffksm_lite.collection.collect import CollectConfig, collect
+from ffksm_lite.collection.dataset import Dataset
+from ffksm_lite.files import read_json
+from ffksm_lite.rig.arm import ServoArmBackend, ServoArmConfig
+from ffksm_lite.rig.calibration import RigCalibration
+from ffksm_lite.rig.cameras import EmulatorCamera, FrameTransform, open_camera
+from ffksm_lite.robot.camera import PinholeCamera
+from ffksm_lite.robot.urdf import RobotModel
 
 __all__ = [
     "RigSetup",
@@ -177,7 +177,7 @@ def collect_on_rig(
 
 def simulator_truth(robot: RobotModel, angles_deg: np.ndarray, scene=None) -> tuple[np.ndarray, np.ndarray]:
     """The exact (body, end-effector) silhouettes pybullet renders at each of ``angles_deg`` (N, 4)."""
-    from ..sim import SimBackend
+    from ffksm_lite.robot.sim import SimBackend
 
     angles = np.asarray(angles_deg, dtype=float).reshape(-1, 4)
     with SimBackend(robot, scene) as sim:

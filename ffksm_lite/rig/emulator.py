@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..options import option
-from .protocol import BROADCAST_ID, TICKS_PER_DEG, Command, PacketReader, encode, pack_u16, u16
+from ffksm_lite.config import option
+from ffksm_lite.rig.protocol import BROADCAST_ID, TICKS_PER_DEG, Command, PacketReader, encode, pack_u16, u16
 
 __all__ = ["Mounting", "EmulatorConfig", "EmulatedServoBus", "CLUTTER"]
 
@@ -99,8 +99,8 @@ class EmulatedServoBus:
     """Bytes in, bytes out: :meth:`receive` takes what the host wrote and returns what the bus answers."""
 
     def __init__(self, config: EmulatorConfig | None = None, clock=time.monotonic):
-        from ..robots import load_robot
-        from ..sim import SimBackend
+        from ffksm_lite.robot.arms import load_robot
+        from ffksm_lite.robot.sim import SimBackend
 
         self.config = cfg = config or EmulatorConfig()
         self.robot = load_robot(cfg.robot)

@@ -18,7 +18,7 @@ import urllib.parse
 
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
-from .emulator import EmulatedServoBus, EmulatorConfig
+from ffksm_lite.rig.emulator import EmulatedServoBus, EmulatorConfig
 
 
 def parse_url(url: str) -> EmulatorConfig:

@@ -37,13 +37,13 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..dataset import Dataset, assign_splits, finish_dataset, load_dataset
-from ..io import atomic_write_text, sha256_file
-from ..options import option
-from ..pinhole import PinholeCamera
-from ..segment import SegmentConfig
-from ..urdf import RobotModel
-from .cameras import CameraError, FrameTransform
+from ffksm_lite.collection.dataset import Dataset, assign_splits, finish_dataset, load_dataset
+from ffksm_lite.collection.segment import SegmentConfig
+from ffksm_lite.config import option
+from ffksm_lite.files import atomic_write_text, sha256_file
+from ffksm_lite.rig.cameras import CameraError, FrameTransform
+from ffksm_lite.robot.camera import PinholeCamera
+from ffksm_lite.robot.urdf import RobotModel
 
 __all__ = [
     "JOINT_LOG_HEADER",
@@ -350,7 +350,7 @@ def record_session(
     lossless (FFV1); the files are written under temporary names and renamed when complete.
     One recording per folder: it holds the folder's lock (:mod:`ffksm_lite.runlock`).
     """
-    from ..runlock import run_lock
+    from ffksm_lite.runlock import run_lock
 
     with run_lock(out_dir, "record"):
         return _record_session(backend, commands_deg, Path(out_dir), fps, hold_s, timeout_s, tol_deg, progress)

@@ -1,0 +1,94 @@
+"""Checkpoint files: tensors and plain data only, written atomically, read without running code.
+
+A checkpoint (``train``'s ``checkpoint.pt``, a shipped ``model.pt``) is a ``torch.save`` of a dict
+of tensors, numbers, strings, lists and dicts. :func:`read_checkpoint` loads it with
+``weights_only=True``: PyTorch's restricted unpickler rebuilds tensors and plain containers and
+refuses every other object, so a crafted file cannot run code when the book opens it (a full
+unpickle, ``weights_only=False``, would call whatever the file names). :func:`save_checkpoint`
+checks the same rule before it writes, so that the book never writes a file it would refuse.
+Used by chapter 3's training (:mod:`ffksm_lite.selfmodel.train`) and the shipped models of chapters 5 to 8.
+
+Infrastructure of the book, not the paper: no chapter explains it; the README does. Chapter 3 writes the first checkpoints.
+"""
+
+from __future__ import annotations
+
+import pickle
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ffksm_lite.files import atomic_write_with
+
+__all__ = ["CheckpointError", "save_checkpoint", "read_checkpoint", "plain"]
+
+_PLAIN = (str, int, float, bool, type(None))
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file that the book refuses to load; the message names it and why."""
+
+    def __init__(self, path, reason: str):
+        self.path, self.reason = str(path), reason
+        super().__init__(f"{path}: {reason}")
+
+
+def plain(obj: Any, where: str = "checkpoint") -> Any:
+    """``obj`` with numpy scalars turned into Python numbers; TypeError naming the key for anything
+    that is not a tensor, a number, a string, None, or a list, tuple or dict of those."""
+    if isinstance(obj, np.generic):  # before the plain types: np.float64 is a float subclass, pickled as numpy
+        return obj.item()
+    if isinstance(obj, torch.Tensor) or isinstance(obj, _PLAIN):
+        return obj
+    if isinstance(obj, dict):
+        out = {}
+        for k, v in obj.items():
+            if not isinstance(k, (str, int)):
+                raise TypeError(f"{where}: key {k!r} is a {type(k).__name__}, not a string or an int")
+            out[k] = plain(v, f"{where}[{k!r}]")
+        return out
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(plain(v, f"{where}[{i}]") for i, v in enumerate(obj))
+    raise TypeError(f"{where} is a {type(obj).__module__}.{type(obj).__name__}; a checkpoint holds only tensors and plain data")
+
+
+def save_checkpoint(path: str | Path, state: dict) -> Path:
+    """Write ``state`` (tensors and plain data, :func:`plain`) to ``path`` atomically."""
+    state = plain(state)
+    return atomic_write_with(path, lambda f: torch.save(state, f))
+
+
+def read_checkpoint(
+    path: str | Path, device: str | torch.device = "cpu", required: Iterable[str] = ("model", "model_config")
+) -> dict:
+    """Load a checkpoint without running any code from it; :class:`CheckpointError` names the file
+    and what is wrong (not a checkpoint, truncated, holding objects, missing entries)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such checkpoint")
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(
+            path,
+            "holds objects other than tensors and plain data, so it is refused (loading it "
+            f"could run code); the book's own checkpoints never do ({first})",
+        ) from exc
+    except Exception as exc:  # a truncated zip, another file type: torch raises RuntimeError, EOFError, ...
+        raise CheckpointError(
+            path,
+            f"not a readable checkpoint, perhaps truncated or not a torch file "
+            f"({type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''})",
+        ) from exc
+    if not isinstance(state, dict):
+        raise CheckpointError(path, f"holds a {type(state).__name__}, expected a dict of entries")
+    missing = [k for k in required if k not in state]
+    if missing:
+        raise CheckpointError(
+            path, f"lacks {', '.join(repr(k) for k in missing)} (entries: {', '.join(sorted(map(str, state)))})"
+        )
+    return state

@@ -1,0 +1,282 @@
+"""The trained self-models shipped in ``data/checkpoints/``: how each is made, and loading them.
+
+Each shipped model is a :class:`Recipe`: which arm, which dataset (collected by the simulator
+from a seed), which training configuration, which shipped model it starts from, and which fresh
+test set scores it. ``python -m ffksm_lite ship arm2_body`` runs the recipe end to end with the
+package's own ``collect``/``train``/``evaluate`` code and writes
+
+    data/checkpoints/<name>/model.pt      weights + model config + geometry (no optimiser state)
+    data/checkpoints/<name>/config.json   the recipe, the training config, the datasets' hashes, the command
+    data/checkpoints/<name>/metrics.json  its scores, the training time and restarts, and the provenance of both
+
+The headline test set of every recipe is collected off the babbling grid (uniform random joint
+angles, the feedback rule, colliding commands dropped), so it shares no pose with the training
+data; its distance to the training poses is recorded and a set with any pose within 0.5 degree
+is refused. Scores are given against the segmented masks (what the model learns from) and the
+simulator's exact masks. The paper's own protocol, the test split of the training run, is scored
+too (``mse_paper_split``). ``ship NAME --rescore`` repeats only the scoring of a shipped model,
+keeping what its training recorded. Making and scoring them are experiments
+(:func:`ffksm_lite.tasks.experiments.ship`, :func:`~ffksm_lite.tasks.experiments.score_shipped`); this module
+holds the recipes, the files' formats and loading.
+
+Later chapters open them with :func:`load_shipped`, so a reader can start at any chapter without
+training; ``tests/test_shipped.py`` re-scores each on an off-grid test set generated afresh.
+
+Explained in chapter 5 (``notebooks/05_morphology_and_evaluation``).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ffksm_lite.files import read_json
+from ffksm_lite.provenance import repository_root
+from ffksm_lite.selfmodel.checkpoint import read_checkpoint, save_checkpoint
+
+__all__ = [
+    "ShippedMetrics",
+    "Scores",
+    "Stat",
+    "Recipe",
+    "RECIPES",
+    "recipe",
+    "load_shipped",
+    "shipped_dir",
+    "data_dir",
+    "export_model",
+    "write_train_poses",
+    "load_train_poses",
+]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Recipe:
+    name: str
+    robot: str
+    target: str  # "body" or "ee"
+    train_samples: int  # babbling samples of the training dataset (train + val + test splits)
+    train_seed: int
+    steps: int
+    test_samples: int  # size of the fresh test set (collected with its own seed)
+    test_seed: int
+    init_from: str | None = None  # another shipped checkpoint (by name) this one fine-tunes
+    test_schedule: str = "offgrid"  # the fresh test set's commands: off the babbling grid
+    eval_every: int = 2000
+    poses_3d: int = 50  # poses of the fresh test set scored in 3D (voxel IoU, Chamfer)
+    ee_poses: int = 200  # poses scored for end-effector error (end-effector models)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def train_config(self):
+        from ffksm_lite.selfmodel.train import TrainConfig
+
+        return TrainConfig(steps=self.steps, target=self.target, eval_every=self.eval_every)
+
+    @property
+    def command(self) -> str:
+        return f"python -m ffksm_lite ship {self.name}"
+
+
+RECIPES = {
+    r.name: r
+    for r in (
+        # the paper's protocol: 12,000 samples (8,000 train), a fresh set of 2,000 test poses
+        Recipe("arm2_body", "arm2", "body", 12000, 0, 20000, 2000, 7),
+        Recipe("arm2_ee", "arm2", "ee", 12000, 0, 4000, 500, 7, init_from="arm2_body", eval_every=1000),
+        # the same recipe as arm2_body, steps included: "no per-robot tuning"
+        Recipe("arm1_body", "arm1", "body", 12000, 0, 20000, 500, 7),
+    )
+}
+
+
+# --- the metrics.json of a shipped checkpoint, read into fields ----------------------------------
+@dataclass(frozen=True)
+class Stat:
+    """Mean, standard deviation and count of a per-image figure."""
+
+    mean: float | None
+    sd: float | None
+    n: int
+
+
+@dataclass(frozen=True)
+class Scores:
+    """The per-pixel MSE of the model (OM) and of the baselines on one test set, against one truth."""
+
+    OM: Stat
+    NN: Stat
+    RS: Stat
+    black: Stat
+    OM_iou: Stat
+    OM_over_NN: float
+    exact: Scores | None = None  # the same against the simulator's exact masks
+
+
+@dataclass(frozen=True)
+class Overlap:
+    """How far the test poses lie from the training poses (largest joint difference, degrees)."""
+
+    n_test: int
+    within_tol: int
+    min_deg: float
+    median_deg: float
+
+
+@dataclass(frozen=True)
+class Body3D:
+    """The 3D body against the true one on test poses: voxel IoU and Chamfer distance."""
+
+    threshold: float
+    voxel_iou: Stat
+    chamfer_median_mm: float
+
+
+@dataclass(frozen=True)
+class EndEffectorErrors:
+    """The end-effector estimate against forward kinematics on test poses, mm."""
+
+    median: float | None
+    p90: float | None
+    n: int
+
+
+@dataclass(frozen=True)
+class ShippedMetrics:
+    """A shipped checkpoint's ``metrics.json`` as fields (what the results table reads), checked on
+    reading: a missing entry is one error naming the file and the entry."""
+
+    name: str
+    recipe: Recipe
+    mse: Scores
+    mse_paper_split: Scores | None
+    overlap: Overlap
+    body_3d: Body3D
+    ee_error_mm: EndEffectorErrors | None
+    train_minutes: float
+    size_bytes: int
+    n_parameters: int
+    occupancy_threshold: float
+    scored: dict | None  # provenance of the scoring (code, machine, date); None before the book re-scored it
+
+    @classmethod
+    def from_dict(cls, m: dict, source: str = "metrics.json") -> ShippedMetrics:
+        def need(d: dict, *path: str, at: tuple[str, ...] = ()):
+            for i, k in enumerate(path):
+                if not isinstance(d, dict) or k not in d:
+                    raise ValueError(f"{source}: lacks the entry {'.'.join(at + path[: i + 1])}")
+                d = d[k]
+            return d
+
+        def stat(d: dict, key: str, at: tuple[str, ...]) -> Stat:
+            s = need(d, key, at=at)
+            return Stat(need(s, "mean", at=(*at, key)), s.get("sd"), need(s, "n", at=(*at, key)))
+
+        def scores(d: dict, at: tuple[str, ...], with_exact: bool = True) -> Scores:
+            exact = scores(d["exact"], (*at, "exact"), False) if with_exact and "exact" in d else None
+            stats = (stat(d, k, at) for k in ("OM", "NN", "RS", "black", "OM_iou"))
+            return Scores(*stats, need(d, "OM_over_NN", at=at), exact)
+
+        ov = need(m, "test_set", "overlap")
+        d3 = need(m, "3d")
+        ee = m.get("ee_error_mm")
+        return cls(
+            name=need(m, "recipe", "name"),
+            recipe=Recipe(**need(m, "recipe")),
+            mse=scores(need(m, "mse"), ("mse",)),
+            mse_paper_split=scores(m["mse_paper_split"], ("mse_paper_split",)) if "mse_paper_split" in m else None,
+            overlap=Overlap(
+                *(need(ov, k, at=("test_set", "overlap")) for k in ("n_test", "within_tol", "min_deg", "median_deg"))
+            ),
+            body_3d=Body3D(
+                need(d3, "threshold", at=("3d",)), stat(d3, "voxel_iou", ("3d",)), need(d3, "chamfer_mm", "median", at=("3d",))
+            ),
+            ee_error_mm=EndEffectorErrors(ee.get("median"), ee.get("p90"), need(ee, "n", at=("ee_error_mm",))) if ee else None,
+            train_minutes=need(m, "train_minutes"),
+            size_bytes=need(m, "size_bytes"),
+            n_parameters=need(m, "n_parameters"),
+            occupancy_threshold=need(m, "occupancy_threshold", "chosen"),
+            scored=m.get("scored"),
+        )
+
+    @classmethod
+    def read(cls, path: str | Path) -> ShippedMetrics:
+        return cls.from_dict(read_json(path), str(path))
+
+
+def data_dir() -> Path:
+    """``data/`` of this repository (shipped checkpoints, scenes, the spiral)."""
+    return repository_root() / "data"
+
+
+def shipped_dir() -> Path:
+    """``data/checkpoints`` of this repository."""
+    return data_dir() / "checkpoints"
+
+
+def export_model(sm, path: Path, extra: dict) -> Path:
+    """Write a self-model's weights, model config and geometry (no optimiser) atomically to ``path``."""
+    state = {
+        "model": sm.model.state_dict(),
+        "model_config": sm.model.config.to_dict(),
+        "geometry": sm.geometry.to_dict(),
+        "renderer": sm.renderer,
+        **extra,
+    }
+    return save_checkpoint(path, state)
+
+
+def write_train_poses(folder: Path, ds) -> Path:
+    """Write the joint angles of the poses a model trained on (``train_deg``) and validated on
+    (``val_deg``), so that any test set can be checked for overlap with them without the dataset."""
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf,
+        train_deg=ds.angles_deg[ds.indices("train")].astype(np.float32),
+        val_deg=ds.angles_deg[ds.indices("val")].astype(np.float32),
+    )
+    from ffksm_lite.files import atomic_write_bytes
+
+    return atomic_write_bytes(Path(folder) / "train_poses.npz", buf.getvalue())
+
+
+def load_train_poses(name: str, root: str | Path | None = None) -> dict[str, np.ndarray]:
+    """The training and validation poses (degrees) of the shipped ``name``: ``{"train_deg", "val_deg"}``."""
+    path = (Path(root) if root else shipped_dir()) / name / "train_poses.npz"
+    if not path.exists():
+        raise FileNotFoundError(
+            f"{path}: the shipped {name} has no record of its training poses; "
+            f"`python -m ffksm_lite ship {name} --rescore` writes it"
+        )
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k].astype(np.float64) for k in ("train_deg", "val_deg")}
+
+
+def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu"):
+    """A shipped self-model and its metrics: ``(SelfModel, metrics dict)``."""
+    from ffksm_lite.selfmodel.train import self_model_from_state
+
+    folder = Path(root) if root else shipped_dir()
+    path = folder / name / "model.pt"
+    if not path.exists():
+        known = ", ".join(RECIPES)
+        raise FileNotFoundError(
+            f"{path}: no shipped checkpoint {name!r} (known: {known}); make it with `python -m ffksm_lite ship {name}`"
+        )
+    state = read_checkpoint(path, device, required=("model", "model_config", "geometry", "renderer"))
+    return self_model_from_state(state, path, device), read_json(folder / name / "metrics.json")
+
+
+def recipe(name: str) -> Recipe:
+    """The recipe of the shipped model ``name``; ValueError naming the known ones otherwise."""
+    if name not in RECIPES:
+        raise ValueError(f"unknown recipe {name!r}; choose one of {', '.join(RECIPES)}")
+    return RECIPES[name]

@@ -1,0 +1,113 @@
+"""Noticing damage and recovering from it (paper, Results "Abnormality Detection and Damage Recovery", Fig. 4).
+
+Damage is Arm 2's second link bent by 30 degrees (the book's ``arm3``), swapped in mid-run.
+
+* Detection: each frame is scored by how far the silhouette the self-model predicts for the
+  measured joint angles is from the silhouette the camera segments. The paper's score, the
+  per-pixel MSE, is the primary detector (``detection``). A second score, the fraction of pixels
+  where the prediction thresholded at 0.5 disagrees with the mask (blind to the soft edges that
+  every prediction has, which vary with the pose), is a candidate beside it: whichever of the two
+  separates better on a *selection set* that the stream never contains (undamaged validation
+  frames against damaged training frames) runs as ``detection_selected``, and the stream's AUC is
+  reported for both. (The second score was added after MSE missed the book's first AUC bar, so it
+  stays a labelled alternative, never the headline.) The threshold is a high quantile of the
+  score on the undamaged validation frames; damage is declared at the first frame above it.
+  Reported: the detection delay (frames after the swap), the false alarms before it, and the ROC
+  AUC separating damaged from undamaged frames of the stream.
+* Recovery: the pre-damage model fine-tuned on N post-damage samples (``train`` with ``init_from``),
+  its divergence on held-out damaged frames tracked during fine-tuning.
+
+Explained in chapter 8 (``notebooks/08_damage_recovery``).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ffksm_lite.selfmodel.train import evaluate_mse
+
+__all__ = ["divergence", "frame_scores", "DetectionResult", "detect", "roc_auc"]
+
+log = logging.getLogger(__name__)
+
+
+def divergence(sm, angles_deg: np.ndarray, masks: np.ndarray) -> np.ndarray:
+    """Per-frame divergence (N,): per-pixel MSE of the predicted silhouette against the observed one."""
+    return evaluate_mse(sm, np.asarray(angles_deg, float), np.asarray(masks))
+
+
+def frame_scores(sm, angles_deg: np.ndarray, masks: np.ndarray, batch: int = 8) -> dict[str, np.ndarray]:
+    """Per-frame scores (N,) of the prediction against the masks: ``mse`` and ``pixels_wrong``
+    (the share of pixels where prediction > 0.5 and the mask disagree)."""
+    import torch
+
+    angles, masks = np.asarray(angles_deg, float), np.asarray(masks)
+    mse, wrong = [], []
+    for s in range(0, len(angles), batch):
+        with torch.no_grad():
+            pred = sm.render_images(angles[s : s + batch]).cpu().numpy()
+        m = masks[s : s + batch].astype(np.float32)
+        mse.append(((pred - m) ** 2).mean(axis=(1, 2)))
+        wrong.append(((pred > 0.5) != (m > 0.5)).mean(axis=(1, 2)))
+    empty = np.zeros(0)
+    return {"mse": np.concatenate(mse) if mse else empty, "pixels_wrong": np.concatenate(wrong) if wrong else empty}
+
+
+def roc_auc(scores_negative: np.ndarray, scores_positive: np.ndarray) -> float:
+    """Area under the ROC curve: P(a positive scores above a negative), ties counted half (Mann-Whitney)."""
+    neg, pos = np.asarray(scores_negative, float), np.asarray(scores_positive, float)
+    if len(neg) == 0 or len(pos) == 0:
+        raise ValueError("ROC AUC needs both damaged and undamaged frames")
+    allv = np.concatenate([neg, pos])
+    order = allv.argsort(kind="mergesort")
+    ranks = np.empty(len(allv))
+    ranks[order] = np.arange(1, len(allv) + 1)
+    for v in np.unique(allv):  # average ranks of ties
+        tie = allv == v
+        ranks[tie] = ranks[tie].mean()
+    return float((ranks[len(neg) :].sum() - len(pos) * (len(pos) + 1) / 2) / (len(neg) * len(pos)))
+
+
+@dataclass
+class DetectionResult:
+    threshold: float
+    damage_frame: int  # index of the first damaged frame in the stream
+    detected_frame: int | None  # first frame at or after the damage above the threshold
+    false_alarms_before: int  # undamaged frames of the stream above the threshold
+    auc: float
+
+    @property
+    def delay_frames(self) -> int | None:
+        return None if self.detected_frame is None else self.detected_frame - self.damage_frame
+
+    def to_dict(self) -> dict:
+        return {
+            "threshold": self.threshold,
+            "damage_frame": self.damage_frame,
+            "detected_frame": self.detected_frame,
+            "delay_frames": self.delay_frames,
+            "false_alarms_before": self.false_alarms_before,
+            "auc": self.auc,
+        }
+
+
+def detect(
+    stream_divergence: np.ndarray, damage_frame: int, validation_divergence: np.ndarray, quantile: float = 0.995
+) -> DetectionResult:
+    """Declare damage at the first frame whose divergence exceeds the ``quantile`` of undamaged validation frames."""
+    d = np.asarray(stream_divergence, float)
+    if not 0 < damage_frame < len(d):
+        raise ValueError(f"damage_frame must fall inside the stream of {len(d)} frames, got {damage_frame}")
+    threshold = float(np.quantile(np.asarray(validation_divergence, float), quantile))
+    above = d > threshold
+    after = np.flatnonzero(above[damage_frame:])
+    return DetectionResult(
+        threshold,
+        damage_frame,
+        int(damage_frame + after[0]) if len(after) else None,
+        int(above[:damage_frame].sum()),
+        roc_auc(d[:damage_frame], d[damage_frame:]),
+    )
