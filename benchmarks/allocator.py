@@ -26,7 +26,8 @@ import time
 from pathlib import Path
 
 from ffksm_lite.files import atomic_write_json
-from ffksm_lite.provenance import machine_info, repository_root
+from ffksm_lite.paths import repository_root
+from ffksm_lite.provenance import machine_info
 
 #: what ./dev exports (kept in step with it by tests/test_dev_allocator.py)
 ALLOCATOR_ENV = {
@@ -39,7 +40,8 @@ TRAIN = """
 import json, resource, sys, time
 from pathlib import Path
 from ffksm_lite.collection.dataset import load_dataset
-from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.selfmodel.train_config import TrainConfig
+from ffksm_lite.selfmodel.train import train
 ds = load_dataset(sys.argv[1])
 steps = int(sys.argv[3])
 train(ds, sys.argv[2], TrainConfig(steps=steps, eval_every=steps, checkpoint_every=10**9, restart_check_step=0, crop_steps=0),

@@ -17,9 +17,9 @@ import json
 from pathlib import Path
 
 from ffksm_lite.book.hardware import describe_speed
-from ffksm_lite.book.reproduce import USED_FOLDER, book_minutes
+from ffksm_lite.book.runtimes import USED_FOLDER, book_minutes
 from ffksm_lite.files import atomic_write_json
-from ffksm_lite.provenance import repository_root
+from ffksm_lite.paths import repository_root
 
 
 def cell_times(executed: Path) -> list[dict]:

@@ -28,8 +28,9 @@ import time
 from pathlib import Path
 
 from ffksm_lite.book.hardware import speed_probe
-from ffksm_lite.files import atomic_write_json
-from ffksm_lite.provenance import code_version, machine_info, repository_root
+from ffksm_lite.files import atomic_write_json, utc_timestamp
+from ffksm_lite.paths import repository_root
+from ffksm_lite.provenance import code_version, machine_info
 
 SUMMARY = re.compile(
     r"^=*\s*(?P<counts>\d+ (?:passed|failed|error)[^=]*?) in (?P<seconds>[0-9.]+)s(?: \((?P<clock>[0-9:]+)\))?\s*=*$"
@@ -84,7 +85,7 @@ def main() -> None:
     parsed = parse_pytest(output)
     result = {
         "benchmark": "ci_time",
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         "commit": commit,
         "uncommitted_changes_left_out": dirty,
         "returncode": run.returncode,

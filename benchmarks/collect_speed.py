@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from ffksm_lite.collection.babble import BabbleSchedule, move_with_feedback, retreat
-from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
-from ffksm_lite.files import atomic_write_json
+from ffksm_lite.collection.collect import collect_in_sim
+from ffksm_lite.collection.config import CollectConfig
+from ffksm_lite.files import atomic_write_json, utc_timestamp
 from ffksm_lite.provenance import provenance
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.sim import SimBackend
@@ -74,7 +75,7 @@ def main() -> None:
     loops = [loop_only(robot, args.samples, p) for p in (CollectConfig().poll_s, 1.0 / 240.0)]
     result = {
         "benchmark": "collect_speed",
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         **provenance(),
         "robot": args.robot,
         "image": [100, 100],

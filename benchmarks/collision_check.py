@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ffksm_lite.files import atomic_write_json
+from ffksm_lite.files import atomic_write_json, utc_timestamp
+from ffksm_lite.paths import data_dir
 from ffksm_lite.provenance import provenance
-from ffksm_lite.selfmodel.shipped import data_dir, load_shipped
+from ffksm_lite.selfmodel.shipped import load_shipped
 from ffksm_lite.tasks.rrt import CollisionChecker, load_scene
 
 
@@ -64,7 +65,7 @@ def main() -> None:
         )
     result = {
         "benchmark": "collision_check",
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         "torch_threads": torch.get_num_threads(),
         "scene": str(args.scene),
         "configs": args.configs,

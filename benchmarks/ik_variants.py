@@ -2,7 +2,7 @@
 
     ./dev run python benchmarks/ik_variants.py [--points 100] [--rounds 2]
 
-Chapter 6's spiral (``ffksm_lite.tasks.experiments.spiral_experiment`` with the shipped ``arm2_ee``
+Chapter 6's spiral (``ffksm_lite.tasks.spiral.spiral_experiment`` with the shipped ``arm2_ee``
 model, executed in pybullet) solved three ways, at one thread (what a chapter gets in one of the
 book's two lanes), in rounds that start with another variant each time (the machine's speed
 drifts):
@@ -25,16 +25,15 @@ import argparse
 import contextlib
 import json
 import statistics
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
 import ffksm_lite.selfmodel.query as query
-import ffksm_lite.tasks.experiments as experiments
 import ffksm_lite.tasks.ik as ik
-from ffksm_lite.files import atomic_write_json
+import ffksm_lite.tasks.spiral as spiral
+from ffksm_lite.files import atomic_write_json, utc_timestamp
 from ffksm_lite.provenance import provenance
 
 
@@ -97,7 +96,7 @@ def main() -> None:
     for r in range(args.rounds):
         for name in names[r % len(names) :] + names[: r % len(names)]:
             with VARIANTS[name]():
-                res = experiments.spiral_experiment("arm2_ee", args.points, progress=False)
+                res = spiral.spiral_experiment(spiral.SpiralConfig(points=args.points), progress=False)
             seconds[name].append(res.solve_seconds)
             runs[name] = res
     torch.set_num_threads(all_threads)
@@ -115,7 +114,7 @@ def main() -> None:
     }
     result = {
         "benchmark": "ik_variants",
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         **provenance(),
         "model": "arm2_ee",
         "points": args.points,

@@ -21,12 +21,14 @@ import time
 from pathlib import Path
 
 from ffksm_lite.files import atomic_write_json
-from ffksm_lite.provenance import machine_info, repository_root
+from ffksm_lite.paths import repository_root
+from ffksm_lite.provenance import machine_info
 
 TRAIN = """
 import sys, time, torch
 from ffksm_lite.collection.dataset import load_dataset
-from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.selfmodel.train_config import TrainConfig
+from ffksm_lite.selfmodel.train import train
 ds = load_dataset(sys.argv[1])
 t0 = time.perf_counter()
 train(ds, sys.argv[2], TrainConfig(steps=int(sys.argv[3]), eval_every=10**9, checkpoint_every=10**9, restart_check_step=0), progress=False)

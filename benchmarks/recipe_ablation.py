@@ -24,11 +24,14 @@ import time
 from pathlib import Path
 
 from ffksm_lite.collection.dataset import load_dataset
-from ffksm_lite.files import atomic_write_json, read_json
-from ffksm_lite.provenance import provenance, repository_root
-from ffksm_lite.selfmodel.evaluate import choose_occupancy_threshold, evaluate_3d
+from ffksm_lite.files import atomic_write_json, read_json, utc_timestamp
+from ffksm_lite.paths import repository_root
+from ffksm_lite.provenance import provenance
+from ffksm_lite.selfmodel.checkpoint import load_checkpoint
+from ffksm_lite.selfmodel.evaluate import choose_occupancy_threshold, evaluate_3d, evaluate_mse
 from ffksm_lite.selfmodel.model import ModelConfig
-from ffksm_lite.selfmodel.train import TrainConfig, evaluate_mse, load_checkpoint, train
+from ffksm_lite.selfmodel.train import train
+from ffksm_lite.selfmodel.train_config import TrainConfig
 
 #: the shipped recipe before this ablation: the paper's OM, rays drawn uniformly (5% on the silhouette)
 PAPER_OM = {"renderer": "om", "edge_fraction": 0.0}
@@ -125,7 +128,7 @@ def main() -> None:
             "learning_curve": metrics["history"],
             "size_bytes": metrics["size_bytes"],
             **score(run, ds, args.images),
-            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "date_utc": utc_timestamp(),
             **provenance(),
         }
         table = read_json(args.out) if args.out.exists() else {"benchmark": "recipe_ablation", "results": {}}

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ffksm_lite.files import atomic_write_json
+from ffksm_lite.files import atomic_write_json, utc_timestamp
 from ffksm_lite.provenance import provenance
 from ffksm_lite.selfmodel.shipped import load_shipped
 
@@ -69,7 +69,7 @@ def main() -> None:
     torch.set_num_threads(all_threads)
     result = {
         "benchmark": "render_chunks",
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         **provenance(),
         "model": args.model,
         "images": args.images,

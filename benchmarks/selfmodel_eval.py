@@ -17,10 +17,10 @@ import time
 from pathlib import Path
 
 from ffksm_lite.collection.dataset import load_dataset
-from ffksm_lite.files import atomic_write_json
+from ffksm_lite.files import atomic_write_json, utc_timestamp
 from ffksm_lite.provenance import provenance
+from ffksm_lite.selfmodel.checkpoint import load_checkpoint
 from ffksm_lite.selfmodel.evaluate import evaluate_model
-from ffksm_lite.selfmodel.train import load_checkpoint
 
 
 def main() -> None:
@@ -36,7 +36,7 @@ def main() -> None:
     ev = evaluate_model(load_checkpoint(args.run), ds, ds, cfg["train_config"]["target"], args.images, split="val")
     result = {
         "benchmark": "selfmodel_eval",
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         **provenance(),
         "split": "val",
         "run": str(args.run),

@@ -56,9 +56,10 @@ from torch import nn
 
 from ffksm_lite.book.hardware import speed_probe
 from ffksm_lite.files import atomic_write_json
-from ffksm_lite.provenance import code_version, machine_info, repository_root
+from ffksm_lite.paths import repository_root
+from ffksm_lite.provenance import code_version, machine_info
 from ffksm_lite.selfmodel.model import FFKSM, ModelConfig, occupancy, positional_encoding
-from ffksm_lite.selfmodel.train import TrainConfig
+from ffksm_lite.selfmodel.train_config import TrainConfig
 
 
 def per_point_layers(model: FFKSM) -> list[tuple[int, int]]:

@@ -18,10 +18,10 @@ import json
 from pathlib import Path
 
 from ffksm_lite.book.hardware import describe_speed
-from ffksm_lite.book.reproduce import USED_FOLDER, book_minutes
 from ffksm_lite.book.results import HEADER, shipped_rows, table
+from ffksm_lite.book.runtimes import USED_FOLDER, book_minutes
 from ffksm_lite.files import atomic_write_text
-from ffksm_lite.provenance import repository_root
+from ffksm_lite.paths import repository_root
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 TIMES_BEGIN, TIMES_END = "<!-- times:begin -->", "<!-- times:end -->"

@@ -19,7 +19,7 @@ import matplotlib
 import numpy as np
 import torch
 
-from ffksm_lite.files import atomic_write_json
+from ffksm_lite.files import atomic_write_json, utc_timestamp
 from ffksm_lite.provenance import provenance
 from ffksm_lite.viz.viewer import PoseViewer
 
@@ -52,7 +52,7 @@ def main() -> None:
         "bf16": bf16,
         "torch_threads": torch.get_num_threads(),
         **provenance(),
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         "seconds_median": {
             "view": statistics.median(frame_s),
             "draw": statistics.median(draw_s),

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ffksm_lite.files import atomic_write_json
+from ffksm_lite.files import atomic_write_json, utc_timestamp
 from ffksm_lite.provenance import provenance
 from ffksm_lite.selfmodel.query import VolumeConfig, volume_query
 from ffksm_lite.selfmodel.shipped import load_shipped
@@ -64,7 +64,7 @@ def main() -> None:
             mismatch[name] += int((volume_query(sm, pose, cfg, fast=fast).occupied != ref).sum())
     result = {
         "benchmark": "volume_query",
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         **provenance(),
         "torch_threads": torch.get_num_threads(),
         "model": args.model,

@@ -19,8 +19,8 @@ layer          what it holds                                               chapt
 ``cli``        ``python -m ffksm_lite VERB``: a table of verbs             (none)
 =============  ==========================================================  ===========
 
-Each module's docstring names the chapter that explains it. Importing the package has no side
-effects.
+Each module's docstring names the chapter that explains it (or says that no chapter explains it:
+the base, the book's machinery, the command line). Importing the package has no side effects.
 """
 
 __version__ = "0.1.0"

@@ -1,6 +1,6 @@
 """``python -m ffksm_lite``: see :mod:`ffksm_lite.cli`.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+No chapter explains it; the book's pages on decisions and measurements describe it.
 """
 
 import sys

@@ -4,9 +4,11 @@ A config field carries its help in its metadata (:func:`option`); :func:`add_opt
 fields of a config class into ``--kebab-case`` options with the field's type, choices and default
 (the ``--help`` text says the default), and :func:`from_options` builds the config back from the
 parsed arguments. So a setting is typed, documented and defaulted once, in its config, and the
-command line (:mod:`ffksm_lite.cli`) cannot drift from it.
+command line (:mod:`ffksm_lite.cli`) cannot drift from it. A profile's configs
+(:mod:`ffksm_lite.book.profiles`) give the defaults of a verb's options where the verb is sized by
+``--profile``; a field that is itself a config becomes ``--field.sub`` options.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+Used by every layer's configs; no chapter explains it.
 """
 
 from __future__ import annotations
@@ -65,6 +67,19 @@ def _unoptional(kind):
     return kind
 
 
+def _flag(dest: str, names: dict[str, str]) -> str:
+    """``--kebab-case`` of a field's dest; a nested field keeps its section: ``--ik.max-iterations``."""
+    *head, name = dest.split(".")
+    return "--" + ".".join([*head, names.get(name, name) if not head else name]).replace("_", "-")
+
+
+def _profiled_help(values: dict[str, Any]) -> str:
+    shown = {p: _show(v) for p, v in values.items()}
+    if len(set(shown.values())) == 1:
+        return f"default: the profile's, {next(iter(shown.values()))} at every profile"
+    return "default: the profile's, " + ", ".join(f"{p} {v}" for p, v in shown.items())
+
+
 def add_options(
     parser: argparse.ArgumentParser,
     cls,
@@ -72,11 +87,20 @@ def add_options(
     skip: tuple[str, ...] = (),
     names: dict[str, str] | None = None,
     defaults: dict[str, Any] | None = None,
+    profiles: dict[str, Any] | None = None,
+    also: tuple[str, dict[str, Any]] | None = None,
+    prefix: str = "",
 ) -> None:
     """Add one option per field of ``cls`` (those in ``only``, less ``skip``) to ``parser``.
 
     ``names`` renames options (field -> option name without dashes); ``defaults`` replaces field
-    defaults (a profile's scale, say). Booleans become ``--x / --no-x``; tuples take several values.
+    defaults. ``profiles`` ({profile name: an instance of ``cls``}) makes the options take their
+    defaults from the ``--profile`` given: each is left out of the parsed arguments unless given
+    (:func:`from_options` then keeps the profile's value), and its help lists every profile's
+    value; ``also`` (a label, {profile name: instance}) adds the values another section of the
+    profile gives a variant of the verb (``with --checkpoint``, say). Booleans
+    become ``--x / --no-x``; tuples take several values; a field that is itself a config adds its
+    own fields as ``--field.sub`` options.
     """
     hints = typing.get_type_hints(cls)
     names, defaults = names or {}, defaults or {}
@@ -86,10 +110,24 @@ def add_options(
         help_text = f.metadata.get("help")
         if not help_text:
             raise ValueError(f"{cls.__name__}.{f.name} has no help; give it one with option(..., help=...)")
-        flag = "--" + names.get(f.name, f.name).replace("_", "-")
-        default = defaults.get(f.name, _default(f))
         kind = _unoptional(hints[f.name])
-        kw: dict[str, Any] = {"dest": f.name, "default": default, "help": f"{help_text} (default: {_show(default)})"}
+        dest = prefix + f.name
+        if dataclasses.is_dataclass(kind):
+            inner = {p: getattr(v, f.name) for p, v in profiles.items()} if profiles else None
+            inner_also = (also[0], {p: getattr(v, f.name) for p, v in also[1].items()}) if also else None
+            add_options(parser, kind, profiles=inner, also=inner_also, prefix=dest + ".")
+            continue
+        if profiles:
+            default = argparse.SUPPRESS
+            shown = _profiled_help({p: getattr(v, f.name) for p, v in profiles.items()})
+            other = _profiled_help({p: getattr(v, f.name) for p, v in also[1].items()}) if also else shown
+            if other != shown:
+                shown += f"; {also[0]}: " + other.removeprefix("default: the profile's, ")
+        else:
+            default = defaults.get(f.name, _default(f))
+            shown = f"default: {_show(default)}"
+        text = f"{help_text} ({shown})".replace("%", "%%")  # argparse formats help with %
+        kw: dict[str, Any] = {"dest": dest, "default": default, "help": text}
         if f.metadata.get("choices"):
             kw["choices"] = f.metadata["choices"]
         if f.metadata.get("metavar"):
@@ -104,16 +142,27 @@ def add_options(
             kw["type"] = kind
         else:
             raise TypeError(f"{cls.__name__}.{f.name}: no command-line option for type {kind}")
-        parser.add_argument(flag, **kw)
+        parser.add_argument(_flag(dest, names), **kw)
 
 
-def from_options(cls, args: argparse.Namespace, **overrides) -> Any:
-    """An instance of ``cls`` from the parsed ``args`` (fields that are not options keep their
-    defaults); the config's own checks run, so a bad value fails before any work."""
+def from_options(cls, args: argparse.Namespace, base: Any = None, prefix: str = "", **overrides) -> Any:
+    """An instance of ``cls`` from the parsed ``args``: the options given, and for the rest the
+    values of ``base`` (a profile's config) or the field defaults; the config's own checks run,
+    so a bad value fails before any work."""
     hints = typing.get_type_hints(cls)
+    given = vars(args)
     values = {}
     for f in dataclasses.fields(cls):
-        if hasattr(args, f.name):
-            v = getattr(args, f.name)
-            values[f.name] = tuple(v) if typing.get_origin(_unoptional(hints[f.name])) is tuple and v is not None else v
+        dest, kind = prefix + f.name, _unoptional(hints[f.name])
+        if dataclasses.is_dataclass(kind):
+            inner = getattr(base, f.name) if base is not None else None
+            if any(k.startswith(dest + ".") for k in given):
+                values[f.name] = from_options(kind, args, inner, dest + ".")
+            elif inner is not None:
+                values[f.name] = inner
+        elif dest in given:
+            v = given[dest]
+            values[f.name] = tuple(v) if typing.get_origin(kind) is tuple and v is not None else v
+        elif base is not None:
+            values[f.name] = getattr(base, f.name)
     return cls(**(values | overrides))

@@ -1,10 +1,10 @@
-"""Durable file writing: atomic replaces, checksums and JSON.
+"""Durable file writing: atomic replaces, checksums, JSON and the time stamps records carry.
 
 Every file the book writes goes through here, so that an interrupted run never leaves a
 half-written file under the final name: data goes to a temporary file in the same folder,
 is flushed and fsync'ed, then renamed over the target (atomic on POSIX).
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+Used by every layer; no chapter explains it.
 """
 
 from __future__ import annotations
@@ -13,11 +13,21 @@ import hashlib
 import json
 import os
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_write_with", "sha256_file", "read_json"]
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "atomic_write_json",
+    "atomic_write_with",
+    "sha256_file",
+    "read_json",
+    "utc_timestamp",
+    "json_fields",
+]
 
 
 def atomic_write_with(path: str | Path, write: Callable[[Any], None], mode: str = "wb") -> Path:
@@ -68,3 +78,24 @@ def sha256_file(path: str | Path, chunk_bytes: int = 1 << 20) -> str:
         while chunk := f.read(chunk_bytes):
             h.update(chunk)
     return h.hexdigest()
+
+
+def utc_timestamp() -> str:
+    """Now, as every record of the book writes it: ``2026-12-21T14:34:01Z``."""
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+
+
+def _plain(value):
+    if hasattr(value, "to_dict"):
+        return value.to_dict()
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def json_fields(result, leave_out: tuple[str, ...] = ()) -> dict:
+    """A dataclass result as the JSON a chapter or a command writes: its fields, nested results
+    and configs by their ``to_dict()``, less ``leave_out`` (its arrays, say)."""
+    return {f: _plain(getattr(result, f)) for f in result.__dataclass_fields__ if f not in leave_out}

@@ -1,7 +1,11 @@
 """Where and from what a figure was measured: the machine and the code, written next to every
-benchmark, chapter metric and shipped checkpoint's metrics (the provenance a reviewer checks).
+benchmark, chapter metric and shipped checkpoint's metrics, so that a reader can check a figure
+against the code and the machine that made it.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+What a recorded hash means later (whether a figure is stale) is the book's to judge
+(:mod:`ffksm_lite.book.fingerprint`); this module only records.
+
+Used by every chapter (through its metrics) and by the shipped models; no chapter explains it.
 """
 
 from __future__ import annotations
@@ -14,32 +18,69 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-from ffksm_lite.book.hardware import cpu_identity
 from ffksm_lite.files import sha256_file
+from ffksm_lite.paths import repository_root
 
 __all__ = [
     "machine_info",
     "code_version",
     "package_code_sha256",
     "loaded_modules_sha256",
-    "modules_changed",
+    "cpu_identity",
     "modules_edited_during_run",
     "process_start_epoch",
     "package_versions",
     "provenance",
-    "repository_root",
 ]
 
 _VERSIONED = ("torch", "numpy", "pybullet", "trimesh", "scipy")
 
+#: vector and matrix units that change how fast torch runs on a CPU, as /proc/cpuinfo names them
+_UNITS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile", "asimd", "sve")
 
-def repository_root() -> Path:
-    """The folder that holds the ``ffksm_lite`` package (the repository, for a checkout)."""
-    return Path(__file__).resolve().parents[1]
+
+def cpu_identity(cpuinfo: str | None = None) -> dict:
+    """The first CPU's identity from ``/proc/cpuinfo`` (or the text given): name, vendor, family,
+    model and stepping (numbers, as the kernel prints them), clock in MHz when read (it changes
+    under frequency scaling), and which of the units torch uses it has. Keys it cannot read are ``None`` (another OS, a container without /proc)."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            cpuinfo = ""
+    first: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        if not line.strip():
+            if first:
+                break  # the first processor's block is enough: the cores of a VM are alike
+            continue
+        key, _, value = line.partition(":")
+        first.setdefault(key.strip(), value.strip())
+
+    def number(key: str) -> int | None:
+        try:
+            return int(first[key], 0)
+        except (KeyError, ValueError):
+            return None
+
+    try:
+        mhz = round(float(first["cpu MHz"]))
+    except (KeyError, ValueError):
+        mhz = None
+    flags = set((first.get("flags") or first.get("Features") or "").split())
+    return {
+        "name": first.get("model name"),
+        "vendor": first.get("vendor_id"),
+        "family": number("cpu family"),
+        "model": number("model"),
+        "stepping": number("stepping"),
+        "mhz": mhz,
+        "units": [u for u in _UNITS if u in flags],
+    }
 
 
 def machine_info() -> dict:
-    """The CPU's name and identity (:func:`~ffksm_lite.book.hardware.cpu_identity`: two machines that
+    """The CPU's name and identity (:func:`cpu_identity`: two machines that
     both call themselves "AMD EPYC" ran the book's tests at 12 and 32 minutes), its core count,
     Python, the platform and the allocator settings."""
     cpu = platform.processor() or "unknown"
@@ -62,15 +103,10 @@ def machine_info() -> dict:
     }
 
 
-def code_version(root: Path | None = None, profile: str | None = None) -> dict:
-    """The git commit of the code and whether tracked files differ from it (``dirty``), and the
-    package modules this process imported (``modules``).
-
-    ``profile``: the profile the measurement ran at, recorded in place of the profiles module's
-    file (``ffksm_lite/book/profiles.py#profile=NAME``, :func:`~ffksm_lite.book.fingerprint.profile_sha256`):
-    editing another profile's values leaves the figure current. ``""``: a measurement that reads
-    no profile (the shipped models), current whatever the profiles' values. ``None``: the whole
-    file. An edit of the file during the run still marks the figure stale (``edited_during_run``).
+def code_version(root: Path | None = None) -> dict:
+    """The git commit of the code and whether tracked files differ from it (``dirty``), the
+    package modules this process imported (``modules``: path -> SHA-256) and those edited while it
+    ran (``edited_during_run``: the hash recorded for them may not be the code that ran).
     ``{"commit": None, ...}`` outside a git checkout (an installed package, an exported tree).
     """
     root = root or repository_root()
@@ -86,8 +122,6 @@ def code_version(root: Path | None = None, profile: str | None = None) -> dict:
     status = git("status", "--porcelain", "--untracked-files=no") if commit else None
     modules = loaded_modules_sha256(root)
     edited = modules_edited_during_run(modules, root)
-    if profile is not None:
-        _tag_profiles_module(modules, profile, root)
     return {
         "commit": commit,
         "dirty": bool(status) if status is not None else None,
@@ -95,21 +129,6 @@ def code_version(root: Path | None = None, profile: str | None = None) -> dict:
         "modules": modules,
         "edited_during_run": edited,
     }
-
-
-def _tag_profiles_module(modules: dict[str, str], profile: str, root: Path) -> None:
-    """Replace the profiles module's file hash in ``modules`` by what a measurement at ``profile``
-    depends on of it (see :func:`code_version`); a profile the file lacks keeps the whole file."""
-    from ffksm_lite.book.fingerprint import PROFILE_TAG, PROFILES_MODULE, profile_sha256
-
-    if PROFILES_MODULE not in modules:
-        return
-    try:
-        sha = profile_sha256(root, profile)
-    except ValueError:
-        return
-    del modules[PROFILES_MODULE]
-    modules[f"{PROFILES_MODULE}{PROFILE_TAG}{profile}"] = sha
 
 
 def package_code_sha256(root: Path | None = None) -> str:
@@ -156,40 +175,6 @@ def modules_edited_during_run(modules: dict[str, str], root: Path | None = None)
     return [p for p in modules if (root / p).exists() and (root / p).stat().st_mtime > start]
 
 
-def modules_changed(modules: dict[str, str] | None, root: Path | None = None) -> list[str]:
-    """Which of the recorded ``modules`` (path -> sha256) differ from this checkout's files now;
-    every one of them when nothing was recorded (a figure of unknown code). A path ending in
-    ``#code`` is a notebook whose code cells were recorded (:func:`ffksm_lite.book.fingerprint.code_sha256`):
-    editing its prose leaves its figures current; ``ffksm_lite/book/profiles.py#profile=NAME`` is the
-    values of the profile the figure was measured at: editing another profile leaves it current."""
-    if not modules:
-        return ["(no code recorded)"]
-    root = root or repository_root()
-    return [p for p, sha in modules.items() if _recorded_sha(root, p) != sha]
-
-
-CODE_CELLS = "#code"  # a recorded path ending so is a notebook's code cells (its prose left out)
-
-
-def _recorded_sha(root: Path, recorded: str) -> str | None:
-    from ffksm_lite.book.fingerprint import PROFILE_TAG, PROFILES_MODULE, code_sha256, profile_sha256
-
-    rel, tag, profile = recorded.partition(PROFILE_TAG)
-    path = root / rel.removesuffix(CODE_CELLS)
-    if not path.exists():
-        return None
-    if tag:
-        if rel != PROFILES_MODULE:
-            return None  # not a key this book writes: of unknown code
-        try:
-            return profile_sha256(root, profile)
-        except Exception:  # the profile is gone, or the file does not run now: of other code
-            return None
-    if recorded.endswith(CODE_CELLS):
-        return code_sha256(path)
-    return sha256_file(path)
-
-
 def package_versions(names: tuple[str, ...] = _VERSIONED) -> dict:
     out = {}
     for name in names:
@@ -200,7 +185,6 @@ def package_versions(names: tuple[str, ...] = _VERSIONED) -> dict:
     return out
 
 
-def provenance(root: Path | None = None, profile: str | None = None) -> dict:
-    """Code (commit, dirty, modules: ``profile`` as in :func:`code_version`), package versions and
-    machine of a measurement."""
-    return {"code": code_version(root, profile), "versions": package_versions(), "machine": machine_info()}
+def provenance(root: Path | None = None) -> dict:
+    """Code (:func:`code_version`), package versions and machine of a measurement."""
+    return {"code": code_version(root), "versions": package_versions(), "machine": machine_info()}

@@ -15,7 +15,7 @@ it instead of writing beside it.
 Where ``fcntl`` is missing (Windows), the lock falls back to a pid file created exclusively; a
 holder that is no longer running on this host counts as stale.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+No chapter explains it; the book's pages on decisions and measurements describe it.
 """
 
 from __future__ import annotations

@@ -48,8 +48,8 @@ from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
 from ffksm_lite.collection.babble import BabbleSchedule, move_with_feedback
-from ffksm_lite.collection.collect import book_dataset
 from ffksm_lite.collection.segment import mask_iou
+from ffksm_lite.collection.simulated import simulated_dataset
 from ffksm_lite.robot.arms import ARM_NAMES, ArmDimensions, load_robot
 from ffksm_lite.robot.sim import SimBackend
 from ffksm_lite.viz import plots
@@ -228,14 +228,14 @@ fig.tight_layout()
 # %% [markdown]
 # ## Collecting the dataset
 #
-# `book_dataset` runs the babbling loop on the simulated Arm 2 into the run folder. Every outcome is
+# `simulated_dataset` runs the babbling loop on the simulated Arm 2 into the run folder. Every outcome is
 # appended to a self-checking record log as it happens, so an interrupted collection resumes where
 # it stopped; the finished dataset (manifest, URDF, arrays, segmentation) is written atomically.
 # The same loop, unchanged, will later drive the real robot. The command line for researchers is
 # `python -m ffksm_lite collect --robot arm2 --samples 12000 --out DIR`.
 
 # %%
-ds = book_dataset("arm2", P.collect_samples, run / "datasets")
+ds = simulated_dataset("arm2", P.data.samples, run / "datasets")
 m = ds.manifest
 print(f"{len(ds)} samples from {m['collection']['n_commands']} commands, {m['collection']['n_collisions']} collisions dropped")
 print("splits:", m["splits"])

@@ -47,14 +47,14 @@ import numpy as np
 from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
-from ffksm_lite.collection.collect import book_dataset
 from ffksm_lite.collection.segment import SegmentConfig, mask_iou, segment_frames
+from ffksm_lite.collection.simulated import simulated_dataset
 from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 run = Path(run_dir)
-ds = book_dataset("arm2", P.collect_samples, run / "datasets")
-frames = ds.rgb[: P.iou_frames]
+ds = simulated_dataset("arm2", P.data.samples, run / "datasets")
+frames = ds.rgb[: P.data.iou_frames]
 print(f"{len(frames)} frames of {ds.manifest['robot']['name']} scored against the exact masks")
 
 # %% [markdown]
@@ -203,8 +203,8 @@ def iou_row(name, ds_frames, gt_body, gt_ee, cfg):
 
 rows = []
 for name in ("arm2", "arm3", "arm1"):
-    d = ds if name == "arm2" else book_dataset(name, P.iou_frames, run / "datasets")
-    n = min(P.iou_frames, len(d))
+    d = ds if name == "arm2" else simulated_dataset(name, P.data.iou_frames, run / "datasets")
+    n = min(P.data.iou_frames, len(d))
     for cfg in (literal, robust):
         rows.append(iou_row(name, d.rgb[:n], d.gt_body[:n], d.gt_ee[:n], cfg))
 
@@ -223,7 +223,7 @@ for r in rows:
 # %%
 table = {(r["robot"], r["background"]): r for r in rows}
 claims = ClaimChecks("02_segmentation")
-scale = f"{profile}, {P.iou_frames} frames"
+scale = f"{profile}, {P.data.iou_frames} frames"
 for name in ("arm2", "arm3", "arm1"):
     robust_iou, literal_iou = table[(name, "median_unpainted")]["body IoU"], table[(name, "median")]["body IoU"]
     claims.check("seg_body_iou", robust_iou, name, scale)
@@ -231,6 +231,6 @@ for name in ("arm2", "arm3", "arm1"):
     claims.check("seg_literal_median_loss", robust_iou - literal_iou, name, scale)
 for name in ("arm2", "arm3"):
     claims.check("seg_ee_iou", table[(name, "median_unpainted")]["end-effector IoU"], name, scale)
-save_metrics(run, "02_segmentation", {"profile": profile, "frames_per_robot": P.iou_frames, "iou": rows}, claims)
+save_metrics(run, "02_segmentation", {"profile": profile, "frames_per_robot": P.data.iou_frames, "iou": rows}, claims)
 print(claims.summary())
 claims.assert_floors()

@@ -44,19 +44,20 @@ import torch
 from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
-from ffksm_lite.collection.collect import book_dataset
-from ffksm_lite.provenance import repository_root
+from ffksm_lite.collection.simulated import simulated_dataset
+from ffksm_lite.paths import repository_root
 from ffksm_lite.robot.body import RobotBody
 from ffksm_lite.robot.transforms import world_to_virtual
 from ffksm_lite.selfmodel.evaluate import evaluate_model
 from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
 from ffksm_lite.selfmodel.render import render_om, render_om_clip
-from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.selfmodel.train import train
+from ffksm_lite.selfmodel.train_config import TrainConfig
 from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 run = Path(run_dir)
-ds = book_dataset("arm2", P.collect_samples, run / "datasets")
+ds = simulated_dataset("arm2", P.data.samples, run / "datasets")
 robot = ds.robot
 print(f"{len(ds.indices('train'))} training images, {len(ds.indices('test'))} test images")
 
@@ -253,7 +254,7 @@ for M in (16, 24, 64, 256):
 # per-image $\mathcal{L}$ over all 100 x 100 pixels, rendered with 64 midpoint samples.
 
 # %%
-cfg = TrainConfig(steps=P.train_steps, eval_every=max(P.train_steps // 8, 50), eval_images=P.val_images)
+cfg = TrainConfig(steps=P.training.steps, eval_every=max(P.training.steps // 8, 50), eval_images=P.training.val_images)
 losses = []
 sm = train(ds, run / "train_arm2", cfg, callback=lambda step, loss: losses.append(loss))
 
@@ -327,16 +328,16 @@ if ablation:
 
 # %%
 rows = []
-val_idx = ds.indices("val")[: min(8, P.val_images)]
+val_idx = ds.indices("val")[: min(8, P.training.val_images)]
 for crop_steps in (200, 0):
-    for seed in range(P.ablation_seeds):
+    for seed in range(P.training.ablation_seeds):
         c = TrainConfig(
-            steps=P.ablation_steps,
-            crop_steps=min(crop_steps, P.ablation_steps // 2),
+            steps=P.training.ablation_steps,
+            crop_steps=min(crop_steps, P.training.ablation_steps // 2),
             restart_check_step=0,
             seed=seed,
-            eval_every=P.ablation_steps,
-            eval_images=min(16, P.val_images),
+            eval_every=P.training.ablation_steps,
+            eval_images=min(16, P.training.val_images),
         )
         m = train(ds, run / "tricks" / f"crop{crop_steps}_seed{seed}", c, progress=False)
         with torch.no_grad():
@@ -347,7 +348,7 @@ for crop_steps in (200, 0):
         rows.append(
             {"crop_steps": c.crop_steps, "seed": seed, "peak": peak, "collapsed": peak < c.black_threshold, "val_mse": val_mse}
         )
-print(f"{P.ablation_steps} steps each, no restart:")
+print(f"{P.training.ablation_steps} steps each, no restart:")
 for r in rows:
     print(
         f"  crop start {r['crop_steps']:3d} steps, seed {r['seed']}: peak pixel {r['peak']:.3f}, "
@@ -362,12 +363,12 @@ for r in rows:
 # Neighbour (the training image with the nearest joint angles).
 
 # %%
-ev = evaluate_model(sm, ds, ds, n_images=P.eval_images)
+ev = evaluate_model(sm, ds, ds, n_images=P.training.test_images)
 s = ev.summary()
 for k in ("OM", "NN", "RS", "black"):  # "OM": the self-model, whichever renderer it was trained with
     print(f"{k:5s} test MSE {s[k]['mean']:.4f} +- {s[k]['sd']:.4f}  ({s[k]['n']} images)")
 print(f"self-model / NN = {s['OM_over_NN']:.2f};  silhouette IoU of the self-model (threshold 0.5): {s['OM_iou']['mean']:.3f}")
-test_idx = ds.indices("test")[: P.eval_images]
+test_idx = ds.indices("test")[: P.training.test_images]
 show = np.arange(min(6, len(test_idx)))
 fig = plots.show_images(
     [*np.clip(ev.predictions[show], 0, 1), *ds.body_mask[test_idx[show]]],
@@ -377,21 +378,24 @@ fig = plots.show_images(
     cmap="gray",
 )
 scale = (
-    f"{profile}, {len(ds.indices('train'))} train images, {P.train_steps} steps in {history[-1]['train_s'] / 60:.1f} min, "
+    f"{profile}, {len(ds.indices('train'))} train images, {P.training.steps} steps in {history[-1]['train_s'] / 60:.1f} min, "
     f"{s['OM']['n']} test-split images"
 )
 claims.check("ch3_om_over_black", s["OM"]["mean"] / s["black"]["mean"], scale=scale)
 claims.check("ch3_om_over_nn", s["OM_over_NN"], scale=scale)
 claims.check("om_mse_exact", s["exact"]["OM"]["mean"], "chapter 3 run", scale)
 claims.check(
-    "ch3_collapses", sum(r["collapsed"] for r in rows), f"of {len(rows)} short runs", f"{profile}, {P.ablation_steps} steps each"
+    "ch3_collapses",
+    sum(r["collapsed"] for r in rows),
+    f"of {len(rows)} short runs",
+    f"{profile}, {P.training.ablation_steps} steps each",
 )
 save_metrics(
     run,
     "03_self_model",
     {
         "profile": profile,
-        "steps": P.train_steps,
+        "steps": P.training.steps,
         "train_minutes": history[-1]["train_s"] / 60,
         "restarts": restarts,
         "train_images": int(len(ds.indices("train"))),

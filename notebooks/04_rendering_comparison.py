@@ -54,10 +54,11 @@ import numpy as np
 from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
-from ffksm_lite.collection.collect import book_dataset
+from ffksm_lite.collection.simulated import simulated_dataset
 from ffksm_lite.selfmodel.evaluate import evaluate_model
 from ffksm_lite.selfmodel.render import RENDERERS
-from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.selfmodel.train import train
+from ffksm_lite.selfmodel.train_config import TrainConfig
 from ffksm_lite.viz import plots
 
 P = get_profile(profile)
@@ -68,8 +69,8 @@ def _label(name: str) -> str:
 
 
 run = Path(run_dir)
-ds = book_dataset("arm2", P.collect_samples, run / "datasets")
-print(f"{len(ds.indices('train'))} training images; {P.compare_steps} steps per renderer")
+ds = simulated_dataset("arm2", P.data.samples, run / "datasets")
+print(f"{len(ds.indices('train'))} training images; {P.renderers.steps} steps per renderer")
 for name, fn in RENDERERS.items():
     print(f"--- {name}: {fn.__doc__.splitlines()[0]}")
 
@@ -137,16 +138,16 @@ for name, fn in RENDERERS.items():
 results, predictions = {}, {}
 for name in RENDERERS:
     cfg = TrainConfig(
-        steps=P.compare_steps,
+        steps=P.renderers.steps,
         renderer=name,
-        eval_every=max(P.compare_steps // 4, 50),
-        eval_images=min(8, P.val_images),
+        eval_every=max(P.renderers.steps // 4, 50),
+        eval_images=min(8, P.training.val_images),
         restart_check_step=200,
     )
     folder = run / "renderers" / name
     sm = train(ds, folder, cfg)
     metrics = json.loads((folder / "metrics.json").read_text())
-    ev = evaluate_model(sm, ds, ds, n_images=P.compare_images)
+    ev = evaluate_model(sm, ds, ds, n_images=P.renderers.test_images)
     s = ev.summary()
     results[name] = {
         "mse": s["OM"],
@@ -169,7 +170,7 @@ for k, v in baselines.items():
     print(f"{k:6s} test MSE {v['mean']:.4f}")
 
 # %%
-test_idx = ds.indices("test")[: P.compare_images]
+test_idx = ds.indices("test")[: P.renderers.test_images]
 show = np.arange(min(5, len(test_idx)))
 images, titles = [], []
 for name in RENDERERS:
@@ -194,7 +195,7 @@ means = [results[n]["mse"]["mean"] for n in results] + [baselines[k]["mean"] for
 sds = [results[n]["mse"]["sd"] for n in results] + [baselines[k]["sd"] for k in baselines]
 colors = [f"C{i}" for i in range(len(results))] + ["grey", "grey", "k"]
 ax.bar([_label(n) for n in names], means, yerr=sds, capsize=4, color=colors)
-ax.set(ylabel="test MSE per pixel", title=f"same budget: {P.compare_steps} steps ({profile} profile)")
+ax.set(ylabel="test MSE per pixel", title=f"same budget: {P.renderers.steps} steps ({profile} profile)")
 fig.tight_layout()
 
 # %% [markdown]
@@ -235,7 +236,7 @@ for name, r in results.items():
 ranking = sorted(results, key=lambda n: results[n]["mse"]["mean"])
 print("lowest test MSE first: " + ", ".join(f"{n} {results[n]['mse']['mean']:.4f}" for n in ranking))
 claims = ClaimChecks("04_rendering_comparison")
-scale = f"{profile}, {P.compare_steps} steps each, {len(test_idx)} test-split images"
+scale = f"{profile}, {P.renderers.steps} steps each, {len(test_idx)} test-split images"
 claims.check("ch4_om_over_black", results["om"]["mse"]["mean"] / black, scale=scale)
 claims.check("ch4_vr_over_black", min(results["vr"]["mse"]["mean"], results["vr_at"]["mse"]["mean"]) / black, scale=scale)
 claims.check("ch4_om_clip_over_om", results["om_clip"]["mse"]["mean"] / results["om"]["mse"]["mean"], scale=scale)
@@ -244,7 +245,7 @@ save_metrics(
     "04_rendering_comparison",
     {
         "profile": profile,
-        "steps": P.compare_steps,
+        "steps": P.renderers.steps,
         "test_images": int(len(test_idx)),
         "renderers": {k: {kk: vv for kk, vv in v.items() if kk != "history"} for k, v in results.items()},
         "baselines": baselines,

@@ -45,7 +45,7 @@ import numpy as np
 from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
-from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
+from ffksm_lite.collection.simulated import simulated_dataset
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.body import RobotBody
 from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm, evaluate_3d, nearest_neighbour_rendered, training_overlap
@@ -153,11 +153,7 @@ fig.tight_layout()
 # %%
 claims = ClaimChecks("05_morphology_and_evaluation")
 fresh = {
-    robot: collect_in_sim(
-        load_robot(robot),
-        run / "datasets" / f"{robot}_offgrid_n{P.fresh_poses}_s13",
-        CollectConfig(n_samples=P.fresh_poses, seed=13, workers=2, schedule="offgrid"),
-    )
+    robot: simulated_dataset(robot, P.evaluation.fresh_poses, run / "datasets", seed=13, schedule="offgrid")
     for robot in ("arm1", "arm2")
 }
 fresh_2d = {}
@@ -271,7 +267,7 @@ metrics_3d = {}
 for name in ("arm1_body", "arm2_body"):
     sm, m = models[name]
     ds = fresh[m["recipe"]["robot"]]
-    e = evaluate_3d(sm, ds, np.arange(min(P.poses_3d, len(ds))), m["occupancy_threshold"]["chosen"]).summary()
+    e = evaluate_3d(sm, ds, np.arange(min(P.evaluation.poses_3d, len(ds))), m["occupancy_threshold"]["chosen"]).summary()
     metrics_3d[name] = {"fresh": e, "recorded": m["3d"]}
     claims.check("voxel_iou", e["voxel_iou"]["mean"], name, f"{profile}, {e['voxel_iou']['n']} off-grid poses")
     print(
@@ -309,7 +305,7 @@ for name in ("arm1_body", "arm2_body"):
 # %%
 sm_ee, m_ee = models["arm2_ee"]
 ds = fresh["arm2"]
-err = end_effector_errors_mm(sm_ee, ds, np.arange(min(P.ee_poses, len(ds))), m_ee["occupancy_threshold"]["chosen"])
+err = end_effector_errors_mm(sm_ee, ds, np.arange(min(P.evaluation.ee_poses, len(ds))), m_ee["occupancy_threshold"]["chosen"])
 ok = err[np.isfinite(err)]
 ee = {
     "median_mm": float(np.median(ok)),

@@ -45,8 +45,8 @@ import matplotlib.pyplot as plt
 from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
-from ffksm_lite.tasks.experiments import spiral_experiment
 from ffksm_lite.tasks.ik import SPIRAL_OFFSET_M, spiral_paper_frame
+from ffksm_lite.tasks.spiral import spiral_experiment
 
 P = get_profile(profile)
 run = Path(run_dir)
@@ -152,8 +152,8 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 # printed below.
 
 # %%
-n_points = P.spiral_points
-result = spiral_experiment("arm2_ee", n_points)
+n_points = P.spiral.points
+result = spiral_experiment(P.spiral)
 err = result.true_error_mm
 print(
     f"{n_points} points solved in {result.solve_seconds:.1f} s ({result.iterations_mean:.1f} iterations per point, "

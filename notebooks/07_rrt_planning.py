@@ -37,14 +37,12 @@ import matplotlib.pyplot as plt
 from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
-from ffksm_lite.selfmodel.shipped import data_dir
-from ffksm_lite.tasks.experiments import planning_experiment
-from ffksm_lite.tasks.rrt import PlannerConfig, load_scene
+from ffksm_lite.tasks.planning import planning_experiment
+from ffksm_lite.tasks.rrt import load_scene
 
 P = get_profile(profile)
 run = Path(run_dir)
-scene_path = data_dir() / "scenes" / "rrt_scene.json"
-scene = load_scene(scene_path)
+scene = load_scene(P.planning.scene_path())
 print(scene.description)
 for b in scene.boxes:
     print(f"  box at {b.center_m} m, size {b.size_m} m")
@@ -112,7 +110,7 @@ for b in scene.boxes:
 # ends within 2 cm of the goal, a tolerance fixed before measuring (the planner stops when the
 # self-model *believes* it is within 1 cm).
 #
-# The problems (`ffksm_lite.tasks.experiments.planning_experiment`): two configurations $a$ and $b$ drawn
+# The problems (`ffksm_lite.tasks.planning.planning_experiment`): two configurations $a$ and $b$ drawn
 # uniformly from $[-90, 90]^4$ degrees, kept when both are free on the true robot with the margin
 # (pybullet's closest points); the start is $a$, the goal $x_{\mathrm{goal}} = p_{\mathrm{FK}}(b)$. The
 # verification (`ffksm_lite.tasks.rrt.verify_on_robot`) resamples the plan every 0.5 degree of the largest
@@ -132,14 +130,7 @@ for b in scene.boxes:
 # self-model's own error.
 
 # %%
-result = planning_experiment(
-    scene_path,
-    n_problems=P.plan_problems,
-    n_check_configs=P.plan_check_configs,
-    margin_m=0.02,
-    seed=0,
-    config=PlannerConfig(time_limit_s=30.0),
-)
+result = planning_experiment(P.planning)
 c = result.collision_test
 print(
     f"collision test: {c.checks_per_s:.0f} configurations/s; on {c.configs} random configurations "
@@ -157,7 +148,7 @@ print(
     f"planning time median {result.seconds_median:.1f} s (max {result.seconds_max:.1f} s); "
     f"path length median {result.path_length_deg_median} deg"
 )
-if e:
+if e.n:
     print(f"true end-effector error at the goal: median {e.median:.1f} mm, p90 {e.p90:.1f} mm, max {e.max:.1f} mm")
 for r in result.rows:
     if not r.success:

@@ -32,7 +32,7 @@
 # The robot keeps comparing the silhouette its self-model predicts for the measured joint angles
 # with the one its camera segments; when that divergence rises above what undamaged frames show,
 # it has noticed. It then fine-tunes its self-model on a few post-damage samples, and plans with
-# the new body. `ffksm_lite.tasks.experiments.damage_experiment` (the cell after the parameters) does
+# the new body. `ffksm_lite.tasks.damage.damage_experiment` (the cell after the parameters) does
 # it all in the simulator: it collects fresh undamaged Arm 2 frames and a dataset of the bent arm,
 # scores a stream of undamaged then bent frames, fine-tunes the shipped Arm 2 models on the bent
 # arm's frames, and runs the spiral on the bent arm before and after. It prints warnings that the
@@ -54,27 +54,15 @@ from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.body import RobotBody
+from ffksm_lite.selfmodel.checkpoint import load_checkpoint
 from ffksm_lite.selfmodel.query import VolumeConfig, true_occupancy, volume_query
 from ffksm_lite.selfmodel.shipped import load_shipped
-from ffksm_lite.selfmodel.train import load_checkpoint
-from ffksm_lite.tasks.experiments import damage_experiment
+from ffksm_lite.tasks.damage import damage_experiment
 from ffksm_lite.viz import plots
 
 P = get_profile(profile)
 run = Path(run_dir)
-# the whole spiral, sampled more coarsely than in chapter 6 (as chapter 10 does): before recovery
-# the old model misleads the IK on the bent arm, so its points need restarts (at 100 points the
-# two spirals took 160 of this chapter's 280 s at ci)
-spiral_points = max(20, P.spiral_points // 5)
-res = damage_experiment(
-    run / "damage",
-    sizes=P.damage_sizes,
-    steps=P.damage_steps,
-    damaged_samples=P.damage_samples,
-    stream_frames=P.damage_stream,
-    spiral_points=spiral_points,
-    eval_images=min(32, P.val_images),
-)
+res = damage_experiment(run / "damage", P.damage)
 
 # %% [markdown]
 # ## Detection
@@ -154,7 +142,7 @@ for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected
 # %% [markdown]
 # ## Recovery (Fig. 4B): divergence on held-out damaged frames while fine-tuning
 #
-# For each $N$ of `P.damage_sizes`, `ffksm_lite.selfmodel.train.train` with `init_from` (the shipped Arm 2
+# For each $N$ of `P.damage.sizes`, `ffksm_lite.selfmodel.train.train` with `init_from` (the shipped Arm 2
 # body model's weights $\theta_0$) and `train_images=N` fine-tunes on the first $N$ training frames
 # of the bent arm, with chapter 3's loss and recipe (its renderer, edge rays and central-crop start
 # included): every step draws $B = 32$ of those frames at random and $R = 64$ rays from each, and
@@ -162,7 +150,7 @@ for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected
 #
 # $$\mathcal{L}(\theta) = \frac{1}{BR} \sum_{b=1}^{B} \sum_{r=1}^{R} \left(\hat{I}_{r}(A_b; \theta) - M_{b,r}\right)^2$$
 #
-# for $S$ = `P.damage_steps` steps, its learning rate warmed up over $\min(100, S/4)$ steps and
+# for $S$ = `P.damage.steps` steps, its learning rate warmed up over $\min(100, S/4)$ steps and
 # then cosine-decayed from 0.001 to 0.00002, with no restart check. Each curve is the mean
 # $D_{\mathrm{mse}}$ of the model being fine-tuned on the first 32 validation frames of the bent arm,
 # every eighth of the run. The printed figure compares the mean divergence $\bar{D}$ on the bent
@@ -231,7 +219,7 @@ fig.tight_layout()
 # ## Planning again: the spiral on the damaged arm
 #
 # Chapter 6's spiral and gradient IK, through two end-effector models
-# (`ffksm_lite.tasks.experiments.run_spiral`): the shipped Arm 2 one, and that model fine-tuned on the
+# (`ffksm_lite.tasks.spiral.run_spiral`): the shipped Arm 2 one, and that model fine-tuned on the
 # bent arm's blue end-effector masks (`train` with `target="ee"`, on the largest $N$ of at most
 # 1,000, for the same number of steps); both use the shipped end-effector threshold. Each solved
 # joint trajectory is executed on the bent arm in the simulator, and the error at target $p^{*}_k$
@@ -276,7 +264,7 @@ summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r 
 
 # %%
 claims = ClaimChecks("08_damage_recovery")
-stream_scale = f"{profile}, {P.damage_stream} + {P.damage_stream} stream frames"
+stream_scale = f"{profile}, {P.damage.stream_frames} + {P.damage.stream_frames} stream frames"
 claims.check("damage_detected", d.detected_frame is not None, "per-pixel MSE", stream_scale)
 claims.check("damage_auc_mse", d.auc, scale=stream_scale)
 claims.check("damage_auc_selected", dsel.auc, res.selected_score, stream_scale)
@@ -284,20 +272,20 @@ claims.check(
     "damage_recovery_vs_pre",
     res.recovery[largest].test_mse / res.pre_damage_model_on_damaged_mse,
     f"{largest} samples",
-    f"{profile}, {P.damage_steps} steps",
+    f"{profile}, {P.damage.steps} steps",
 )
 for n, r in res.recovery.items():
     claims.check(
         "damage_recovery_ratio" if n == 100 else "damage_recovery_ratio_n",
         r.ratio_to_undamaged,
         f"{n} samples",
-        f"{profile}, {P.damage_steps} steps",
+        f"{profile}, {P.damage.steps} steps",
     )
 claims.check(
     "damage_spiral_after_over_before",
     after.true_error_mm.median / before.true_error_mm.median,
     f"end-effector model fine-tuned on {res.ee_finetune_samples} samples",
-    f"{profile}, {spiral_points} points",
+    f"{profile}, {P.damage.spiral_points} points",
 )
 save_metrics(run, "08_damage_recovery", {"profile": profile, **summary}, claims)
 print(claims.summary())

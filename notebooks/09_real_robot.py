@@ -56,7 +56,7 @@ from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
 from ffksm_lite.collection.babble import UniformSchedule
-from ffksm_lite.collection.collect import CollectConfig
+from ffksm_lite.collection.config import CollectConfig
 from ffksm_lite.collection.segment import mask_iou
 from ffksm_lite.rig.bus import LXBus
 from ffksm_lite.rig.calibration import calibrate_at_zero, load_calibration
@@ -65,7 +65,8 @@ from ffksm_lite.rig.protocol import Command, PacketReader, encode, pack_u16
 from ffksm_lite.rig.video import IngestConfig, ingest_video, record_session
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.selfmodel.evaluate import evaluate_model
-from ffksm_lite.selfmodel.train import TrainConfig, train
+from ffksm_lite.selfmodel.train import train
+from ffksm_lite.selfmodel.train_config import TrainConfig
 from ffksm_lite.viz.plots import show_images
 
 logging.getLogger("ffksm_lite").setLevel(logging.WARNING)
@@ -191,7 +192,7 @@ for direction, data in packets if emulated else []:
 # %%
 setup = RigSetup(bus_url, calibration, camera, load_camera_model(camera_model_file) if camera_model_file else None)
 t0 = time.perf_counter()
-rig_ds = collect_on_rig(setup, robot, work / f"rig_n{P.rig_samples}", CollectConfig(n_samples=P.rig_samples, seed=11))
+rig_ds = collect_on_rig(setup, robot, work / f"rig_n{P.rig.samples}", CollectConfig(n_samples=P.rig.samples, seed=11))
 collect_s = time.perf_counter() - t0
 c = rig_ds.manifest["collection"]
 print(
@@ -266,8 +267,8 @@ if emulated:
 
 # %%
 schedule = UniformSchedule(robot.limits_deg, seed=12)
-commands = [schedule.command(k) for k in range(P.rig_video_commands)]
-video_dir = work / f"video_c{P.rig_video_commands}"
+commands = [schedule.command(k) for k in range(P.rig.video_commands)]
+video_dir = work / f"video_c{P.rig.video_commands}"
 with open_rig(setup) as arm:
     camera_model = setup.camera_model or arm.camera.emulator().sim.camera
     if not (video_dir / "video.avi").exists():
@@ -277,7 +278,7 @@ video_ds = ingest_video(
     video_dir / "joints.csv",
     camera_model,
     robot,
-    work / f"video_ds_c{P.rig_video_commands}",
+    work / f"video_ds_c{P.rig.video_commands}",
     IngestConfig(seed=12),
     frame_times=video_dir / "frames.csv",
 )
@@ -328,22 +329,22 @@ t0 = time.perf_counter()
 # black image's MSE at step 75 (measured on this chapter's ci run, where two of three starts collapsed,
 # with the paper's OM and no edge rays; the book's recipe is not re-measured here).
 rig_cfg = TrainConfig(
-    steps=P.rig_train_steps, eval_every=max(P.rig_train_steps // 4, 50), eval_images=P.val_images, restart_check_step=100
+    steps=P.rig.train_steps, eval_every=max(P.rig.train_steps // 4, 50), eval_images=P.training.val_images, restart_check_step=100
 )
-sm = train(rig_ds, work / f"train_rig_s{P.rig_train_steps}", rig_cfg)
+sm = train(rig_ds, work / f"train_rig_s{P.rig.train_steps}", rig_cfg)
 train_s = time.perf_counter() - t0
 ev = evaluate_model(sm, rig_ds, video_ds, split=None)
 s = ev.summary()
-restarts = json.loads((work / f"train_rig_s{P.rig_train_steps}" / "metrics.json").read_text())["restarts"]
+restarts = json.loads((work / f"train_rig_s{P.rig.train_steps}" / "metrics.json").read_text())["restarts"]
 print(
-    f"trained {P.rig_train_steps} steps on {len(rig_ds.indices('train'))} rig images in {train_s / 60:.1f} min ({restarts} restarts)"
+    f"trained {P.rig.train_steps} steps on {len(rig_ds.indices('train'))} rig images in {train_s / 60:.1f} min ({restarts} restarts)"
 )
 print(
     f"on the {len(video_ds)} video poses: OM {s['OM']['mean']:.4f}, NN {s['NN']['mean']:.4f}, RS {s['RS']['mean']:.4f}, "
     f"black {s['black']['mean']:.4f}; silhouette IoU {s['OM_iou']['mean']:.2f}"
 )
 metrics["self_model"] = {
-    "steps": P.rig_train_steps,
+    "steps": P.rig.train_steps,
     "restarts": restarts,
     "train_images": int(len(rig_ds.indices("train"))),
     "train_minutes": train_s / 60,
@@ -380,7 +381,7 @@ show_images(
 # %%
 sm_s = metrics["self_model"]
 scale = f"{profile}, {sm_s['train_images']} rig train images, {sm_s['steps']} steps, {sm_s['OM']['n']} video poses"
-claims.check("rig_dataset_complete", len(rig_ds) == P.rig_samples and len(video_ds) >= 0.8 * P.rig_video_commands, scale=profile)
+claims.check("rig_dataset_complete", len(rig_ds) == P.rig.samples and len(video_ds) >= 0.8 * P.rig.video_commands, scale=profile)
 claims.check("test_overlap", sm_s["overlap"]["within_tol"], "video poses vs the rig's", scale)
 claims.check("rig_om_over_nn", sm_s["OM_over_NN"], scale=scale)
 if emulated:

@@ -57,13 +57,16 @@ from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
 from ffksm_lite.collection.checks import check_collection
-from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
+from ffksm_lite.collection.collect import collect_in_sim
+from ffksm_lite.collection.config import CollectConfig
+from ffksm_lite.collection.simulated import simulated_dataset
 from ffksm_lite.robot.description import DescriptionOptions, load_description
 from ffksm_lite.robot.desk_arm import write_desk_arm_package
 from ffksm_lite.robot.sim import SceneConfig, SimBackend
 from ffksm_lite.selfmodel.evaluate import evaluate_model
-from ffksm_lite.selfmodel.train import TrainConfig, train
-from ffksm_lite.tasks.experiments import spiral_experiment_own
+from ffksm_lite.selfmodel.train import train
+from ffksm_lite.selfmodel.train_config import TrainConfig
+from ffksm_lite.tasks.spiral import spiral_experiment_own
 from ffksm_lite.viz.plots import show_images
 
 logging.getLogger("ffksm_lite").setLevel(logging.WARNING)
@@ -164,7 +167,7 @@ if urdf is None:  # what the desk arm's package describes, read without an edit 
 
 # %%
 kept = load_description(source, dataclasses.replace(options, paint="keep"))
-small = CollectConfig(n_samples=max(30, P.fresh_poses // 4), seed=5, workers=2, schedule="offgrid")
+small = CollectConfig(n_samples=P.own_arm.framing_samples, seed=5, workers=2, schedule="offgrid")
 kept_ds = collect_in_sim(kept, work / f"{robot.name}_kept_colours", small, progress=False)
 painted_ds = collect_in_sim(robot, work / f"{robot.name}_painted", small, progress=False)
 kept_checks, painted_checks = check_collection(kept_ds, quiet=True), check_collection(painted_ds, quiet=True)
@@ -242,26 +245,20 @@ if urdf is None:  # the desk arm is longer than the book's arms; yours may fit t
 
 # %%
 scene = SceneConfig(camera_distance_m=distance_m)
-ds = collect_in_sim(
-    robot, work / f"{robot.name}_n{P.byo_samples}", CollectConfig(n_samples=P.byo_samples, workers=2), scene, progress=False
-)
-test_ds = collect_in_sim(
-    robot,
-    work / f"{robot.name}_fresh_n{P.fresh_poses}",
-    CollectConfig(n_samples=P.fresh_poses, seed=13, workers=2, schedule="offgrid"),
-    scene,
-    progress=False,
-)
+ds = simulated_dataset(robot, P.own_arm.samples, work, scene=scene, progress=False)
+test_ds = simulated_dataset(robot, P.own_arm.test_poses, work, seed=13, schedule="offgrid", scene=scene, progress=False)
 ds_checks = check_collection(ds, quiet=True)
 print(f"{len(ds)} samples, border share {ds_checks.border_share:.3f}, body IoU {ds_checks.body_iou:.3f}")
 claims.check("byo_border_share_advised", ds_checks.border_share, scale=f"{profile}, {len(ds)} frames at {distance_m} m")
-body_cfg = TrainConfig(steps=P.byo_train_steps, eval_every=max(P.byo_train_steps // 4, 1), eval_images=P.val_images)
-body_dir = work / f"{robot.name}_body_{P.byo_train_steps}"
+body_cfg = TrainConfig(
+    steps=P.own_arm.train_steps, eval_every=max(P.own_arm.train_steps // 4, 1), eval_images=P.training.val_images
+)
+body_dir = work / f"{robot.name}_body_{P.own_arm.train_steps}"
 body = train(ds, body_dir, body_cfg, progress=False)
 ev = evaluate_model(body, ds, test_ds, split=None)
 s = ev.summary()
 exact = s["exact"]
-scale = f"{profile}, {P.byo_train_steps} steps on {len(ds.indices('train'))} images, {len(test_ds)} off-grid poses"
+scale = f"{profile}, {P.own_arm.train_steps} steps on {len(ds.indices('train'))} images, {len(test_ds)} off-grid poses"
 print(
     f"exact-mask MSE: self-model {exact['OM']['mean']:.5f}, NN {exact['NN']['mean']:.5f}, all black {exact['black']['mean']:.5f}"
 )
@@ -292,7 +289,7 @@ show_images(
 # blue masks (`train` with `target="ee"` and `init_from`), and its occupancy threshold $\tau$ is
 # the candidate with the best mean voxel IoU against the end-effector link on validation poses
 # (`ffksm_lite.selfmodel.evaluate.choose_occupancy_threshold`, called by
-# `ffksm_lite.tasks.experiments.spiral_experiment_own`). The paper's end effector is the mean of the
+# `ffksm_lite.tasks.spiral.spiral_experiment_own`). The paper's end effector is the mean of the
 # query points the model fills, for joint angles $\theta$:
 #
 # $$Q_{\mathrm{occupied}} = \{q \in Q \mid \sigma(q) > 0\}, \qquad
@@ -314,16 +311,18 @@ show_images(
 # the previous solution. The targets are chapter 6's spiral, $x = 0.01\,t + 0.02$,
 # $y = 0.008\,t \sin t$, $z = 0.008\,t \cos t + 0.08$ (metres), moved by (0.08, 0, 0.14) m as for
 # Arm 2 (not re-placed for this arm), with $t$ spread evenly over $[0, 4\pi]$ at
-# `P.byo_spiral_points` points: the whole spiral, sampled more coarsely than in chapter 6. The
+# `P.own_arm.spiral.points` points: the whole spiral, sampled more coarsely than in chapter 6. The
 # solved angles are executed on the simulated arm, and the error is the distance from
 # each target to the true end effector (the centre of the end-effector link's geometry, by forward
 # kinematics of the angles the motors reached).
 
 # %%
-ee_cfg = TrainConfig(steps=P.byo_ee_steps, target="ee", eval_every=max(P.byo_ee_steps // 2, 1), eval_images=P.val_images)
-ee_dir = work / f"{robot.name}_ee_{P.byo_train_steps}_{P.byo_ee_steps}"
+ee_cfg = TrainConfig(
+    steps=P.own_arm.ee_steps, target="ee", eval_every=max(P.own_arm.ee_steps // 2, 1), eval_images=P.training.val_images
+)
+ee_dir = work / f"{robot.name}_ee_{P.own_arm.train_steps}_{P.own_arm.ee_steps}"
 train(ds, ee_dir, ee_cfg, init_from=body_dir, progress=False)
-spiral = spiral_experiment_own(ee_dir, ds, P.byo_spiral_points, val_poses=max(2, P.poses_3d // 5), progress=False)
+spiral = spiral_experiment_own(ee_dir, ds, P.own_arm.spiral, progress=False)
 sp = spiral.to_dict()
 print(json.dumps({k: sp[k] for k in ("points", "converged_fraction", "true_error_mm")}, indent=1))
 metrics["spiral"] = {k: sp[k] for k in ("points", "converged_fraction", "true_error_mm", "solve_seconds")}

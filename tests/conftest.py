@@ -42,7 +42,8 @@ def arm2():
 @pytest.fixture(scope="session")
 def small_dataset(tmp_path_factory, arm2):
     """60 arm2 samples, collected once; tests must not modify it."""
-    from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
+    from ffksm_lite.collection.collect import collect_in_sim
+    from ffksm_lite.collection.config import CollectConfig
 
     out = tmp_path_factory.mktemp("data") / "arm2_small"
     return collect_in_sim(arm2, out, CollectConfig(n_samples=60, seed=3), progress=False)

@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ffksm_lite.book.claims import CLAIMS, Claim, ClaimChecks, ClaimFloorError, claim
+from ffksm_lite.book.claims import Claim, ClaimChecks, ClaimFloorError, claim, registry
+from ffksm_lite.book.fingerprint import modules_changed
 from ffksm_lite.book.results import Row, all_rows, chapter_rows, machine_name
-from ffksm_lite.provenance import code_version, loaded_modules_sha256, machine_info, modules_changed, provenance
+from ffksm_lite.provenance import code_version, loaded_modules_sha256, machine_info, provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -20,7 +21,7 @@ def test_every_claim_a_notebook_checks_is_registered():
         ids = re.findall(r"claims\.check\(\s*\"([a-z0-9_]+)\"", nb.read_text(encoding="utf-8"))
         assert ids, f"{nb.name} checks no claim"
         checked |= set(ids)
-    missing = sorted(checked - set(CLAIMS))
+    missing = sorted(checked - set(registry()))
     assert not missing, f"claims checked by notebooks but missing from the registry: {missing}"
 
 
@@ -156,7 +157,7 @@ def test_a_shipped_row_is_judged_by_the_code_that_made_it_not_by_the_command_lin
 
     made_by = shipped_code(ROOT)
     assert {
-        "ffksm_lite/tasks/experiments.py",
+        "ffksm_lite/selfmodel/ship.py",
         "ffksm_lite/selfmodel/train.py",
         "ffksm_lite/selfmodel/shipped.py",
         "ffksm_lite/selfmodel/model.py",

@@ -89,11 +89,12 @@ def test_python_dash_m_entry_point():
 def test_ship_prints_the_fields_of_its_typed_metrics(monkeypatch, capsys):
     """`ship NAME --rescore` prints what score_shipped returns (a ShippedMetrics); the scoring itself
     takes minutes and is exercised by `python -m ffksm_lite ship NAME --rescore`, not here."""
-    from ffksm_lite.selfmodel.shipped import ShippedMetrics, shipped_dir
-    from ffksm_lite.tasks import experiments
+    from ffksm_lite.paths import shipped_dir
+    from ffksm_lite.selfmodel import ship
+    from ffksm_lite.selfmodel.shipped import ShippedMetrics
 
     metrics = ShippedMetrics.read(shipped_dir() / "arm2_ee" / "metrics.json")
-    monkeypatch.setattr(experiments, "score_shipped", lambda *a, **k: metrics)
+    monkeypatch.setattr(ship, "score_shipped", lambda *a, **k: metrics)
     assert main(["ship", "arm2_ee", "--rescore", "--no-progress"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["name"] == "arm2_ee" and out["OM"]["mean"] == metrics.mse.OM.mean and out["ee_error_mm"]["median"] > 0

@@ -7,7 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from ffksm_lite.collection.collect import CollectConfig, CollectionMismatchError, collect_in_sim
+from ffksm_lite.collection.collect import collect_in_sim
+from ffksm_lite.collection.config import CollectConfig, CollectionMismatchError
 from ffksm_lite.collection.dataset import DatasetNotFinishedError, load_dataset
 from ffksm_lite.collection.records import CorruptFileError
 from ffksm_lite.files import atomic_write_bytes

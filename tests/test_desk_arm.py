@@ -45,9 +45,9 @@ def test_kept_colours_are_warned_about(desk_xacro, tmp_path, capsys):
 
 def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
     from ffksm_lite.collection.dataset import load_dataset
-    from ffksm_lite.selfmodel.train import load_checkpoint
-    from ffksm_lite.tasks.experiments import spiral_experiment_own
+    from ffksm_lite.selfmodel.checkpoint import load_checkpoint
     from ffksm_lite.tasks.ik import IKConfig
+    from ffksm_lite.tasks.spiral import SpiralConfig, spiral_experiment_own
 
     ds_dir, body_run, ee_run = tmp_path / "ds", tmp_path / "body", tmp_path / "ee"
     collected = _run(
@@ -92,9 +92,7 @@ def test_collect_segment_train_evaluate_ik(desk_xacro, tmp_path, capsys):
     res = spiral_experiment_own(
         ee_run,
         load_dataset(ds_dir),
-        3,
-        IKConfig(max_iterations=30, first_starts=1, retry_starts=0),
-        val_poses=2,
+        SpiralConfig(points=3, threshold_poses=2, ik=IKConfig(max_iterations=30, first_starts=1, retry_starts=0)),
         progress=False,
     )
     assert res.to_dict()["robot"] == "desk_arm" and np.isfinite(res.to_dict()["true_error_mm"]["median"])

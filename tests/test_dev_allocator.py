@@ -7,7 +7,8 @@ import json
 import os
 import subprocess
 
-from ffksm_lite.provenance import machine_info, repository_root
+from ffksm_lite.paths import repository_root
+from ffksm_lite.provenance import machine_info
 
 SHOW = "import json, os; print(json.dumps({k: os.environ.get(k) for k in ('MALLOC_MMAP_THRESHOLD_', 'MALLOC_TRIM_THRESHOLD_', 'MALLOC_TOP_PAD_')}))"
 

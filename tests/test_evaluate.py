@@ -136,8 +136,7 @@ def test_voxel_iou_and_chamfer_on_known_shapes():
 
 
 def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
-    from ffksm_lite.selfmodel import shipped
-    from ffksm_lite.tasks import experiments
+    from ffksm_lite.selfmodel import ship, shipped
 
     seen = {}
 
@@ -145,7 +144,7 @@ def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
         seen["indices"] = np.asarray(indices)
         return 0.1, {0.1: 0.5}
 
-    monkeypatch.setattr(experiments, "choose_occupancy_threshold", spy)
+    monkeypatch.setattr(ship, "choose_occupancy_threshold", spy)
 
     class _Robot:
         moving_links, ee_link = ("a", "b"), "b"
@@ -154,7 +153,7 @@ def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
         robot = _Robot()
 
     ds = _dataset(np.zeros((30, 4)), ["train"] * 10 + ["val"] * 10 + ["test"] * 10, np.zeros((30, 2, 2), bool), cls=_WithRobot)
-    experiments._choose_threshold(None, ds, shipped.RECIPES["arm2_body"])
+    ship.choose_threshold(None, ds, shipped.RECIPES["arm2_body"])
     assert len(seen["indices"]) and set(seen["indices"]) <= set(ds.indices("val"))
 
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from ffksm_lite.collection.babble import move_with_feedback
-from ffksm_lite.collection.collect import CollectConfig, collect
+from ffksm_lite.collection.collect import collect
+from ffksm_lite.collection.config import CollectConfig
 from ffksm_lite.robot.arms import ArmDimensions, make_arm
 from ffksm_lite.robot.sim import SimBackend
 from ffksm_lite.robot.urdf import parse_urdf

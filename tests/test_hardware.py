@@ -65,7 +65,7 @@ def test_the_probe_measures_and_gives_back_the_thread_count():
 
 def test_the_probed_product_is_the_training_steps_largest():
     from ffksm_lite.selfmodel.model import ModelConfig
-    from ffksm_lite.selfmodel.train import TrainConfig
+    from ffksm_lite.selfmodel.train_config import TrainConfig
 
     t, m = TrainConfig(), ModelConfig()
     assert TRAIN_STEP_GEMM == (t.images_per_batch * t.rays_per_image * t.samples_per_ray, m.coord_width, m.coord_width)

@@ -138,7 +138,9 @@ def test_rendering_is_differentiable_in_the_joint_angles(small_dataset):
 
 
 def test_training_runs_checkpoints_and_resumes_to_the_same_weights(tmp_path, small_dataset):
-    from ffksm_lite.selfmodel.train import TrainConfig, load_checkpoint, train
+    from ffksm_lite.selfmodel.checkpoint import load_checkpoint
+    from ffksm_lite.selfmodel.train import train
+    from ffksm_lite.selfmodel.train_config import TrainConfig
 
     cfg = TrainConfig(
         steps=12,
@@ -212,10 +214,10 @@ def test_rendering_in_chunks_gives_the_pixels_of_one_pass(small_dataset):
     assert not sm.render_images(angles).requires_grad  # inference: no graph kept
 
 
-def test_edge_band_is_the_dilation_minus_the_erosion(rng):
+def testedge_band_is_the_dilation_minus_the_erosion(rng):
     from scipy import ndimage
 
-    from ffksm_lite.selfmodel.train import _edge_band
+    from ffksm_lite.selfmodel.sampling import edge_band
 
     masks = np.zeros((3, 30, 40), bool)
     masks[0, 5:20, 8:30] = True
@@ -223,13 +225,13 @@ def test_edge_band_is_the_dilation_minus_the_erosion(rng):
     masks[2, 0:10, 0:3] = True  # touching the border
     for r in (1, 2):
         square = np.ones((2 * r + 1, 2 * r + 1), bool)
-        for m, got in zip(masks, _edge_band(masks, r), strict=True):
+        for m, got in zip(masks, edge_band(masks, r), strict=True):
             want = ndimage.binary_dilation(m, square) & ~ndimage.binary_erosion(m, square, border_value=1)
             np.testing.assert_array_equal(got, want)
 
 
 def test_edge_rays_start_near_the_silhouettes_edge_and_the_rest_are_drawn_as_before():
-    from ffksm_lite.selfmodel.train import RaySampler, _edge_band
+    from ffksm_lite.selfmodel.sampling import RaySampler, edge_band
 
     masks = np.zeros((5, 20, 20), bool)
     for i in range(5):
@@ -238,7 +240,7 @@ def test_edge_rays_start_near_the_silhouettes_edge_and_the_rest_are_drawn_as_bef
     plain = RaySampler(masks, hits, 20, 20, 0.5)
     edged = RaySampler(masks, hits, 20, 20, 0.5, edge_px=1)
     images = np.array([0, 3, 4, 3])
-    band = _edge_band(masks, 1).reshape(5, -1)
+    band = edge_band(masks, 1).reshape(5, -1)
     pix = edged.draw(images, 40, 0.1, False, np.random.default_rng(0), edge_fraction=0.5)
     assert all(band[img, pix[k, 4:24]].all() for k, img in enumerate(images))
     assert all(masks.reshape(5, -1)[img, pix[k, :4]].all() for k, img in enumerate(images))
@@ -251,7 +253,7 @@ def test_edge_rays_start_near_the_silhouettes_edge_and_the_rest_are_drawn_as_bef
 def test_the_ray_sampler_draws_what_it_drew_before_edge_rays_existed():
     """Golden rays from the sampler of commit 22bf178 (before edge rays): a run of the paper's recipe
     (--edge-fraction 0) still trains on the same batches."""
-    from ffksm_lite.selfmodel.train import RaySampler
+    from ffksm_lite.selfmodel.sampling import RaySampler
 
     masks = np.zeros((5, 20, 20), bool)
     for i in range(5):
@@ -277,10 +279,10 @@ def test_the_ray_sampler_draws_what_it_drew_before_edge_rays_existed():
 
 
 def test_a_run_from_before_edge_rays_existed_resumes_as_it_was_trained():
-    from ffksm_lite.selfmodel.train import TrainConfig, _config_differences
+    from ffksm_lite.selfmodel.train_config import TrainConfig, config_differences
 
     old = {"train_config": {k: v for k, v in TrainConfig(edge_fraction=0.0).to_dict().items() if not k.startswith("edge")}}
-    assert _config_differences(old, {"train_config": TrainConfig(edge_fraction=0.0).to_dict()}) == []
-    assert _config_differences(old, {"train_config": TrainConfig(edge_fraction=0.25).to_dict()}) == [
+    assert config_differences(old, {"train_config": TrainConfig(edge_fraction=0.0).to_dict()}) == []
+    assert config_differences(old, {"train_config": TrainConfig(edge_fraction=0.25).to_dict()}) == [
         "train_config.edge_fraction: 0.0 there, 0.25 asked"
     ]

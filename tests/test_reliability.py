@@ -17,12 +17,14 @@ import pytest
 import torch
 
 from ffksm_lite.cli import main
-from ffksm_lite.collection.collect import CollectConfig, CollectionMismatchError, collect_in_sim
+from ffksm_lite.collection.collect import collect_in_sim
+from ffksm_lite.collection.config import CollectConfig, CollectionMismatchError
 from ffksm_lite.collection.dataset import load_dataset
 from ffksm_lite.collection.records import CorruptFileError
 from ffksm_lite.runlock import LOCK_NAME, RunFolderBusyError, run_lock
-from ffksm_lite.selfmodel.checkpoint import CheckpointError, read_checkpoint
-from ffksm_lite.selfmodel.train import TrainConfig, TrainingDiverged, TrainingInterrupted, load_checkpoint, train
+from ffksm_lite.selfmodel.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
+from ffksm_lite.selfmodel.train import TrainingDiverged, TrainingInterrupted, train
+from ffksm_lite.selfmodel.train_config import TrainConfig
 
 TINY = dict(
     images_per_batch=4,
@@ -104,7 +106,8 @@ def test_a_crafted_checkpoint_runs_no_code_anywhere(tmp_path, small_dataset, tin
 
 
 def test_the_books_checkpoints_load_as_plain_data(tiny_model):
-    from ffksm_lite.selfmodel.shipped import RECIPES, load_shipped, shipped_dir
+    from ffksm_lite.paths import shipped_dir
+    from ffksm_lite.selfmodel.shipped import RECIPES, load_shipped
 
     read_checkpoint(tiny_model / "checkpoint.pt", required=("model", "optimizer", "rng", "trained_on"))
     for name in RECIPES:
@@ -197,10 +200,10 @@ def test_ctrl_c_at_step_26_of_300_saves_and_resumes_at_26(tmp_path, small_datase
 
 
 def test_a_nan_loss_stops_with_its_step_and_keeps_the_last_good_checkpoint(tmp_path, small_dataset, monkeypatch):
-    from ffksm_lite.selfmodel import train as train_module
+    from ffksm_lite.selfmodel.distributed import BatchRenderer
 
     cfg = TrainConfig(steps=40, eval_every=1000, checkpoint_every=10, **TINY)
-    plain_forward = train_module._BatchRenderer.forward
+    plain_forward = BatchRenderer.forward
     calls = {"n": 0}
 
     def nan_at_step_25(self, *args):
@@ -208,7 +211,7 @@ def test_a_nan_loss_stops_with_its_step_and_keeps_the_last_good_checkpoint(tmp_p
         pix = plain_forward(self, *args)
         return pix * float("nan") if calls["n"] == 25 else pix
 
-    monkeypatch.setattr(train_module._BatchRenderer, "forward", nan_at_step_25)
+    monkeypatch.setattr(BatchRenderer, "forward", nan_at_step_25)
     with pytest.raises(TrainingDiverged, match="diverged at step 25: the loss is nan; the checkpoint of step 20") as exc:
         train(small_dataset, tmp_path / "run", cfg, progress=False)
     assert exc.value.saved_step == 20

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from ffksm_lite.book import reproduce
+from ffksm_lite.book import lanes, reproduce, runtimes
 
 HEAD = """# ---
 # jupyter:
@@ -58,7 +58,7 @@ def test_unchanged_notebooks_are_skipped_and_changes_rerun_what_reads_them(book)
     src, out = book
     s = reproduce.run_book("ci", out, reads=READS)
     assert s["ok"] and _ran(s) == {"01_first": True, "02_second": True} and s["fresh_folder"]
-    assert reproduce.book_minutes(s) == (s["wall_seconds"] / 60, "wall clock")
+    assert runtimes.book_minutes(s) == (s["wall_seconds"] / 60, "wall clock")
     again = reproduce.run_book("ci", out, reads=READS)
     assert _ran(again) == {"01_first": False, "02_second": False} and not again["fresh_folder"]
     (src / "02_second.py").write_text((src / "02_second.py").read_text() + "x = 1\n")
@@ -71,7 +71,7 @@ def test_unchanged_notebooks_are_skipped_and_changes_rerun_what_reads_them(book)
     forced = reproduce.run_book("ci", out, force=True, reads=READS)
     assert _ran(forced) == {"01_first": True, "02_second": True}
     # every chapter ran, but in a folder that held their outputs: a book time only in a fresh folder
-    assert reproduce.book_minutes(forced) == (forced["wall_seconds"] / 60, reproduce.USED_FOLDER)
+    assert runtimes.book_minutes(forced) == (forced["wall_seconds"] / 60, runtimes.USED_FOLDER)
     assert _ran(reproduce.run_book("ci", out, only=["02"], reads=READS)) == {"01_first": False, "02_second": False}
     summary = json.loads((out / "summary.json").read_text())
     assert [n["notebook"] for n in summary["notebooks"]] == ["01_first", "02_second"] and summary["seconds_total"] > 0
@@ -116,7 +116,7 @@ def test_a_prose_change_reruns_nothing_and_reaches_the_executed_notebook(book):
 
 def test_a_module_the_chapter_does_not_import_changes_nothing(tmp_path):
     from ffksm_lite.book.fingerprint import chapter_key, imported_modules
-    from ffksm_lite.provenance import repository_root
+    from ffksm_lite.paths import repository_root
 
     root = repository_root()
     nb = root / "notebooks" / "03_self_model.py"
@@ -167,7 +167,7 @@ def test_the_chapters_reads_name_earlier_chapters_and_every_reader_of_the_shared
     for stem, rs in reads.items():
         assert all(stems.index(r) < stems.index(stem) for r in rs), stem
     for p in reproduce.list_notebooks()[1:]:
-        if 'book_dataset("arm2", P.collect_samples' in p.read_text():
+        if 'simulated_dataset("arm2", P.data.samples' in p.read_text():
             assert "01_data_collection" in reads[p.stem], (
                 f"{p.stem} reads chapter 1's dataset: add it to its reads in book/toc.yml"
             )
@@ -189,8 +189,7 @@ def test_the_command_line_names_a_failed_chapter_says_how_to_resume_and_refuses_
 
 
 def test_a_figure_goes_stale_when_its_chapters_code_changes_not_its_prose(tmp_path):
-    from ffksm_lite.book.fingerprint import code_sha256
-    from ffksm_lite.provenance import modules_changed
+    from ffksm_lite.book.fingerprint import code_sha256, modules_changed
 
     nb = tmp_path / "notebooks" / "03_x.py"
     nb.parent.mkdir()
@@ -207,9 +206,16 @@ def test_a_figure_goes_stale_when_its_chapters_code_changes_not_its_prose(tmp_pa
 
 def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(tmp_path, monkeypatch):
     from ffksm_lite.book.chapter import CODE_SHA_ENV, PROFILE_ENV, save_metrics
-    from ffksm_lite.book.fingerprint import PROFILE_TAG, PROFILES_MODULE, chapter_key, imported_modules, profile_sha256
+    from ffksm_lite.book.fingerprint import (
+        PROFILE_TAG,
+        PROFILES_MODULE,
+        chapter_key,
+        imported_modules,
+        modules_changed,
+        profile_sha256,
+    )
     from ffksm_lite.book.profiles import get_profile
-    from ffksm_lite.provenance import modules_changed, repository_root
+    from ffksm_lite.paths import repository_root
 
     root = repository_root()
     nb = root / "notebooks" / "03_self_model.py"
@@ -230,21 +236,23 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     unprofiled = {no_profile: profile_sha256(fake, "")}
 
     # an edit of the ci values of the same size, at once (a stale bytecode cache would hide it)
-    ci_steps = get_profile("ci").train_steps
-    ci_edit = profiles.read_text().replace(f"        train_steps={ci_steps},", f"        train_steps={ci_steps + 1},", 1)
+    ci_steps = get_profile("ci").training.steps
+    ci_edit = profiles.read_text().replace(
+        f"training=TrainingScale(steps={ci_steps},", f"training=TrainingScale(steps={ci_steps + 1},", 1
+    )
     assert ci_edit != profiles.read_text()
     profiles.write_text(ci_edit)
     assert chapter_key(src, "book", fake) == keys["book"] and chapter_key(src, "ci", fake) != keys["ci"]
     assert modules_changed(recorded, fake) == []  # the book's figures stay current
-    book_steps = f"train_steps={get_profile('book').train_steps},"
+    book_steps = f"training=TrainingScale(steps={get_profile('book').training.steps},"
     text = profiles.read_text()
     assert text.count(book_steps) == 1  # the book's value is unique in the table, so the edit below hits it
-    profiles.write_text(text.replace(book_steps, "train_steps=7.5,", 1))
+    profiles.write_text(text.replace(book_steps, "training=TrainingScale(steps=7.5,", 1))
     assert chapter_key(src, "book", fake) != keys["book"]
     assert modules_changed(recorded, fake) == [tagged]
     assert modules_changed(unprofiled, fake) == []  # no value of any profile makes it stale
     # code outside the table (here get_profile) counts for every profile
-    profiles.write_text(profiles.read_text().replace("train_steps=7.5,", book_steps, 1))
+    profiles.write_text(profiles.read_text().replace("training=TrainingScale(steps=7.5,", book_steps, 1))
     assert chapter_key(src, "book", fake) == keys["book"] and modules_changed(recorded, fake) == []
     profiles.write_text(profiles.read_text().replace("raise ValueError(", "raise KeyError(", 1))
     assert chapter_key(src, "book", fake) != keys["book"] and modules_changed(recorded, fake) == [tagged]
@@ -263,12 +271,16 @@ def test_editing_another_profile_reruns_nothing_and_leaves_its_figures_current(t
     monkeypatch.delenv(CODE_SHA_ENV)
     modules = json.loads(save_metrics(tmp_path / "run", "03_self_model", {}).read_text())["code"]["modules"]
     assert PROFILES_MODULE in modules and not any(PROFILE_TAG in k for k in modules)
-    # what the shipped models' training and scoring record: the module less its table
+    # a measurement that reads no profile: the module less its table; the shipped models' figures
+    # are judged by the code that makes them, which reads no profile at all
+    from ffksm_lite.book.fingerprint import tag_profile
+    from ffksm_lite.book.results import shipped_code
     from ffksm_lite.provenance import provenance
 
-    modules = provenance(profile="")["code"]["modules"]
+    modules = tag_profile(provenance()["code"]["modules"], "", root)
     assert no_profile in modules and PROFILES_MODULE not in modules
     assert modules_changed({no_profile: modules[no_profile]}, root) == []
+    assert PROFILES_MODULE not in shipped_code(root)
 
 
 def test_the_executed_chapter_is_told_its_profile(tmp_path):
@@ -285,7 +297,7 @@ def test_lanes_run_independent_chapters_at_once_after_what_they_read(book):
     (src / "03_third.py").write_text(HEAD + 'import os\nPath(run_dir, "threads.txt").write_text(os.environ["OMP_NUM_THREADS"])\n')
     s = reproduce.run_book("ci", out, reads=READS, jobs=2)
     assert s["ok"] and s["jobs"] == 2 and _ran(s) == {"01_first": True, "02_second": True, "03_third": True}
-    assert (out / "threads.txt").read_text() == str(max(1, reproduce._cores() // 2))
+    assert (out / "threads.txt").read_text() == str(max(1, lanes.cores() // 2))
     assert s["wall_seconds"] > 0 and not list(out.glob(".*.result.json"))
     assert _ran(reproduce.run_book("ci", out, reads=READS, jobs=2)) == {"01_first": False, "02_second": False, "03_third": False}
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.collection.collect import CollectConfig, collect
+from ffksm_lite.collection.collect import collect
+from ffksm_lite.collection.config import CollectConfig
 from ffksm_lite.collection.records import KIND_SAMPLE, RecordLayout, scan
 from ffksm_lite.collection.segment import mask_iou
 from ffksm_lite.rig.arm import ServoArmBackend

@@ -13,11 +13,12 @@ import json
 import numpy as np
 import pytest
 
-from ffksm_lite.collection.collect import CollectConfig, collect_in_sim
+from ffksm_lite.collection.collect import collect_in_sim
+from ffksm_lite.collection.config import CollectConfig
+from ffksm_lite.paths import shipped_dir
 from ffksm_lite.robot.arms import load_robot
-from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm, training_overlap
-from ffksm_lite.selfmodel.shipped import RECIPES, load_shipped, load_train_poses, shipped_dir
-from ffksm_lite.selfmodel.train import evaluate_mse
+from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm, evaluate_mse, training_overlap
+from ffksm_lite.selfmodel.shipped import RECIPES, load_shipped, load_train_poses
 
 FRESH_POSES = 60
 FRESH_SEED = 11
@@ -76,7 +77,8 @@ def test_shipped_end_effector_model_finds_the_end_effector(fresh_sets):
 def test_shipped_metrics_read_into_fields_and_a_missing_entry_is_named(tmp_path):
     import json
 
-    from ffksm_lite.selfmodel.shipped import ShippedMetrics, shipped_dir
+    from ffksm_lite.paths import shipped_dir
+    from ffksm_lite.selfmodel.shipped import ShippedMetrics
 
     m = ShippedMetrics.read(shipped_dir() / "arm2_body" / "metrics.json")
     assert m.recipe.name == "arm2_body" and m.mse.exact is not None and 0 < m.mse.exact.OM.mean < m.mse.exact.NN.mean

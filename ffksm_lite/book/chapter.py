@@ -1,17 +1,16 @@
 """What a chapter calls to record its figures (:func:`save_metrics`) and to know whether anyone is there
 (:func:`headless`); executing the chapters is :mod:`ffksm_lite.book.reproduce`'s.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+No chapter explains it; the book's pages on decisions and measurements describe it.
 """
 
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
-from ffksm_lite.files import atomic_write_json
-from ffksm_lite.provenance import CODE_CELLS, repository_root
+from ffksm_lite.files import atomic_write_json, utc_timestamp
+from ffksm_lite.paths import repository_root
 
 __all__ = ["HEADLESS_ENV", "CODE_SHA_ENV", "PROFILE_ENV", "headless", "save_metrics"]
 
@@ -34,14 +33,16 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
     its claims (a :class:`~ffksm_lite.book.claims.ClaimChecks`). The chapter's own code is recorded as
     the hash of its code cells: a figure is stale once its code changes, not its prose; and, run by
     ``reproduce`` or the tests, the profiles module as the values of the profile it ran at."""
-    from ffksm_lite.book.fingerprint import code_sha256
+    from ffksm_lite.book.fingerprint import CODE_CELLS, code_sha256, tag_profile
     from ffksm_lite.provenance import process_start_epoch, provenance
 
     source = repository_root() / "notebooks" / f"{chapter}.py"
     executed = os.environ.get(CODE_SHA_ENV, "").partition("=")
     # run by `reproduce` or the tests: the profile they injected; by hand, the profiles module whole
     injected = os.environ.get(PROFILE_ENV) if executed[0] == chapter else None
-    prov = provenance(profile=injected or None)
+    prov = provenance()
+    if injected:
+        prov["code"]["modules"] = tag_profile(prov["code"]["modules"], injected, repository_root())
     if executed[0] == chapter:  # the code cells it read when it started
         prov["code"]["modules"][f"notebooks/{chapter}.py{CODE_CELLS}"] = executed[2]
     elif source.exists():  # run by hand (JupyterLab): the source now, unless it changed after the kernel started
@@ -54,7 +55,7 @@ def save_metrics(run_dir: str | Path, chapter: str, metrics: dict, claims=None) 
         "machine": prov["machine"],
         "code": prov["code"],
         "versions": prov["versions"],
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "date_utc": utc_timestamp(),
         "metrics": metrics,
         "claims": claims.to_list() if claims is not None else [],
     }

@@ -13,12 +13,14 @@ it, on purpose:
 * the other profiles: of ``ffksm_lite/book/profiles.py`` a chapter's key holds the values of the profile
   it runs at and the module's code (:func:`profile_sha256`), so making the ci profile smaller
   re-runs no book chapter. Its metrics record the same (``ffksm_lite/book/profiles.py#profile=book``),
-  so its figures stay current.
+  so its figures stay current. The modules the profiles module imports for its configs' classes
+  (the experiments') are not followed from it: the values stand for what the chapter reads of
+  them, and a chapter that runs an experiment imports its module itself.
 
 :func:`code_sha256` is also what a chapter's metrics record as its own code, so a prose edit does
 not mark its figures stale either.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+No chapter explains it; the book's pages on decisions and measurements describe it.
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ import hashlib
 import sys
 import types
 from pathlib import Path
+
+from ffksm_lite.files import sha256_file
+from ffksm_lite.paths import repository_root
 
 __all__ = [
     "PACKAGE",
@@ -39,6 +44,9 @@ __all__ = [
     "inputs_sha256",
     "profile_sha256",
     "chapter_key",
+    "CODE_CELLS",
+    "tag_profile",
+    "modules_changed",
 ]
 
 PACKAGE = "ffksm_lite"
@@ -113,6 +121,8 @@ def imported_modules(source: str | Path, root: Path, cells: list[str] | None = N
             if path is None:  # `from pkg import name` where name is not a module
                 continue
             seen[dotted] = path
+            if str(path.relative_to(root)) == PROFILES_MODULE:
+                continue  # what a chapter reads of it is its profile's values (profile_sha256), not the code it imports
             package = dotted if path.name == "__init__.py" else ".".join(parts[: k - 1])
             todo += sorted(_imports(path.read_text(encoding="utf-8"), package, str(path)) - seen.keys())
     return sorted(str(p.relative_to(root)) for p in seen.values())
@@ -191,3 +201,52 @@ def chapter_key(source: str | Path, profile: str, root: Path, read_keys: list[st
     for k in read_keys:
         h.update(b"reads\0" + k.encode() + b"\0")
     return h.hexdigest()
+
+
+# --- what a recorded hash means now ------------------------------------------------------------
+CODE_CELLS = "#code"  # a recorded path ending so is a notebook's code cells (its prose left out)
+
+
+def tag_profile(modules: dict[str, str], profile: str, root: Path) -> dict[str, str]:
+    """``modules`` (a measurement's :func:`~ffksm_lite.provenance.code_version` record) with the
+    profiles module's file hash replaced by what a measurement at ``profile`` depends on of it
+    (:func:`profile_sha256`, recorded as ``ffksm_lite/book/profiles.py#profile=NAME``): editing
+    another profile's values leaves the figure current. A profile the file lacks keeps the whole file."""
+    if PROFILES_MODULE not in modules:
+        return modules
+    try:
+        sha = profile_sha256(root, profile)
+    except ValueError:
+        return modules
+    out = {k: v for k, v in modules.items() if k != PROFILES_MODULE}
+    out[f"{PROFILES_MODULE}{PROFILE_TAG}{profile}"] = sha
+    return out
+
+
+def modules_changed(modules: dict[str, str] | None, root: Path | None = None) -> list[str]:
+    """Which of the recorded ``modules`` (path -> sha256) differ from ``root``'s files now;
+    every one of them when nothing was recorded (a figure of unknown code). A path ending in
+    :data:`CODE_CELLS` is a notebook whose code cells were recorded (:func:`code_sha256`): editing
+    its prose leaves its figures current; ``ffksm_lite/book/profiles.py#profile=NAME`` is the values
+    of the profile the figure was measured at: editing another profile leaves it current."""
+    if not modules:
+        return ["(no code recorded)"]
+    root = root or repository_root()
+    return [p for p, sha in modules.items() if _recorded_sha(root, p) != sha]
+
+
+def _recorded_sha(root: Path, recorded: str) -> str | None:
+    rel, tag, profile = recorded.partition(PROFILE_TAG)
+    path = root / rel.removesuffix(CODE_CELLS)
+    if not path.exists():
+        return None
+    if tag:
+        if rel != PROFILES_MODULE:
+            return None  # not a key this book writes: of unknown code
+        try:
+            return profile_sha256(root, profile)
+        except Exception:  # the profile is gone, or the file does not run now: of other code
+            return None
+    if recorded.endswith(CODE_CELLS):
+        return code_sha256(path)
+    return sha256_file(path)

@@ -18,61 +18,19 @@ stepping, its clock when probed and its vector units, and one measurement:
   trains in bfloat16 (AMX or AVX-512 BF16 units): there the book's training scales with that
   figure instead (815 against 146 GFLOP/s in float32 on both cores of a Zen 5 EPYC).
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+No chapter explains it; the book's pages on decisions and measurements describe it.
 """
 
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
-__all__ = ["cpu_identity", "gemm_gflops", "speed_probe", "describe_speed", "TRAIN_STEP_GEMM"]
+from ffksm_lite.provenance import cpu_identity
+
+__all__ = ["gemm_gflops", "speed_probe", "describe_speed", "TRAIN_STEP_GEMM"]
 
 #: (rows, inner, columns) of the book's training step's largest matrix product
 TRAIN_STEP_GEMM = (32 * 64 * 24, 128, 128)
-
-#: vector and matrix units that change how fast torch runs on a CPU, as /proc/cpuinfo names them
-_UNITS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile", "asimd", "sve")
-
-
-def cpu_identity(cpuinfo: str | None = None) -> dict:
-    """The first CPU's identity from ``/proc/cpuinfo`` (or the text given): name, vendor, family,
-    model and stepping (numbers, as the kernel prints them), clock in MHz when read (it changes
-    under frequency scaling), and which of the units torch uses it has. Keys it cannot read are ``None`` (another OS, a container without /proc)."""
-    if cpuinfo is None:
-        try:
-            cpuinfo = Path("/proc/cpuinfo").read_text()
-        except OSError:
-            cpuinfo = ""
-    first: dict[str, str] = {}
-    for line in cpuinfo.splitlines():
-        if not line.strip():
-            if first:
-                break  # the first processor's block is enough: the cores of a VM are alike
-            continue
-        key, _, value = line.partition(":")
-        first.setdefault(key.strip(), value.strip())
-
-    def number(key: str) -> int | None:
-        try:
-            return int(first[key], 0)
-        except (KeyError, ValueError):
-            return None
-
-    try:
-        mhz = round(float(first["cpu MHz"]))
-    except (KeyError, ValueError):
-        mhz = None
-    flags = set((first.get("flags") or first.get("Features") or "").split())
-    return {
-        "name": first.get("model name"),
-        "vendor": first.get("vendor_id"),
-        "family": number("cpu family"),
-        "model": number("model"),
-        "stepping": number("stepping"),
-        "mhz": mhz,
-        "units": [u for u in _UNITS if u in flags],
-    }
 
 
 def gemm_gflops(

@@ -16,7 +16,7 @@ starting ``**Figure``, kept on the page below the figure. A figure without one i
 A chapter whose executed notebook holds an error output is refused (the book shows only runs
 whose asserted floors held); a chapter the run has not executed gets a page saying so.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+No chapter explains it; the book's pages on decisions and measurements describe it.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ffksm_lite.files import atomic_write_text
-from ffksm_lite.provenance import repository_root
+from ffksm_lite.paths import repository_root
 
 __all__ = ["BookBuildError", "BookBuild", "CAPTION_START", "load_toc", "claim_cells", "build_html_book", "latest_run"]
 
@@ -279,7 +279,7 @@ def _run_line(run_dir: Path) -> str:
     """A sentence on how long the run took and on what machine (its summary.json), or "" for a run
     folder without a readable one."""
     from ffksm_lite.book.hardware import describe_speed
-    from ffksm_lite.book.reproduce import USED_FOLDER, book_minutes
+    from ffksm_lite.book.runtimes import USED_FOLDER, book_minutes
 
     try:
         summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))

@@ -11,7 +11,7 @@ than this checkout's (or before the book recorded its code) is marked stale.
 The README's table (``benchmarks/update_readme.py``), the book's results page and the run summary
 of ``reproduce`` are all this table.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does. The README's results table and the book's results page are its output.
+No chapter explains it: the book's results page and the README's headline are its output.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ffksm_lite.book.claims import claim
-from ffksm_lite.provenance import modules_changed, repository_root
+from ffksm_lite.book.fingerprint import modules_changed
+from ffksm_lite.paths import repository_root
 from ffksm_lite.selfmodel.shipped import ShippedMetrics
 
 __all__ = ["Row", "rows", "table", "HEADER", "machine_name"]
@@ -94,7 +95,7 @@ class Row:
 
 
 #: the module that makes and scores the shipped models (``ship``, ``score_shipped``)
-SHIPPED_CODE = "ffksm_lite.tasks.experiments"
+SHIPPED_CODE = "ffksm_lite.selfmodel.ship"
 
 
 def _stale(code: dict | None, root: Path, judged: set[str] | None = None) -> bool:
@@ -124,6 +125,19 @@ def shipped_code(root: Path) -> set[str]:
     from ffksm_lite.book.fingerprint import imported_modules
 
     return set(imported_modules(SHIPPED_CODE, root, cells=[f"import {SHIPPED_CODE}"]))
+
+
+def chapter_code(root: Path, chapter: str) -> set[str] | None:
+    """What a chapter's figures are judged by: its own code cells and the package modules they
+    import, transitively (:func:`~ffksm_lite.book.fingerprint.imported_modules`, the modules its
+    content hash covers), not every module its kernel happened to load; None (every recorded
+    module counts) where the chapter's source is not in ``root``."""
+    from ffksm_lite.book.fingerprint import imported_modules
+
+    source = root / "notebooks" / f"{chapter}.py"
+    if not source.exists():
+        return None
+    return {f"notebooks/{chapter}.py", *imported_modules(source, root)}
 
 
 def _load(path: Path) -> dict | None:
@@ -181,7 +195,7 @@ def chapter_rows(runs: list[Path], prefixes: tuple[str, ...], root: Path | None 
     out = []
     for rec in _chapter_records(runs, prefixes):
         where = f"{machine_name(rec['machine'])}, {rec['date_utc'][:10]}"
-        stale = _stale(rec.get("code"), root)
+        stale = _stale(rec.get("code"), root, chapter_code(root, rec["chapter"]))
         profile = rec["metrics"].get("profile", "?")
         for v in rec.get("claims", []):
             out.append(

@@ -9,7 +9,7 @@ string), an escaped ``\\$``, and dollars that do not pair as pandoc pairs them (
 is followed by a non-space, a closing one follows a non-space and is not followed by a digit: so
 "from $5 to $6" is two amounts, "$4\\pi$" an equation).
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+No chapter explains it; the book's pages on decisions and measurements describe it.
 """
 
 from __future__ import annotations

@@ -11,7 +11,8 @@ collection made with other settings is refused with the settings that differ.
 
 One writer per folder: the collection holds the folder's lock (:mod:`ffksm_lite.runlock`) and each
 worker its record log's, so a second ``collect`` on a folder that a live run (or a worker that
-outlived it) still writes is refused. Worker processes watch their parent and stop when it dies.
+outlived it) still writes is refused. The settings are :mod:`ffksm_lite.collection.config`'s, each
+worker's babbling loop :mod:`ffksm_lite.collection.workers`'.
 
 ``python -m ffksm_lite collect`` is the command line for it; notebook ``01_data_collection``
 calls it at book scale.
@@ -23,141 +24,38 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import shutil
-import threading
-import time
-from collections import deque
 from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from ffksm_lite.collection.babble import SCHEDULES, BabbleSchedule, make_schedule, move_with_feedback, retreat
+from ffksm_lite.collection.babble import BabbleSchedule
 from ffksm_lite.collection.checks import check_collection
+from ffksm_lite.collection.config import SPLIT_FIELDS, CollectConfig, CollectionError, CollectionMismatchError
 from ffksm_lite.collection.dataset import (
     Dataset,
     assign_splits,
     finish_dataset,
     load_dataset,
-    outside_limits,
     read_manifest,
     resplit_dataset,
     robot_manifest,
     write_segmentation,
 )
-from ffksm_lite.collection.records import KIND_COLLISION, KIND_SAMPLE, CorruptFileError, Record, RecordLayout, RecordWriter, scan
+from ffksm_lite.collection.records import KIND_COLLISION, KIND_SAMPLE, CorruptFileError, RecordLayout, scan
 from ffksm_lite.collection.segment import SegmentConfig, segment_frames
-from ffksm_lite.config import option
+from ffksm_lite.collection.workers import babble_worker, log_path, run_sim_workers
 from ffksm_lite.files import atomic_write_json, read_json
 from ffksm_lite.robot.backend import RobotBackend
 from ffksm_lite.robot.urdf import RobotModel
 from ffksm_lite.runlock import RunFolderBusyError, file_is_held, run_lock
 
-__all__ = [
-    "CollectConfig",
-    "CollectionError",
-    "CollectionMismatchError",
-    "collect",
-    "collect_in_sim",
-    "book_dataset",
-    "segment_dataset",
-]
+__all__ = ["collect", "collect_in_sim", "segment_dataset"]
 
 log = logging.getLogger(__name__)
-
-
-class CollectionMismatchError(ValueError):
-    """The output folder already holds a collection made with another configuration or robot."""
-
-
-class CollectionError(RuntimeError):
-    """A collection could not finish (its workers failed, nothing was captured); what was collected is kept."""
-
-
-@dataclass(frozen=True)
-class CollectConfig:
-    """How to babble. Angles in degrees, times in the backend's seconds.
-
-    Defaults are the paper's: 9 degree grid, capture within 0.5 degree, 1 s to reach a command,
-    12,000 samples, of which 1/6 (2,000) are test and 20% of the other 10,000 validation.
-    ``schedule="offgrid"`` draws the commands uniformly, at least 2 degrees (on some joint) from
-    every point of the ``step_deg`` grid, instead (fresh test sets,
-    :class:`~ffksm_lite.collection.babble.UniformSchedule`).
-    """
-
-    n_samples: int = option(12000, "frames to capture (the paper's 10,000 train/val + 2,000 test)")
-    step_deg: float = option(9.0, "babbling grid step")
-    tol_deg: float = option(0.5, "capture when every joint is this close to its command")
-    timeout_s: float = option(1.0, "a command not reached in this time is a collision (dropped)")
-    poll_s: float = option(1.0 / 120.0, "how often the joints are read while moving")
-    seed: int = option(0, "seed of the schedule and the splits")
-    test_fraction: float = option(1.0 / 6.0, "share of samples held out for test")
-    val_fraction: float = option(0.2, "share of the rest for validation")
-    block_size: int = option(100, "commands per block; workers take every W-th block")
-    fsync_every: int = option(64, "records between fsyncs of the record log")
-    workers: int = option(
-        1,
-        "simulator processes babbling in parallel, each its own share of the blocks; part of the "
-        "dataset's identity, so keep it to resume",
-    )
-    schedule: str = option(
-        "grid",
-        "grid: the paper's 9 degree babbling; offgrid: commands drawn uniformly at least 2 deg "
-        "(on some joint) from every grid point, a test set no grid-babbled training set shares a pose with",
-        choices=SCHEDULES,
-    )
-    segmentation: SegmentConfig = option(default_factory=SegmentConfig, help="how the finished dataset is segmented")
-
-    def __post_init__(self):
-        if self.n_samples < 1:
-            raise ValueError(f"n_samples must be >= 1, got {self.n_samples}")
-        if not 0 < self.tol_deg < self.step_deg:
-            raise ValueError(f"tol_deg must be in (0, step_deg), got {self.tol_deg}")
-        if self.timeout_s <= 0 or self.poll_s <= 0:
-            raise ValueError("timeout_s and poll_s must be positive")
-        if self.workers < 1 or self.block_size < 1:
-            raise ValueError("workers and block_size must be >= 1")
-        if self.schedule not in SCHEDULES:
-            raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
-        if not (0 <= self.test_fraction < 1 and 0 <= self.val_fraction < 1):
-            raise ValueError(
-                f"test_fraction and val_fraction must be in [0, 1), got {self.test_fraction:g} and {self.val_fraction:g}"
-            )
-        n_test = int(round(self.n_samples * self.test_fraction))
-        if self.n_samples - n_test - int(round((self.n_samples - n_test) * self.val_fraction)) < 1:
-            raise ValueError(
-                f"test_fraction={self.test_fraction:g} and val_fraction={self.val_fraction:g} leave no training "
-                f"sample of {self.n_samples}"
-            )
-        if not self.step_deg > 0 or self.fsync_every < 1:
-            raise ValueError("step_deg must be positive and fsync_every >= 1")
-
-    def make_schedule(self, limits_deg: np.ndarray):
-        """The command schedule this config babbles over the joint limits ``limits_deg``."""
-        return make_schedule(self.schedule, limits_deg, self.step_deg, self.seed, self.block_size)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["segmentation"] = self.segmentation.to_dict()
-        return d
-
-    def identity(self) -> dict:
-        """The collection's settings as the manifest records them (all but durability and segmentation).
-
-        A resumed run must agree on all of them except :data:`SPLIT_FIELDS`, which change only
-        how the samples are split.
-        """
-        d = self.to_dict()
-        for k in ("fsync_every", "segmentation"):
-            d.pop(k)
-        return d
-
-
-SPLIT_FIELDS = ("test_fraction", "val_fraction")
 
 
 def collect(
@@ -201,105 +99,9 @@ def collect(
                     on_sample(n_done)
 
             babble_worker(
-                backend, robot, _log_path(out, 0, 1), layout, cfg, schedule, worker=0, quota=cfg.n_samples, on_sample=counted
+                backend, robot, log_path(out, 0, 1), layout, cfg, schedule, worker=0, quota=cfg.n_samples, on_sample=counted
             )
         return _finalize(out, robot, cfg, header, layout)
-
-
-def babble_worker(
-    backend: RobotBackend,
-    robot: RobotModel,
-    log_path: Path,
-    layout: RecordLayout,
-    cfg: CollectConfig,
-    schedule,
-    worker: int,
-    quota: int,
-    on_sample: Callable[[int], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
-) -> int:
-    """One worker's babbling loop: its blocks of the schedule, appended to its own record log.
-
-    Worker ``w`` of ``cfg.workers`` takes the schedule's blocks w, w + W, w + 2W, ... in order and
-    stops after ``quota`` samples (or, between commands, when ``should_stop()`` says so); an
-    existing log is resumed after its last command. Returns the number of samples in the log.
-    """
-    writer = RecordWriter(log_path, layout, cfg.fsync_every)
-    records = writer.open()
-    n_done = sum(r.kind == KIND_SAMPLE for r in records)
-    if records:
-        log.info("%s: resuming after command %d (%d samples)", log_path, records[-1].command_index, n_done)
-    if on_sample is not None and n_done:
-        on_sample(n_done)
-    # Where to retreat after a collision: the last commands that were reached, newest first, then
-    # home (readings can sit a hair outside the joint limits, commands never do).
-    home = np.clip(np.zeros(4), *robot.limits_deg.T)
-    good = deque((r.commanded_deg for r in records if r.kind == KIND_SAMPLE), maxlen=8)
-    start = records[-1].command_index + 1 if records else 0
-    try:
-        for k in _worker_commands(len(schedule), cfg.block_size, worker, cfg.workers, start):
-            if n_done >= quota:
-                break
-            if should_stop is not None and should_stop():
-                log.warning("worker %d: stopping after %d samples (its parent process ended)", worker, n_done)
-                break
-            cmd = schedule.command(k)
-            res = move_with_feedback(backend, cmd, cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
-            if res.reached:
-                cap = backend.capture()
-                if outside_limits(cap.angles_deg, robot.limits_deg, cfg.tol_deg)[0]:
-                    # the reading taken with the frame left the limits (a servo settling, noise): a
-                    # dataset refuses such angles, so the command is dropped here, not at the end
-                    log.warning(
-                        "command %d: the angles read with the frame, %s, lie outside the limits; dropped", k, cap.angles_deg
-                    )
-                    writer.append(Record(KIND_COLLISION, k, cmd, cap.angles_deg, backend.now_s()))
-                    continue
-                gt = cap.ground_truth
-                writer.append(
-                    Record(
-                        KIND_SAMPLE,
-                        k,
-                        cmd,
-                        cap.angles_deg,
-                        cap.time_s,
-                        cap.rgb,
-                        gt.body_mask if gt else None,
-                        gt.ee_mask if gt else None,
-                        gt.ee_position_world_m if gt else None,
-                    )
-                )
-                good.append(cmd)
-                n_done += 1
-                if on_sample is not None:
-                    on_sample(n_done)
-            else:
-                log.debug("command %d %s not reached in %.2f s: collision, dropped", k, cmd, res.elapsed_s)
-                writer.append(Record(KIND_COLLISION, k, cmd, res.angles_deg, backend.now_s()))
-                retreat(backend, [*reversed(good), home], cfg.tol_deg, cfg.timeout_s, cfg.poll_s)
-    finally:
-        writer.close()
-    if n_done < quota and not (should_stop is not None and should_stop()):
-        log.warning("worker %d ran out of grid after %d of %d samples", worker, n_done, quota)
-    return n_done
-
-
-def _worker_commands(n_commands: int, block_size: int, worker: int, workers: int, start: int):
-    """Command indices of one worker, from ``start`` on: blocks worker, worker + workers, ..."""
-    first_block = start // block_size
-    b = first_block + (worker - first_block) % workers
-    while b * block_size < n_commands:
-        lo = max(b * block_size, start)
-        yield from range(lo, min((b + 1) * block_size, n_commands))
-        b += workers
-
-
-def _quotas(n_samples: int, workers: int) -> list[int]:
-    return [n_samples // workers + (w < n_samples % workers) for w in range(workers)]
-
-
-def _log_path(out: Path, worker: int, workers: int) -> Path:
-    return out / "collection" / ("samples.rec" if workers == 1 else f"samples_w{worker}.rec")
 
 
 def _header(cfg: CollectConfig, robot: RobotModel, camera_dict, scene_dict) -> dict:
@@ -408,7 +210,7 @@ def _differences(have: str, want: str) -> str:
 def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, layout: RecordLayout) -> Dataset:
     records = []
     for w in range(cfg.workers):
-        records += scan(_log_path(out, w, cfg.workers), layout)[0]
+        records += scan(log_path(out, w, cfg.workers), layout)[0]
     records.sort(key=lambda r: r.command_index)
     indices = np.array([r.command_index for r in records], dtype=np.int64)
     if len(indices) and np.any(np.diff(indices) == 0):
@@ -498,108 +300,5 @@ def collect_in_sim(
         done, layout = _begin(out, header, sim, cfg)
         if done is not None:
             return done
-        _run_sim_workers(robot, scene, out, cfg, layout, progress)
+        run_sim_workers(robot, scene, out, cfg, layout, progress)
         return _finalize(out, robot, cfg, header, layout)
-
-
-def _watch_parent(parent_pid: int, grace_s: float = 10.0) -> threading.Event:
-    """An event set when this process's parent dies; ``grace_s`` later the process exits anyway.
-
-    A worker checks it between commands and stops cleanly (its log closed and flushed); the hard
-    exit is for a worker stuck elsewhere, whose partial last record the next run drops.
-    """
-    orphaned = threading.Event()
-
-    def watch() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(0.2)
-        orphaned.set()
-        time.sleep(grace_s)
-        os._exit(3)
-
-    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
-    return orphaned
-
-
-def _sim_worker(robot, scene, out, cfg, layout, worker, quota, queue, parent_pid) -> None:
-    """Entry point of one collection process: reports progress and errors through ``queue``."""
-    from ffksm_lite.robot.sim import SimBackend
-
-    orphaned = _watch_parent(parent_pid)
-    try:
-        schedule = cfg.make_schedule(robot.limits_deg)
-        with SimBackend(robot, scene) as sim:
-            n = babble_worker(
-                sim,
-                robot,
-                _log_path(out, worker, cfg.workers),
-                layout,
-                cfg,
-                schedule,
-                worker,
-                quota,
-                on_sample=lambda n: queue.put(("progress", worker, n)),
-                should_stop=orphaned.is_set,
-            )
-        queue.put(("done", worker, n))
-    except BaseException as exc:  # the parent reports it; the log keeps what was collected
-        queue.put(("error", worker, f"{type(exc).__name__}: {exc}"))
-
-
-def _run_sim_workers(robot, scene, out, cfg, layout, progress) -> None:
-    import multiprocessing as mp
-    import queue as queue_mod
-
-    ctx = mp.get_context("spawn")
-    q = ctx.Queue()
-    quotas = _quotas(cfg.n_samples, cfg.workers)
-    procs = [
-        ctx.Process(target=_sim_worker, args=(robot, scene, out, cfg, layout, w, quotas[w], q, os.getpid()), daemon=True)
-        for w in range(cfg.workers)
-    ]
-    counts, finished, errors = [0] * cfg.workers, set(), []
-    try:
-        for p in procs:
-            p.start()
-        with tqdm(
-            total=cfg.n_samples, desc=f"collect {robot.name} ({cfg.workers} workers)", unit="sample", disable=not progress
-        ) as bar:
-            while len(finished) < cfg.workers:
-                try:
-                    kind, w, payload = q.get(timeout=1.0)
-                except queue_mod.Empty:
-                    dead = [w for w, p in enumerate(procs) if not p.is_alive() and w not in finished]
-                    if dead and q.empty():
-                        errors += [f"worker {w} exited with code {procs[w].exitcode}" for w in dead]
-                        finished.update(dead)
-                    continue
-                if kind == "progress":
-                    counts[w] = payload
-                    bar.update(sum(counts) - bar.n)
-                else:
-                    finished.add(w)
-                    if kind == "error":
-                        errors.append(f"worker {w}: {payload}")
-    finally:
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-            p.join()
-    if errors:
-        raise CollectionError(f"{out}: collection failed ({'; '.join(errors)}); what was collected is kept, run again to resume")
-
-
-def book_dataset(
-    robot_name: str, n_samples: int, root: str | Path, seed: int = 0, progress: bool = True, workers: int = 2
-) -> Dataset:
-    """The simulated dataset of a book arm that the notebooks share, under ``root``.
-
-    Its folder name says what it holds (``arm2_n3000_s0_w2``); the first notebook that needs it
-    collects it, later ones load it (and an interrupted collection resumes). Two simulator
-    processes babble in parallel by default.
-    """
-    from ffksm_lite.robot.arms import load_robot
-
-    out = Path(root) / f"{robot_name}_n{n_samples}_s{seed}_w{workers}"
-    cfg = CollectConfig(n_samples=n_samples, seed=seed, workers=workers)
-    return collect_in_sim(load_robot(robot_name), out, cfg, progress=progress)

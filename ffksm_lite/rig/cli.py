@@ -10,6 +10,9 @@
 emulator). Every verb releases the torque of the servos it touched and closes the port when it
 ends, also on an error or Ctrl-C; ``move --hold`` keeps the moved servo's torque on.
 
+The rig's options of ``collect --backend real`` and ``record`` (port, camera, calibration, the
+frames' crop, rotation and size) live here too: :func:`add_rig_options`, :func:`rig_setup_of`.
+
 Explained in chapter 9 (``notebooks/09_real_robot``).
 """
 
@@ -20,15 +23,61 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["add_servo_parser", "run_servo"]
+__all__ = ["add_servo_arguments", "run_servo", "add_rig_options", "add_transform_options", "frame_transform_of", "rig_setup_of"]
 
 
-def add_servo_parser(sub) -> None:
-    p = sub.add_parser(
-        "servo",
-        help="bring-up tools for an LX bus-servo rig (scan, read, move, set-id, calibrate)",
-        description=__doc__.split("\n\n")[0],
+def add_transform_options(p: argparse.ArgumentParser) -> None:
+    """The crop, rotation and size that turn a rig camera's raw frames into the dataset's."""
+    p.add_argument("--crop", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"), help="crop of the raw frames")
+    p.add_argument("--rotate-deg", type=int, default=0, help="rotation after the crop (multiple of 90; default 0)")
+    p.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"), help="resize after the rotation")
+
+
+def frame_transform_of(args: argparse.Namespace):
+    from ffksm_lite.rig.cameras import FrameTransform
+
+    return FrameTransform(tuple(args.crop) if args.crop else None, args.rotate_deg, tuple(args.size) if args.size else None)
+
+
+def add_rig_options(p: argparse.ArgumentParser, required: bool) -> None:
+    """What names one rig: its port, camera, calibration, camera model and the frames' transform."""
+    p.add_argument(
+        "--port",
+        required=required,
+        default=None,
+        help="the rig's serial device or pyserial URL (emulated://arm2?... for the emulator)",
     )
+    p.add_argument("--camera", default="emulated", help="camera: a device index, a device path, or 'emulated' (default)")
+    p.add_argument(
+        "--calibration", type=Path, required=required, default=None, help="the rig's calibration file (servo calibrate)"
+    )
+    p.add_argument(
+        "--camera-model",
+        type=Path,
+        default=None,
+        help="camera model JSON (intrinsics, T_world_cam) of the transformed frames; an emulated port has its own",
+    )
+    add_transform_options(p)
+
+
+def rig_setup_of(args: argparse.Namespace):
+    """The :class:`~ffksm_lite.rig.collect.RigSetup` the rig options name."""
+    from ffksm_lite.rig.calibration import load_calibration
+    from ffksm_lite.rig.collect import RigSetup, load_camera_model
+
+    if args.port is None or args.calibration is None:
+        raise ValueError("a real rig needs --port and --calibration")
+    return RigSetup(
+        args.port,
+        load_calibration(args.calibration),
+        args.camera,
+        load_camera_model(args.camera_model) if args.camera_model else None,
+        frame_transform_of(args),
+    )
+
+
+def add_servo_arguments(p: argparse.ArgumentParser) -> None:
+    """The servo verb's own verbs (scan, read, move, set-id, calibrate) and their options."""
     verbs = p.add_subparsers(dest="servo_verb", required=True, metavar="SERVO_VERB")
 
     def common(q):
@@ -52,17 +101,22 @@ def add_servo_parser(sub) -> None:
     q.add_argument("--calibration", type=Path, default=None, help="a calibration file: also print joint angles")
     q = verbs.add_parser("move", help="move one servo, in ticks or (with a calibration) in degrees")
     common(q)
-    q.add_argument("--id", type=int, required=True)
+    q.add_argument("--id", type=int, required=True, help="the servo to move")
     g = q.add_mutually_exclusive_group(required=True)
     g.add_argument("--ticks", type=int, help="target position 0..1000")
     g.add_argument("--deg", type=float, help="target joint angle (needs --calibration; its limits are enforced)")
-    q.add_argument("--calibration", type=Path, default=None)
+    q.add_argument(
+        "--calibration",
+        type=Path,
+        default=None,
+        help="a calibration file: degrees, and the joint's limits enforced (default: none)",
+    )
     q.add_argument("--time-ms", type=int, default=1000, help="duration of the move (default 1000 ms)")
     q.add_argument("--hold", action="store_true", help="keep the torque on afterwards")
     q = verbs.add_parser("set-id", help="give a servo a new id")
     common(q)
-    q.add_argument("--id", type=int, required=True)
-    q.add_argument("--new-id", type=int, required=True)
+    q.add_argument("--id", type=int, required=True, help="the servo's id now")
+    q.add_argument("--new-id", type=int, required=True, help="the id it gets")
     q = verbs.add_parser("calibrate", help="record each joint's zero (ticks), sign and limits into a calibration file")
     common(q)
     q.add_argument("--out", type=Path, required=True, help="calibration file to write")
@@ -71,7 +125,9 @@ def add_servo_parser(sub) -> None:
         "--sign", type=int, nargs=4, default=[1, -1, -1, -1], help="+1/-1 per joint (default: the paper's, 1 -1 -1 -1)"
     )
     q.add_argument("--joint-names", nargs=4, default=None, help="joint names (default: the book arm's)")
-    q.add_argument("--limits-deg", type=float, nargs=2, default=[-90.0, 90.0])
+    q.add_argument(
+        "--limits-deg", type=float, nargs=2, default=[-90.0, 90.0], help="every joint's limits (default: the paper's -90 90)"
+    )
     q.add_argument(
         "--ticks-per-deg",
         type=float,
@@ -97,7 +153,8 @@ def _release(bus, ids) -> None:
             pass
 
 
-def run_servo(args: argparse.Namespace) -> int:
+def run_servo(args: argparse.Namespace, configs: dict | None = None) -> int:
+    """``servo VERB``: see the module docstring."""
     from ffksm_lite.rig.calibration import calibrate_at_zero, load_calibration
 
     with _bus(args) as bus:

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ffksm_lite.collection.collect import CollectConfig, collect
+from ffksm_lite.collection.collect import collect
+from ffksm_lite.collection.config import CollectConfig
 from ffksm_lite.collection.dataset import Dataset
 from ffksm_lite.files import read_json
 from ffksm_lite.rig.arm import ServoArmBackend, ServoArmConfig

@@ -6,9 +6,14 @@ of tensors, numbers, strings, lists and dicts. :func:`read_checkpoint` loads it 
 refuses every other object, so a crafted file cannot run code when the book opens it (a full
 unpickle, ``weights_only=False``, would call whatever the file names). :func:`save_checkpoint`
 checks the same rule before it writes, so that the book never writes a file it would refuse.
-Used by chapter 3's training (:mod:`ffksm_lite.selfmodel.train`) and the shipped models of chapters 5 to 8.
+A checkpoint describes a whole :class:`~ffksm_lite.selfmodel.view.SelfModel` (weights, model config,
+view geometry, renderer, the setup it was trained in): :func:`load_checkpoint` opens a training
+run's ``checkpoint.pt`` (or its folder) or a shipped ``model.pt`` as one, without the trainer.
+:func:`export_model` writes the weights alone (a shipped model), :func:`save_training_state`
+everything a run needs to resume.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does. Chapter 3 writes the first checkpoints.
+Explained in chapter 3 (``notebooks/03_self_model``), which writes the first checkpoints; the
+shipped models of chapters 5 to 8 are read through it.
 """
 
 from __future__ import annotations
@@ -21,9 +26,20 @@ from typing import Any
 import numpy as np
 import torch
 
-from ffksm_lite.files import atomic_write_with
+from ffksm_lite.files import atomic_write_json, atomic_write_with
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
+from ffksm_lite.selfmodel.view import SelfModel, ViewGeometry
 
-__all__ = ["CheckpointError", "save_checkpoint", "read_checkpoint", "plain"]
+__all__ = [
+    "CheckpointError",
+    "save_checkpoint",
+    "read_checkpoint",
+    "plain",
+    "load_checkpoint",
+    "self_model_from_state",
+    "export_model",
+    "save_training_state",
+]
 
 _PLAIN = (str, int, float, bool, type(None))
 
@@ -92,3 +108,69 @@ def read_checkpoint(
             path, f"lacks {', '.join(repr(k) for k in missing)} (entries: {', '.join(sorted(map(str, state)))})"
         )
     return state
+
+
+def load_checkpoint(path: str | Path, device: str = "cpu") -> SelfModel:
+    """A :class:`SelfModel` from a checkpoint written by :func:`train` (a file or its run folder),
+    or from a shipped ``model.pt`` (:mod:`ffksm_lite.selfmodel.shipped`); no code from the file runs.
+    :class:`CheckpointError` names the file and what is wrong with it."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoint.pt"
+    state = read_checkpoint(path, device, required=("model", "model_config", "geometry"))
+    return self_model_from_state(state, path, device)
+
+
+def self_model_from_state(state: dict, path: Path, device: str | torch.device = "cpu") -> SelfModel:
+    """The :class:`SelfModel` a checkpoint's ``state`` describes (``path`` for the messages)."""
+    if "renderer" in state:
+        renderer = state["renderer"]
+    elif isinstance(state.get("train_config"), dict) and "renderer" in state["train_config"]:
+        renderer = state["train_config"]["renderer"]
+    else:
+        raise CheckpointError(path, "names no renderer (neither 'renderer' nor 'train_config.renderer')")
+    try:
+        model = FFKSM(ModelConfig.from_dict(state["model_config"]))
+        model.load_state_dict(state["model"])
+        geometry = ViewGeometry.from_dict(state["geometry"])
+        sm = SelfModel(model, geometry, renderer, device)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(path, f"its model does not load ({type(exc).__name__}: {str(exc).splitlines()[0]})") from exc
+    sm.trained_on = state.get("trained_on") or (
+        {"robot": {"name": state["robot"]}} if isinstance(state.get("robot"), str) else None
+    )
+    return sm
+
+
+def export_model(sm: SelfModel, path: Path, extra: dict) -> Path:
+    """Write a self-model's weights, model config, geometry and renderer (no optimiser) atomically to ``path``."""
+    state = {
+        "model": sm.model.state_dict(),
+        "model_config": sm.model.config.to_dict(),
+        "geometry": sm.geometry.to_dict(),
+        "renderer": sm.renderer,
+        **extra,
+    }
+    return save_checkpoint(path, state)
+
+
+def save_training_state(
+    run_dir: Path, sm: SelfModel, opt, step: int, restarts: int, history: list, train_config: dict, rng_state, extra: dict
+) -> None:
+    """A training run's ``checkpoint.pt`` (the model, the optimiser, the step, the random
+    generators: everything a resumed run needs) and its ``metrics.json`` (the validation history)."""
+    state = {
+        "trained_on": sm.trained_on,
+        "model": sm.model.state_dict(),
+        "model_config": sm.model.config.to_dict(),
+        "optimizer": opt.state_dict(),
+        "step": step,
+        "restarts": restarts,
+        "history": history,
+        "train_config": train_config,
+        "geometry": sm.geometry.to_dict(),
+        "rng": rng_state,
+        **extra,
+    }
+    save_checkpoint(run_dir / "checkpoint.pt", state)
+    atomic_write_json(run_dir / "metrics.json", {"step": step, "restarts": restarts, "history": history, **extra})

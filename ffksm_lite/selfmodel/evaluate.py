@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from ffksm_lite.collection.dataset import Dataset
 from ffksm_lite.collection.segment import mask_iou
@@ -44,9 +45,10 @@ from ffksm_lite.selfmodel.query import (
     volume_query,
     voxel_iou,
 )
-from ffksm_lite.selfmodel.view import require_same_setup
+from ffksm_lite.selfmodel.view import SelfModel, require_same_setup
 
 __all__ = [
+    "evaluate_mse",
     "nearest_neighbour_images",
     "nearest_neighbour_rendered",
     "nearest_pose_distance_deg",
@@ -68,6 +70,16 @@ OVERLAP_TOL_DEG = 0.5  # the paper's capture tolerance: two captures of one comm
 
 class OverlappingTestSetError(ValueError):
     """A test set shares poses with the training data (within the capture tolerance)."""
+
+
+@torch.no_grad()
+def evaluate_mse(sm: SelfModel, angles_deg: np.ndarray, masks: np.ndarray, n_samples: int = 64, batch: int = 8) -> np.ndarray:
+    """Per-image mean squared error (N,) of rendered silhouettes against binary masks (N, H, W)."""
+    errs = []
+    for s in range(0, len(angles_deg), batch):
+        pred = sm.render_images(angles_deg[s : s + batch], n_samples).cpu().numpy()
+        errs.append(((pred - masks[s : s + batch].astype(np.float32)) ** 2).mean(axis=(1, 2)))
+    return np.concatenate(errs) if errs else np.zeros(0)
 
 
 def nearest_neighbour_images(train_angles_deg: np.ndarray, query_angles_deg: np.ndarray, chunk: int = 512) -> np.ndarray:

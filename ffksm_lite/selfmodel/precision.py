@@ -6,7 +6,7 @@ elsewhere), ``"on"`` (bfloat16 on any CPU) or ``"off"`` (float32). bfloat16 only
 the CPU (autocast); on a GPU every policy runs float32. The sums along rays and the occupancy are
 float32 either way (:func:`~ffksm_lite.selfmodel.model.occupancy`).
 
-Which CPUs ``"auto"`` picks, measured (README): a CPU whose /proc/cpuinfo lists AMX
+Which CPUs ``"auto"`` picks, measured (the book's measurements page): a CPU whose /proc/cpuinfo lists AMX
 (``amx_bf16``: Intel Sapphire Rapids and later) or AVX-512 BF16 (``avx512_bf16``: Intel Cooper
 Lake, AMD Zen 4 and later). On an Intel Xeon with AMX bfloat16 trained the recipe about 1.5
 times faster; on a 2-core AMD EPYC of family 26 (Zen 5) the training step's largest matrix product
@@ -18,7 +18,7 @@ bfloat16 product instructions, so ``"auto"`` keeps float32 there. bfloat16 chang
 under whichever policy the machine resolves. A training's learning curve (its validation MSE)
 is scored in the training's precision; the chapters' test scores always in float32.
 
-Infrastructure of the book, not the paper: no chapter explains it; the README does.
+No chapter explains it; the book's pages on decisions and measurements describe it.
 """
 
 from __future__ import annotations

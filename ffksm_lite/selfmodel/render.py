@@ -8,7 +8,7 @@ formula is exactly the paper's sum.
 
 Four renderers: the paper's OM, the two NeRF renderers the paper compares it with (VR, VR+AT), and
 the book's own, OM clipped at one (``om_clip``), which the book trains with by default
-(:class:`~ffksm_lite.selfmodel.train.TrainConfig`): see :func:`render_om_clip` for why, and chapter 3's
+(:class:`~ffksm_lite.selfmodel.train_config.TrainConfig`): see :func:`render_om_clip` for why, and chapter 3's
 ablation table (``benchmarks/recipe_ablation.py``) for what it changes.
 
 Explained in chapter 4 (``notebooks/04_rendering_comparison``).

@@ -15,9 +15,8 @@ data; its distance to the training poses is recorded and a set with any pose wit
 is refused. Scores are given against the segmented masks (what the model learns from) and the
 simulator's exact masks. The paper's own protocol, the test split of the training run, is scored
 too (``mse_paper_split``). ``ship NAME --rescore`` repeats only the scoring of a shipped model,
-keeping what its training recorded. Making and scoring them are experiments
-(:func:`ffksm_lite.tasks.experiments.ship`, :func:`~ffksm_lite.tasks.experiments.score_shipped`); this module
-holds the recipes, the files' formats and loading.
+keeping what its training recorded. Making and scoring them is :mod:`ffksm_lite.selfmodel.ship`'s;
+this module holds the recipes, the files' formats and loading.
 
 Later chapters open them with :func:`load_shipped`, so a reader can start at any chapter without
 training; ``tests/test_shipped.py`` re-scores each on an off-grid test set generated afresh.
@@ -27,27 +26,26 @@ Explained in chapter 5 (``notebooks/05_morphology_and_evaluation``).
 
 from __future__ import annotations
 
+import io
 import logging
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ffksm_lite.files import read_json
-from ffksm_lite.provenance import repository_root
-from ffksm_lite.selfmodel.checkpoint import read_checkpoint, save_checkpoint
+from ffksm_lite.files import atomic_write_bytes, read_json
+from ffksm_lite.paths import shipped_dir
+from ffksm_lite.selfmodel.checkpoint import read_checkpoint, self_model_from_state
+from ffksm_lite.selfmodel.train_config import TrainConfig
+from ffksm_lite.stats import Summary
 
 __all__ = [
     "ShippedMetrics",
     "Scores",
-    "Stat",
     "Recipe",
     "RECIPES",
     "recipe",
     "load_shipped",
-    "shipped_dir",
-    "data_dir",
-    "export_model",
     "write_train_poses",
     "load_train_poses",
 ]
@@ -74,9 +72,7 @@ class Recipe:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def train_config(self):
-        from ffksm_lite.selfmodel.train import TrainConfig
-
+    def train_config(self) -> TrainConfig:
         return TrainConfig(steps=self.steps, target=self.target, eval_every=self.eval_every)
 
     @property
@@ -98,23 +94,14 @@ RECIPES = {
 
 # --- the metrics.json of a shipped checkpoint, read into fields ----------------------------------
 @dataclass(frozen=True)
-class Stat:
-    """Mean, standard deviation and count of a per-image figure."""
-
-    mean: float | None
-    sd: float | None
-    n: int
-
-
-@dataclass(frozen=True)
 class Scores:
     """The per-pixel MSE of the model (OM) and of the baselines on one test set, against one truth."""
 
-    OM: Stat
-    NN: Stat
-    RS: Stat
-    black: Stat
-    OM_iou: Stat
+    OM: Summary
+    NN: Summary
+    RS: Summary
+    black: Summary
+    OM_iou: Summary
     OM_over_NN: float
     exact: Scores | None = None  # the same against the simulator's exact masks
 
@@ -134,17 +121,8 @@ class Body3D:
     """The 3D body against the true one on test poses: voxel IoU and Chamfer distance."""
 
     threshold: float
-    voxel_iou: Stat
+    voxel_iou: Summary
     chamfer_median_mm: float
-
-
-@dataclass(frozen=True)
-class EndEffectorErrors:
-    """The end-effector estimate against forward kinematics on test poses, mm."""
-
-    median: float | None
-    p90: float | None
-    n: int
 
 
 @dataclass(frozen=True)
@@ -158,7 +136,7 @@ class ShippedMetrics:
     mse_paper_split: Scores | None
     overlap: Overlap
     body_3d: Body3D
-    ee_error_mm: EndEffectorErrors | None
+    ee_error_mm: Summary | None  # against forward kinematics, mm (end-effector models)
     train_minutes: float
     size_bytes: int
     n_parameters: int
@@ -174,9 +152,10 @@ class ShippedMetrics:
                 d = d[k]
             return d
 
-        def stat(d: dict, key: str, at: tuple[str, ...]) -> Stat:
+        def stat(d: dict, key: str, at: tuple[str, ...]) -> Summary:
             s = need(d, key, at=at)
-            return Stat(need(s, "mean", at=(*at, key)), s.get("sd"), need(s, "n", at=(*at, key)))
+            need(s, "mean", at=(*at, key))
+            return Summary.from_dict(s, f"{source}: {'.'.join((*at, key))}")
 
         def scores(d: dict, at: tuple[str, ...], with_exact: bool = True) -> Scores:
             exact = scores(d["exact"], (*at, "exact"), False) if with_exact and "exact" in d else None
@@ -197,7 +176,7 @@ class ShippedMetrics:
             body_3d=Body3D(
                 need(d3, "threshold", at=("3d",)), stat(d3, "voxel_iou", ("3d",)), need(d3, "chamfer_mm", "median", at=("3d",))
             ),
-            ee_error_mm=EndEffectorErrors(ee.get("median"), ee.get("p90"), need(ee, "n", at=("ee_error_mm",))) if ee else None,
+            ee_error_mm=Summary.from_dict(ee, f"{source}: ee_error_mm") if ee else None,
             train_minutes=need(m, "train_minutes"),
             size_bytes=need(m, "size_bytes"),
             n_parameters=need(m, "n_parameters"),
@@ -210,41 +189,15 @@ class ShippedMetrics:
         return cls.from_dict(read_json(path), str(path))
 
 
-def data_dir() -> Path:
-    """``data/`` of this repository (shipped checkpoints, scenes, the spiral)."""
-    return repository_root() / "data"
-
-
-def shipped_dir() -> Path:
-    """``data/checkpoints`` of this repository."""
-    return data_dir() / "checkpoints"
-
-
-def export_model(sm, path: Path, extra: dict) -> Path:
-    """Write a self-model's weights, model config and geometry (no optimiser) atomically to ``path``."""
-    state = {
-        "model": sm.model.state_dict(),
-        "model_config": sm.model.config.to_dict(),
-        "geometry": sm.geometry.to_dict(),
-        "renderer": sm.renderer,
-        **extra,
-    }
-    return save_checkpoint(path, state)
-
-
 def write_train_poses(folder: Path, ds) -> Path:
     """Write the joint angles of the poses a model trained on (``train_deg``) and validated on
     (``val_deg``), so that any test set can be checked for overlap with them without the dataset."""
-    import io
-
     buf = io.BytesIO()
     np.savez_compressed(
         buf,
         train_deg=ds.angles_deg[ds.indices("train")].astype(np.float32),
         val_deg=ds.angles_deg[ds.indices("val")].astype(np.float32),
     )
-    from ffksm_lite.files import atomic_write_bytes
-
     return atomic_write_bytes(Path(folder) / "train_poses.npz", buf.getvalue())
 
 
@@ -262,8 +215,6 @@ def load_train_poses(name: str, root: str | Path | None = None) -> dict[str, np.
 
 def load_shipped(name: str, root: str | Path | None = None, device: str = "cpu"):
     """A shipped self-model and its metrics: ``(SelfModel, metrics dict)``."""
-    from ffksm_lite.selfmodel.train import self_model_from_state
-
     folder = Path(root) if root else shipped_dir()
     path = folder / name / "model.pt"
     if not path.exists():

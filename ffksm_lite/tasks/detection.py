@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ffksm_lite.selfmodel.train import evaluate_mse
+from ffksm_lite.selfmodel.evaluate import evaluate_mse
 
 __all__ = ["divergence", "frame_scores", "DetectionResult", "detect", "roc_auc"]
 

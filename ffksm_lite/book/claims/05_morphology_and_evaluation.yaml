@@ -1,0 +1,134 @@
+# 05 and the shipped checkpoints
+
+- id: om_mse
+  text: per-pixel MSE of the self-model against the segmented masks
+  better: lower
+  how: mean over test images, 64 samples per ray (ffksm_lite.selfmodel.evaluate.evaluate_model)
+  paper: 0.0046 (Arm 2, OM)
+  paper_source: Fig. 5
+  target: 0.0046
+  target_source: paper
+
+- id: om_mse_exact
+  text: per-pixel MSE of the self-model against the simulator's exact masks
+  better: lower
+  how: as om_mse, against the exact silhouettes (ffksm_lite.selfmodel.evaluate.evaluate_model)
+  paper: 0.0046 (Arm 2, OM; segmented truth)
+  paper_source: Fig. 5
+  target: 0.004
+  target_source: 'issue 16, required: sharper than the paper''s 0.0046 (its 1-degree target is 0.0023)'
+
+- id: om_mse_other_arm
+  text: per-pixel MSE of the self-model against the segmented masks
+  better: lower
+  how: as om_mse; an arm whose Fig. 5 bar the paper gives only as a plot
+  paper: (Fig. 5 bar)
+  paper_source: Fig. 5
+
+- id: om_mse_exact_other_arm
+  text: per-pixel MSE of the self-model against the simulator's exact masks
+  better: lower
+  how: as om_mse_exact
+
+- id: om_over_nn
+  text: self-model / Nearest Neighbour per-pixel MSE
+  better: lower
+  how: 'NN: the train-split image with the nearest joint angles (L2); segmented masks (ffksm_lite.selfmodel.evaluate)'
+  paper: OM below NN (Fig. 5)
+  paper_source: Fig. 5
+  target: 0.45
+  target_source: issue 3 target
+  floor: 0.52
+  floor_note: issue 3's required bar (0.52 x NN), judged on the shipped models' recorded scores; chapter 5 asserts
+    it against the exact masks on its own off-grid poses (om_over_nn_exact)
+
+- id: om_over_nn_exact
+  text: self-model / Nearest Neighbour per-pixel MSE against the exact masks
+  better: lower
+  how: as om_over_nn, both scored against the exact silhouettes (ffksm_lite.selfmodel.evaluate; chapter 5 re-renders NN from
+    the recorded training poses)
+  target: 0.45
+  target_source: issue 3 target
+  floor: 0.52
+  floor_note: issue 3's required bar, asserted in chapter 5 on fresh off-grid poses
+
+- id: nn_mse
+  text: 'Nearest Neighbour baseline: per-pixel MSE'
+  better: lower
+  how: ffksm_lite.selfmodel.evaluate.baseline_mse
+  paper: '0.0102'
+  paper_source: the authors' released code and weights on their own simulated robot, measured on this kind of 2-core
+    machine, 2026-12-13
+
+- id: rs_mse
+  text: 'Random Selection baseline: per-pixel MSE'
+  better: lower
+  how: ffksm_lite.selfmodel.evaluate.baseline_mse
+  paper: '0.032'
+  paper_source: the authors' released code and weights on their own simulated robot, measured on this kind of 2-core
+    machine, 2026-12-13
+
+- id: black_mse
+  text: 'all-black image: per-pixel MSE'
+  better: lower
+  how: ffksm_lite.selfmodel.evaluate.baseline_mse
+  paper: '0.0227'
+  paper_source: the authors' released code and weights on their own simulated robot, measured on this kind of 2-core
+    machine, 2026-12-13
+
+- id: silhouette_iou
+  text: 'rendered silhouette (> 0.5) vs the segmented mask: IoU'
+  better: higher
+  how: ffksm_lite.selfmodel.evaluate.evaluate_model
+
+- id: test_overlap
+  text: test poses within 0.5 deg (every joint) of a pose of the training run
+  better: lower
+  how: ffksm_lite.selfmodel.evaluate.training_overlap against the training set's train and validation poses
+  target: 0.0
+  target_source: 'required: a test set never overlaps training'
+  floor: 0.0
+
+- id: rescore_z
+  text: 'a shipped model re-scored on fresh off-grid poses agrees with its record: abs(fresh - recorded) / SE'
+  better: lower
+  how: SE of the difference of the two means, from the recorded per-image SD and both sets' sizes (05_morphology_and_evaluation)
+  target: 4.0
+  target_source: four standard errors
+  floor: 4.0
+
+- id: voxel_iou
+  text: 'predicted 3D body vs the simulator''s true body: voxel IoU'
+  better: higher
+  how: 100x100x64 query points, threshold chosen on validation poses (ffksm_lite.selfmodel.evaluate.evaluate_3d)
+  paper: (not measurable on the real robot)
+  paper_source: Results, Morphology Prediction
+  target: 0.7
+  target_source: issue 3 target
+  floor: 0.45
+  floor_note: says the body is there at all; set in session 5 after the book-scale 0.50-0.55 was known, so it is
+    no claim
+
+- id: voxel_iou_ee
+  text: 'predicted end-effector link vs its true geometry: voxel IoU'
+  better: higher
+  how: as voxel_iou, the end-effector link only (ffksm_lite.selfmodel.evaluate.evaluate_3d)
+
+- id: ee_error_median_mm
+  text: 'end-effector estimate vs forward kinematics: median error'
+  better: lower
+  how: the occupancy-weighted mean of the end-effector model's occupied points (ffksm_lite.selfmodel.evaluate.end_effector_errors_mm)
+  target: 3.0
+  target_source: issue 16 moonshot
+  floor: 10.0
+  floor_note: issue 3's target (10 mm), asserted at every scale
+
+- id: ee_error_p90_mm
+  text: 'end-effector estimate vs forward kinematics: 90th percentile error'
+  better: lower
+  how: as ee_error_median_mm
+
+- id: ee_mse
+  text: 'end-effector model: per-pixel MSE against the segmented blue masks'
+  better: lower
+  how: ffksm_lite.selfmodel.evaluate.evaluate_model

@@ -1,0 +1,53 @@
+# 07: RRT
+
+- id: rrt_collided
+  text: 'RRT: planned paths that collide on the true robot'
+  better: lower
+  how: every plan replayed in pybullet (07_rrt_planning)
+  paper: '(Fig. 3b: collision-free)'
+  paper_source: Fig. 3b
+  target: 0.0
+  target_source: required
+  floor: 0.0
+
+- id: rrt_true_success
+  text: 'RRT: problems solved on the true robot (collision-free and true goal error within the tolerance)'
+  better: higher
+  how: forward kinematics of the executed final configuration vs the goal; tolerance 20 mm, stated before measuring
+    (07_rrt_planning)
+  paper: (Fig. 3b shows one plan)
+  paper_source: Fig. 3b
+  floor: 0.5
+  floor_note: 'half the problems solved; no target: the paper reports no rate'
+
+- id: rrt_true_goal_error_median_mm
+  text: 'RRT: true end-effector goal error of the executed plans, median'
+  better: lower
+  how: as rrt_true_success
+
+- id: rrt_time_max_s
+  text: 'RRT: planning time, worst problem'
+  better: lower
+  how: wall time (07_rrt_planning)
+  target: 30.0
+  target_source: issue 4 target
+
+- id: collision_false_alarms
+  text: 'self-model collision test: false alarms on random configurations'
+  better: lower
+  how: share of free configurations called colliding (07_rrt_planning)
+  target: 0.03
+  target_source: issue 16 target
+
+- id: collision_false_alarms_clear
+  text: 'self-model collision test: false alarms among configurations clear of the planner''s margin'
+  better: lower
+  how: 'share of the configurations with no link within the margin of an obstacle or the ground that are called
+    colliding: the model''s own error, without the alarms the margin raises by design (07_rrt_planning)'
+
+- id: collision_misses
+  text: 'self-model collision test: misses on random configurations'
+  better: lower
+  how: share of colliding configurations called free (07_rrt_planning)
+  target: 0.0
+  target_source: a planner's safety

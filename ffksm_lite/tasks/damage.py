@@ -1,0 +1,245 @@
+"""The damage experiment: Arm 2's second link bent (the book's Arm 3), noticed by the divergence
+between what the camera sees and what the self-model renders, repaired by fine-tuning, and the
+spiral followed on the damaged arm before and after.
+
+The detection scores are :mod:`ffksm_lite.tasks.detection`'s, fine-tuning is training
+(:mod:`ffksm_lite.selfmodel.train`) started from the shipped models; what lives here is the
+protocol: which frames form the stream, which choose the score and the threshold, which are
+fine-tuned on and which test the recovery. :class:`DamageConfig` sets it, so chapter 8
+(``damage_experiment(run / "damage", P.damage)``) and ``python -m ffksm_lite damage --profile P``
+run the same experiment.
+
+Explained in chapter 8 (``notebooks/08_damage_recovery``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ffksm_lite.collection.config import CollectConfig
+from ffksm_lite.collection.simulated import simulated_dataset
+from ffksm_lite.config import option
+from ffksm_lite.files import json_fields, read_json
+from ffksm_lite.paths import shipped_dir
+from ffksm_lite.robot.arms import load_robot
+from ffksm_lite.selfmodel.checkpoint import load_checkpoint
+from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
+from ffksm_lite.selfmodel.shipped import load_shipped
+from ffksm_lite.selfmodel.train import train
+from ffksm_lite.selfmodel.train_config import TrainConfig
+from ffksm_lite.selfmodel.view import require_same_setup
+from ffksm_lite.tasks.detection import DetectionResult, detect, divergence, frame_scores, roc_auc
+from ffksm_lite.tasks.spiral import SpiralConfig, SpiralResult, run_spiral
+
+__all__ = ["DamageConfig", "RecoveryRun", "DamageResult", "damage_experiment", "finetune_config"]
+
+#: the seeds of the experiment's two collections, offset by DamageConfig.seed
+UNDAMAGED_SEED, DAMAGED_SEED = 21, 22
+
+
+@dataclass(frozen=True)
+class DamageConfig:
+    """The damage experiment (chapter 8): how many post-damage samples are fine-tuned on and for how
+    long, how many frames the damaged arm babbles and the detection stream holds, and the spiral."""
+
+    sizes: tuple[int, ...] = option((10, 100, 1000, 10000), "post-damage sample counts fine-tuned on (the paper's four)")
+    steps: int = option(5000, "fine-tuning steps for each sample count")
+    damaged_samples: int = option(16000, "babbling samples of the damaged arm (train, validation, test)")
+    stream_frames: int = option(500, "frames before and after the damage in the detection stream")
+    spiral_points: int = option(200, "points of the spiral followed on the damaged arm, before and after recovery")
+    eval_images: int = option(32, "held-out damaged frames each point of a fine-tuning curve scores")
+    seed: int = option(0, "offset of the two collections' seeds")
+
+    def __post_init__(self):
+        if min(self.steps, self.stream_frames, self.spiral_points, self.eval_images) < 1 or not self.sizes or min(self.sizes) < 1:
+            raise ValueError(
+                f"steps, stream_frames, spiral_points, eval_images and every size must be >= 1 (got steps={self.steps}, "
+                f"stream_frames={self.stream_frames}, spiral_points={self.spiral_points}, eval_images={self.eval_images}, "
+                f"sizes={tuple(self.sizes)})"
+            )
+        probe = CollectConfig(n_samples=self.damaged_samples)  # checks the count and its splits
+        n_test = int(round(self.damaged_samples * probe.test_fraction))
+        n_train = self.damaged_samples - n_test - int(round((self.damaged_samples - n_test) * probe.val_fraction))
+        if n_test < self.stream_frames or max(self.sizes) > n_train:
+            raise ValueError(
+                f"damaged_samples={self.damaged_samples} gives {n_train} training and {n_test} test frames: too few for "
+                f"sizes up to {max(self.sizes)} and stream_frames={self.stream_frames}"
+            )
+
+    @property
+    def ee_samples(self) -> int:
+        """The end-effector model is fine-tuned on the largest size of at most 1,000 (else the smallest)."""
+        return max([n for n in self.sizes if n <= 1000] or [min(self.sizes)])
+
+    def to_dict(self) -> dict:
+        return json_fields(self)
+
+
+@dataclass(frozen=True)
+class RecoveryRun:
+    """The whole-body model fine-tuned on ``samples`` post-damage samples."""
+
+    samples: int
+    test_mse: float  # divergence on held-out damaged frames
+    ratio_to_undamaged: float  # test_mse over the undamaged model's divergence on the undamaged arm
+    curve: list[dict]  # the fine-tuning run's validation history
+    run_dir: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class DamageResult:
+    """Detection of the bent link, recovery by fine-tuning, and the spiral on the damaged arm."""
+
+    detection: DetectionResult  # the paper's score, the per-pixel MSE
+    detection_selected: DetectionResult  # the score chosen on the selection set
+    selected_score: str
+    selection_auc: dict[str, float]
+    stream_auc_by_score: dict[str, float]
+    stream_scores: dict[str, np.ndarray] = field(repr=False)  # per score, undamaged then damaged frames
+    undamaged_mse: float = 0.0
+    pre_damage_model_on_damaged_mse: float = 0.0
+    recovery: dict[int, RecoveryRun] = field(default_factory=dict)
+    ee_finetune_samples: int = 0
+    spiral_before: SpiralResult | None = None
+    spiral_after: SpiralResult | None = None
+    scored_damaged_frames: int = 0
+    detection_score: str = "mse"
+    validation_divergence_quantile: float = 0.995
+
+    def to_dict(self) -> dict:
+        return json_fields(self, ("stream_scores",))
+
+
+def finetune_config(steps: int, eval_images: int, renderer: str, target: str = "body", evaluations: int = 8) -> TrainConfig:
+    """How the damage experiment fine-tunes a shipped model: chapter 3's recipe, ``evaluations``
+    points on the validation curve, a short warm-up and no restart check, and the shipped model's
+    own renderer, so that its occupancy threshold still fits."""
+    return TrainConfig(
+        steps=steps,
+        target=target,
+        eval_every=max(steps // evaluations, 10),
+        eval_images=eval_images,
+        restart_check_step=0,
+        warmup_steps=min(100, steps // 4),
+        renderer=renderer,
+    )
+
+
+@dataclass
+class _Detection:
+    result: DetectionResult
+    selected: DetectionResult
+    score: str
+    selection_auc: dict[str, float]
+    stream_auc: dict[str, float]
+    stream: dict[str, np.ndarray]
+    undamaged_mse: float
+
+
+def _detect(body, undamaged, damaged, n: int) -> _Detection:
+    """Detection: the score is chosen and the threshold set on frames outside the stream (undamaged
+    validation frames, damaged training frames); the stream is undamaged then damaged test frames."""
+    d_test, d_select = damaged.indices("test"), damaged.indices("train")[-n:]  # the fine-tuning sets are the first N
+    val_s = frame_scores(body, undamaged.angles_deg[:n], undamaged.body_mask[:n])
+    sel_s = frame_scores(body, damaged.angles_deg[d_select], damaged.body_mask[d_select])
+    before_s = frame_scores(body, undamaged.angles_deg[n:], undamaged.body_mask[n:])
+    after_s = frame_scores(body, damaged.angles_deg[d_test[:n]], damaged.body_mask[d_test[:n]])
+    selection_auc = {k: roc_auc(val_s[k], sel_s[k]) for k in val_s}
+    score = max(selection_auc, key=selection_auc.get)
+    stream = {k: np.concatenate([before_s[k], after_s[k]]) for k in before_s}
+    n_before = len(before_s["mse"])
+    return _Detection(
+        detect(stream["mse"], n_before, val_s["mse"]),
+        detect(stream[score], n_before, val_s[score]),
+        score,
+        selection_auc,
+        {k: roc_auc(before_s[k], after_s[k]) for k in before_s},
+        stream,
+        float(before_s["mse"].mean()),
+    )
+
+
+def _recover(body, damaged, scored: np.ndarray, cfg: DamageConfig, work: Path, undamaged_mse: float, progress: bool):
+    """The whole-body model fine-tuned on the first N damaged training samples, for each N; scored on ``scored``."""
+    recovery = {}
+    for n in cfg.sizes:
+        folder = work / "recovery" / f"body_n{n}"
+        sm = train(
+            damaged,
+            folder,
+            finetune_config(cfg.steps, cfg.eval_images, body.renderer),
+            init_from=shipped_dir() / "arm2_body" / "model.pt",
+            progress=progress,
+            train_images=n,
+            allow_mismatch=("robot",),
+        )
+        mse = float(divergence(sm, damaged.angles_deg[scored], damaged.body_mask[scored]).mean())
+        recovery[n] = RecoveryRun(n, mse, mse / undamaged_mse, read_json(folder / "metrics.json")["history"], str(folder))
+    return recovery
+
+
+def damage_experiment(work_dir, config: DamageConfig | None = None, progress: bool = True) -> DamageResult:
+    """Detection and recovery of the bent link with the shipped Arm 2 models (see the module docstring).
+
+    Collects (under ``work_dir/datasets``) fresh undamaged Arm 2 frames and a damaged-arm dataset,
+    fine-tunes the whole-body model on the first N damaged training samples for each N in
+    ``config.sizes`` (the validation curve is the divergence on held-out damaged frames), fine-tunes
+    the end-effector model on :attr:`DamageConfig.ee_samples`, and runs the spiral on the damaged
+    arm with the end-effector model before and after. Every setting is checked when the config is
+    made, before anything is collected.
+    """
+    cfg = config or DamageConfig()
+    work = Path(work_dir)
+    body, _ = load_shipped("arm2_body")
+    ee_sm, ee_meta = load_shipped("arm2_ee")
+    arm3 = load_robot("arm3")
+    n = cfg.stream_frames
+    undamaged = simulated_dataset("arm2", 2 * n, work / "datasets", UNDAMAGED_SEED + cfg.seed, progress=progress)
+    damaged = simulated_dataset(arm3, cfg.damaged_samples, work / "datasets", DAMAGED_SEED + cfg.seed, progress=progress)
+    # the camera must be the models' own; the robot differs on purpose (that is the damage)
+    for ds, allowed in ((undamaged, ()), (damaged, ("robot",))):
+        for sm in (body, ee_sm):
+            require_same_setup(sm, ds, "damage experiment", allow=allowed)
+    det = _detect(body, undamaged, damaged, n)
+
+    d_test = damaged.indices("test")
+    scored = d_test[n:] if len(d_test) > 2 * n else d_test  # recovery is tested outside the stream where it can be
+    pre_mse = float(divergence(body, damaged.angles_deg[scored], damaged.body_mask[scored]).mean())
+    recovery = _recover(body, damaged, scored, cfg, work, det.undamaged_mse, progress)
+
+    # the end effector on the damaged arm, before and after its own fine-tuning
+    threshold_ee = ee_meta["occupancy_threshold"]["chosen"]
+    ee_folder = work / "recovery" / f"ee_n{cfg.ee_samples}"
+    train(
+        damaged,
+        ee_folder,
+        finetune_config(cfg.steps, cfg.eval_images, ee_sm.renderer, target="ee", evaluations=4),
+        init_from=shipped_dir() / "arm2_ee" / "model.pt",
+        progress=progress,
+        train_images=cfg.ee_samples,
+        allow_mismatch=("robot",),
+    )
+    spiral = SpiralConfig(points=cfg.spiral_points)
+    before = run_spiral(EndEffectorModel(ee_sm, EndEffectorConfig(threshold_ee)), arm3, spiral, progress)
+    after = run_spiral(EndEffectorModel(load_checkpoint(ee_folder), EndEffectorConfig(threshold_ee)), arm3, spiral, progress)
+    return DamageResult(
+        detection=det.result,
+        detection_selected=det.selected,
+        selected_score=det.score,
+        selection_auc=det.selection_auc,
+        stream_auc_by_score=det.stream_auc,
+        stream_scores=det.stream,
+        undamaged_mse=det.undamaged_mse,
+        pre_damage_model_on_damaged_mse=pre_mse,
+        recovery=recovery,
+        ee_finetune_samples=cfg.ee_samples,
+        spiral_before=before,
+        spiral_after=after,
+        scored_damaged_frames=int(len(scored)),
+    )
