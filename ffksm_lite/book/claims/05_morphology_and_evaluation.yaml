@@ -16,7 +16,7 @@
   paper: 0.0046 (Arm 2, OM; segmented truth)
   paper_source: Fig. 5
   target: 0.004
-  target_source: 'issue 16, required: sharper than the paper''s 0.0046 (its 1-degree target is 0.0023)'
+  target_source: 'the book''s goal: sharper than the paper''s 0.0046, a 2-degree image (a 1-degree one is 0.0023, measured)'
 
 - id: om_mse_other_arm
   text: per-pixel MSE of the self-model against the segmented masks
@@ -37,9 +37,9 @@
   paper: OM below NN (Fig. 5)
   paper_source: Fig. 5
   target: 0.45
-  target_source: issue 3 target
+  target_source: 'the book''s goal: less than half of Nearest Neighbour''s error'
   floor: 0.52
-  floor_note: issue 3's required bar (0.52 x NN), judged on the shipped models' recorded scores; chapter 5 asserts
+  floor_note: the book's first bar (0.52 x NN), judged on the shipped models' recorded scores; chapter 5 asserts
     it against the exact masks on its own off-grid poses (om_over_nn_exact)
 
 - id: om_over_nn_exact
@@ -48,9 +48,9 @@
   how: as om_over_nn, both scored against the exact silhouettes (ffksm_lite.selfmodel.evaluate; chapter 5 re-renders NN from
     the recorded training poses)
   target: 0.45
-  target_source: issue 3 target
+  target_source: 'the book''s goal: less than half of Nearest Neighbour''s error'
   floor: 0.52
-  floor_note: issue 3's required bar, asserted in chapter 5 on fresh off-grid poses
+  floor_note: the book's first bar (0.52 x NN), asserted in chapter 5 on fresh off-grid poses
 
 - id: nn_mse
   text: 'Nearest Neighbour baseline: per-pixel MSE'
@@ -104,9 +104,9 @@
   paper: (not measurable on the real robot)
   paper_source: Results, Morphology Prediction
   target: 0.7
-  target_source: issue 3 target
+  target_source: 'the book''s goal: less than half of Nearest Neighbour''s error'
   floor: 0.45
-  floor_note: says the body is there at all; set in session 5 after the book-scale 0.50-0.55 was known, so it is
+  floor_note: says the body is there at all; set after the book-scale 0.50-0.55 was known, so it is
     no claim
 
 - id: voxel_iou_ee
@@ -119,9 +119,9 @@
   better: lower
   how: the occupancy-weighted mean of the end-effector model's occupied points (ffksm_lite.selfmodel.evaluate.end_effector_errors_mm)
   target: 3.0
-  target_source: issue 16 moonshot
+  target_source: 'the book''s goal: a half-degree end effector (0.5 deg on every joint moves it 3 mm, measured)'
   floor: 10.0
-  floor_note: issue 3's target (10 mm), asserted at every scale
+  floor_note: the book's first bar (10 mm), asserted at every scale
 
 - id: ee_error_p90_mm
   text: 'end-effector estimate vs forward kinematics: 90th percentile error'

@@ -30,14 +30,14 @@
   better: lower
   how: wall time (07_rrt_planning)
   target: 30.0
-  target_source: issue 4 target
+  target_source: 'the book''s goal: every problem inside the planner''s 30 s limit'
 
 - id: collision_false_alarms
   text: 'self-model collision test: false alarms on random configurations'
   better: lower
   how: share of free configurations called colliding (07_rrt_planning)
   target: 0.03
-  target_source: issue 16 target
+  target_source: 'the book''s goal: a collision test that rarely refuses a free pose'
 
 - id: collision_false_alarms_clear
   text: 'self-model collision test: false alarms among configurations clear of the planner''s margin'

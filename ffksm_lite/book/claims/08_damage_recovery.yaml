@@ -7,7 +7,7 @@
   paper: (detected; Fig. 4)
   paper_source: Fig. 4
   target: 0.99
-  target_source: issue 4 target
+  target_source: 'the book''s goal: the damage all but certain from the score alone'
   floor: 0.5
   floor_note: better than chance; the book-scale 0.82 misses the target
   strict: true
@@ -17,7 +17,7 @@
   better: higher
   how: the frame score (MSE or pixels wrong) that separates a selection set outside the stream best (08_damage_recovery)
   target: 0.99
-  target_source: issue 4 target
+  target_source: 'the book''s goal: the damage all but certain from the score alone'
 
 - id: damage_detected
   text: the damage is detected in the stream (1 = yes)
@@ -43,7 +43,7 @@
   better: lower
   how: 08_damage_recovery
   target: 1.5
-  target_source: issue 4 target, at 100 samples
+  target_source: 'the book''s goal, at 100 samples'
 
 - id: damage_recovery_ratio_n
   text: recovered MSE on the damaged arm / undamaged MSE

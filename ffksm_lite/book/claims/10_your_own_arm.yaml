@@ -6,7 +6,7 @@
   better: higher
   how: ffksm_lite.robot.description.load_description, no edit by hand (10_your_own_arm)
   target: 1.0
-  target_source: issue 15
+  target_source: 'the book''s goal: a published description reads without ROS'
   floor: 1.0
 
 - id: byo_fk_error
@@ -72,7 +72,7 @@
   paper: OM below NN (Fig. 5)
   paper_source: Fig. 5
   target: 0.45
-  target_source: issue 3 target (the book's arms)
+  target_source: 'the book''s goal for its own arms (om_over_nn)'
   floor: 1.0
   floor_note: 'OM below NN: what a ci run of a few hundred steps can be asked'
   strict: true

@@ -7,7 +7,7 @@
   paper: 0.3 s (one RTX 3090)
   paper_source: Methods, Data Collection
   target: 0.1
-  target_source: issue 3 target, on 2 CPU cores
+  target_source: 'the book''s goal: three times the paper''s GPU speed on 2 CPU cores'
 
 - id: volume_query_mismatch
   text: occupied points where a fast query variant differs from the plain query
