@@ -16,10 +16,12 @@ import argparse
 import json
 from pathlib import Path
 
+from results_format import fmt, machine, where, write
+
 from ffksm_lite.book.hardware import describe_speed
 from ffksm_lite.book.runtimes import USED_FOLDER, book_minutes
-from ffksm_lite.files import atomic_write_json
-from ffksm_lite.paths import repository_root
+from ffksm_lite.files import utc_timestamp
+from ffksm_lite.paths import measurements_dir, repository_root
 
 
 def cell_times(executed: Path) -> list[dict]:
@@ -33,6 +35,43 @@ def cell_times(executed: Path) -> list[dict]:
             first = next((ln for ln in source.splitlines() if ln.strip() and not ln.startswith("#")), "")
             out.append({"cell": k, "seconds": round(pm["duration"], 1), "first_line": first[:100]})
     return sorted(out, key=lambda r: -r["seconds"])
+
+
+def present(result: dict) -> dict:
+    """Its table on the measurements page (each chapter's minutes, and the runs before it, from
+    ``book_time_history.jsonl``) and the README's sentence on how long ``./dev book`` takes."""
+    speed = describe_speed(result.get("speed"))
+    full = f"{result['machine'].get('cpu')} ({speed}), {result['machine'].get('cores')} cores" if speed else where(result)
+    chapters = [[c["notebook"], fmt(c["seconds"] / 60, 2)] for c in result["chapters"]]
+    history_path = measurements_dir() / "book_time_history.jsonl"
+    history = [json.loads(ln) for ln in history_path.read_text().splitlines() if ln.strip()] if history_path.exists() else []
+    when = str(result.get("date_utc", ""))[:10]
+    return {
+        "headline": f"`./dev book` (the {result['profile']} profile, a fresh folder) took {result['minutes']:.0f} min on the "
+        f"wall clock in {result['jobs']} lanes on {machine(result)}, no GPU{f', {when}' if when else ''}.",
+        "tables": [
+            {
+                "title": f"The book at the {result['profile']} profile: {result['minutes']:.1f} min ({result['minutes_are']}, "
+                f"{result['jobs']} lanes; the chapters' own times add up to {result['chapter_minutes_sum']:.1f} min), {full}",
+                "header": ["chapter", "minutes"],
+                "rows": chapters,
+            },
+            {
+                "title": "Book runs in fresh folders, oldest first",
+                "header": ["date", "commit", "minutes", "lanes", "machine"],
+                "rows": [
+                    [
+                        h.get("date_utc", "?")[:10],
+                        (h.get("commit") or "?")[:7],
+                        fmt(h["minutes"]),
+                        str(h.get("jobs", 1)),
+                        h.get("machine_name", "?"),
+                    ]
+                    for h in history
+                ],
+            },
+        ],
+    }
 
 
 def main() -> None:
@@ -63,20 +102,24 @@ def main() -> None:
     if minutes_are == USED_FOLDER:  # the record is the book's time, and its chapters' seconds order reproduce's lanes
         print(f"not written to {out}: run the book into a new folder (./dev book --out DIR) to measure its time")
         return
-    atomic_write_json(
-        out,
-        {
-            "run": str(args.run),
-            "profile": summary["profile"],
-            "machine": summary["machine"],
-            "speed": summary.get("speed"),
-            "minutes": minutes,
-            "minutes_are": minutes_are,
-            "jobs": jobs,
-            "chapter_minutes_sum": chapter_sum / 60,
-            "chapters": chapters,
-        },
-    )
+    result = {
+        "benchmark": f"book_time_{summary['profile']}",
+        "run": str(args.run),
+        "profile": summary["profile"],
+        "date_utc": summary.get("date_utc") or utc_timestamp(),
+        "commit": summary.get("commit"),
+        "machine": summary["machine"],
+        "speed": summary.get("speed"),
+        "minutes": minutes,
+        "minutes_are": minutes_are,
+        "jobs": jobs,
+        "chapter_minutes_sum": chapter_sum / 60,
+        "chapters": chapters,
+    }
+    with (out.parent / "book_time_history.jsonl").open("a", encoding="utf-8") as f:
+        entry = {k: result[k] for k in ("date_utc", "commit", "profile", "minutes", "jobs")}
+        f.write(json.dumps({**entry, "machine_name": where(result)}) + "\n")
+    write(out, result, present)
     print(f"written {out}")
 
 

@@ -27,9 +27,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from ffksm_lite.book.hardware import speed_probe
-from ffksm_lite.files import atomic_write_json, utc_timestamp
-from ffksm_lite.paths import repository_root
+from results_format import fmt, machine, where, write
+
+from ffksm_lite.book.hardware import describe_speed, speed_probe
+from ffksm_lite.files import utc_timestamp
+from ffksm_lite.paths import measurements_dir, repository_root
 from ffksm_lite.provenance import code_version, machine_info
 
 SUMMARY = re.compile(
@@ -57,6 +59,51 @@ def parse_pytest(output: str) -> dict:
         if m
     ]
     return {"counts": counts, "tests_s": float(summary["seconds"]) if summary else None, "slowest": durations}
+
+
+def present(result: dict) -> dict:
+    """Its tables on the measurements page (the last run's slowest tests, and every run from
+    ``ci_time_history.jsonl``) and the README's sentence on how long ``./dev test`` takes."""
+    history_path = measurements_dir() / "ci_time_history.jsonl"
+    history = [json.loads(ln) for ln in history_path.read_text().splitlines() if ln.strip()] if history_path.exists() else []
+    speed = describe_speed(result.get("speed"))
+    full = f"{result['machine'].get('cpu')} ({speed}), {result['machine'].get('cores')} cores" if speed else where(result)
+    passed = result.get("counts", {}).get("passed")
+    return {
+        "headline": f"`./dev test` ({passed} tests, the ten chapters at the ci profile among them) took "
+        f"{result['tests_minutes']} min of tests, {result['wall_s'] / 60:.0f} min with the set-up, on a clean clone on {machine(result)}, "
+        f"{result['date_utc'][:10]}.",
+        "tables": [
+            {
+                "title": f"CI on a clean clone of {result['commit'][:7]}: {result['tests_minutes']} min of tests, {full}",
+                "header": ["seconds", "phase", "test"],
+                "rows": [[fmt(d["seconds"]), d["phase"], d["test"]] for d in result["slowest"][:12]],
+                "note": f"the slowest tests of the run; the book's goal for the tests is {result['target_tests_minutes']} min",
+            },
+            {
+                "title": "CI on clean clones, oldest first",
+                "header": [
+                    "date",
+                    "commit",
+                    "passed",
+                    "minutes of tests",
+                    "minutes with the set-up",
+                    "float32 GFLOP/s, 1 thread",
+                ],
+                "rows": [
+                    [
+                        h["date_utc"][:10],
+                        (h.get("commit") or "?")[:7],
+                        str(h.get("counts", {}).get("passed", "?")),
+                        fmt(h.get("tests_minutes")),
+                        fmt(h["wall_s"] / 60),
+                        fmt(((h.get("speed") or {}).get("gemm_gflops_by_threads") or {}).get("1")),
+                    ]
+                    for h in history
+                ],
+            },
+        ],
+    }
 
 
 def main() -> None:
@@ -101,10 +148,10 @@ def main() -> None:
     if run.returncode != 0:  # pytest's report is on stdout; stderr is mostly pip's set-up
         result["output_tail"] = run.stdout[-6000:]
         result["stderr_tail"] = run.stderr[-1500:]
-    atomic_write_json(args.out, result)
     history = args.out.with_name(args.out.stem + "_history.jsonl")
     with history.open("a", encoding="utf-8") as f:
         f.write(json.dumps({k: v for k, v in result.items() if not k.endswith("_tail")}) + "\n")
+    write(args.out, result, present)
     print(
         f".ci/run on a clean clone of {commit[:7]}: rc {run.returncode}, {parsed['counts']}, "
         f"tests {result['tests_minutes']} min, {wall_s / 60:.1f} min with the set-up"

@@ -21,11 +21,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+from results_format import fmt, where, write
 
 from ffksm_lite.collection.babble import BabbleSchedule, move_with_feedback, retreat
 from ffksm_lite.collection.collect import collect_in_sim
 from ffksm_lite.collection.config import CollectConfig
-from ffksm_lite.files import atomic_write_json, utc_timestamp
+from ffksm_lite.files import utc_timestamp
 from ffksm_lite.provenance import provenance
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.sim import SimBackend
@@ -47,6 +48,44 @@ def loop_only(robot, n_commands: int, poll_s: float) -> dict:
                 retreat(sim, [np.zeros(4)], cfg.tol_deg, cfg.timeout_s, poll_s)
         dt = time.perf_counter() - t0
     return {"poll_s": poll_s, "commands": n_commands, "samples": n, "seconds": dt, "samples_per_s": n / dt}
+
+
+def present(result: dict) -> dict:
+    """Its rows of the results table and its table on the measurements page (:mod:`results_format`)."""
+    rows = [
+        {
+            "claim": "collect_speed",
+            "text": f"{e['samples_per_s']:.0f} samples/s",
+            "values": {"collect_speed": e["samples_per_s"]},
+            "scale": f"{e['samples']} samples",
+            "label": f"{e['workers']} worker(s)",
+        }
+        for e in result["end_to_end"]
+    ]
+    table = [
+        [f"{e['workers']} simulator process(es), end to end", str(e["samples"]), fmt(e["seconds"]), fmt(e["samples_per_s"])]
+        for e in result["end_to_end"]
+    ]
+    table += [
+        [
+            f"the babbling loop only, joints read every {1000 * lp['poll_s']:.1f} ms",
+            str(lp.get("samples", "")),
+            fmt(lp.get("seconds")),
+            fmt(lp["samples_per_s"]),
+        ]
+        for lp in result["loop_only"]
+    ]
+    return {
+        "rows": rows,
+        "tables": [
+            {
+                "title": f"Collection at 100x100 ({result['robot']}), {where(result)}",
+                "header": ["what", "samples", "seconds", "samples/s"],
+                "rows": table,
+                "note": f"the authors' collection loop: {result['authors_images_per_s'][0]}-{result['authors_images_per_s'][1]} images/s",
+            }
+        ],
+    }
 
 
 def main() -> None:
@@ -86,7 +125,7 @@ def main() -> None:
         "two_workers_vs_one": end_to_end[2]["samples_per_s"] / end_to_end[1]["samples_per_s"],
         "poll_every_step_vs_default": loops[1]["samples_per_s"] / loops[0]["samples_per_s"],
     }
-    atomic_write_json(args.out, result)
+    write(args.out, result, present)
     print(f"machine: {result['machine']['cpu']} ({result['machine']['cores']} cores)")
     for e in result["end_to_end"]:
         print(

@@ -18,12 +18,29 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from results_format import write
 
-from ffksm_lite.files import atomic_write_json, utc_timestamp
+from ffksm_lite.files import utc_timestamp
 from ffksm_lite.paths import data_dir
 from ffksm_lite.provenance import provenance
 from ffksm_lite.selfmodel.shipped import load_shipped
 from ffksm_lite.tasks.rrt import CollisionChecker, load_scene
+
+
+def present(result: dict) -> dict:
+    """Its rows of the results table, one per variant (:mod:`results_format`)."""
+    return {
+        "rows": [
+            {
+                "claim": "collision_check_rate",
+                "text": f"{v['configs_per_s']:.0f}/s; {v.get('disagree_with_reference', 0)} disagree with every point fp32",
+                "values": {"collision_check_rate": v["configs_per_s"]},
+                "scale": f"{result['configs']} random configurations, book scene",
+                "label": variant.replace("_", " "),
+            }
+            for variant, v in result["variants"].items()
+        ]
+    }
 
 
 def main() -> None:
@@ -75,7 +92,7 @@ def main() -> None:
         **provenance(),
         "variants": rows,
     }
-    atomic_write_json(args.out, result)
+    write(args.out, result, present)
     print(json.dumps({k: round(v["configs_per_s"], 1) for k, v in rows.items()}))
 
 

@@ -4,7 +4,7 @@
 
 Each variant changes one thing of the shipped recipe (or combines changes that each paid alone)
 and is trained from the same seed on the same data (the arm2 dataset the shipped model learns
-from, ``data/cache/arm2_paper``, collected by ``ship arm2_body`` on first use) for the same
+from, ``data/cache/arm2_n12000_s0_w2``, collected by ``ship arm2_body`` on first use) for the same
 number of steps. Choices are made here, so everything is scored on the **validation** split:
 per-pixel MSE against the simulator's exact masks and against the segmented masks (images 64 to
 64 + ``--images`` of the split; the first 64 are those training reports), and voxel IoU of the
@@ -23,8 +23,10 @@ import json
 import time
 from pathlib import Path
 
+from results_format import write
+
 from ffksm_lite.collection.dataset import load_dataset
-from ffksm_lite.files import atomic_write_json, read_json, utc_timestamp
+from ffksm_lite.files import read_json, utc_timestamp
 from ffksm_lite.paths import repository_root
 from ffksm_lite.provenance import provenance
 from ffksm_lite.selfmodel.checkpoint import load_checkpoint
@@ -99,11 +101,56 @@ def score(run: Path, ds, n_images: int) -> dict:
     }
 
 
+def present(record: dict) -> dict:
+    """Its table on the measurements page: the variants, worst exact-mask MSE first, with where and
+    when each was measured (:mod:`results_format`)."""
+    rows = sorted(record["results"].values(), key=lambda r: -r["exact_mse"]["mean"])
+    table = []
+    for r in rows:
+        code = r.get("code") or {}
+        commit = (code.get("commit") or "?")[:7] + (" (dirty)" if code.get("dirty") else "")
+        table.append(
+            [
+                r["variant"],
+                r["changes"],
+                str(r["steps"]),
+                f"{r['train_minutes']:.1f}",
+                f"{r['exact_mse']['mean']:.5f}",
+                f"{r['segmented_mse']['mean']:.5f}",
+                f"{r['voxel_iou']['mean']:.3f} ({r['threshold']})",
+                str(r["restarts"]),
+                f"{r['machine'].get('cpu', '?')}, {r['date_utc'][:10]}, {commit}",
+            ]
+        )
+    n_2d, n_3d = (rows[0]["val_images"], rows[0]["voxel_iou"]["n"]) if rows else (0, 0)
+    return {
+        "tables": [
+            {
+                "title": "The training recipe, one change at a time (validation poses only)",
+                "header": [
+                    "variant",
+                    "what it changes",
+                    "steps",
+                    "training min",
+                    "val MSE, exact masks",
+                    "val MSE, segmented",
+                    "val voxel IoU (threshold)",
+                    "restarts",
+                    "machine, date, commit",
+                ],
+                "rows": table,
+                "note": f"{n_2d} validation images in 2D; voxel IoU on {n_3d} validation poses; each variant trained from the same "
+                "seed on the paper-scale Arm 2 data",
+            }
+        ]
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--variant", action="append", choices=sorted(VARIANTS), required=True)
     ap.add_argument("--steps", type=int, default=3500)
-    ap.add_argument("--dataset", type=Path, default=repository_root() / "data" / "cache" / "arm2_paper")
+    ap.add_argument("--dataset", type=Path, default=repository_root() / "data" / "cache" / "arm2_n12000_s0_w2")
     ap.add_argument("--runs", type=Path, default=repository_root() / "runs" / "ablation")
     ap.add_argument("--images", type=int, default=256, help="validation images scored in 2D")
     ap.add_argument("--out", type=Path, default=repository_root() / "benchmarks" / "results" / "recipe_ablation.json")
@@ -133,7 +180,7 @@ def main() -> None:
         }
         table = read_json(args.out) if args.out.exists() else {"benchmark": "recipe_ablation", "results": {}}
         table["results"][f"{name}@{args.steps}"] = result
-        atomic_write_json(args.out, table)
+        write(args.out, {k: v for k, v in table.items() if k != "tables"}, present)
         print(
             f"{name:22s} {args.steps} steps {result['train_minutes']:5.1f} min  exact MSE {result['exact_mse']['mean']:.5f}  "
             f"segmented {result['segmented_mse']['mean']:.5f}  voxel IoU {result['voxel_iou']['mean']:.3f} "

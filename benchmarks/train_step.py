@@ -52,11 +52,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import torch
+from results_format import fmt, where, write
 from torch import nn
 
 from ffksm_lite.book.hardware import speed_probe
-from ffksm_lite.files import atomic_write_json
-from ffksm_lite.paths import repository_root
+from ffksm_lite.files import utc_timestamp
 from ffksm_lite.provenance import code_version, machine_info
 from ffksm_lite.selfmodel.model import FFKSM, ModelConfig, occupancy, positional_encoding
 from ffksm_lite.selfmodel.train_config import TrainConfig
@@ -187,6 +187,39 @@ def train_step_ms(dataset: str, cfg: TrainConfig, steps: int, warmup: int) -> fl
     return statistics.median(gaps) * 1000
 
 
+def present(result: dict) -> dict:
+    """Its table on the measurements page (:mod:`results_format`)."""
+    rows = [["the training step's matrix products alone (the floor)", fmt(result["gemm_floor_ms"]), "1"]]
+    rows += [
+        [
+            f"the model's step, {name}",
+            fmt(ms),
+            fmt(result["variant_over_book"][name] * result["model_step_ms"]["book"] / result["gemm_floor_ms"]),
+        ]
+        for name, ms in result["model_step_ms"].items()
+        if name != "floor"
+    ]
+    if "train_step_ms" in result:
+        rows.append(
+            [
+                "the whole training step (rays drawn, rendered, Adam), float32",
+                fmt(result["train_step_ms"]),
+                fmt(result["train_over_floor"]),
+            ]
+        )
+        rows.append(["the same in bfloat16", fmt(result["train_step_bf16_ms"]), ""])
+    return {
+        "tables": [
+            {
+                "title": f"A training step ({result['points_per_step']} points, {result['threads']} threads), {where(result)}",
+                "header": ["what", "ms per step", "times the floor"],
+                "rows": rows,
+                "note": f"medians of {result['rounds']} rounds of {result['steps_per_round']} steps, the variants interleaved",
+            }
+        ]
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", help="a dataset folder: also time the whole training step on it")
@@ -261,7 +294,13 @@ def main() -> None:
             train_step_bf16_ms=round(train_bf16_ms, 1),
             train_bf16_over_float32=round(train_bf16_ms / train_ms, 2),
         )
-    result.update(speed=speed, machine=machine_info(), code=code_version(), benchmark_s=round(time.perf_counter() - t0, 1))
+    result.update(
+        speed=speed,
+        machine=machine_info(),
+        code=code_version(),
+        date_utc=utc_timestamp(),
+        benchmark_s=round(time.perf_counter() - t0, 1),
+    )
     print(json.dumps({k: v for k, v in result.items() if k not in ("code", "machine")}, indent=1))
     print(
         f"matrix-product floor {floor:.0f} ms/step at {result['threads']} threads; the model's step {model_ms['book']:.0f} ms "
@@ -275,7 +314,7 @@ def main() -> None:
         + "; variants / book: "
         + ", ".join(f"{k} {v:.3f}" for k, v in result["variant_over_book"].items() if k != "book")
     )
-    atomic_write_json(repository_root() / "benchmarks" / "results" / "train_step.json", result)
+    write(None, result, present)
 
 
 if __name__ == "__main__":

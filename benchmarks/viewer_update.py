@@ -13,15 +13,32 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from pathlib import Path
 
 import matplotlib
 import numpy as np
 import torch
+from results_format import write
 
-from ffksm_lite.files import atomic_write_json, utc_timestamp
+from ffksm_lite.files import utc_timestamp
 from ffksm_lite.provenance import provenance
 from ffksm_lite.viz.viewer import PoseViewer
+
+
+def present(result: dict) -> dict:
+    """Its row of the results table (:mod:`results_format`)."""
+    med = result["seconds_median"]
+    return {
+        "rows": [
+            {
+                "claim": "viewer_update_ms",
+                "text": f"{1000 * med['view']:.0f} ms view + {1000 * med['draw']:.0f} ms redraw = {1000 * med['total']:.0f} ms "
+                f"median, max {1000 * result['seconds_max']['total']:.0f} ms",
+                "values": {"viewer_update_ms": 1000 * med["total"]},
+                "scale": f"{result['poses']} random poses, {result['model']}",
+                "label": "",
+            }
+        ]
+    }
 
 
 def main() -> None:
@@ -47,6 +64,7 @@ def main() -> None:
         bf16 = viewer.bf16
     total = [a + b for a, b in zip(frame_s, draw_s, strict=True)]
     out = {
+        "benchmark": "viewer_update",
         "model": args.model,
         "poses": args.poses,
         "bf16": bf16,
@@ -60,7 +78,7 @@ def main() -> None:
         },
         "seconds_max": {"total": max(total)},
     }
-    path = atomic_write_json(Path(__file__).resolve().parent / "results" / "viewer_update.json", out)
+    path = write(None, out, present)
     print(
         f"{args.poses} poses: view {1000 * out['seconds_median']['view']:.0f} ms, draw {1000 * out['seconds_median']['draw']:.0f} ms, "
         f"total median {1000 * out['seconds_median']['total']:.0f} ms, max {1000 * out['seconds_max']['total']:.0f} ms -> {path}"

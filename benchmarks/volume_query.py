@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from results_format import fmt, where, write
 
-from ffksm_lite.files import atomic_write_json, utc_timestamp
+from ffksm_lite.files import utc_timestamp
 from ffksm_lite.provenance import provenance
 from ffksm_lite.selfmodel.query import VolumeConfig, volume_query
 from ffksm_lite.selfmodel.shipped import load_shipped
@@ -33,6 +34,36 @@ def _time(fn, repeats: int) -> list[float]:
         fn()
         out.append(time.perf_counter() - t)
     return out
+
+
+def present(result: dict) -> dict:
+    """Its rows of the results table (one per variant: its time, and its disagreement with the
+    plain query) and its table on the measurements page (:mod:`results_format`)."""
+    total = result["poses"] * result["occupied_points_mean"]
+    rows, table = [], []
+    for variant, sec in result["seconds_median"].items():
+        bad = result["occupied_mismatch_points_total"][variant]
+        rows.append(
+            {
+                "claim": "volume_query_s",
+                "text": f"{sec:.3f} s; {bad} of {total:.0f} occupied points differ from plain fp32",
+                "values": {"volume_query_s": sec, "volume_query_mismatch": bad},
+                "scale": f"{result['poses']} random poses, {result['model']}",
+                "label": variant.replace("_", " "),
+            }
+        )
+        table.append([variant.replace("_", " "), fmt(sec), fmt(result["seconds_max"][variant]), str(bad)])
+    return {
+        "rows": rows,
+        "tables": [
+            {
+                "title": f"The 100x100x64 volume query ({result['points_per_query']} points), {where(result)}",
+                "header": ["variant", "median s", "max s", "occupied points that differ from plain fp32"],
+                "rows": table,
+                "note": f"{result['poses']} random poses of {result['model']}; the book's goal is {result['target_s']} s on 2 CPU cores",
+            }
+        ],
+    }
 
 
 def main() -> None:
@@ -78,7 +109,7 @@ def main() -> None:
         "speedup_fast_bf16_over_plain_fp32": statistics.median(seconds["plain_fp32"]) / statistics.median(seconds["fast_bf16"]),
         "target_s": 0.1,
     }
-    atomic_write_json(args.out, result)
+    write(args.out, result, present)
     print(
         json.dumps({k: result[k] for k in ("seconds_median", "occupied_mismatch_points_total", "occupied_points_mean")}, indent=2)
     )

@@ -5,7 +5,7 @@ No chapter explains it; the book's pages on decisions and measurements describe 
 
 import sys
 
-from ffksm_lite.cli import main
+from ffksm_lite.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main())

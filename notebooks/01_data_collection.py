@@ -311,3 +311,28 @@ save_metrics(
 )
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** The capture rule waits until every joint is within
+#    0.5 degree of its command. Before running the cell below, predict how much longer the free move
+#    of Figure 1.2 takes to be captured with a tolerance ten times tighter (0.05 degree), and
+#    whether any move that was reached now times out. *Hint:* the servo approaches its target
+#    exponentially at the end of a move; count how many time constants a tenfold tighter band costs.
+# 2. **Predict, then count.** The babbling grid has 21 values per joint at 9 degrees over
+#    -90..+90. How many commands does a 4.5 degree grid hold, and how long would babbling all of
+#    them take at this chapter's collection speed? `len(BabbleSchedule(arm2.limits_deg, step_deg=4.5))`
+#    checks the first half. *Hint:* $41^4$.
+# 3. **Explain a failure.** A collision's command is dropped, not recorded with the frame the camera
+#    saw when the arm stopped. What would a self-model learn from such frames if they were kept,
+#    given that their joint angles are read, not commanded? *Hint:* think about which joint angles
+#    the frame would be paired with, and whether that pairing is wrong.
+
+# %%
+with SimBackend(arm2) as sim:
+    for tol_deg in (0.5, 0.05):
+        sim.set_joints_deg((0, 0, 0, 0))
+        res = move_with_feedback(sim, np.array((45, -30, 60, -45), float), tol_deg=tol_deg)
+        print(f"tolerance {tol_deg:4.2f} deg: reached={res.reached} after {res.elapsed_s:.3f} s (simulated)")
+print(f"commands of the 9 deg grid: {len(schedule)}; of a 4.5 deg grid: {len(BabbleSchedule(arm2.limits_deg, step_deg=4.5))}")

@@ -234,3 +234,27 @@ for name in ("arm2", "arm3"):
 save_metrics(run, "02_segmentation", {"profile": profile, "frames_per_robot": P.data.iou_frames, "iou": rows}, claims)
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** The body threshold is 0.15 (an RGB channel must differ
+#    from the background by that much). Predict how the body IoU changes from 0.05 to 0.90 before
+#    running the cell below, where it breaks, and which kind of error (pixels missed, pixels added)
+#    grows at each end. *Hint:* the arm is nearly black and the floor a light grey: how far apart
+#    are they in each channel?
+# 2. **Implement a variant.** Replace the median background by the mean of the same frames
+#    (`frames[::k].mean(axis=0)`) and segment with it (`segment_frames(frames, robust, background=...)`).
+#    Predict first whether the IoU falls, and where in the image the error concentrates.
+#    *Hint:* Figure 2.2 shows where the robot sits most often.
+# 3. **Explain a failure.** The end-effector rule is a distance to pure blue. Why does an arm
+#    painted in its own colours (chapter 10) lose its end effector, although its body segments well?
+
+# %%
+truth = ds.gt_body[: len(frames)][:20]
+for threshold in (0.05, 0.15, 0.30, 0.60, 0.90):
+    _, body_t, _ = segment_frames(frames[:20], SegmentConfig(body_threshold=threshold), background=bg_robust)
+    missed, added = (truth & ~body_t).mean(), (body_t & ~truth).mean()
+    print(
+        f"body threshold {threshold:.2f}: IoU {mask_iou(body_t, truth).mean():.3f}, missed {missed:.4f}, added {added:.4f} of the pixels"
+    )

@@ -275,7 +275,7 @@ print(f"restarts after an all-black model: {restarts}")
 # %% [markdown]
 # **Figure 3.2.** Training of the chapter's model. Left: the training loss (the MSE over each
 # step's batch of rays, a 25-step moving average) against the step, on a log scale; it covers
-# only the steps run in this session, and is empty when the run was resumed from a finished
+# only the steps this kernel ran, and is empty when the run was resumed from a finished
 # checkpoint. Right: the validation MSE per pixel (whole images rendered with 64 samples per ray,
 # against the segmented masks) against training minutes, evaluation time left out, on a log
 # scale. Look for the loss falling steadily, without a plateau at the all-black image's error.
@@ -424,3 +424,24 @@ save_metrics(
 # %%
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** A pixel is a Riemann sum over the samples of its ray,
+#    scaled by their spacing, so that 16 samples and 64 mean the same pixel. Predict how far apart
+#    the two renderings of the same test poses are (the mean absolute pixel difference), then run
+#    the cell below. *Hint:* the field is smooth at the scale of the training's 24 samples per ray;
+#    what does a coarser sum miss at the silhouette's edge?
+# 2. **Implement a variant.** Write the paper's OM pixel for one ray by hand: take the model's
+#    visibility and raw density at the 64 sample points of one ray (`sm.model(X_virtual, a23)`),
+#    apply $\sigma = 1 - e^{-\mathrm{ReLU}(B)}$, sum $\sigma \cdot v$, and compare with
+#    `ffksm_lite.selfmodel.render.render_om`. *Hint:* the spacing factor is one at 64 samples.
+# 3. **Explain a failure.** Figure 3.4's runs without the restart trick sometimes stay black.
+#    Why does a model whose raw density is negative everywhere get no gradient to escape, and why
+#    does the central crop help? *Hint:* the derivative of $\mathrm{ReLU}$ below zero.
+
+# %%
+few = ds.angles_deg[ds.indices("test")[:2]]
+coarse, fine = (sm.render_images(few, n).detach().cpu().numpy() for n in (16, 64))
+print(f"mean |16 samples - 64 samples| per pixel: {np.abs(coarse - fine).mean():.5f}; largest {np.abs(coarse - fine).max():.3f}")

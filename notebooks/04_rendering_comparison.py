@@ -130,8 +130,8 @@ for name, fn in RENDERERS.items():
 # Only the renderer differs. The restart trick applies to all four (a model still black at the
 # check is re-initialised, at most three times); the number of restarts is part of the result.
 # The check comes when the central-crop start ends (step 200; halfway in shorter runs), not at
-# step 500 as in chapter 3: a VR run that collapses is black by then (in the sixteenth session's
-# book run both VR renderers restarted twice, each time still at the black MSE at step 200), and
+# step 500 as in chapter 3: a VR run that collapses is black by then (in a book-scale run that
+# checked at step 400, both VR renderers restarted twice, each time still at the black MSE at step 200), and
 # every step before the check is lost with the seed.
 
 # %%
@@ -255,3 +255,33 @@ save_metrics(
 )
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** A ray crosses a solid slab: $k$ of its 64 samples have raw
+#    density $B$, visibility 1. In closed form OM gives $k(1 - e^{-B})$ and VR+AT
+#    $1 - e^{-kB}$. Predict, for $B = 0.5$ and $k$ from 1 to 16, which pixel reaches one first and
+#    which keeps growing past one, then check against the renderers in the cell below.
+#    *Hint:* only one of them is an opacity.
+# 2. **Explain a failure.** VR has no visibility output. Why can a VR model not hide the parts of
+#    the arm the camera does not see from some views, while OM can? *Hint:* what must hold along a
+#    ray that passes behind the arm's body in one pose and through empty space in another?
+# 3. **Implement a variant.** Train VR+AT with the clipped OM's edge rays off
+#    (`TrainConfig(renderer="vr_at", edge_fraction=0.0, steps=...)`) and compare its test MSE with
+#    this chapter's run. *Hint:* keep the steps and the seed, or the comparison says nothing.
+
+# %%
+import torch
+
+from ffksm_lite.selfmodel.render import render_om, render_vr_at
+
+B, M = 0.5, 64
+for k in (1, 2, 4, 8, 16):
+    raw = torch.full((1, M), -10.0)
+    raw[0, :k] = B
+    vis, dt = torch.ones(1, M), torch.ones(1)
+    om, vr_at = render_om(vis, raw, dt, 1.0).item(), render_vr_at(vis, raw, dt, 1.0).item()
+    print(
+        f"k={k:2d}: OM {om:.3f} (closed form {k * (1 - np.exp(-B)):.3f}), VR+AT {vr_at:.3f} (closed form {1 - np.exp(-k * B):.3f})"
+    )

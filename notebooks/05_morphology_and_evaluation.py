@@ -398,3 +398,29 @@ if not headless():  # in JupyterLab: drag the sliders (executed headless, the st
 # **Figure 5.5.** In JupyterLab only: four sliders, one per joint angle $A_0$ to $A_3$ in degrees,
 # above the three panels of Figure 5.4, redrawn for the chosen angles as a slider moves. Executed
 # headless (the tests, `reproduce`, the HTML book) this cell shows nothing and Figure 5.4 stands for it.
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** A point is called occupied when visibility times density
+#    exceeds the threshold chosen on validation poses. Predict the shape of the voxel IoU against
+#    the threshold at one fresh pose (rising, flat, falling where?) before running the cell below.
+#    *Hint:* under clipped OM the interior of the body settles near one over the number of samples
+#    a chord spans; see `ffksm_lite.selfmodel.evaluate.choose_occupancy_threshold`.
+# 2. **Explain a failure.** The Nearest Neighbour baseline is scored on poses that lie at least
+#    2 degrees off the babbling grid. Why would the same baseline look far better on the paper's own
+#    split, whose test poses are grid points? *Hint:* how far is a grid point from its nearest
+#    training pose on a 9 degree grid, and how far an off-grid pose?
+# 3. **Implement a variant.** Score the shipped Arm 2 model against Arm 1's fresh poses
+#    (`fresh["arm1"]`). Predict the MSE first: is it closer to the model's own or to the all-black
+#    image's? *Hint:* the arms differ in the third motor's orientation.
+
+# %%
+from ffksm_lite.selfmodel.evaluate import choose_occupancy_threshold
+
+sm_body, m_body = models["arm2_body"]
+best, by_threshold = choose_occupancy_threshold(sm_body, fresh["arm2"], np.arange(1))
+print(", ".join(f"{t:g}: {iou:.2f}" for t, iou in by_threshold.items()))
+print(
+    f"best at this pose {best:g}; the shipped threshold (chosen on validation poses) {m_body['occupancy_threshold']['chosen']:g}"
+)

@@ -224,3 +224,32 @@ claims.check("spiral_solve_s_per_1000", result.solve_seconds * 1000 / n_points, 
 save_metrics(run, "06_ik_spiral", {"profile": profile, **result.to_dict()}, claims)
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** Solve one target of the spiral from two starts, the
+#    chapter's and the mirror image of its elbow. Predict whether both converge, and whether to the
+#    same joint angles, before running the cell below. *Hint:* a 4-joint arm reaches most points of
+#    its workspace in more than one way; gradient descent finds the nearest.
+# 2. **Explain a failure.** The paper's rule starts each target from the previous solution. Why
+#    does that keep the path smooth, and when does it fail (chapter 6's retries from the map)?
+#    *Hint:* a local minimum of the learnt field near the spiral's far end.
+# 3. **Implement a variant.** Replace the spiral by a straight line of 50 points between its first
+#    and its last target (`np.linspace`) and solve it with `ffksm_lite.tasks.ik.solve_trajectory`.
+#    Predict where the true error is largest. *Hint:* the end-effector model's own error grows
+#    toward the edge of the workspace.
+
+# %%
+import numpy as np
+
+from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
+from ffksm_lite.selfmodel.shipped import load_shipped
+from ffksm_lite.tasks.ik import IKConfig, solve_ik
+
+ee_sm, ee_meta = load_shipped("arm2_ee")
+ee_model = EndEffectorModel(ee_sm, EndEffectorConfig(threshold=ee_meta["occupancy_threshold"]["chosen"]))
+target = result.targets_world_m[len(result.targets_world_m) // 2]
+for start in ((0.0, 30.0, 45.0, 45.0), (0.0, 30.0, -45.0, -45.0)):
+    sol = solve_ik(ee_model, target, start, IKConfig(max_iterations=200))
+    print(f"start {start}: converged={sol.converged} after {sol.iterations} iterations at {np.round(sol.angles_deg, 1)} deg")

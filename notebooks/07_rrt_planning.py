@@ -203,3 +203,29 @@ claims.check("collision_false_alarms_clear", c.false_alarm_rate_clear, scale=che
 save_metrics(run, "07_rrt_planning", {"profile": profile, **{k: v for k, v in result.to_dict().items() if k != "rows"}}, claims)
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** The collision test grows every obstacle and the ground by
+#    the margin. Predict how many of 50 random configurations it calls colliding with no margin and
+#    with 2 cm, before running the cell below. *Hint:* most of the book's arm's poses keep it well
+#    away from the boxes, but not from the floor.
+# 2. **Explain a failure.** A plan is checked every 2 degrees along its edges. Why can a plan still
+#    touch an obstacle on the true robot between two checked configurations, and what bounds how
+#    deep it can go? *Hint:* how far does the end effector move when the largest joint turns 2 degrees?
+# 3. **Implement a variant.** Plan with the goal bias at zero
+#    (`PlanningConfig(problems=2, planner=PlannerConfig(goal_bias=0.0))`) and compare the nodes and
+#    seconds each problem takes. *Hint:* without it the tree grows without looking at the goal.
+
+# %%
+import numpy as np
+
+from ffksm_lite.selfmodel.shipped import load_shipped
+from ffksm_lite.tasks.rrt import CollisionChecker
+
+body_sm, body_meta = load_shipped("arm2_body")
+qs = np.random.default_rng(1).uniform(-90, 90, (50, 4))
+for margin_m in (0.0, 0.02):
+    checker = CollisionChecker(body_sm, scene, body_meta["occupancy_threshold"]["chosen"], margin_m)
+    print(f"margin {100 * margin_m:.0f} cm: {int(checker.collides(qs).sum())} of {len(qs)} configurations called colliding")

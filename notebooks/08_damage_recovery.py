@@ -290,3 +290,29 @@ claims.check(
 save_metrics(run, "08_damage_recovery", {"profile": profile, **summary}, claims)
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** The threshold is the 99.5% quantile of undamaged
+#    validation frames. Predict what a threshold 20% lower does to the false alarms before the
+#    damage and to the delay after it, then run the cell below on this chapter's stream.
+#    *Hint:* Figure 8.1's undamaged frames are not all alike: some poses show more of the arm.
+# 2. **Explain a failure.** A bend of the forearm changes only the silhouette beyond the elbow.
+#    For which joint angles is the damage hardest to see from the camera, whatever the score?
+#    *Hint:* what does the camera see when the forearm points along its line of sight?
+# 3. **Implement a variant.** Score the stream with the mean over the 10 frames up to each frame
+#    instead of each frame alone (`np.convolve`), and compute its ROC AUC with
+#    `ffksm_lite.tasks.detection.roc_auc`. Predict the AUC and the delay. *Hint:* averaging trades
+#    delay for certainty.
+
+# %%
+stream = res.stream_scores["mse"]
+n = d.damage_frame
+for scale in (1.0, 0.8):
+    threshold = scale * d.threshold
+    over = np.flatnonzero(stream[n:] > threshold)
+    delay = int(over[0]) if len(over) else None
+    print(
+        f"threshold x {scale}: {int((stream[:n] > threshold).sum())} false alarms of {n}, detected {delay} frames after the damage"
+    )

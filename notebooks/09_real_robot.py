@@ -391,3 +391,27 @@ if emulated:
 save_metrics(run, "09_real_robot", metrics, claims)
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Predict, then check.** An LX packet ends with a checksum, the complement of the low byte of
+#    the sum of its id, length, command and parameters. Compute by hand the checksum of "servo 1,
+#    move to 500 ticks in 1000 ms" (`MOVE_TIME_WRITE`, parameters 500 and 1000 as little-endian
+#    16-bit numbers), then run the cell below. Predict too what the packet reader does with the
+#    same packet one bit flipped. *Hint:* 500 is 0x01F4 and 1000 is 0x03E8.
+# 2. **Explain a failure.** The emulated rig's feedback rule waits longer than the simulator's
+#    1 s before calling a command a collision. Why must a real servo's timeout depend on its speed
+#    and the largest move of a command? *Hint:* `ffksm_lite.rig.collect.rig_feedback_timeout_s`.
+# 3. **Change a parameter and predict.** Run the rig collection with clutter on the table
+#    (`emulated://arm2?clutter=1`). Predict which of the segmentation's errors grows, and whether
+#    the self-model trained on it still beats Nearest Neighbour. *Hint:* the median background
+#    contains the clutter too.
+
+# %%
+packet = encode(1, Command.MOVE_TIME_WRITE, pack_u16(500) + pack_u16(1000))
+print(f"packet {packet.hex(' ')}: checksum {packet[-1]:#04x}, by hand {(~(1 + 7 + 1 + 0xF4 + 0x01 + 0xE8 + 0x03)) & 0xFF:#04x}")
+flipped = bytearray(packet)
+flipped[5] ^= 0x01
+reader = PacketReader()
+print(f"one bit flipped: {len(reader.feed(bytes(flipped)))} packets read; the reader says {reader.errors}")

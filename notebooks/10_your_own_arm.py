@@ -341,3 +341,25 @@ claims.check("byo_spiral_median_mm", sp["true_error_mm"]["median"], scale=f"{pro
 save_metrics(run, "10_your_own_arm", metrics, claims)
 print(claims.summary())
 claims.assert_floors()
+
+# %% [markdown]
+# ## Exercises
+#
+# 1. **Change a parameter and predict.** The gripper's fingers are held at zero, wide open. Predict
+#    how the arm's reach (its farthest moving geometry from J) changes with the left finger held
+#    1 cm closed (its joint slides it toward the palm's centre; the right one mimics it), and
+#    whether the camera distance that frames the arm must change, before running the cell below.
+#    *Hint:* the fingers slide sideways, across the arm, not along it.
+# 2. **Explain a failure.** With the book's camera at 1 m, some of this arm's frames touch the
+#    image border. Why does a self-model trained on such frames learn a body with parts cut off,
+#    and why would no score against those frames show it? *Hint:* what the loss sees of a link
+#    outside the image.
+# 3. **Implement a variant.** Read the arm with its gripper's own joints as two of the four arm
+#    joints (`DescriptionOptions(joints=...)`) and see what the book refuses, and why.
+#    *Hint:* a prismatic joint cannot be one of the arm's.
+
+# %%
+closed = load_description(source, dataclasses.replace(options, hold=(("finger_left_joint", 0.01),)))
+print(
+    f"farthest moving geometry from J, fingers open: {robot.farthest_from_J_m():.4f} m; 1 cm closed: {closed.farthest_from_J_m():.4f} m"
+)

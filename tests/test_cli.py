@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from ffksm_lite.cli import main
+from ffksm_lite.cli.main import main
 
 
 @pytest.mark.parametrize(
@@ -28,7 +28,7 @@ from ffksm_lite.cli import main
     ],
 )
 def test_help_explains_every_option(verb, capsys):
-    from ffksm_lite.cli import build_parser
+    from ffksm_lite.cli.main import build_parser
 
     sub = next(a for a in build_parser()._actions if a.dest == "verb").choices[verb]
     for action in sub._actions:

@@ -211,7 +211,7 @@ def test_matrix_to_rpy_inverts_rpy_to_matrix():
 
 
 def test_cli_refuses_before_writing_and_the_dataset_records_the_description(desk_xacro, tmp_path, capsys):
-    from ffksm_lite.cli import main
+    from ffksm_lite.cli.main import main
     from ffksm_lite.collection.dataset import load_dataset
 
     out = tmp_path / "ds"

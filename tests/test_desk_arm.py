@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from ffksm_lite.cli import main
+from ffksm_lite.cli.main import main
 from ffksm_lite.robot.desk_arm import write_desk_arm_package
 
 

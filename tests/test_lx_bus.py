@@ -108,7 +108,7 @@ def test_the_feedback_loop_drives_the_emulated_arm_and_releases_torque_on_exit()
 
 
 def test_servo_cli_scans_reads_and_calibrates_the_emulated_rig(tmp_path, capsys):
-    from ffksm_lite.cli import main
+    from ffksm_lite.cli.main import main
 
     port = "emulated://arm2"
     assert main(["servo", "scan", "--port", port, "--max-id", "6", "--timeout-ms", "20"]) == 0

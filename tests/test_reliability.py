@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 
-from ffksm_lite.cli import main
+from ffksm_lite.cli.main import main
 from ffksm_lite.collection.collect import collect_in_sim
 from ffksm_lite.collection.config import CollectConfig, CollectionMismatchError
 from ffksm_lite.collection.dataset import load_dataset

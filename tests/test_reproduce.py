@@ -174,7 +174,7 @@ def test_the_chapters_reads_name_earlier_chapters_and_every_reader_of_the_shared
 
 
 def test_the_command_line_names_a_failed_chapter_says_how_to_resume_and_refuses_an_unknown_profile(book, capsys, monkeypatch):
-    from ffksm_lite import cli
+    from ffksm_lite.cli import main as cli
 
     src, out = book
     (src / "02_second.py").write_text(HEAD + 'raise RuntimeError("the claim does not hold")\n')

@@ -21,7 +21,7 @@ ROOM = "emulated://arm2?speed=4&clutter=1&lighting=0.05"
 @pytest.fixture(scope="module")
 def calibration(tmp_path_factory):
     """The rig's calibration, made the way a rig owner makes it (``servo calibrate`` at the zero pose)."""
-    from ffksm_lite.cli import main
+    from ffksm_lite.cli.main import main
 
     path = tmp_path_factory.mktemp("rig") / "rig.json"
     assert main(["servo", "calibrate", "--port", "emulated://arm2", "--out", str(path), "--yes"]) == 0

@@ -199,7 +199,7 @@ def test_the_readme_layout_names_every_layer():
 
 
 def test_the_command_line_is_made_from_the_configs():
-    from ffksm_lite.cli import build_parser
+    from ffksm_lite.cli.main import build_parser
     from ffksm_lite.config import help_of
     from ffksm_lite.selfmodel.train_config import TrainConfig
 

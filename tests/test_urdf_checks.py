@@ -78,7 +78,7 @@ def test_an_external_urdf_that_fits_runs_in_the_simulator(tmp_path, arm2_text):
 
 
 def test_cli_reports_a_bad_urdf_in_one_line(tmp_path, arm2_text, capsys):
-    from ffksm_lite.cli import main
+    from ffksm_lite.cli.main import main
 
     bad = _write(tmp_path, arm2_text.replace('name="A2" type="revolute"', 'name="A2" type="floating"'))
     assert main(["collect", "--urdf", str(bad), "--out", str(tmp_path / "ds"), "--samples", "5", "--no-progress"]) == 2

@@ -76,15 +76,19 @@ class Claim:
             return "nothing"
         return "target" if self.floor == self.target else "floor"
 
-    def bar_text(self) -> str:
-        op = {("lower", False): "<=", ("lower", True): "<", ("higher", False): ">=", ("higher", True): ">"}[
+    @property
+    def op(self) -> str:
+        """The comparison a figure must pass: ``<=``, ``<``, ``>=`` or ``>``."""
+        return {("lower", False): "<=", ("lower", True): "<", ("higher", False): ">=", ("higher", True): ">"}[
             (self.better, self.strict)
         ]
+
+    def bar_text(self) -> str:
         parts = []
         if self.target is not None:
-            parts.append(f"target {op} {self.target:g}" + (f" ({self.target_source})" if self.target_source else ""))
+            parts.append(f"target {self.op} {self.target:g}" + (f" ({self.target_source})" if self.target_source else ""))
         if self.floor is not None and self.floor != self.target:
-            parts.append(f"floor {op} {self.floor:g}")
+            parts.append(f"floor {self.op} {self.floor:g}")
         return "; ".join(parts)
 
 

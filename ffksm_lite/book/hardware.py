@@ -1,8 +1,8 @@
 """How fast this machine is, measured: which CPU it is, and how fast it multiplies the training
 step's matrices.
 
-A CPU's name alone does not tell two machines apart. Two sessions of this book ran its test
-suite on machines that both call themselves "AMD EPYC", the same code on both: 12.3 minutes on
+A CPU's name alone does not tell two machines apart. The book's test suite ran on machines that
+both call themselves "AMD EPYC", the same code on both: 12.3 minutes on
 one, 32.5 on the other (chapter 4 at ci scale: 229 s against 670 s). A book time (``reproduce``'s
 ``summary.json``) or a benchmark can only be compared with another if it says which machine it
 ran on, and how fast that machine was. So this module records the CPU's vendor, family, model and

@@ -2,8 +2,11 @@
 
 ``python -m ffksm_lite book`` (after ``reproduce``) writes ``book/_build/html``: an introduction
 (``book/intro.md``), one page per chapter in ``book/toc.yml``'s order (nbconvert's lab template,
-the figures extracted into ``_images/`` beside the pages), and a results page (the table of
-:mod:`ffksm_lite.book.results`, for that run, each row linked to the cell that checked its claim).
+the figures extracted into ``_images/`` beside the pages), the book's own pages (``pages`` in
+the toc: decisions, measurements, the command line, the package, from ``book/<page>.md``), a
+results page (the table of :mod:`ffksm_lite.book.results`, for that run, each row linked to the
+cell that checked its claim) and a search page (:mod:`ffksm_lite.book.htmlsearch`). Every page has
+a sidebar with every chapter and page, a search box, and previous and next links.
 Nothing is fetched at build or reading time: the template's CDN scripts (require.js, MathJax,
 mermaid, the widget embedder) are left out, and the chapters' equations are rendered at build
 time to MathML (:mod:`ffksm_lite.book.texmath`), which browsers show without a script; widget outputs
@@ -80,24 +83,35 @@ _MATHJAX_CONFIG = re.compile(r"<!-- Load mathjax -->.*?<!-- End of mathjax confi
 _BODY = re.compile(r"<body[^>]*>")
 
 _CSS = """
-.ffksm-nav { position: sticky; top: 0; z-index: 10; background: #1f2933; color: #e4e7eb; padding: 0.5em 1em;
-  font: 14px/1.4 system-ui, sans-serif; display: flex; flex-wrap: wrap; gap: 0.2em 1em; }
-.ffksm-nav a { color: #e4e7eb; text-decoration: none; } .ffksm-nav a.current { font-weight: bold; text-decoration: underline; }
+body { margin-left: 260px !important; }
+.ffksm-side { position: fixed; top: 0; left: 0; bottom: 0; width: 240px; overflow-y: auto; z-index: 10; background: #1f2933;
+  color: #e4e7eb; padding: 1em 0.8em; font: 14px/1.45 system-ui, sans-serif; box-sizing: border-box; }
+.ffksm-side a { color: #e4e7eb; text-decoration: none; display: block; padding: 0.15em 0.3em; border-radius: 3px; }
+.ffksm-side a.current { background: #3e4c59; font-weight: bold; }
+.ffksm-side h4 { margin: 1em 0 0.3em; font-size: 11px; text-transform: uppercase; letter-spacing: 0.06em; color: #9aa5b1; }
+.ffksm-side input { width: 100%; box-sizing: border-box; margin-bottom: 0.5em; }
 .ffksm-pager { font: 15px system-ui, sans-serif; display: flex; justify-content: space-between; max-width: 1100px;
   margin: 2em auto; padding: 0 1em; }
 .ffksm-page { max-width: 1100px; margin: 1.5em auto; padding: 0 1em; font: 16px/1.55 system-ui, sans-serif; }
 .ffksm-page table { border-collapse: collapse; font-size: 13px; } .ffksm-page td, .ffksm-page th { border: 1px solid #cbd2d9; padding: 3px 6px; vertical-align: top; }
 .ffksm-page th { background: #f0f4f8; } .ffksm-page td:last-child { word-break: break-word; font-size: 12px; }
+.ffksm-page pre { background: #f5f7fa; padding: 0.6em; overflow-x: auto; }
 """
 
 
-def _nav(pages: list[tuple[str, str]], current: str) -> str:
-    links = " ".join(f'<a href="{href}"{" class=current" if href == current else ""}>{html.escape(t)}</a>' for href, t in pages)
-    return f'<nav class="ffksm-nav">{links}</nav>'
+def _nav(pages: list[tuple[str, str, str]], current: str) -> str:
+    """The sidebar: a search box, then every page (href, title, group) under its group's heading."""
+    out, last = ['<form action="search.html"><input name="q" type="search" placeholder="Search the book"></form>'], None
+    for href, title, group in pages:
+        if group != last:
+            out.append(f"<h4>{html.escape(group)}</h4>" if group else "")
+            last = group
+        out.append(f'<a href="{href}"{" class=current" if href == current else ""}>{html.escape(title)}</a>')
+    return f'<nav class="ffksm-side">{"".join(out)}</nav>'
 
 
-def _pager(pages: list[tuple[str, str]], current: str) -> str:
-    i = [h for h, _ in pages].index(current)
+def _pager(pages: list[tuple[str, str, str]], current: str) -> str:
+    i = [h for h, _, _ in pages].index(current)
     prev = f'<a href="{pages[i - 1][0]}">&larr; {html.escape(pages[i - 1][1])}</a>' if i > 0 else "<span></span>"
     nxt = f'<a href="{pages[i + 1][0]}">{html.escape(pages[i + 1][1])} &rarr;</a>' if i + 1 < len(pages) else "<span></span>"
     return f'<div class="ffksm-pager">{prev}{nxt}</div>'
@@ -305,17 +319,10 @@ def _run_line(run_dir: Path) -> str:
     )
 
 
-def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root: Path | None = None) -> BookBuild:
-    """Build the HTML book from ``run_dir``'s executed notebooks into ``out_dir`` (default book/_build/html)."""
+def _read_notebooks(run_dir: Path, chapters: list[dict]) -> dict:
+    """The run's executed chapters by name; a chapter with an error output is refused."""
     import nbformat
 
-    root = root or repository_root()
-    run_dir = Path(run_dir)
-    out = Path(out_dir) if out_dir else root / "book" / "_build" / "html"
-    if not run_dir.is_dir():
-        raise BookBuildError(f"{run_dir}: no such run folder")
-    toc = load_toc(root)
-    chapters = toc["chapters"]
     notebooks = {}
     for c in chapters:
         p = run_dir / f"{c['file']}.ipynb"
@@ -326,60 +333,101 @@ def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root
                 raise BookBuildError(f"{p}: {'; '.join(errors)}: the book is built only from runs whose cells all succeeded")
             _ensure_cell_ids(nb)
             notebooks[c["file"]] = nb
+    return notebooks
+
+
+_MD_LINK = re.compile(r"\]\(([a-z_]+)\.md(#[^)]*)?\)")
+_BLOCK = re.compile(r"<!-- ([a-z_]+):begin -->\n.*?<!-- \1:end -->", re.S)
+
+
+def _page_markdown(root: Path, name: str) -> str:
+    """A book page's Markdown with its links to other pages pointing at their HTML."""
+    path = root / "book" / f"{name}.md"
+    text = path.read_text(encoding="utf-8") if path.exists() else f"# {name}\n\n(no {path})"
+    return _MD_LINK.sub(lambda m: f"]({m.group(1)}.html{m.group(2) or ''})", text)
+
+
+def _intro_html(root: Path, toc: dict, pages, run_dir: Path) -> str:
+    intro = root / "book" / "intro.md"
+    out = (
+        _markdown(_page_markdown(root, "intro")) if intro.exists() else f"<h1>{html.escape(toc.get('title', 'ffksm-book'))}</h1>"
+    )
+    chapters = [(h, t) for h, t, g in pages if g == "Chapters"]
+    out += "<h2>Chapters</h2><ol>" + "".join(f'<li><a href="{h}">{html.escape(t)}</a></li>' for h, t in chapters) + "</ol>"
+    return out + f"<p>Built from the run folder <code>{html.escape(str(run_dir))}</code>.{_run_line(run_dir)}</p>"
+
+
+def _results_html(root: Path, run_dir: Path, notebooks: dict) -> str:
+    """The results page: ``book/results.md``'s prose, and the table of the run being built."""
+    prose = _BLOCK.sub("", _page_markdown(root, "results"))
+    return _markdown(prose) + _results_table(run_dir, {stem: claim_cells(nb) for stem, nb in notebooks.items()})
+
+
+def _write_chapter(tmp: Path, out: Path, c: dict, notebooks: dict, pages, run_dir: Path, build: BookBuild) -> str:
+    """Write one chapter's page (and its figures); returns the page's HTML."""
+    stem, href = c["file"], f"{c['file']}.html"
+    if stem in notebooks:
+        page, figures, uncaptioned = _chapter_html(notebooks[stem], stem, c.get("title", stem), pages, href)
+        build.uncaptioned += [f"{stem} cell {k}" for k in uncaptioned]
+        for name, data in figures.items():
+            path = tmp / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(data)
+            build.figures.append(out / name)
+    else:
+        build.missing.append(stem)
+        page = _standalone(
+            c.get("title", stem),
+            f"<h1>{html.escape(c.get('title', stem))}</h1><p>This run ({html.escape(str(run_dir))}) "
+            "has not executed this chapter: run <code>./dev book</code>.</p>",
+            pages,
+            href,
+        )
+    atomic_write_text(tmp / href, page)
+    return page
+
+
+def build_html_book(run_dir: str | Path, out_dir: str | Path | None = None, root: Path | None = None) -> BookBuild:
+    """Build the HTML book from ``run_dir``'s executed notebooks into ``out_dir`` (default book/_build/html)."""
+    from ffksm_lite.book.htmlsearch import SEARCH_PAGE, index_script, plain_text
+
+    root = root or repository_root()
+    run_dir = Path(run_dir)
+    out = Path(out_dir) if out_dir else root / "book" / "_build" / "html"
+    if not run_dir.is_dir():
+        raise BookBuildError(f"{run_dir}: no such run folder")
+    toc = load_toc(root)
+    chapters, book_pages = toc["chapters"], toc.get("pages", [{"file": "results", "title": "Results"}])
+    notebooks = _read_notebooks(run_dir, chapters)
     pages = (
-        [("index.html", "Introduction")]
-        + [(f"{c['file']}.html", c.get("title", c["file"])) for c in chapters]
-        + [("results.html", "Results")]
+        [("index.html", "Introduction", "")]
+        + [(f"{c['file']}.html", c.get("title", c["file"]), "Chapters") for c in chapters]
+        + [(f"{q['file']}.html", q.get("title", q["file"]), "The book") for q in book_pages]
+        + [("search.html", "Search", "The book")]
     )
     tmp = out.with_name(out.name + ".part")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    build = BookBuild(out)
-    intro = root / "book" / "intro.md"
-    intro_html = (
-        _markdown(intro.read_text(encoding="utf-8"))
-        if intro.exists()
-        else f"<h1>{html.escape(toc.get('title', 'ffksm-book'))}</h1>"
+    build, written = BookBuild(out), {}
+    written["index.html"] = _standalone(
+        toc.get("title", "ffksm-book"), _intro_html(root, toc, pages, run_dir), pages, "index.html"
     )
-    intro_html += (
-        "<h2>Chapters</h2><ol>" + "".join(f'<li><a href="{h}">{html.escape(t)}</a></li>' for h, t in pages[1:-1]) + "</ol>"
-    )
-    intro_html += f"<p>Built from the run folder <code>{html.escape(str(run_dir))}</code>.{_run_line(run_dir)}</p>"
-    atomic_write_text(tmp / "index.html", _standalone(toc.get("title", "ffksm-book"), intro_html, pages, "index.html"))
     for c in chapters:
-        stem, href = c["file"], f"{c['file']}.html"
-        if stem in notebooks:
-            page, figures, uncaptioned = _chapter_html(notebooks[stem], stem, c.get("title", stem), pages, href)
-            build.uncaptioned += [f"{stem} cell {k}" for k in uncaptioned]
-            for name, data in figures.items():
-                path = tmp / name
-                path.parent.mkdir(parents=True, exist_ok=True)
-                path.write_bytes(data)
-                build.figures.append(out / name)
-        else:
-            build.missing.append(stem)
-            page = _standalone(
-                c.get("title", stem),
-                f"<h1>{html.escape(c.get('title', stem))}</h1><p>This run ({html.escape(str(run_dir))}) "
-                "has not executed this chapter: run <code>./dev book</code>.</p>",
-                pages,
-                href,
-            )
-        atomic_write_text(tmp / href, page)
-    results = (
-        "<h1>Results: the paper's claims beside this book's figures</h1>"
-        "<p>Every figure below comes from a metrics file of the run (or of the shipped checkpoints and the "
-        "benchmarks); none is typed by hand. Each row is a claim of the book's registry: <em>floor held?</em> says "
-        "whether the figure holds the floor its chapter asserts, <em>target met?</em> whether it reaches the claim's "
-        "target (the paper's figure or an issue's); <em>stale</em> marks a figure measured with older code. A row "
-        "from a chapter links to the cell that checked it.</p>"
-        + _results_table(run_dir, {stem: claim_cells(nb) for stem, nb in notebooks.items()})
-    )
-    atomic_write_text(tmp / "results.html", _standalone("Results", results, pages, "results.html"))
+        written[f"{c['file']}.html"] = _write_chapter(tmp, out, c, notebooks, pages, run_dir, build)
+    for q in book_pages:
+        body = _results_html(root, run_dir, notebooks) if q["file"] == "results" else _markdown(_page_markdown(root, q["file"]))
+        written[f"{q['file']}.html"] = _standalone(q.get("title", q["file"]), body, pages, f"{q['file']}.html")
+    written["search.html"] = _standalone("Search", SEARCH_PAGE, pages, "search.html")
+    for href, page in written.items():
+        if not (tmp / href).exists():
+            atomic_write_text(tmp / href, page)
+    titles = {h: t for h, t, _ in pages}
+    entries = [{"href": h, "title": titles[h], "text": plain_text(page)} for h, page in written.items() if h != "search.html"]
+    atomic_write_text(tmp / "search_index.js", index_script(entries))
     shutil.rmtree(out, ignore_errors=True)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp.replace(out)
-    build.pages = [out / h for h, _ in pages]
+    build.pages = [out / h for h, _, _ in pages]
     if build.missing:
         log.warning("the run has not executed %s: their pages say so", ", ".join(build.missing))
     if build.uncaptioned:

@@ -1,6 +1,6 @@
 """Executing the book's chapters headless with papermill into a run folder (``./dev book``, the tests).
 
-Notebooks live in ``notebooks/`` as jupytext py:percent files (the reviewed source) paired with
+Notebooks live in ``notebooks/`` as jupytext py:percent files (the source of record) paired with
 .ipynb. Each has one papermill ``parameters`` cell with ``profile`` and ``run_dir``; executing
 injects both, so every chapter of a run reads and writes inside one run folder.
 

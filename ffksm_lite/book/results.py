@@ -1,14 +1,15 @@
 """The results table: every figure the book reports, beside its claim's bars, from measured files.
 
 Rows come from measured files only, never typed by hand: the chapters' metrics of a run folder
-(``runs/book/metrics/*.json``, written by the notebooks), the shipped checkpoints'
-``metrics.json`` and the benchmarks' results (``benchmarks/results/*.json``). Every row is an
+(``runs/book/metrics/*.json``, written by the notebooks; the book's published run is recorded in
+``book/results/``), the shipped checkpoints' ``metrics.json`` and the rows the benchmarks' records
+carry (``benchmarks/results/*.json``, in one format: ``benchmarks/results_format.py``). Every row is an
 entry of the claims registry (:mod:`ffksm_lite.book.claims`: the paper's figure and its source, the
 target, the floor the notebooks assert); the table says for each row whether its floor held and
 whether its target is met, decided here from the numbers. A row measured with other package code
 than this checkout's (or before the book recorded its code) is marked stale.
 
-The README's table (``benchmarks/update_readme.py``), the book's results page and the run summary
+The book's results page, the README's headline (:mod:`ffksm_lite.book.pages`) and the run summary
 of ``reproduce`` are all this table.
 
 No chapter explains it: the book's results page and the README's headline are its output.
@@ -22,7 +23,7 @@ from pathlib import Path
 
 from ffksm_lite.book.claims import claim
 from ffksm_lite.book.fingerprint import modules_changed
-from ffksm_lite.paths import repository_root
+from ffksm_lite.paths import measurements_dir, repository_root
 from ffksm_lite.selfmodel.shipped import ShippedMetrics
 
 __all__ = ["Row", "rows", "table", "HEADER", "machine_name"]
@@ -159,7 +160,6 @@ def all_rows(run: Path | list[Path], root: Path | None = None, shipped: bool = T
         *(shipped_rows(root) if shipped else []),
         *benchmark_rows(root),
         *chapter_rows(runs, tuple(f"{k:02d}" for k in range(3, 100)), root),  # every later chapter, 10 included
-        *collect_speed_rows(root),
     ]
 
 
@@ -284,88 +284,28 @@ def shipped_rows(root: Path | None = None) -> list[Row]:
     return out
 
 
-def _bench_where(b: dict) -> str:
-    m = b["machine"]
-    return f"{machine_name(m)} ({m['cores']} cores, {b.get('torch_threads', '?')} threads), {b['date_utc'][:10]}"
-
-
 def benchmark_rows(root: Path | None = None) -> list[Row]:
-    """The volume query (one row per variant: its time and its disagreement with the plain query),
-    the collision test and the viewer."""
+    """The rows every benchmark's record carries (``benchmarks/results/*.json``, the format of
+    ``benchmarks/results_format.py``: each row a claim, the figure as shown, the values judged, the
+    scale and the variant), in the records' name order; the table knows no benchmark by name."""
     root = root or repository_root()
     out = []
-    res = root / "benchmarks" / "results"
-    vq = _load(res / "volume_query.json")
-    if vq:
-        stale, where = _stale(vq.get("code"), root), _bench_where(vq)
-        total = vq["poses"] * vq["occupied_points_mean"]
-        for variant, sec in vq["seconds_median"].items():
-            bad = vq["occupied_mismatch_points_total"][variant]
-            out.append(
-                Row(
-                    "volume_query_s",
-                    f"{sec:.3f} s; {bad} of {total:.0f} occupied points differ from plain fp32",
-                    {"volume_query_s": sec, "volume_query_mismatch": bad},
-                    f"{vq['poses']} random poses, {vq['model']}",
-                    where,
-                    "benchmarks/volume_query.py",
-                    variant.replace("_", " "),
-                    stale,
-                )
-            )
-    cc = _load(res / "collision_check.json")
-    if cc:
-        stale, where = _stale(cc.get("code"), root), _bench_where(cc)
-        for variant, v in cc["variants"].items():
-            out.append(
-                Row(
-                    "collision_check_rate",
-                    f"{v['configs_per_s']:.0f}/s; {v.get('disagree_with_reference', 0)} disagree with every point fp32",
-                    {"collision_check_rate": v["configs_per_s"]},
-                    f"{cc['configs']} random configurations, book scene",
-                    where,
-                    "benchmarks/collision_check.py",
-                    variant.replace("_", " "),
-                    stale,
-                )
-            )
-    vw = _load(res / "viewer_update.json")
-    if vw:
-        med = vw["seconds_median"]
-        out.append(
-            Row(
-                "viewer_update_ms",
-                f"{1000 * med['view']:.0f} ms view + {1000 * med['draw']:.0f} ms redraw = "
-                f"{1000 * med['total']:.0f} ms median, max {1000 * vw['seconds_max']['total']:.0f} ms",
-                {"viewer_update_ms": 1000 * med["total"]},
-                f"{vw['poses']} random poses, {vw['model']}",
-                _bench_where(vw),
-                "benchmarks/viewer_update.py",
-                "",
-                _stale(vw.get("code"), root),
-            )
-        )
+    for path in sorted(measurements_dir(root).glob("*.json")):
+        record = _load(path)
+        if not isinstance(record, dict) or not record.get("rows"):
+            continue
+        where, stale = bench_where(record), _stale(record.get("code"), root)
+        source = f"benchmarks/{record.get('benchmark', path.stem)}.py"
+        for r in record["rows"]:
+            out.append(Row(r["claim"], r["text"], r["values"], r.get("scale", ""), where, source, r.get("label", ""), stale))
     return out
 
 
-def collect_speed_rows(root: Path | None = None) -> list[Row]:
-    root = root or repository_root()
-    b = _load(root / "benchmarks" / "results" / "collect_speed.json")
-    if not b:
-        return []
-    return [
-        Row(
-            "collect_speed",
-            f"{e['samples_per_s']:.0f} samples/s",
-            {"collect_speed": e["samples_per_s"]},
-            f"{e['samples']} samples",
-            f"{machine_name(b['machine'])} ({b['machine']['cores']} cores), {b['date_utc'][:10]}",
-            "benchmarks/collect_speed.py",
-            f"{e['workers']} worker(s)",
-            _stale(b.get("code"), root),
-        )
-        for e in b["end_to_end"]
-    ]
+def bench_where(record: dict) -> str:
+    """The machine, cores and threads a benchmark's record was measured with, and its date."""
+    m = record.get("machine") or {}
+    threads = f", {record['torch_threads']} threads" if "torch_threads" in record else ""
+    return f"{machine_name(m)} ({m.get('cores', '?')} cores{threads}), {str(record.get('date_utc', '?'))[:10]}"
 
 
 def _status(met) -> str:

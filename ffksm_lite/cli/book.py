@@ -1,5 +1,6 @@
 """The book's verbs: ``reproduce`` (execute every chapter at a profile into a run folder; the main
-job of ``./dev book``) and ``book`` (build the HTML book from a run folder, offline).
+job of ``./dev book``), ``book`` (build the HTML book from a run folder, offline) and ``pages``
+(publish a run's results and regenerate every generated block of the README and the book's pages).
 
 No chapter explains it; the book's command-line page lists every option.
 """
@@ -91,6 +92,35 @@ def _book(args, configs) -> int:
     return 0
 
 
+def _pages_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="RUN",
+        help="first record this run folder's results as the book's (book/results/<profile>/; default: keep the recorded ones)",
+    )
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="write nothing: list the files whose generated blocks differ, exit 1 if any (default: write)",
+    )
+
+
+def _pages(args, configs) -> int:
+    from ffksm_lite.book.pages import record_run, update
+    from ffksm_lite.cli.reference import generated_blocks
+
+    if args.record is not None:
+        print(f"recorded {args.record} in {record_run(args.record)}")
+    changed = update(check=args.check, blocks=generated_blocks(configs["parser"]))
+    for path in changed:
+        print(f"{'differs' if args.check else 'regenerated'}: {path}")
+    if not changed:
+        print("every generated block is current")
+    return 1 if args.check and changed else 0
+
+
 VERBS = (
     Verb(
         "reproduce",
@@ -110,5 +140,15 @@ VERBS = (
         "book's own pages and the results table of the run. Nothing is downloaded.",
         _book,
         _book_arguments,
+    ),
+    Verb(
+        "pages",
+        "regenerate the README's and the book's pages' generated blocks from the recorded results",
+        "Every measured figure of README.md and book/*.md sits in a generated block (<!-- NAME:begin --> ... "
+        "<!-- NAME:end -->): the headline, the two commands' times, the results table, the measurements, this command "
+        "line's reference and the package's layout. With --record RUN, the run's metrics, summary and the README's figure "
+        "are first recorded as the book's (book/results/<profile>/).",
+        _pages,
+        _pages_arguments,
     ),
 )

@@ -104,7 +104,7 @@
   paper: (not measurable on the real robot)
   paper_source: Results, Morphology Prediction
   target: 0.7
-  target_source: 'the book''s goal: less than half of Nearest Neighbour''s error'
+  target_source: 'the book''s goal: most of the true body, and little else'
   floor: 0.45
   floor_note: says the body is there at all; set after the book-scale 0.50-0.55 was known, so it is
     no claim
