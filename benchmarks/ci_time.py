@@ -9,7 +9,7 @@ pytest's ``--durations`` added through ``PYTEST_ADDOPTS``, and records the wall 
 whole run, pytest's own time for the tests (its summary line), the counts, the slowest tests and
 the machine, probed just before (:func:`ffksm_lite.book.hardware.speed_probe`). Writes
 ``benchmarks/results/ci_time.json`` and, so that the history survives the next run, appends the
-same record to ``benchmarks/results/ci_time_history.jsonl``. Issue 17's target is 12 minutes of
+same record to ``benchmarks/results/ci_time_history.jsonl``. The book's goal is 12 minutes of
 tests. Nothing else should run on the machine meanwhile: two heavy jobs on two cores slow each
 other by more than half.
 """

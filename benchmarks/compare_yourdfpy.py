@@ -1,4 +1,5 @@
-"""The book's description reader beside yourdfpy, a maintained URDF library (issue 15's question).
+"""The book's description reader beside yourdfpy, a maintained URDF library: would a general
+library serve the book better than its own reader?
 
 Reads the desk arm (``ffksm_lite.robot.desk_arm``, expanded from its xacro) with both, compares every
 link's forward kinematics at random poses, then gives both the same broken descriptions and

@@ -58,7 +58,7 @@ from torch import nn
 from ffksm_lite.book.hardware import speed_probe
 from ffksm_lite.files import utc_timestamp
 from ffksm_lite.provenance import code_version, machine_info
-from ffksm_lite.selfmodel.model import FFKSM, ModelConfig, occupancy, positional_encoding
+from ffksm_lite.selfmodel.model import FFKSM, ModelConfig, occupancy_from_heads, positional_encoding
 from ffksm_lite.selfmodel.train_config import TrainConfig
 
 
@@ -130,7 +130,7 @@ def model_step_factory(cfg: TrainConfig, seed: int = 0):
         def forward():
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 vis, raw = points_variant(model, X, model.image_bias(angles), fused)
-                occ = occupancy(vis, raw)
+                occ = occupancy_from_heads(vis, raw)
             return torch.mean((occ.float() - target) ** 2)
 
         def step():

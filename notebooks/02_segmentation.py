@@ -249,6 +249,7 @@ claims.assert_floors()
 #    *Hint:* Figure 2.2 shows where the robot sits most often.
 # 3. **Explain a failure.** The end-effector rule is a distance to pure blue. Why does an arm
 #    painted in its own colours (chapter 10) lose its end effector, although its body segments well?
+#    *Hint:* the body rule asks only for a difference from the background; the blue rule asks for one colour.
 
 # %%
 truth = ds.gt_body[: len(frames)][:20]

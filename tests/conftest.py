@@ -24,7 +24,7 @@ def pytest_collection_modifyitems(config, items):
     The chapters are the suite's longest tests: started first, the short unit tests fill the gaps
     around them instead of a chapter finishing alone at the end. The HTML-book test waits for
     every chapter, and a worker that waits runs nothing else: placed among the unit tests it had
-    waited 258 s in the seventeenth session's CI (tests/test_notebooks.py says why the chapters'
+    waited minutes in a CI run (tests/test_notebooks.py says why the chapters'
     xdist groups do not order them)."""
     chapters = [i for i in items if getattr(i, "originalname", "") == "test_notebook_runs_and_its_claims_hold"]
     html = [i for i in items if getattr(i, "originalname", "") == "test_the_html_book_builds_from_the_ci_run"]

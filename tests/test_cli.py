@@ -3,10 +3,13 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from ffksm_lite.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize(
@@ -25,6 +28,8 @@ from ffksm_lite.cli.main import main
         "export-urdf",
         "reproduce",
         "book",
+        "pages",
+        "servo",
     ],
 )
 def test_help_explains_every_option(verb, capsys):
@@ -98,3 +103,73 @@ def test_ship_prints_the_fields_of_its_typed_metrics(monkeypatch, capsys):
     assert main(["ship", "arm2_ee", "--rescore", "--no-progress"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["name"] == "arm2_ee" and out["OM"]["mean"] == metrics.mse.OM.mean and out["ee_error_mm"]["median"] > 0
+
+
+def _verb_parser(name):
+    import argparse
+
+    from ffksm_lite.cli.main import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return parser, sub.choices[name]
+
+
+@pytest.mark.parametrize(
+    "verb", ["collect", "ingest", "segment", "train", "evaluate", "ship", "ik", "plan", "damage", "reproduce", "book", "pages"]
+)
+def test_every_option_says_its_default(verb):
+    import argparse
+
+    _, sub = _verb_parser(verb)
+    for action in sub._actions:
+        if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)) or not action.option_strings or action.required:
+            continue
+        assert "default" in action.help, f"{verb} {action.option_strings[0]}: its help does not say its default"
+
+
+EXPERIMENTS = {
+    "ik": ("SpiralConfig", "spiral", "06_ik_spiral", "spiral_experiment(P.spiral)"),
+    "plan": ("PlanningConfig", "planning", "07_rrt_planning", "planning_experiment(P.planning)"),
+    "damage": ("DamageConfig", "damage", "08_damage_recovery", 'damage_experiment(run / "damage", P.damage)'),
+}
+
+
+@pytest.mark.parametrize("profile", ["ci", "book", "paper"])
+@pytest.mark.parametrize("verb", sorted(EXPERIMENTS))
+def test_an_experiment_verb_at_a_profile_runs_its_chapter_at_that_profile(verb, profile):
+    """`VERB --profile P` builds the very config its chapter passes at P, and the chapter passes it whole."""
+    from ffksm_lite.book.profiles import get_profile
+    from ffksm_lite.cli.main import VERBS
+    from ffksm_lite.cli.verbs import configs_of
+
+    key, section, chapter, call = EXPERIMENTS[verb]
+    parser, _ = _verb_parser(verb)
+    args = parser.parse_args([verb, "--profile", profile])
+    verb_table = next(v for v in VERBS if v.name == verb)
+    assert configs_of(verb_table, args)[key] == getattr(get_profile(profile), section)
+    source = (ROOT / "notebooks" / f"{chapter}.py").read_text(encoding="utf-8")
+    assert call in source, f"{chapter} does not run its experiment as `{call}`: the verb and the chapter could drift"
+
+
+def test_an_option_replaces_one_field_of_the_profile_and_the_own_arm_spiral_is_chapter_10s():
+    import dataclasses
+
+    from ffksm_lite.book.profiles import get_profile
+    from ffksm_lite.cli.main import VERBS
+    from ffksm_lite.cli.verbs import configs_of
+
+    damage = next(v for v in VERBS if v.name == "damage")
+    parser, _ = _verb_parser("damage")
+    built = configs_of(damage, parser.parse_args(["damage", "--profile", "ci", "--steps", "7", "--sizes", "5", "9"]))
+    assert built["DamageConfig"] == dataclasses.replace(get_profile("ci").damage, steps=7, sizes=(5, 9))
+    ik = next(v for v in VERBS if v.name == "ik")
+    parser, _ = _verb_parser("ik")
+    own = configs_of(ik, parser.parse_args(["ik", "--profile", "book", "--checkpoint", "c", "--dataset", "d", "--ik.lr", "0.01"]))
+    assert own["SpiralConfig"] == dataclasses.replace(
+        get_profile("book").own_arm.spiral, ik=dataclasses.replace(get_profile("book").own_arm.spiral.ik, lr=0.01)
+    )
+    assert "spiral_experiment_own(ee_dir, ds, P.own_arm.spiral" in (ROOT / "notebooks" / "10_your_own_arm.py").read_text()
+    damage_parser, _ = _verb_parser("damage")
+    with pytest.raises(ValueError, match="damaged_samples=10"):  # checked before any work
+        configs_of(damage, damage_parser.parse_args(["damage", "--profile", "ci", "--damaged-samples", "10"]))

@@ -125,3 +125,33 @@ def test_an_equation_the_builder_cannot_render_names_the_chapter_and_cell(tmp_pa
     nbformat.write(nb, run / "01_data_collection.ipynb")
     with pytest.raises(BookBuildError, match=r"01_data_collection cell 2: cannot render the equation 'x\^'"):
         build_html_book(run, tmp_path / "html")
+
+
+def test_every_page_has_the_sidebar_and_the_pager_and_the_search_finds_a_chapter_by_its_words(tmp_path):
+    import json
+    import re
+
+    from ffksm_lite.book.htmlbook import load_toc
+
+    run = tmp_path / "run"
+    run.mkdir()
+    nb = _nb([])
+    nb.cells[0] = nbformat.v4.new_markdown_cell("# 6. Following a spiral\n\nThe paper's spiral, by gradient IK.")
+    nbformat.write(nb, run / "06_ik_spiral.ipynb")
+    build = build_html_book(run, tmp_path / "html")
+    toc = load_toc()
+    hrefs = ["index.html"] + [f"{c['file']}.html" for c in toc["chapters"]] + [f"{q['file']}.html" for q in toc["pages"]]
+    assert [p.name for p in build.pages] == [*hrefs, "search.html"]
+    for page in build.pages:
+        text = page.read_text()
+        assert text.count('class="ffksm-side"') == 1, f"{page.name}: no sidebar"
+        assert all(f'href="{h}"' in text for h in hrefs), f"{page.name}: its sidebar misses a page"
+        assert 'action="search.html"' in text and "ffksm-pager" in text
+    decisions = (tmp_path / "html" / "decisions.html").read_text()
+    assert "Decisions and known limits" in decisions and 'href="results.html"' in decisions  # .md links become .html
+    index = json.loads(re.sub(r"^window\.FFKSM_SEARCH = |;\s*$", "", (tmp_path / "html" / "search_index.js").read_text()))
+    by_href = {e["href"]: e for e in index}
+    assert "gradient IK" in by_href["06_ik_spiral.html"]["text"]
+    assert "gradient IK" not in by_href["01_data_collection.html"]["text"]  # the sidebar's titles are not a page's words
+    assert "<script" not in by_href["index.html"]["text"] and "search.html" not in by_href
+    assert '<script src="search_index.js"></script>' in (tmp_path / "html" / "search.html").read_text()

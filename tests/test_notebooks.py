@@ -11,6 +11,7 @@ built once every chapter's test has finished.
 """
 
 import os
+import re
 import time
 from pathlib import Path
 
@@ -67,6 +68,20 @@ def test_parameters_cell(py):
     assert 'profile = "book"' in tagged[0].source and "run_dir" in tagged[0].source
 
 
+@pytest.mark.parametrize("py", NOTEBOOKS, ids=lambda p: p.stem)
+def test_every_chapter_ends_with_exercises_with_hints_and_one_that_runs(py):
+    cells = jupytext.read(py).cells
+    starts = [k for k, c in enumerate(cells) if c.cell_type == "markdown" and c.source.lstrip().startswith("## Exercises")]
+    assert starts, f"{py.name} has no '## Exercises' section"
+    section = cells[starts[-1] :]
+    items = re.findall(r"^\d+\. \*\*", section[0].source, re.M)
+    assert 2 <= len(items) <= 3, f"{py.name}: {len(items)} exercises; a chapter sets two or three"
+    assert section[0].source.count("*Hint:*") >= len(items), f"{py.name}: every exercise needs a hint"
+    assert any(c.cell_type == "code" and c.source.strip() for c in section[1:]), (
+        f"{py.name}: at least one exercise runs (a code cell after the exercises, executed with the chapter)"
+    )
+
+
 @pytest.fixture(scope="session")
 def run_dir(tmp_path_factory):
     """One run folder for all notebooks, as `reproduce` uses it: later chapters reuse datasets. Under
@@ -111,8 +126,8 @@ def _wait_for_chapters(run_dir: Path, stems: list[str]) -> None:
     A chapter waits for the chapters it reads (chapter 3 for chapter 1's dataset) whichever
     worker runs them: pytest-xdist 3.8's ``loadgroup`` does not keep an ``xdist_group`` on one
     worker under pytest 9.2, both pinned (it still writes the node id pytest 9.2 no longer reads:
-    pytest-dev/pytest-xdist#1386). In the seventeenth session a group's tests ran on both
-    workers and chapter 3 found chapter 1 still collecting its dataset. A worker runs its tests
+    pytest-dev/pytest-xdist#1386). In one CI run a group's tests ran on both workers and
+    chapter 3 found chapter 1 still collecting its dataset. A worker runs its tests
     in collection order, and a chapter reads only chapters before it, so the wait cannot be on a
     test queued behind it."""
     deadline = time.monotonic() + BOOK_WAIT_S

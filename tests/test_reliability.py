@@ -514,7 +514,7 @@ def test_evaluate_refuses_no_images(n, capsys):
     assert exit_.value.code == 2 and "expected a whole number >= 1" in capsys.readouterr().err
 
 
-# Found by review: the cases around the fixes ------------------------------------------------------
+# The cases around the fixes above ------------------------------------------------------------------
 def test_an_interrupted_resplit_leaves_a_consistent_dataset(tmp_path, small_dataset, caplog):
     from ffksm_lite.collection.dataset import PENDING, resplit_dataset
 

@@ -18,11 +18,12 @@ import re
 
 __all__ = ["plain_text", "index_script", "SEARCH_PAGE"]
 
-_TAGS = re.compile(r"<(script|style)\b.*?</\1>|<[^>]+>", re.S | re.I)
+_TAGS = re.compile(r"<(script|style|nav)\b.*?</\1>|<div class=\"ffksm-pager\">.*?</div>|<[^>]+>", re.S | re.I)
 
 
 def plain_text(page_html: str) -> str:
-    """A page's words: its HTML without tags, scripts and styles, entities decoded, spaces collapsed."""
+    """A page's own words: its HTML without tags, scripts, styles, the sidebar and the previous and
+    next links (every page has those), entities decoded, spaces collapsed."""
     return " ".join(html.unescape(_TAGS.sub(" ", page_html)).split())
 
 

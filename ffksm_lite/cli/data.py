@@ -97,9 +97,19 @@ def _ingest_arguments(p: argparse.ArgumentParser) -> None:
     add_robot_options(p, joints_flag="--arm-joints")  # --joints is the joint log here
     p.add_argument("--video", type=Path, required=True, help="the video file")
     p.add_argument("--joints", type=Path, required=True, help="joint log CSV: time_s,a0_deg,a1_deg,a2_deg,a3_deg")
-    p.add_argument("--frame-times", type=Path, default=None, help="frames.csv (frame,time_s) on the joint log's clock")
+    p.add_argument(
+        "--frame-times",
+        type=Path,
+        default=None,
+        help="frames.csv (frame,time_s) on the joint log's clock (default: none, --fps and --start-s instead)",
+    )
     p.add_argument("--fps", type=float, default=None, help="without --frame-times: frame rate (default: the file's)")
-    p.add_argument("--start-s", type=float, default=0.0, help="without --frame-times: time of the first frame on the log's clock")
+    p.add_argument(
+        "--start-s",
+        type=float,
+        default=0.0,
+        help="without --frame-times: time of the first frame on the log's clock (default: 0 s)",
+    )
     p.add_argument("--camera-model", type=Path, required=True, help="camera model JSON of the transformed frames")
     add_transform_options(p)
     p.add_argument("--out", type=Path, required=True, help="dataset folder to write")

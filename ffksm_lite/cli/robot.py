@@ -31,7 +31,8 @@ def add_robot_options(p: argparse.ArgumentParser, joints_flag: str = "--joints")
         "--urdf",
         type=Path,
         default=None,
-        help="your own arm's description instead: a URDF or xacro file, as published in a ROS description package",
+        help="your own arm's description instead: a URDF or xacro file, as published in a ROS description package "
+        "(default: none, one of the book's arms)",
     )
     d = p.add_argument_group("your own arm (--urdf): see ffksm_lite.robot.description")
     d.add_argument(
@@ -75,10 +76,15 @@ def add_robot_options(p: argparse.ArgumentParser, joints_flag: str = "--joints")
         default=[],
         type=Path,
         metavar="DIR",
-        help="a folder that is or holds ROS packages, for package:// and $(find); repeatable (ROS_PACKAGE_PATH is read too)",
+        help="a folder that is or holds ROS packages, for package:// and $(find); repeatable (default: none; "
+        "ROS_PACKAGE_PATH is read too)",
     )
     d.add_argument(
-        "--xacro-arg", action="append", default=[], metavar="NAME=VALUE", help="an argument of a xacro --urdf; repeatable"
+        "--xacro-arg",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="an argument of a xacro --urdf; repeatable (default: none)",
     )
 
 

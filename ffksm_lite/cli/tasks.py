@@ -36,7 +36,8 @@ def _ik_arguments(p: argparse.ArgumentParser) -> None:
         "--dataset",
         type=Path,
         default=None,
-        help="with --checkpoint: the dataset it was trained on (its robot, and its validation poses choose the threshold)",
+        help="with --checkpoint: the dataset it was trained on (its robot, and its validation poses choose the threshold; "
+        "default: none)",
     )
     _out_and_progress(p)
 

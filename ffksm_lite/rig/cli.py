@@ -28,9 +28,13 @@ __all__ = ["add_servo_arguments", "run_servo", "add_rig_options", "add_transform
 
 def add_transform_options(p: argparse.ArgumentParser) -> None:
     """The crop, rotation and size that turn a rig camera's raw frames into the dataset's."""
-    p.add_argument("--crop", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"), help="crop of the raw frames")
+    p.add_argument(
+        "--crop", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"), help="crop of the raw frames (default: none)"
+    )
     p.add_argument("--rotate-deg", type=int, default=0, help="rotation after the crop (multiple of 90; default 0)")
-    p.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"), help="resize after the rotation")
+    p.add_argument(
+        "--size", type=int, nargs=2, default=None, metavar=("W", "H"), help="resize after the rotation (default: none)"
+    )
 
 
 def frame_transform_of(args: argparse.Namespace):
@@ -45,17 +49,21 @@ def add_rig_options(p: argparse.ArgumentParser, required: bool) -> None:
         "--port",
         required=required,
         default=None,
-        help="the rig's serial device or pyserial URL (emulated://arm2?... for the emulator)",
+        help="the rig's serial device or pyserial URL (emulated://arm2?... for the emulator; default: none)",
     )
     p.add_argument("--camera", default="emulated", help="camera: a device index, a device path, or 'emulated' (default)")
     p.add_argument(
-        "--calibration", type=Path, required=required, default=None, help="the rig's calibration file (servo calibrate)"
+        "--calibration",
+        type=Path,
+        required=required,
+        default=None,
+        help="the rig's calibration file (servo calibrate; default: none)",
     )
     p.add_argument(
         "--camera-model",
         type=Path,
         default=None,
-        help="camera model JSON (intrinsics, T_world_cam) of the transformed frames; an emulated port has its own",
+        help="camera model JSON (intrinsics, T_world_cam) of the transformed frames (default: an emulated port's own)",
     )
     add_transform_options(p)
 
@@ -78,7 +86,7 @@ def rig_setup_of(args: argparse.Namespace):
 
 def add_servo_arguments(p: argparse.ArgumentParser) -> None:
     """The servo verb's own verbs (scan, read, move, set-id, calibrate) and their options."""
-    verbs = p.add_subparsers(dest="servo_verb", required=True, metavar="SERVO_VERB")
+    verbs = p.add_subparsers(dest="servo_verb", required=True, metavar="SERVO_VERB", help="what to do on the bus")
 
     def common(q):
         q.add_argument("--port", required=True, help="serial device or pyserial URL (emulated://arm2 for the emulator)")
@@ -98,13 +106,15 @@ def add_servo_arguments(p: argparse.ArgumentParser) -> None:
     q = verbs.add_parser("read", help="position, voltage, temperature and torque of servos")
     common(q)
     q.add_argument("--id", type=int, nargs="+", default=[1, 2, 3, 4], help="servo ids (default 1 2 3 4)")
-    q.add_argument("--calibration", type=Path, default=None, help="a calibration file: also print joint angles")
+    q.add_argument("--calibration", type=Path, default=None, help="a calibration file: also print joint angles (default: none)")
     q = verbs.add_parser("move", help="move one servo, in ticks or (with a calibration) in degrees")
     common(q)
     q.add_argument("--id", type=int, required=True, help="the servo to move")
     g = q.add_mutually_exclusive_group(required=True)
-    g.add_argument("--ticks", type=int, help="target position 0..1000")
-    g.add_argument("--deg", type=float, help="target joint angle (needs --calibration; its limits are enforced)")
+    g.add_argument("--ticks", type=int, help="target position 0..1000 (no default: this or --deg)")
+    g.add_argument(
+        "--deg", type=float, help="target joint angle (needs --calibration; its limits are enforced; no default: this or --ticks)"
+    )
     q.add_argument(
         "--calibration",
         type=Path,
@@ -112,7 +122,7 @@ def add_servo_arguments(p: argparse.ArgumentParser) -> None:
         help="a calibration file: degrees, and the joint's limits enforced (default: none)",
     )
     q.add_argument("--time-ms", type=int, default=1000, help="duration of the move (default 1000 ms)")
-    q.add_argument("--hold", action="store_true", help="keep the torque on afterwards")
+    q.add_argument("--hold", action="store_true", help="keep the torque on afterwards (default: released)")
     q = verbs.add_parser("set-id", help="give a servo a new id")
     common(q)
     q.add_argument("--id", type=int, required=True, help="the servo's id now")
@@ -134,7 +144,7 @@ def add_servo_arguments(p: argparse.ArgumentParser) -> None:
         default=1000.0 / 240.0,
         help="servo scale (default the LX datasheet's 1000 ticks over 240 deg; the paper's nominal 500+-380 = +-90 deg is 4.222)",
     )
-    q.add_argument("--yes", action="store_true", help="do not wait for Enter (the arm already stands at zero)")
+    q.add_argument("--yes", action="store_true", help="do not wait for Enter (the arm already stands at zero; default: wait)")
 
 
 def _bus(args):

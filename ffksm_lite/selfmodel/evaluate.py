@@ -46,6 +46,7 @@ from ffksm_lite.selfmodel.query import (
     voxel_iou,
 )
 from ffksm_lite.selfmodel.view import SelfModel, require_same_setup
+from ffksm_lite.stats import Summary
 
 __all__ = [
     "evaluate_mse",
@@ -169,7 +170,8 @@ def baseline_mse(train_masks, train_angles_deg, test_masks, test_angles_deg, see
 
 
 def summarise(per_image: dict[str, np.ndarray]) -> dict[str, dict]:
-    return {k: {"mean": float(v.mean()), "sd": float(v.std()), "n": int(len(v))} for k, v in per_image.items()}
+    """Each figure's :class:`~ffksm_lite.stats.Summary`, as a metrics file holds it."""
+    return {k: Summary.of(v).to_dict() for k, v in per_image.items()}
 
 
 @dataclass
@@ -194,7 +196,7 @@ class Evaluation:
 
 def _scores(per_image: dict[str, np.ndarray], iou: np.ndarray) -> dict:
     s = summarise(per_image)
-    s["OM_iou"] = {"mean": float(iou.mean()), "sd": float(iou.std()), "n": int(len(iou))}
+    s["OM_iou"] = Summary.of(iou).to_dict()
     om, nn = s["OM"]["mean"], s["NN"]["mean"]
     s["OM_over_NN"] = om / nn if nn > 0 else (float("nan") if om == 0 else float("inf"))
     return s
@@ -277,13 +279,10 @@ class Evaluation3D:
 
     def summary(self) -> dict:
         finite = self.chamfer_mm[np.isfinite(self.chamfer_mm)]
+        chamfer = Summary.of(finite).to_dict() if len(finite) else {"median": float("inf"), "mean": float("inf"), "n": 0}
         return {
-            "voxel_iou": {"mean": float(self.iou.mean()), "sd": float(self.iou.std()), "n": int(len(self.iou))},
-            "chamfer_mm": {
-                "median": float(np.median(finite)) if len(finite) else float("inf"),
-                "mean": float(finite.mean()) if len(finite) else float("inf"),
-                "n_empty": int((~np.isfinite(self.chamfer_mm)).sum()),
-            },
+            "voxel_iou": Summary.of(self.iou).to_dict(),
+            "chamfer_mm": {**chamfer, "n_empty": int((~np.isfinite(self.chamfer_mm)).sum())},
             "threshold": self.threshold,
         }
 

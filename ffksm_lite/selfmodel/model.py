@@ -28,7 +28,7 @@ from torch import nn
 
 from ffksm_lite.config import option
 
-__all__ = ["ModelConfig", "positional_encoding", "FFKSM", "density_from_raw", "occupancy"]
+__all__ = ["ModelConfig", "positional_encoding", "FFKSM", "density_from_raw", "occupancy_from_heads"]
 
 
 @dataclass(frozen=True)
@@ -94,8 +94,10 @@ def density_from_raw(raw: torch.Tensor) -> torch.Tensor:
     return 1.0 - torch.exp(-torch.relu(raw))
 
 
-def occupancy(visibility: torch.Tensor, raw_density: torch.Tensor) -> torch.Tensor:
-    """The book's 3D body: occupancy = visibility * density = sigmoid(a) * (1 - exp(-ReLU(B))).
+def occupancy_from_heads(visibility: torch.Tensor, raw_density: torch.Tensor) -> torch.Tensor:
+    """The book's 3D body from the network's two heads: occupancy = visibility * density =
+    sigmoid(a) * (1 - exp(-ReLU(B))) (:meth:`~ffksm_lite.selfmodel.view.SelfModel.occupancy` asks it
+    of points in the world frame).
 
     The image loss fixes only this product along each ray (OM's pixel is its sum), so it, not
     density alone, is what the self-model knows of its body (chapters 5, 6 and 7 threshold it).

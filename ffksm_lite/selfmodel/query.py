@@ -36,7 +36,7 @@ import torch
 
 from ffksm_lite.config import option
 from ffksm_lite.robot.body import RobotBody
-from ffksm_lite.selfmodel.model import occupancy
+from ffksm_lite.selfmodel.model import occupancy_from_heads
 from ffksm_lite.selfmodel.precision import BF16_POLICIES, use_bf16
 from ffksm_lite.selfmodel.rays import first_two_joints_rotation, sample_along, world_to_virtual_torch
 from ffksm_lite.selfmodel.view import SelfModel
@@ -134,7 +134,7 @@ def _occupancy_of_rays(sm: SelfModel, angles_rad: torch.Tensor, pix: torch.Tenso
     occ = torch.empty(Xv.shape[1], device=sm.device)
     for s in range(0, Xv.shape[1], chunk_points):
         vis, raw = sm.model.points(Xv[:, s : s + chunk_points], bias)
-        occ[s : s + chunk_points] = occupancy(vis, raw)[0]
+        occ[s : s + chunk_points] = occupancy_from_heads(vis, raw)[0]
     return occ.view(len(pix), n_samples), X
 
 
@@ -208,7 +208,7 @@ class EndEffectorModel:
 
     def _occupancy(self, features: torch.Tensor, a23_rad: torch.Tensor) -> torch.Tensor:
         m = self.sm.model
-        return occupancy(*m.heads(features + m.image_bias(a23_rad.reshape(1, 2))))
+        return occupancy_from_heads(*m.heads(features + m.image_bias(a23_rad.reshape(1, 2))))
 
     def _weighted_mean(self, X: torch.Tensor, occ: torch.Tensor) -> torch.Tensor:
         # weights fall to zero at the threshold, so a point crossing it does not jump the mean

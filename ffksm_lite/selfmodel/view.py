@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from ffksm_lite.robot.camera import PinholeCamera
-from ffksm_lite.selfmodel.model import FFKSM, occupancy
+from ffksm_lite.selfmodel.model import FFKSM, occupancy_from_heads
 from ffksm_lite.selfmodel.rays import RayGrid, sample_along, world_to_virtual_torch
 from ffksm_lite.selfmodel.render import RENDERERS
 
@@ -183,7 +183,7 @@ class SelfModel:
         The image loss fixes only this product, so it, not density alone, is the 3D body.
         """
         Xv = world_to_virtual_torch(X_world, angles_rad, self.J, self.yaw_axis, self.pitch_axis)
-        return occupancy(*self.model.points(Xv, self.model.image_bias(angles_rad[:, 2:4])))
+        return occupancy_from_heads(*self.model.points(Xv, self.model.image_bias(angles_rad[:, 2:4])))
 
 
 class SetupMismatchError(ValueError):

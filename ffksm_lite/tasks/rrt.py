@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from ffksm_lite.config import option
-from ffksm_lite.selfmodel.model import occupancy
+from ffksm_lite.selfmodel.model import occupancy_from_heads
 from ffksm_lite.selfmodel.precision import use_bf16
 from ffksm_lite.selfmodel.query import EndEffectorModel
 from ffksm_lite.selfmodel.rays import world_to_virtual_torch
@@ -158,7 +158,7 @@ class CollisionChecker:
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
                 Xv = world_to_virtual_torch(X, a, self.sm.J, self.sm.yaw_axis, self.sm.pitch_axis)
                 vis, raw = m.points(Xv, m.image_bias(a[:, 2:4]))
-            occ = occupancy(vis, raw)
+            occ = occupancy_from_heads(vis, raw)
             out[s : s + chunk] = occ.max(dim=1).values.cpu().numpy()
         return out
 
