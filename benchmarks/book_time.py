@@ -119,7 +119,7 @@ def main() -> None:
     with (out.parent / "book_time_history.jsonl").open("a", encoding="utf-8") as f:
         entry = {k: result[k] for k in ("date_utc", "commit", "profile", "minutes", "jobs")}
         f.write(json.dumps({**entry, "machine_name": where(result)}) + "\n")
-    write(out, result, present)
+    write(out, result, present, history=False)
     print(f"written {out}")
 
 

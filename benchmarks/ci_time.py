@@ -151,7 +151,7 @@ def main() -> None:
     history = args.out.with_name(args.out.stem + "_history.jsonl")
     with history.open("a", encoding="utf-8") as f:
         f.write(json.dumps({k: v for k, v in result.items() if not k.endswith("_tail")}) + "\n")
-    write(args.out, result, present)
+    write(args.out, result, present, history=False)
     print(
         f".ci/run on a clean clone of {commit[:7]}: rc {run.returncode}, {parsed['counts']}, "
         f"tests {result['tests_minutes']} min, {wall_s / 60:.1f} min with the set-up"

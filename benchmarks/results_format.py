@@ -12,13 +12,15 @@ A record is ``benchmarks/results/NAME.json``: the benchmark's raw figures as it 
   ``{"title": ..., "header": [...], "rows": [[...], ...], "note": ...}``;
 * ``headline`` (optional): one sentence the README shows (how long the book's two commands take).
 
-:func:`write` adds ``rows``, ``tables`` and ``headline`` from the benchmark's own ``present(result)``
-and writes the record atomically. ``./dev run python benchmarks/present.py`` re-derives them for
+:func:`write` adds ``rows``, ``tables`` and ``headline`` from the benchmark's own ``present(result)``,
+writes the record atomically, and appends its date, commit, machine and tables to the benchmark's
+history (``benchmarks/results/<benchmark>_history.jsonl``; the book's and CI's runs keep their own). ``./dev run python benchmarks/present.py`` re-derives them for
 every saved record, without measuring again, after a change to how a benchmark presents its figures.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from ffksm_lite.files import atomic_write_json
@@ -27,11 +29,24 @@ from ffksm_lite.paths import measurements_dir
 __all__ = ["write", "where", "machine", "fmt"]
 
 
-def write(path: str | Path | None, result: dict, present) -> Path:
+def write(path: str | Path | None, result: dict, present, history: bool = True) -> Path:
     """``result`` with what ``present(result)`` gives (``rows``, ``tables``, ``headline``), written to
-    ``path`` (default ``benchmarks/results/<benchmark>.json``)."""
+    ``path`` (default ``benchmarks/results/<benchmark>.json``); with ``history``, its date, commit,
+    machine and tables appended to the benchmark's history file."""
     out = {**result, **present(result)}
-    return atomic_write_json(Path(path) if path else measurements_dir() / f"{result['benchmark']}.json", out)
+    target = Path(path) if path else measurements_dir() / f"{result['benchmark']}.json"
+    if history:
+        code = result.get("code") or {}
+        entry = {
+            "date_utc": result.get("date_utc"),
+            "commit": code.get("commit") or result.get("commit"),
+            "machine": where(result),
+            "tables": out.get("tables", []),
+            "rows": out.get("rows", []),
+        }
+        with (target.parent / f"{result['benchmark']}_history.jsonl").open("a", encoding="utf-8") as f:
+            f.write(json.dumps(entry) + "\n")
+    return atomic_write_json(target, out)
 
 
 def where(result: dict) -> str:

@@ -152,8 +152,8 @@ for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected
 #
 # for $S$ = `P.damage.steps` steps, its learning rate warmed up over $\min(100, S/4)$ steps and
 # then cosine-decayed from 0.001 to 0.00002, with no restart check. Each curve is the mean
-# $D_{\mathrm{mse}}$ of the model being fine-tuned on the first 32 validation frames of the bent arm,
-# every eighth of the run. The printed figure compares the mean divergence $\bar{D}$ on the bent
+# $D_{\mathrm{mse}}$ of the model being fine-tuned on the first `P.damage.eval_images` validation frames of
+# the bent arm, every eighth of the run. The printed figure compares the mean divergence $\bar{D}$ on the bent
 # arm's test frames outside the stream with the undamaged model's on the undamaged stream frames:
 #
 # $$\rho_N = \frac{\bar{D}_{\mathrm{test}}^{\mathrm{bent}}(\theta_N)}{\bar{D}_{\mathrm{stream}}^{\mathrm{undamaged}}(\theta_0)} ,$$

@@ -266,17 +266,17 @@ def run_book(
         "run_dir": str(out),
         "ok": failure is None,
         "speed": speed,
-        "wall_seconds": round(time.perf_counter() - t_start, 1),
         "fresh_folder": fresh_folder,
         "jobs": jobs,
         "failure": failure,
     }
-    return _write_summary(out, records, summary)
+    return _write_summary(out, records, summary, t_start)
 
 
-def _write_summary(out: Path, records: _Records, summary: dict) -> dict:
+def _write_summary(out: Path, records: _Records, summary: dict, t_start: float) -> dict:
     """``out/summary.json``: ``summary`` with every chapter the folder holds, its claims' verdicts
-    and its rows of the results table, and the machine."""
+    and its rows of the results table, the machine, and the invocation's wall clock since ``t_start``
+    (the table included, as a reader waits for it)."""
     from ffksm_lite.book.results import all_rows
     from ffksm_lite.provenance import machine_info
 
@@ -294,6 +294,7 @@ def _write_summary(out: Path, records: _Records, summary: dict) -> dict:
         **summary,
         "machine": machine_info(),
         "seconds_total": round(sum(n["seconds"] for n in notebooks), 1),
+        "wall_seconds": round(time.perf_counter() - t_start, 1),
         "notebooks": notebooks,
     }
     atomic_write_json(out / "summary.json", summary)
