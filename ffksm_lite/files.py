@@ -27,6 +27,7 @@ __all__ = [
     "read_json",
     "utc_timestamp",
     "json_fields",
+    "check_writable",
 ]
 
 
@@ -99,3 +100,21 @@ def json_fields(result, leave_out: tuple[str, ...] = ()) -> dict:
     """A dataclass result as the JSON a chapter or a command writes: its fields, nested results
     and configs by their ``to_dict()``, less ``leave_out`` (its arrays, say)."""
     return {f: _plain(getattr(result, f)) for f in result.__dataclass_fields__ if f not in leave_out}
+
+
+def check_writable(path: str | Path, folder: bool = False) -> Path:
+    """Refuse, before any work, an output path that cannot be written: a file where a folder is
+    asked (``folder``) or a folder where a file is, or a place this process may not write (the
+    nearest folder that exists, read-only). ValueError saying which path and what to do."""
+    path = Path(path)
+    if path.exists():
+        if folder and not path.is_dir():
+            raise ValueError(f"{path}: a file, not a folder; choose another --out")
+        if not folder and path.is_dir():
+            raise ValueError(f"{path}: a folder, not a file; give a file name with --out")
+    existing = path if path.exists() else next((p for p in path.parents if p.exists()), Path("."))
+    if not existing.is_dir():
+        raise ValueError(f"{path}: {existing} is a file, so nothing can be written under it; choose another --out")
+    if not os.access(existing if existing != path or folder else path.parent, os.W_OK):
+        raise ValueError(f"{path}: {existing} cannot be written by this user; choose another --out")
+    return path

@@ -316,13 +316,14 @@ def test_scan_retries_a_noisy_bus_and_fails_loudly_on_bad_replies(capsys):
 
     def single_try(seed):
         with LXBus(f"emulated://arm2?drop=0.3&seed={seed}", BusConfig(timeout_s=0.01, retries=0)) as bus:
-            return bus.scan(range(0, 6))
+            return bus.scan_report(range(0, 6), max_tries=1).found
 
-    assert any(len(single_try(seed)) < 4 for seed in range(5))  # the old single try misses servos on such a bus
+    assert any(len(single_try(seed)) < 4 for seed in range(5))  # a single try misses servos on such a bus
     noisy = "emulated://arm2?drop=0.3&seed=2"
     assert main(["servo", "scan", "--port", noisy, "--max-id", "5", "--timeout-ms", "10", "--retries", "4"]) == 0
     out = capsys.readouterr()
-    assert out.out.strip() == "1 2 3 4" and "up to 5 tries each: 4 answered, 0 bad replies" in out.err
+    assert out.out.strip() == "1 2 3 4" and "4 answered, 0 bad replies" in out.err
+    assert "went unseen with probability 0.0009" in out.err  # silent ids asked again until the default 0.001
     assert main(["servo", "scan", "--port", "emulated://arm2?corrupt=0.9&seed=1", "--max-id", "5", "--timeout-ms", "10"]) == 1
     err = capsys.readouterr().err
     assert "bad replies" in err and "error: the bus gave bad replies" in err
@@ -366,8 +367,10 @@ def test_a_dataset_from_another_setup_is_refused_or_warned(
         main(["evaluate", "--checkpoint", str(tiny_model), "--dataset", str(other.path), "--split", "all", "--allow-overlap"])
         == 2
     )
-    assert f"--allow-mismatch {what}" in capsys.readouterr().err
-    if what != "image":  # a model cannot render another image size at all; a camera or robot change can be allowed
+    err = capsys.readouterr().err
+    # a camera or robot change can be allowed; a model cannot render another image size at all
+    assert ("use data of the model's image size" if what == "image" else f"--allow-mismatch {what}") in err, err
+    if what != "image":
         with caplog.at_level("WARNING"):
             evaluate_model(sm, small_dataset, other, split=None, allow_overlap=True, allow_mismatch=(what,))
         assert f"{what} differs from the model's training data (allowed)" in caplog.text

@@ -69,6 +69,9 @@ def execute_notebook(source: Path, output: Path, parameters: dict, cwd: Path | N
             kernel_name="python3",
             progress_bar=False,
             execution_timeout=timeout_s,
+            # the kernel is stopped, not asked to stop: a chapter interrupted mid-cell would
+            # otherwise print the kernel's own traceback of the lost reply after the run has ended
+            shutdown_kernel="immediate",
         )
     except papermill.PapermillExecutionError as exc:
         raise NotebookFailed(_describe_failure(output, exc)) from None

@@ -3,8 +3,10 @@
 Each lane's chapter runs in a child process (``python -m ffksm_lite.book.lanes SOURCE OUTPUT
 PARAMETERS RESULT``) with ``cores // jobs`` threads; a chapter starts once every chapter it reads
 has finished, the next one the one with the longest chain of work behind it (measured durations).
-A failing chapter lets the other lane's chapter finish and starts nothing new; an interrupted run
-stops every lane, kernels included.
+With one lane the chapters run in their order. A failing chapter lets the other lane's chapter
+finish and starts nothing new; an interrupted run stops every lane, kernels included. A chapter's
+process has a session of its own, so that the terminal's Ctrl-C reaches this process alone, which
+stops the lanes: no kernel is interrupted mid-cell, and no half-run chapter reports its traceback.
 
 No chapter explains it; the book's measurements page reports the book's time in lanes.
 """
@@ -59,7 +61,7 @@ def run_lanes(todo, reads, last_seconds, out: Path, params: dict, jobs: int, sta
         while pending or running:
             ready = [s for s in pending if not waits[s]]
             while failure is None and ready and len(running) < jobs:
-                stem = max(ready, key=lambda s: (chain_s(s), -order[s]))
+                stem = min(ready, key=order.get) if jobs == 1 else max(ready, key=lambda s: (chain_s(s), -order[s]))
                 ready.remove(stem)
                 nb, key = pending.pop(stem)
                 starting(nb)
@@ -100,10 +102,18 @@ def run_lanes(todo, reads, last_seconds, out: Path, params: dict, jobs: int, sta
     return failure
 
 
+def _stop_quietly(signum, frame) -> None:
+    """SIGTERM from the book run, which was interrupted and has said so: leave through papermill's
+    clean-up, which shuts the chapter's kernel down; the half-run chapter's traceback is not news."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stderr.fileno())
+    raise SystemExit(128 + signum)
+
+
 def execute_child(argv: list[str]) -> int:
     """A lane's chapter: ``SOURCE OUTPUT PARAMETERS_JSON RESULT_JSON``; the result holds the
     chapter's seconds and output, or its failure."""
     source, output, params, result = Path(argv[0]), Path(argv[1]), json.loads(argv[2]), Path(argv[3])
+    signal.signal(signal.SIGTERM, _stop_quietly)
     try:
         r = execute_notebook(source, output, params, cwd=Path.cwd())
     except NotebookFailed as exc:

@@ -33,6 +33,7 @@ from tqdm.auto import tqdm
 from ffksm_lite.book.execute import NotebookFailed, RunFolderError, execute_notebook
 from ffksm_lite.files import atomic_write_json, atomic_write_text, read_json, sha256_file, utc_timestamp
 from ffksm_lite.paths import notebooks_dir, repository_root
+from ffksm_lite.runlock import run_lock
 
 __all__ = [
     "STATE_FORMAT",
@@ -196,20 +197,6 @@ def _chapters_to_run(records: _Records, out: Path, profile: str, root: Path, rea
     return todo
 
 
-def _run_in_order(todo, records: _Records, out: Path, params: dict, bar) -> dict | None:
-    """Run ``todo`` one after another in this process; the failure, or None."""
-    for nb, key in todo:
-        records.starting(nb)
-        try:
-            r = execute_notebook(nb, out / f"{nb.stem}.ipynb", params, cwd=out)
-        except NotebookFailed as exc:
-            log.error("%s failed:\n%s", nb.stem, exc)
-            return {"notebook": nb.stem, "error": str(exc)}
-        records.finished(nb, key, r.seconds, r.output)
-        bar.update()
-    return None
-
-
 def run_book(
     profile: str,
     out: Path,
@@ -224,8 +211,9 @@ def run_book(
     the chapters it ``reads``, default :func:`chapter_reads`) matches the one recorded in
     ``out/state.json`` after its last successful run is skipped, unless ``force``; if only its
     prose changed, its executed notebook takes the new prose. ``only`` runs the notebooks whose
-    names start with one of its entries (the others keep their records). ``jobs``: 1 runs them in
-    order in this process; more runs independent ones at once in lanes (the module's docstring).
+    names start with one of its entries (the others keep their records). ``jobs``: 1 runs them one
+    after another in chapter order, more runs independent ones at once (:mod:`ffksm_lite.book.lanes`);
+    either way each chapter runs in a process of its own, so that an interrupt stops it cleanly.
     ``out/summary.json`` covers every notebook the run folder holds, run now or before: how long
     each took, whether its floors held and which of its targets were met (every notebook ends by
     asserting its claims' floors, :mod:`ffksm_lite.book.claims`) and the results table's rows that come
@@ -234,33 +222,43 @@ def run_book(
     machine's (:func:`ffksm_lite.book.hardware.speed_probe`, measured before any chapter starts),
     without which a book time cannot be compared with another machine's.
     """
-    from ffksm_lite.book.hardware import speed_probe
-    from ffksm_lite.book.lanes import run_lanes
     from ffksm_lite.book.profiles import get_profile
-    from ffksm_lite.book.runtimes import measured_seconds
 
     get_profile(profile)  # an unknown profile is refused before anything is written
     if jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {jobs}")
     t_start = time.perf_counter()
-    root = repository_root()
     out = Path(out).resolve()
     state = _read_state(out, profile)  # a run folder of another profile or version is refused first
+    selected = {p.stem for p in list_notebooks(only)}
+    if only and not selected:
+        raise ValueError(
+            f"--only {' '.join(only)}: no chapter's name starts with that (they are {', '.join(p.stem for p in list_notebooks())})"
+        )
     fresh_folder = not (out.is_dir() and any(out.iterdir()))  # else datasets and finished trainings may be reused
+    with run_lock(out, "reproduce"):
+        return _run_book_locked(profile, out, state, selected, force, reads, jobs, t_start, fresh_folder)
+
+
+def _run_book_locked(
+    profile, out: Path, state: dict, selected: set, force: bool, reads, jobs: int, t_start: float, fresh_folder: bool
+):
+    """:func:`run_book`'s work, with the run folder's lock held (one book run per folder)."""
+    from ffksm_lite.book.hardware import speed_probe
+    from ffksm_lite.book.lanes import run_lanes
+    from ffksm_lite.book.runtimes import measured_seconds
+
+    root = repository_root()
     speed = speed_probe()
     out.mkdir(parents=True, exist_ok=True)
     logging.getLogger("papermill").setLevel(logging.WARNING)  # its per-cell INFO lines drown the progress bar
     records = _Records(out, profile, state)
     last_seconds = {**measured_seconds(root, profile), **{stem: rec.get("seconds") for stem, rec in records.notebooks.items()}}
     reads = chapter_reads(root) if reads is None else reads
-    selected = {p.stem for p in list_notebooks(only)}
     todo = _chapters_to_run(records, out, profile, root, reads, selected, force)
     params = {"profile": profile, "run_dir": str(out)}
     with tqdm(total=len(todo), desc=f"book ({profile})", unit="notebook") as bar:
-        if jobs == 1:
-            failure = _run_in_order(todo, records, out, params, bar)
-        else:
-            failure = run_lanes(todo, reads, last_seconds, out, params, jobs, records.starting, records.finished, bar)
+        failure = run_lanes(todo, reads, last_seconds, out, params, jobs, records.starting, records.finished, bar)
     summary = {
         "profile": profile,
         "run_dir": str(out),

@@ -132,6 +132,7 @@ VERBS = (
         _reproduce,
         _reproduce_arguments,
         interrupted="chapters that finished are kept, run the same command again to resume at the next one",
+        out="folder",
     ),
     Verb(
         "book",
@@ -140,6 +141,7 @@ VERBS = (
         "book's own pages and the results table of the run. Nothing is downloaded.",
         _book,
         _book_arguments,
+        out="folder",
     ),
     Verb(
         "pages",

@@ -183,6 +183,7 @@ VERBS = (
             ),
         ),
         "what was collected so far is kept, run the same command again to resume",
+        out="folder",
     ),
     Verb(
         "record",
@@ -193,6 +194,7 @@ VERBS = (
         _record,
         _record_arguments,
         interrupted="the files of a recording are written only when it is complete; run it again",
+        out="folder",
     ),
     Verb(
         "ingest",
@@ -202,6 +204,7 @@ VERBS = (
         _ingest,
         _ingest_arguments,
         (Section(IngestConfig, skip=("segmentation",)),),
+        out="folder",
     ),
     Verb(
         "segment",
@@ -218,5 +221,6 @@ VERBS = (
         "Writes the URDF the package generates for a book arm, for use in other simulators.",
         _export_urdf,
         _export_urdf_arguments,
+        out="file",
     ),
 )

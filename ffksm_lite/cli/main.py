@@ -15,7 +15,7 @@ import sys
 
 from ffksm_lite import __version__
 from ffksm_lite.cli import book, data, model, tasks
-from ffksm_lite.cli.verbs import Verb, add_verb, configs_of
+from ffksm_lite.cli.verbs import Verb, add_verb, check_out, configs_of
 from ffksm_lite.rig.cli import add_servo_arguments, run_servo
 
 __all__ = ["VERBS", "main", "build_parser"]
@@ -26,6 +26,7 @@ SERVO = Verb(
     "Bring-up tools for a rig's LX servo bus (and the emulator): scan, read, move, set-id, calibrate.",
     run_servo,
     add_servo_arguments,
+    out="file",
 )
 
 #: every verb, in the order ``--help`` lists them
@@ -71,13 +72,27 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     verb = next(v for v in VERBS if v.name == args.verb)
     try:
-        return verb.run(args, {**configs_of(verb, args), "parser": build_parser()})
+        configs = configs_of(verb, args)
+        check_out(verb, args)
+        return verb.run(args, {**configs, "parser": build_parser()})
     except (ServoBusError, CameraError, CollectionError) as exc:
-        hint = "; what was collected so far is kept, run the same command again to resume" if verb.name == "collect" else ""
+        kept = "kept" in str(exc)  # the error says so itself
+        hint = (
+            "; what was collected so far is kept, run the same command again to resume"
+            if verb.name == "collect" and not kept
+            else ""
+        )
         print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
     except _input_errors() as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the file system: a read-only folder, a full disk, a file where a folder should be
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(
+            f"error: {where}{exc.strerror or exc}; check the path, its permissions and the free space ({verb.interrupted})",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt as exc:
         if getattr(exc, "signal_name", None):  # train.TrainingInterrupted: its checkpoint is saved, it says where

@@ -21,15 +21,31 @@ from ffksm_lite.selfmodel.train_config import TrainConfig
 __all__ = ["VERBS", "add_mismatch_option"]
 
 
+MISMATCHES = ("camera", "robot")
+
+
+class _Mismatches(argparse.Action):
+    """``--allow-mismatch camera robot`` or ``camera,robot``: what may differ from the training data."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        names = [n for v in values for n in v.replace(",", " ").split()]
+        bad = [n for n in names if n not in MISMATCHES]
+        if bad:
+            parser.error(
+                f"{option_string} {', '.join(bad)}: what may differ is {' or '.join(MISMATCHES)} (images of another size never compare)"
+            )
+        setattr(namespace, self.dest, sorted(set(getattr(namespace, self.dest) or []) | set(names)))
+
+
 def add_mismatch_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--allow-mismatch",
         nargs="+",
-        choices=("camera", "image", "robot"),
+        action=_Mismatches,
         default=[],
         metavar="WHAT",
-        help="use a dataset whose camera, image size or robot differs from the model's training data, with a "
-        "warning (default: refused, the figures would be wrong)",
+        help="use a dataset whose camera or robot differs from the model's training data, with a warning: camera, "
+        "robot, or both (default: refused, the figures would be wrong)",
     )
 
 
@@ -161,6 +177,7 @@ VERBS = (
         _train_arguments,
         (Section(TrainConfig), Section(ModelConfig)),
         "the last checkpoint is kept, run the same command again to resume from it",
+        out="folder",
     ),
     Verb(
         "evaluate",
@@ -168,6 +185,7 @@ VERBS = (
         "Renders the test split at 64 samples per ray; writes per-image means and SDs as JSON.",
         _evaluate,
         _evaluate_arguments,
+        out="file",
     ),
     Verb(
         "ship",

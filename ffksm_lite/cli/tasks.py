@@ -93,6 +93,7 @@ VERBS = (
         _ik,
         _ik_arguments,
         (Section(SpiralConfig, "spiral", ("own_arm.spiral", "with --checkpoint", lambda a: a.checkpoint is not None)),),
+        out="file",
     ),
     Verb(
         "plan",
@@ -102,6 +103,7 @@ VERBS = (
         _plan,
         _out_and_progress,
         (Section(PlanningConfig, "planning"),),
+        out="file",
     ),
     Verb(
         "damage",
@@ -112,5 +114,6 @@ VERBS = (
         _damage_arguments,
         (Section(DamageConfig, "damage"),),
         "finished datasets and the fine-tuning runs' checkpoints are kept, run the same command again to resume",
+        out="file",
     ),
 )

@@ -22,7 +22,7 @@ from typing import Any
 
 from ffksm_lite.config import add_options, from_options
 
-__all__ = ["Section", "Verb", "add_verb", "configs_of", "report", "positive_int"]
+__all__ = ["Section", "Verb", "add_verb", "configs_of", "check_out", "report", "positive_int"]
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,8 @@ class Section:
 @dataclass(frozen=True)
 class Verb:
     """One verb: ``run(args, configs)`` returns the exit status; ``arguments(parser)`` adds the
-    options no config holds (folders, switches). ``interrupted`` is what Ctrl-C leaves behind."""
+    options no config holds (folders, switches). ``interrupted`` is what Ctrl-C leaves behind;
+    ``out`` says what its ``--out`` names, checked writable before any work (:func:`check_out`)."""
 
     name: str
     help: str
@@ -67,6 +68,7 @@ class Verb:
     arguments: Callable[[argparse.ArgumentParser], None] | None = None
     sections: tuple[Section, ...] = ()
     interrupted: str = "nothing half-written is left behind"
+    out: str | None = None  # what ``--out`` names: "file" (a result written after the work) or "folder"
 
     @property
     def profiled(self) -> bool:
@@ -116,6 +118,16 @@ def configs_of(verb: Verb, args: argparse.Namespace) -> dict[str, Any]:
         base = _resolve(get_profile(args.profile), where) if where else None
         out[s.key] = from_options(s.cls, args, base)
     return out
+
+
+def check_out(verb: Verb, args: argparse.Namespace) -> None:
+    """Refuse an ``--out`` that cannot be written before the verb does any work (a result found
+    unwritable after minutes of work is lost)."""
+    from ffksm_lite.files import check_writable
+
+    out = getattr(args, "out", None)
+    if verb.out is not None and out is not None:
+        check_writable(out, folder=verb.out == "folder")
 
 
 def report(result: dict, out: Path | None, shown: dict | None = None, indent: int | None = None) -> int:

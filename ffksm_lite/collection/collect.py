@@ -262,11 +262,28 @@ def _finalize(out: Path, robot: RobotModel, cfg: CollectConfig, header: dict, la
 
 
 def segment_dataset(path: str | Path, config: SegmentConfig | None = None) -> Dataset:
-    """(Re-)segment a finished dataset with the paper's colour rule; returns the reloaded dataset."""
+    """(Re-)segment a finished dataset with the paper's colour rule, its folder's lock held; returns
+    the reloaded dataset."""
     cfg = config or SegmentConfig()
-    background, body, ee = segment_frames(load_dataset(path).rgb, cfg)
-    write_segmentation(path, background, body, ee, cfg.to_dict())
+    with run_lock(path, "segment"):
+        background, body, ee = segment_frames(load_dataset(path).rgb, cfg)
+        write_segmentation(path, background, body, ee, cfg.to_dict())
     return load_dataset(path)
+
+
+def _free_at_home(sim, robot: RobotModel) -> None:
+    """Refuse a robot that is in collision at its home pose (the pose a collision retreats to):
+    every command would fail. Says which two links touch."""
+    home = np.clip(np.zeros(4), *robot.limits_deg.T)
+    sim.set_joints_deg(home)
+    if not sim.in_collision():
+        return
+    touching = sim.self_contacts()
+    what = f"links {touching[0][0]!r} and {touching[0][1]!r} touch" if touching else "it touches the ground"
+    raise CollectionError(
+        f"{robot.name} is in collision at its home pose {home.tolist()} deg ({what}), so every command would fail: "
+        "check the description's collision geometry (links joined rigidly or by a joint may overlap; others may not)"
+    )
 
 
 def collect_in_sim(
@@ -287,6 +304,8 @@ def collect_in_sim(
     cfg = config or CollectConfig()
     scene = scene or SceneConfig()
     out = Path(out_dir)
+    with SimBackend(robot, scene) as sim:
+        _free_at_home(sim, robot)
     if cfg.workers == 1:
         with SimBackend(robot, scene) as sim:
             return collect(sim, robot, out, cfg, sim.camera.to_dict(), sim.scene.to_dict(), progress=progress)

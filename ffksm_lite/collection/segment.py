@@ -65,6 +65,8 @@ class SegmentConfig:
             raise ValueError(f"ee_threshold must be in (0, sqrt 3), got {self.ee_threshold}")
         if self.background_frames < 1:
             raise ValueError("background_frames must be >= 1")
+        if len(self.ee_color_rgb) != 3 or not all(0 <= c <= 1 for c in self.ee_color_rgb):
+            raise ValueError(f"ee_color_rgb must be three values in [0, 1], got {list(self.ee_color_rgb)}")
 
     def to_dict(self) -> dict:
         d = asdict(self)

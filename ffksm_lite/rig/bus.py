@@ -16,6 +16,7 @@ Explained in chapter 9 (``notebooks/09_real_robot``).
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 
@@ -31,7 +32,7 @@ class ServoBusError(RuntimeError):
     """A servo did not answer, or answered wrongly, after the allowed retries."""
 
     def __init__(self, servo_id: int | None, command: int | None, why: str):
-        self.servo_id, self.command = servo_id, command
+        self.servo_id, self.command, self.reason = servo_id, command, why
         if servo_id is None:  # the port itself
             super().__init__(why)
             return
@@ -46,6 +47,13 @@ class BusConfig:
     baudrate: int = option(115200, "baud rate of the bus")
     timeout_s: float = option(0.05, "wait for one reply this long (a reply of 8 bytes takes 0.7 ms on the wire)")
     retries: int = option(3, "retries after a lost or bad reply, after the first try")
+
+    def __post_init__(self):
+        if self.baudrate < 1 or not self.timeout_s > 0 or self.retries < 0:
+            raise ValueError(
+                f"a servo bus needs a positive baud rate and reply timeout and retries >= 0, got baudrate={self.baudrate}, "
+                f"timeout {1000 * self.timeout_s:g} ms, retries={self.retries}"
+            )
 
 
 def open_port(port: str, config: BusConfig):
@@ -186,36 +194,71 @@ class LXBus:
         """The ids that answer an id read (see :meth:`scan_report`)."""
         return self.scan_report(ids, retries).found
 
-    def scan_report(self, ids=range(0, BROADCAST_ID), retries: int | None = None) -> ScanReport:
-        """Which ids answer an id read, each tried up to ``retries`` + 1 times (default: the bus's
-        retries), so that a reply lost on a noisy bus is asked again; a silent id costs that many
-        timeouts. Bad replies (checksum errors, garbled packets, the wrong id) are counted per id."""
-        retries = self.config.retries if retries is None else retries
-        found, bad = [], {}
+    def _asks(self, i: int, tries: int, bad: dict) -> int | None:
+        """Ask id ``i`` up to ``tries`` times; the try (1-based) it answered at, or None."""
+        for k in range(1, tries + 1):
+            before = self.stats["bad_packets"]
+            try:
+                answered = self.read_id(i, retries=0) == i
+            except ServoBusError as exc:
+                answered = False
+                if "reply came from servo" in str(exc):
+                    bad[i] = bad.get(i, 0) + 1
+            if self.stats["bad_packets"] > before:
+                bad[i] = bad.get(i, 0) + self.stats["bad_packets"] - before
+            if answered:
+                return k
+        return None
+
+    def scan_report(
+        self, ids=range(0, BROADCAST_ID), retries: int | None = None, miss_chance: float = 1e-3, max_tries: int = 40
+    ) -> ScanReport:
+        """Which ids answer an id read, asked until a servo that is there would be missed with
+        probability below ``miss_chance``.
+
+        Every id is first asked up to ``retries`` + 1 times (default: the bus's retries). The share
+        of replies lost is then estimated from the ids that answered (their lost tries, with one
+        lost and one answered try added, so that a few answers do not make the bus look perfect),
+        and every silent id is asked again until that share to the power of its tries is below
+        ``miss_chance`` (at most ``max_tries`` tries); with no id answering, the losses cannot be
+        estimated and the report says so (``loss`` NaN). Bad replies (checksum errors, garbled
+        packets, the wrong id) are counted per id.
+        """
+        if not 0 < miss_chance < 1 or max_tries < 1:
+            raise ValueError(f"miss_chance must be in (0, 1) and max_tries >= 1, got {miss_chance} and {max_tries}")
+        first = (self.config.retries if retries is None else retries) + 1
+        found, bad, tries, lost = [], {}, {}, 0
         for i in ids:
-            for _ in range(retries + 1):
-                before = self.stats["bad_packets"]
-                try:
-                    answered = self.read_id(i, retries=0) == i
-                except ServoBusError as exc:
-                    answered = False
-                    if "reply came from servo" in str(exc):
-                        bad[i] = bad.get(i, 0) + 1
-                if self.stats["bad_packets"] > before:
-                    bad[i] = bad.get(i, 0) + self.stats["bad_packets"] - before
-                if answered:
-                    found.append(i)
-                    break
-        return ScanReport(found, bad, retries + 1)
+            k = self._asks(i, first, bad)
+            tries[i] = first if k is None else k
+            if k is not None:
+                found.append(i)
+                lost += k - 1
+        if not found:  # nothing to estimate the bus's losses from: no second pass
+            return ScanReport([], bad, first, float("nan"), float("nan"))
+        asked = sum(tries[i] for i in found)
+        loss = (lost + 1) / (asked + 2)
+        need = min(max_tries, max(first, math.ceil(math.log(miss_chance) / math.log(loss))))
+        for i in [i for i in ids if i not in found]:
+            k = self._asks(i, need - first, bad) if need > first else None
+            tries[i] = need if k is None else first + k
+            if k is not None:
+                found.append(i)
+        silent = [tries[i] for i in ids if i not in found]
+        return ScanReport(sorted(found), bad, max(tries.values(), default=0), loss, loss ** min(silent, default=need))
 
 
 @dataclass(frozen=True)
 class ScanReport:
-    """What :meth:`LXBus.scan_report` saw: the ids that answered, bad replies per id, tries per id."""
+    """What :meth:`LXBus.scan_report` saw: the ids that answered, bad replies per id, the most tries
+    an id got, the share of replies the bus lost (estimated), and the chance that a servo that is
+    there went unseen (that share to the power of a silent id's tries)."""
 
     found: list[int]
     bad_replies: dict[int, int]
     tries_per_id: int
+    loss: float = 0.0
+    miss_chance: float = 0.0
 
     @property
     def n_bad(self) -> int:

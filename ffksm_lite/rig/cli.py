@@ -1,9 +1,9 @@
 """``python -m ffksm_lite servo ...``: bring-up tools for a rig's LX servo bus (and the emulator).
 
-    servo scan      --port P [--retries 3]       which ids answer (each tried 1 + retries times; bad replies fail it)
-    servo read      --port P [--id N ...]        position, voltage, temperature, torque of each
+    servo scan      --port P [--miss-chance 0.001]  which ids answer (a silent id is asked until a servo there would show)
+    servo read      --port P [--id N ...]           position, voltage, temperature, torque of each
     servo move      --port P --id N (--ticks T | --deg D --calibration F) [--time-ms 1000] [--hold]
-    servo set-id    --port P --id N --new-id M
+    servo set-id    --port P --id N --new-id M      refused if M answers; the new id is read back
     servo calibrate --port P --out rig.json [--id 1 2 3 4] [--sign 1 -1 -1 -1] [--yes]
 
 ``--port`` is a device (``/dev/ttyUSB0``) or a pyserial URL (``emulated://arm2`` for the book's
@@ -91,10 +91,19 @@ def add_servo_arguments(p: argparse.ArgumentParser) -> None:
     def common(q):
         q.add_argument("--port", required=True, help="serial device or pyserial URL (emulated://arm2 for the emulator)")
         q.add_argument("--timeout-ms", type=float, default=50.0, help="wait for a reply this long (default 50 ms)")
-        q.add_argument("--retries", type=int, default=3, help="retries after a lost or bad reply (default 3)")
+        q.add_argument(
+            "--retries", type=int, default=3, help="retries after a lost or bad reply (scan: of its first pass) (default 3)"
+        )
 
     q = verbs.add_parser("scan", help="list the servo ids that answer")
     common(q)
+    q.add_argument(
+        "--miss-chance",
+        type=float,
+        default=1e-3,
+        help="ask a silent id again until a servo there would be missed with at most this probability, given the share "
+        "of replies the bus loses (default 0.001)",
+    )
     q.add_argument(
         "--max-id",
         type=int,
@@ -123,9 +132,9 @@ def add_servo_arguments(p: argparse.ArgumentParser) -> None:
     )
     q.add_argument("--time-ms", type=int, default=1000, help="duration of the move (default 1000 ms)")
     q.add_argument("--hold", action="store_true", help="keep the torque on afterwards (default: released)")
-    q = verbs.add_parser("set-id", help="give a servo a new id")
+    q = verbs.add_parser("set-id", help="give a servo a new id (refused if another servo answers to it)")
     common(q)
-    q.add_argument("--id", type=int, required=True, help="the servo's id now")
+    q.add_argument("--id", type=int, required=True, help="the servo's id now (254, the broadcast id: the only servo on the bus)")
     q.add_argument("--new-id", type=int, required=True, help="the id it gets")
     q = verbs.add_parser("calibrate", help="record each joint's zero (ticks), sign and limits into a calibration file")
     common(q)
@@ -150,7 +159,48 @@ def add_servo_arguments(p: argparse.ArgumentParser) -> None:
 def _bus(args):
     from ffksm_lite.rig.bus import BusConfig, LXBus
 
-    return LXBus(args.port, BusConfig(timeout_s=args.timeout_ms / 1000.0, retries=args.retries))
+    return LXBus(args.port, BusConfig(timeout_s=args.timeout_ms / 1000.0, retries=args.retries))  # checked before the port opens
+
+
+def _set_id(bus, servo_id: int, new_id: int) -> str:
+    """Give the servo ``servo_id`` (the broadcast id: the only servo on the bus) the id ``new_id``,
+    refusing an id another servo answers to, and reading the new id back."""
+    from ffksm_lite.rig.bus import ServoBusError
+    from ffksm_lite.rig.protocol import BROADCAST_ID
+
+    if not 0 <= new_id < BROADCAST_ID:
+        raise ValueError(f"--new-id {new_id}: a servo id is 0..{BROADCAST_ID - 1}")
+    try:
+        source = bus.read_id(servo_id)
+    except ServoBusError as exc:
+        if servo_id == BROADCAST_ID:
+            raise ValueError(
+                f"--id {BROADCAST_ID} (broadcast) needs exactly one servo on the bus, and no clean reply came ({exc.reason}): none "
+                "answered, or several answered at once and their replies collided; connect the servo alone, or give its own id"
+            ) from None
+        raise ValueError(f"--id {servo_id}: no servo answers to it ({exc.reason}); `servo scan` lists the ids that do") from None
+    if source == new_id:
+        return f"servo {source} already has id {new_id}"
+    try:
+        other = bus.read_id(new_id)
+    except ServoBusError:
+        other = None
+    if other is not None:
+        raise ValueError(
+            f"--new-id {new_id}: servo {other} already answers to it on this bus, so two servos would share an id; "
+            "choose a free id (`servo scan` lists those taken)"
+        )
+    bus.write_id(source, new_id)
+    time.sleep(0.05)
+    try:
+        back = bus.read_id(new_id)
+    except ServoBusError as exc:
+        raise ServoBusError(
+            new_id, None, f"the id was written to servo {source} but no servo answers to {new_id} ({exc.reason})"
+        ) from None
+    if back != new_id:
+        raise ServoBusError(new_id, None, f"the id was written to servo {source}, but the servo at {new_id} says it is {back}")
+    return f"servo {source} is now servo {new_id} (read back)"
 
 
 def _release(bus, ids) -> None:
@@ -169,12 +219,18 @@ def run_servo(args: argparse.Namespace, configs: dict | None = None) -> int:
 
     with _bus(args) as bus:
         if args.servo_verb == "scan":
-            rep = bus.scan_report(range(0, args.max_id + 1), args.retries)
+            rep = bus.scan_report(range(0, args.max_id + 1), args.retries, miss_chance=args.miss_chance)
             print(" ".join(map(str, rep.found)) if rep.found else "no servo answered")
             where = ", ".join(f"id {i}: {n}" for i, n in sorted(rep.bad_replies.items()))
+            sure = (
+                f"the bus lost about {100 * rep.loss:.0f}% of the replies of the servos that answered, so a servo there "
+                f"went unseen with probability {rep.miss_chance:.1g}"
+                if rep.found
+                else "with no servo answering, how many replies the bus loses cannot be told"
+            )
             print(
                 f"scanned ids 0..{args.max_id}, up to {rep.tries_per_id} tries each: {len(rep.found)} answered, "
-                f"{rep.n_bad} bad replies{f' ({where})' if where else ''}",
+                f"{rep.n_bad} bad replies{f' ({where})' if where else ''}; {sure}",
                 file=sys.stderr,
             )
             if rep.n_bad:
@@ -222,8 +278,7 @@ def run_servo(args: argparse.Namespace, configs: dict | None = None) -> int:
                     _release(bus, [args.id])
             return 0
         if args.servo_verb == "set-id":
-            bus.write_id(args.id, args.new_id)
-            print(f"servo {args.id} is now servo {bus.read_id(args.new_id)}")
+            print(_set_id(bus, args.id, args.new_id))
             return 0
         if args.servo_verb == "calibrate":
             from ffksm_lite.robot.arms import load_robot

@@ -140,6 +140,9 @@ class IngestConfig:
     window_s: float | None = option(None, "the window each side of the frame; None: one frame period")
     max_gap_s: float = option(0.1, "frames with no joint reading this close are dropped")
     per_still: int = option(1, "frames kept per still pose")
+    min_aligned_share: float = option(
+        0.5, "refuse a joint log that covers fewer than this share of the video's frames (0: take whatever aligns)"
+    )
     test_fraction: float = option(1.0 / 6.0, "share of samples held out for test")
     val_fraction: float = option(0.2, "share of the rest for validation")
     seed: int = option(0, "seed of the splits")
@@ -148,6 +151,8 @@ class IngestConfig:
     def __post_init__(self):
         if self.tol_deg <= 0 or self.max_gap_s <= 0 or self.per_still < 1 or (self.window_s is not None and self.window_s <= 0):
             raise ValueError(f"need tol_deg, max_gap_s, window_s > 0 and per_still >= 1: {self}")
+        if not 0 <= self.min_aligned_share <= 1:
+            raise ValueError(f"min_aligned_share must be in [0, 1], got {self.min_aligned_share}")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -244,11 +249,25 @@ def ingest_video(
     A finished dataset already in ``out_dir`` made from the same files and settings is returned
     as it is; one made from other inputs is refused (choose another folder).
     """
+    from ffksm_lite.runlock import run_lock
+
     cfg = config or IngestConfig()
     video, joint_log, out = Path(video), Path(joint_log), Path(out_dir)
     transform = transform or FrameTransform()
     if not video.exists():
         raise FileNotFoundError(f"{video}: no such video")
+    if not video.is_file():
+        raise ValueError(f"{video}: a folder, not a video file")
+    if fps is not None and not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps {fps}: a frame rate must be a positive number of frames per second")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: a file, not a dataset folder; choose another --out")
+    with run_lock(out, "ingest"):
+        return _ingest(video, joint_log, camera, robot, out, cfg, frame_times, fps, start_s, transform)
+
+
+def _ingest(video: Path, joint_log: Path, camera, robot, out: Path, cfg: IngestConfig, frame_times, fps, start_s, transform):
+    """:func:`ingest_video`'s work, its folder's lock held."""
     joints = read_joint_log(joint_log)
     source = {
         "kind": "video",
@@ -260,7 +279,7 @@ def ingest_video(
         "fps": fps,
         "start_s": start_s,
         "frame_transform": transform.to_dict(),
-        "ingest": cfg.to_dict(),
+        "ingest": {k: v for k, v in cfg.to_dict().items() if k != "min_aligned_share"},  # a refusal, not the data
     }
     source = json.loads(json.dumps(source))  # as the manifest will hold it (tuples become lists)
     if (out / "manifest.json").exists():
@@ -292,9 +311,16 @@ def ingest_video(
         keep, _, stats = still_frames(times, joints, cfg)
     elif n_frames != len(times):
         raise ValueError(f"{video}: {n_frames} frames, but {frame_times} times {len(times)}")
+    aligned = stats["frames"] - stats["unaligned"]
+    if aligned < cfg.min_aligned_share * stats["frames"]:
+        raise ValueError(
+            f"{video}: only {aligned} of its {stats['frames']} frames have a joint reading in {joint_log} (within "
+            f"{cfg.max_gap_s:g} s), below the share of {cfg.min_aligned_share:g} asked: the log covers part of the video, or "
+            "the clocks differ (--start-s, --fps, --frame-times); --min-aligned-share 0 takes what aligns"
+        )
     if len(keep) == 0:
         raise ValueError(f"{video}: no still frame aligned with {joint_log} ({stats}); check the clocks (start_s, fps)")
-    log.info("%s: %s", video.name, stats)
+    log.info("%s: %d of %d frames aligned with the joint log; %s", video.name, aligned, stats["frames"], stats)
     n = len(keep)
     angles = joints.at(times[keep])
     arrays = {
@@ -348,12 +374,26 @@ def record_session(
     command, a 1 s timeout would drop every free move longer than 180 degrees per second allows. Every frame is written with its time
     and the joint reading taken with it (the backend's clock from the first frame). The video is
     lossless (FFV1); the files are written under temporary names and renamed when complete.
-    One recording per folder: it holds the folder's lock (:mod:`ffksm_lite.runlock`).
+    One recording per folder: it holds the folder's lock (:mod:`ffksm_lite.runlock`), and a folder
+    that holds a finished recording is refused (nothing is overwritten).
     """
     from ffksm_lite.runlock import run_lock
 
-    with run_lock(out_dir, "record"):
-        return _record_session(backend, commands_deg, Path(out_dir), fps, hold_s, timeout_s, tol_deg, progress)
+    if not (np.isfinite(fps) and fps > 0) or not (np.isfinite(hold_s) and hold_s >= 0) or not timeout_s > 0:
+        raise ValueError(
+            f"a recording needs fps > 0, hold_s >= 0 and timeout_s > 0, got fps={fps}, hold_s={hold_s}, timeout_s={timeout_s}"
+        )
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: a file, not a folder for a recording; choose another --out")
+    with run_lock(out, "record"):
+        done = [name for name in ("video.avi", "frames.csv", "joints.csv") if (out / name).exists()]
+        if done:
+            raise ValueError(
+                f"{out} already holds a recording ({', '.join(done)}); record into another folder, or move it away first: "
+                "nothing is overwritten"
+            )
+        return _record_session(backend, commands_deg, out, fps, hold_s, timeout_s, tol_deg, progress)
 
 
 def _record_session(backend, commands_deg, out: Path, fps, hold_s, timeout_s, tol_deg, progress) -> RecordedSession:

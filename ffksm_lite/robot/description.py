@@ -166,7 +166,17 @@ def _floats(text, n, what, fail, default):
     return vals
 
 
+def _unique_names(root: ET.Element, tag: str, fail) -> None:
+    """Refuse a description with two ``tag`` elements of one name (pybullet crashes on one)."""
+    names = [e.get("name") for e in root.findall(tag)]
+    twice = sorted({n for n in names if n is not None and names.count(n) > 1})
+    if twice:
+        raise fail(f"{tag} {twice[0]!r} is defined twice: {tag} names must be unique")
+
+
 def _raw_joints(root: ET.Element, fail) -> list[_RawJoint]:
+    _unique_names(root, "link", fail)
+    _unique_names(root, "joint", fail)
     links = {le.get("name") for le in root.findall("link")}
     out = []
     for je in root.findall("joint"):

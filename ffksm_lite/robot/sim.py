@@ -137,6 +137,7 @@ class SimBackend:
         self.obstacle_ids: list[int] = []
         self.robot_id = self._load_robot(c)
         self._joint_index, self._link_index = self._index_joints(c)
+        self._exclude_rigid_contacts(c)
         self._joint_ids = [self._joint_index[n] for n in self.joint_names]
         self._ee_link_index = self._link_index[self.robot.ee_link]
         self._moving_link_indices = [self._link_index[n] for n in self.robot.moving_links]
@@ -276,6 +277,19 @@ class SimBackend:
                         return True
         return False
 
+    def self_contacts(self) -> list[tuple[str, str]]:
+        """The pairs of the robot's links that touch each other now (their names), after the pairs
+        that never move relative to each other are left out (:meth:`_exclude_rigid_contacts`)."""
+        c = self.client
+        c.performCollisionDetection()
+        names = {i: n for n, i in self._link_index.items()}
+        pairs = {
+            tuple(sorted((names[pt[3]], names[pt[4]])))
+            for pt in c.getContactPoints(bodyA=self.robot_id, bodyB=self.robot_id)
+            if pt[8] <= 0.0
+        }
+        return sorted(pairs)
+
     def link_world_pose(self, link_name: str) -> np.ndarray:
         """pybullet's own world pose (4, 4) of a link's URDF frame (for tests against FK)."""
         from ffksm_lite.robot.transforms import make_T, quat_to_matrix
@@ -313,6 +327,29 @@ class SimBackend:
             for link in range(-1, c.getNumJoints(body)):  # painted: a mesh's own texture would show through
                 c.changeVisualShape(body, link, textureUniqueId=-1)
         return body
+
+    def _exclude_rigid_contacts(self, c) -> None:
+        """Links that cannot move relative to each other (one rigid group through fixed joints, a
+        held gripper's among them) and links joined by a joint do not collide: published
+        descriptions often ship overlapping collision boxes for a gripper's bar, fingers and prop,
+        which would put the arm in collision at every pose."""
+        group = {name: name for name in self._link_index}
+
+        def top(n: str) -> str:
+            while group[n] != n:
+                n = group[n]
+            return n
+
+        for j in self.robot.joints:
+            if j.kind == "fixed" and j.parent in group and j.child in group:
+                group[top(j.child)] = top(j.parent)
+        members: dict[str, list[str]] = {}
+        for name in self._link_index:
+            members.setdefault(top(name), []).append(name)
+        pairs = {tuple(sorted((a, b))) for m in members.values() for a in m for b in m if a != b}
+        pairs |= {tuple(sorted((j.parent, j.child))) for j in self.robot.joints if j.parent in group and j.child in group}
+        for a, b in sorted(pairs):
+            c.setCollisionFilterPair(self.robot_id, self.robot_id, self._link_index[a], self._link_index[b], enableCollision=0)
 
     def _index_joints(self, c):
         joint_index, link_index = {}, {self.robot.root_link: -1}

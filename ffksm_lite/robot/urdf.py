@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ffksm_lite.robot.meshes import check_mesh, resolve_mesh
 from ffksm_lite.robot.shapes import LinkShape, shape_mesh, shapes_centroid
 from ffksm_lite.robot.transforms import make_T, rot_axis, rpy_to_matrix
 
@@ -98,7 +99,7 @@ class RobotModel:
             base = Path(self.base_dir) if self.base_dir else None
 
             def by_content(m: re.Match) -> str:
-                path = _resolve_mesh(m.group(2), base, "a <mesh>", lambda r: RobotDescriptionError(self.source, r))
+                path = resolve_mesh(m.group(2), base, "a <mesh>", lambda r: RobotDescriptionError(self.source, r))
                 return f"{m.group(1)}sha256:{hashlib.sha256(path.read_bytes()).hexdigest()}{m.group(3)}"
 
             text = _MESH_FILENAME.sub(by_content, text)
@@ -224,9 +225,14 @@ def parse_urdf(text: str, source: str = "<urdf>", ee_link: str | None = None, ba
     if not links:
         raise fail("no <link> elements")
     for el in root.iter("mesh"):  # collision meshes too: pybullet loads them, and a dataset copies them
-        _resolve_mesh(el.get("filename") or "", base_dir, "a <mesh>", fail)
+        path = resolve_mesh(el.get("filename") or "", base_dir, "a <mesh>", fail)
+        check_mesh(path, _floats(el.get("scale"), 3, f"mesh {el.get('filename')!r} scale", fail, (1.0, 1.0, 1.0)), fail)
 
     joints = tuple(_parse_joint(je, links, fail) for je in root.findall("joint"))
+    names = [j.name for j in joints]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:  # pybullet crashes on such a file (a segfault, not an error)
+        raise fail(f"joint {twice[0]!r} is defined twice: joint names must be unique")
     root_link = _check_tree(links, joints, fail)
 
     if ee_link is None:
@@ -315,18 +321,10 @@ def _parse_visual(v, link: str, base_dir: Path | None, materials: dict, fail) ->
         fname = shape.get("filename")
         if not fname:
             raise fail(f"{what} mesh has no filename")
-        path = _resolve_mesh(fname, base_dir, what, fail)
+        path = resolve_mesh(fname, base_dir, what, fail)
         scale = _floats(shape.get("scale"), 3, f"{what} mesh scale", fail, (1.0, 1.0, 1.0))
         return LinkShape("mesh", scale, T, rgba, mesh_path=str(path))
     raise fail(f"{what}: unsupported geometry <{shape.tag}>")
-
-
-def _resolve_mesh(fname: str, base_dir: Path | None, what: str, fail) -> Path:
-    rel = fname.split("://", 1)[-1]
-    path = Path(rel) if Path(rel).is_absolute() or base_dir is None else Path(base_dir) / rel
-    if not path.is_file():
-        raise fail(f"{what} mesh file {fname!r} not found (looked at {path})")
-    return path
 
 
 def portable_urdf(robot: RobotModel, dest_dir: str | Path) -> tuple[str, list[str]]:
@@ -345,7 +343,7 @@ def portable_urdf(robot: RobotModel, dest_dir: str | Path) -> tuple[str, list[st
     dest_dir = Path(dest_dir)
     copied: dict[Path, str] = {}
     for el in meshes:
-        src = _resolve_mesh(el.get("filename") or "", base, "a <mesh>", fail).resolve()
+        src = resolve_mesh(el.get("filename") or "", base, "a <mesh>", fail).resolve()
         if src not in copied:
             rel = f"meshes/{len(copied):02d}_{src.name}"
             (dest_dir / "meshes").mkdir(parents=True, exist_ok=True)

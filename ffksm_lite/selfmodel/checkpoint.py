@@ -39,9 +39,14 @@ __all__ = [
     "self_model_from_state",
     "export_model",
     "save_training_state",
+    "CHECKPOINT_FORMAT",
 ]
 
 _PLAIN = (str, int, float, bool, type(None))
+
+#: the format of the checkpoints this book writes; a file of a later format is refused (one from
+#: before formats were recorded reads as format 1)
+CHECKPOINT_FORMAT = 1
 
 
 class CheckpointError(ValueError):
@@ -72,8 +77,8 @@ def plain(obj: Any, where: str = "checkpoint") -> Any:
 
 
 def save_checkpoint(path: str | Path, state: dict) -> Path:
-    """Write ``state`` (tensors and plain data, :func:`plain`) to ``path`` atomically."""
-    state = plain(state)
+    """Write ``state`` (tensors and plain data, :func:`plain`) to ``path`` atomically, with its format."""
+    state = plain({"format": CHECKPOINT_FORMAT, **state})
     return atomic_write_with(path, lambda f: torch.save(state, f))
 
 
@@ -102,6 +107,10 @@ def read_checkpoint(
         ) from exc
     if not isinstance(state, dict):
         raise CheckpointError(path, f"holds a {type(state).__name__}, expected a dict of entries")
+    if not isinstance(state.get("format", 1), int) or state.get("format", 1) > CHECKPOINT_FORMAT:
+        raise CheckpointError(
+            path, f"has format {state.get('format')!r}, and this book reads up to {CHECKPOINT_FORMAT}: a newer book wrote it"
+        )
     missing = [k for k in required if k not in state]
     if missing:
         raise CheckpointError(
@@ -136,9 +145,13 @@ def self_model_from_state(state: dict, path: Path, device: str | torch.device = 
         sm = SelfModel(model, geometry, renderer, device)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise CheckpointError(path, f"its model does not load ({type(exc).__name__}: {str(exc).splitlines()[0]})") from exc
+    broken = [name for name, w in state["model"].items() if torch.is_tensor(w) and not torch.isfinite(w).all()]
+    if broken:
+        raise CheckpointError(path, f"its weights are not all finite ({', '.join(broken[:3])}): a diverged training wrote it")
     sm.trained_on = state.get("trained_on") or (
         {"robot": {"name": state["robot"]}} if isinstance(state.get("robot"), str) else None
     )
+    sm.target = state.get("target") or (state.get("train_config") or {}).get("target")
     return sm
 
 

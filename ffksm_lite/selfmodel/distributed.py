@@ -23,10 +23,15 @@ __all__ = ["Dist", "choose_device", "join_process_group", "BatchRenderer", "agre
 
 
 def choose_device(name: str = "auto") -> torch.device:
-    """``cpu``, ``cuda``, ``cuda:N``, or ``auto``: CUDA when present."""
+    """``cpu``, ``cuda``, ``cuda:N``, or ``auto``: CUDA when present; a CUDA device this machine
+    lacks is refused in one line (before a training writes anything)."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
+    device = torch.device(name)
+    if device.type == "cuda" and (not torch.cuda.is_available() or (device.index or 0) >= torch.cuda.device_count()):
+        have = f"{torch.cuda.device_count()} CUDA devices" if torch.cuda.is_available() else "no CUDA device"
+        raise ValueError(f"--device {name}: this machine has {have}; use --device cpu (or auto)")
+    return device
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,11 @@ def join_process_group(device_name: str) -> tuple[Dist, torch.device]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
         return Dist(), choose_device(device_name)
+    if "RANK" not in os.environ:
+        raise ValueError(
+            f"WORLD_SIZE={world} is set but RANK is not: start a training in several processes with torchrun "
+            "(torchrun --nproc_per_node=N -m ffksm_lite train ...), or unset WORLD_SIZE"
+        )
     d = Dist(int(os.environ["RANK"]), world, int(os.environ.get("LOCAL_RANK", "0")))
     device = choose_device(device_name)
     if device.type == "cuda":

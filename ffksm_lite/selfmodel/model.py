@@ -54,6 +54,8 @@ class ModelConfig:
     def __post_init__(self):
         if self.n_frequencies < 0 or self.coord_width < 1 or self.kin_width < 1 or not self.head_widths:
             raise ValueError(f"bad model config {self}")
+        if min(self.head_widths) < 1:
+            raise ValueError(f"head_widths must be whole numbers >= 1 (a layer of that many units), got {list(self.head_widths)}")
         if self.reach_m is not None and not (math.isfinite(self.reach_m) and self.reach_m > 0):
             raise ValueError(f"reach_m must be a positive length in metres, got {self.reach_m}")
 

@@ -445,7 +445,7 @@ def train(
 
     ``init_from``: a checkpoint to start from (fine-tuning, e.g. the end-effector model from the
     whole-body one, or recovery after damage); it must have been trained with ``ds``'s camera,
-    image size and robot, except for what ``allow_mismatch`` names ("camera", "image", "robot":
+    image size and robot, except for what ``allow_mismatch`` names ("camera", "robot":
     recovery after damage fine-tunes on a changed robot), which is only warned about.
     ``callback(step, loss)`` runs after every step (a notebook can plot with it; an exception from
     it stops training, the last checkpoint kept). SIGINT / SIGTERM stop training after the step in

@@ -6,6 +6,7 @@ Explained in chapter 3 (``notebooks/03_self_model``).
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass
 
 from ffksm_lite.config import option
@@ -95,12 +96,14 @@ class TrainConfig:
             raise ValueError("lr must be positive; lr_final, warmup_steps, crop_steps, restart_check_step and max_restarts >= 0")
         if not 0 < self.crop_fraction <= 1:
             raise ValueError(f"crop_fraction must be in (0, 1], got {self.crop_fraction}")
+        if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", self.device):
+            raise ValueError(f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
 
-    #: fields that change when checkpoints are written or progress is reported, not what is trained
-    NOT_IDENTITY = ("checkpoint_every", "checkpoint_every_s")
+    #: fields that change when checkpoints are written or where the work runs, not what is trained
+    NOT_IDENTITY = ("checkpoint_every", "checkpoint_every_s", "device")
 
     #: what a run trained before a setting existed did, for config files that lack it
     BEFORE_IT_EXISTED = (("edge_fraction", 0.0), ("edge_px", 2), ("sample_positions", "stratified"))

@@ -71,6 +71,7 @@ class SelfModel:
         self.renderer = renderer
         self.device = torch.device(device)
         self.trained_on: dict | None = None  # the setup of its training data (setup_of_dataset), when known
+        self.target: str | None = None  # what it learned: "body" or "ee" (the end effector), when its file says
         self.grid = RayGrid.from_camera(geometry.camera, geometry.J_world, model.config.reach_m)
         for name in ("origin", "directions", "t_near", "t_far", "hits"):
             setattr(self.grid, name, getattr(self.grid, name).to(self.device))
@@ -237,8 +238,14 @@ def setup_differences(sm: SelfModel, ds) -> dict[str, str]:
 
 def require_same_setup(sm: SelfModel, ds, where: str, allow: tuple[str, ...] = ()) -> dict[str, str]:
     """Refuse (:class:`SetupMismatchError`) to pair ``sm`` with ``ds`` if their setups differ, except
-    in what ``allow`` names, which is logged as a warning; returns the differences."""
+    in what ``allow`` names ("camera", "robot"), which is logged as a warning; returns the
+    differences. Images of another size are refused whatever ``allow`` says: nothing compares them."""
     diffs = setup_differences(sm, ds)
+    if "image" in diffs:  # no allowance makes images of two sizes comparable
+        raise SetupMismatchError(
+            f"{where}: the dataset {ds.path} has other images than the model's ({diffs['image']}): the model renders its own "
+            "size, so no figure can compare the two; use data of the model's image size"
+        )
     refused = {k: v for k, v in diffs.items() if k not in allow}
     for k, v in diffs.items():
         if k in allow:
@@ -247,6 +254,6 @@ def require_same_setup(sm: SelfModel, ds, where: str, allow: tuple[str, ...] = (
         raise SetupMismatchError(
             f"{where}: the dataset {ds.path} was not taken with the setup the model was trained with "
             f"({'; '.join(refused.values())}); its figures would be wrong. Use data from the same "
-            f"setup, or allow it (--allow-mismatch {','.join(refused)})"
+            f"setup, or allow it (--allow-mismatch {' '.join(refused)})"
         )
     return diffs

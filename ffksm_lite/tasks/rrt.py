@@ -58,8 +58,10 @@ class Box:
     size_m: tuple[float, float, float]
 
     def __post_init__(self):
-        if len(self.center_m) != 3 or len(self.size_m) != 3 or min(self.size_m) <= 0:
-            raise ValueError(f"a box needs a 3D centre and 3 positive sizes, got {self}")
+        if len(self.center_m) != 3 or len(self.size_m) != 3 or not np.all(np.isfinite([*self.center_m, *self.size_m])):
+            raise ValueError(f"a box needs a 3D centre and 3 sizes, all finite numbers, got {self}")
+        if min(self.size_m) <= 0:
+            raise ValueError(f"a box needs 3 positive sizes, got {self}")
 
     def contains(self, X: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         half = np.asarray(self.size_m) / 2 + margin_m

@@ -113,6 +113,11 @@ def spiral_experiment_own(checkpoint, ds, config: SpiralConfig | None = None, pr
     """
     cfg = config or SpiralConfig()
     sm = load_checkpoint(checkpoint)
+    if sm.target == "body":
+        raise ValueError(
+            f"{checkpoint}: a whole-body model; the spiral needs an end-effector model (train one with --target ee "
+            "--init-from this one)"
+        )
     val = ds.indices("val")[: cfg.threshold_poses]
     if len(val) == 0:
         raise ValueError(f"{ds.path}: no validation poses to choose the end-effector threshold on")
