@@ -18,7 +18,7 @@ from ffksm_lite.collection.config import CollectConfig
 from ffksm_lite.paths import shipped_dir
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm, evaluate_mse, training_overlap
-from ffksm_lite.selfmodel.shipped import RECIPES, load_shipped, load_train_poses
+from ffksm_lite.selfmodel.shipped import RECIPES, Recipe, load_shipped, load_train_poses
 
 FRESH_POSES = 60
 FRESH_SEED = 11
@@ -38,7 +38,7 @@ def test_shipped_checkpoint_is_there_with_its_config_command_and_provenance(name
     assert (folder / "model.pt").stat().st_size < 400_000, "a shipped checkpoint is a few hundred KB"
     config = json.loads((folder / "config.json").read_text())
     assert config["command"] == f"python -m ffksm_lite ship {name}"
-    assert config["recipe"] == RECIPES[name].to_dict()
+    assert Recipe(**config["recipe"]) == RECIPES[name], "the shipped model is its recipe at the recipe's own seed"
     m = json.loads((folder / "metrics.json").read_text())
     scored = m["scored"]
     assert scored["code"]["commit"] and scored["versions"]["torch"] and scored["machine"]["cpu"]
@@ -87,3 +87,15 @@ def test_shipped_metrics_read_into_fields_and_a_missing_entry_is_named(tmp_path)
     del raw["mse"]["exact"]["NN"]
     with pytest.raises(ValueError, match=r"metrics\.json: lacks the entry mse\.exact\.NN"):
         ShippedMetrics.from_dict(raw, "metrics.json")
+
+
+def test_a_recipe_of_another_seed_is_refused_over_the_shipped_model_and_keeps_its_seed():
+    from ffksm_lite.selfmodel.ship import ship
+
+    with pytest.raises(ValueError, match="not the shipped arm2_body's seed"):
+        ship("arm2_body", seed=1)
+    r = RECIPES["arm2_body"].with_seed(2)
+    assert r.train_config().seed == 2 and r.init_seed == 2 and RECIPES["arm2_body"].init_seed == 0
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="training seed"):
+            RECIPES["arm2_body"].with_seed(bad)

@@ -142,16 +142,24 @@ def _ship_arguments(p: argparse.ArgumentParser) -> None:
         help="only score the shipped NAME again (off-grid test set and the paper's split), keeping what its training "
         "recorded (default: make it)",
     )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="train the recipe from this training seed instead, into --out (the spread over seeds; default: the recipe's, 0)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars (default: shown)")
 
 
 def _ship(args, configs) -> int:
     from ffksm_lite.selfmodel import ship
 
+    if args.rescore and args.seed is not None:
+        raise ValueError("--seed trains a model; --rescore scores the one under --out as it was trained")
     if args.rescore:
         m = ship.score_shipped(args.name, args.out, args.cache, progress=not args.no_progress)
     else:
-        m = ship.ship(args.name, args.out, args.cache, args.runs, progress=not args.no_progress)
+        m = ship.ship(args.name, args.out, args.cache, args.runs, progress=not args.no_progress, seed=args.seed)
     ex = m.mse.exact
     summary = {
         "name": m.name,

@@ -60,17 +60,27 @@ def ship(
     cache: str | Path = "data/cache",
     runs: str | Path = "runs/ship",
     progress: bool = True,
+    seed: int | None = None,
 ) -> ShippedMetrics:
-    """Make the shipped checkpoint ``name`` from its recipe (resumes an interrupted run); returns its metrics."""
-    r = recipe(name)
+    """Make the shipped checkpoint ``name`` from its recipe (resumes an interrupted run); returns its metrics.
+
+    ``seed`` trains the same recipe from another training seed (the spread of the recipe over
+    seeds); such a model is written under ``out_root``, which may then not be the shipped folder.
+    """
+    r = recipe(name) if seed is None else recipe(name).with_seed(seed)
     out_root, cache, runs = Path(out_root) if out_root else shipped_dir(), Path(cache), Path(runs)
+    if r.init_seed != recipe(name).init_seed and out_root.resolve() == shipped_dir().resolve():
+        raise ValueError(
+            f"{out_root}: seed {r.init_seed} is not the shipped {name}'s seed ({recipe(name).init_seed}); "
+            "write it elsewhere (--out), the shipped model stays as it is"
+        )
     ds = _training_set(r, cache, progress)
     init = out_root / r.init_from / "model.pt" if r.init_from else None
     if init is not None and not init.exists():
         raise FileNotFoundError(
             f"{init}: {name} fine-tunes the shipped {r.init_from}; run `python -m ffksm_lite ship {r.init_from}` first"
         )
-    run_dir = runs / name
+    run_dir = runs / (name if r.init_seed == recipe(name).init_seed else f"{name}_seed{r.init_seed}")
     train(ds, run_dir, r.train_config(), init_from=init, progress=progress)
     run_metrics = read_json(run_dir / "metrics.json")
     history = run_metrics["history"]
@@ -139,15 +149,16 @@ def _scores(sm, ds, test, r: Recipe, threshold: float) -> dict:
 def score_shipped(
     name: str, root: str | Path | None = None, cache: str | Path = "data/cache", progress: bool = True
 ) -> ShippedMetrics:
-    """Score the shipped checkpoint ``name`` on its recipe's off-grid test set and on the paper's
-    split; rewrites its metrics.json (what training recorded is kept) and returns it, read into fields.
+    """Score the shipped checkpoint ``name`` (under ``root``) on its recipe's off-grid test set and
+    on the paper's split; rewrites its metrics.json (what training recorded is kept) and returns it,
+    read into fields. A model trained from another seed is scored on the same test set.
 
     The occupancy threshold is the one shipped with the model (chosen on validation poses).
     """
-    r = recipe(name)
     folder = (Path(root) if root else shipped_dir()) / name
     cache = Path(cache)
     sm, old = load_shipped(name, folder.parent)
+    r = recipe(name).with_seed(int(old.get("recipe", {}).get("init_seed", 0)))  # a model of another seed stays one
     ds = _training_set(r, cache, progress)
     config = read_json(folder / "config.json")
     if config.get("dataset_manifest_sha256") != ds.manifest["files"]["arrays.npz"]:

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import io
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -68,12 +68,19 @@ class Recipe:
     eval_every: int = 2000
     poses_3d: int = 50  # poses of the fresh test set scored in 3D (voxel IoU, Chamfer)
     ee_poses: int = 200  # poses scored for end-effector error (end-effector models)
+    init_seed: int = 0  # the training's seed (initialisation, batches, jitter); the shipped model is 0
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     def train_config(self) -> TrainConfig:
-        return TrainConfig(steps=self.steps, target=self.target, eval_every=self.eval_every)
+        return TrainConfig(steps=self.steps, target=self.target, eval_every=self.eval_every, seed=self.init_seed)
+
+    def with_seed(self, seed: int) -> Recipe:
+        """The same recipe trained from another seed (the spread of a recipe over seeds)."""
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed {seed!r}: a training seed is a whole number >= 0")
+        return replace(self, init_seed=seed)
 
     @property
     def command(self) -> str:
