@@ -70,6 +70,16 @@ VARIANTS = {
         {"renderer": "om_clip", "edge_fraction": 0.25, "rays_per_image": 48, "samples_per_ray": 32},
         {},
     ),
+    "om_clip_edge25_sil0": (
+        "the book's recipe with no ray started on the silhouette",
+        {"renderer": "om_clip", "edge_fraction": 0.25, "silhouette_fraction": 0.0},
+        {},
+    ),
+    "om_clip_edge25_sil15": (
+        "the book's recipe with 15% of the rays started on the silhouette (5% in the book's)",
+        {"renderer": "om_clip", "edge_fraction": 0.25, "silhouette_fraction": 0.15},
+        {},
+    ),
     "om_clip_pe10": (
         "OM clipped, 10 frequencies (the authors' code) in encoders of width 120 (324 KB)",
         {**PAPER_OM, "renderer": "om_clip"},

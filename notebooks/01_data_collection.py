@@ -134,7 +134,7 @@ print("K =\n", np.round(cam.K, 2))
 print("camera position (world, m):", cam.position_world, " looking at J =", arm2.J_world)
 u, v, depth = cam.project(arm2.J_world[None])
 print(f"J projects to (u, v) = ({u[0]:.2f}, {v[0]:.2f}) at depth {depth[0]:.3f} m")
-claims = ClaimChecks("01_data_collection")  # every figure this chapter claims, checked against the registry's bars
+claims = ClaimChecks("01_data_collection", profile)  # every figure this chapter claims, checked against the registry's bars
 claims.check("camera_centre_error", max(abs(depth[0] - 1.0), abs(u[0] - cam.cx), abs(v[0] - cam.cy)))
 
 # %% [markdown]

@@ -222,7 +222,7 @@ for r in rows:
 
 # %%
 table = {(r["robot"], r["background"]): r for r in rows}
-claims = ClaimChecks("02_segmentation")
+claims = ClaimChecks("02_segmentation", profile)
 scale = f"{profile}, {P.data.iou_frames} frames"
 for name in ("arm2", "arm3", "arm1"):
     robust_iou, literal_iou = table[(name, "median_unpainted")]["body IoU"], table[(name, "median")]["body IoU"]

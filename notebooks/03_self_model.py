@@ -113,7 +113,7 @@ same_points = [
 ]
 spread_m = np.ptp(same_points, axis=0).max()
 print(f"the same surface points of the three poses differ in X' by at most {spread_m:.1e} m")
-claims = ClaimChecks("03_self_model")  # every figure this chapter claims, checked against the registry's bars
+claims = ClaimChecks("03_self_model", profile)  # every figure this chapter claims, checked against the registry's bars
 claims.check("xprime_spread_m", spread_m)
 
 # %% [markdown]
@@ -383,7 +383,7 @@ scale = (
 )
 claims.check("ch3_om_over_black", s["OM"]["mean"] / s["black"]["mean"], scale=scale)
 claims.check("ch3_om_over_nn", s["OM_over_NN"], scale=scale)
-claims.check("om_mse_exact", s["exact"]["OM"]["mean"], "chapter 3 run", scale)
+claims.check("ch3_om_mse_exact", s["exact"]["OM"]["mean"], "", scale)
 claims.check(
     "ch3_collapses",
     sum(r["collapsed"] for r in rows),

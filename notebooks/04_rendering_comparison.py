@@ -223,9 +223,9 @@ fig.tight_layout()
 # book's training (rays batched across images, silhouette rays, the restart trick) that does not
 # reproduce: in the first run of this chapter at book scale (2000 steps, one seed, before the book
 # added clipped OM and edge rays) all three of the paper's renderers learnt the body and VR+AT
-# reached the lowest test MSE; every renderer now trains with the edge rays too (the README's
-# table has the latest run's figures); at ci scale the order can differ. The ranking is therefore printed below and
-# reported, not asserted. What is asserted is what the book's self-model needs: OM learns the
+# reached the lowest test MSE; every renderer now trains with the edge rays too (the results page
+# has the latest run's figures); at ci scale the order can differ. One seed cannot rank them, so
+# the ranking is printed below and reported, not asserted. What is asserted is what the book's self-model needs: OM learns the
 # body.
 
 # %%
@@ -235,8 +235,8 @@ for name, r in results.items():
     print(f"{name}: {'learnt something' if learnt else 'only black'} (MSE {r['mse']['mean']:.4f} vs black {black:.4f})")
 ranking = sorted(results, key=lambda n: results[n]["mse"]["mean"])
 print("lowest test MSE first: " + ", ".join(f"{n} {results[n]['mse']['mean']:.4f}" for n in ranking))
-claims = ClaimChecks("04_rendering_comparison")
-scale = f"{profile}, {P.renderers.steps} steps each, {len(test_idx)} test-split images"
+claims = ClaimChecks("04_rendering_comparison", profile)
+scale = f"{profile}, one seed, {P.renderers.steps} steps each, {len(test_idx)} test-split images"
 claims.check("ch4_om_over_black", results["om"]["mse"]["mean"] / black, scale=scale)
 claims.check("ch4_vr_over_black", min(results["vr"]["mse"]["mean"], results["vr_at"]["mse"]["mean"]) / black, scale=scale)
 claims.check("ch4_om_clip_over_om", results["om_clip"]["mse"]["mean"] / results["om"]["mse"]["mean"], scale=scale)

@@ -151,7 +151,7 @@ fig.tight_layout()
 # recorded mean, standard deviation and number of test images.
 
 # %%
-claims = ClaimChecks("05_morphology_and_evaluation")
+claims = ClaimChecks("05_morphology_and_evaluation", profile)
 fresh = {
     robot: simulated_dataset(robot, P.evaluation.fresh_poses, run / "datasets", seed=13, schedule="offgrid")
     for robot in ("arm1", "arm2")

@@ -215,7 +215,7 @@ fig.tight_layout()
 # error against forward kinematics); the authors' stored end-effector comparisons show 14 to 21 mm.
 
 # %%
-claims = ClaimChecks("06_ik_spiral")
+claims = ClaimChecks("06_ik_spiral", profile)
 scale = f"{profile}, {n_points} points"
 claims.check("spiral_reached", result.waypoints_reached_fraction, scale=scale)
 claims.check("spiral_error_median_mm", err.median, scale=scale)

@@ -190,7 +190,7 @@ fig.tight_layout()
 # disagreement with the truth are reported beside it.
 
 # %%
-claims = ClaimChecks("07_rrt_planning")
+claims = ClaimChecks("07_rrt_planning", profile)
 scale = f"{profile}, {result.problems} problems, margin {result.margin_m:g} m"
 claims.check("rrt_collided", result.planned_but_collided_on_robot, scale=scale)
 claims.check("rrt_true_success", result.success_rate, scale=scale)

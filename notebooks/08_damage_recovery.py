@@ -80,19 +80,30 @@ res = damage_experiment(run / "damage", P.damage)
 #
 # $$D_{\mathrm{wrong}}(A, M) = \frac{1}{HW} \sum_{i,j} \mathbf{1}\left[\, (\hat{I}_{ij}(A) > 0.5) \ne (M_{ij} > 0.5) \,\right].$$
 #
-# The stream is $n$ undamaged frames (the last $n$ of a fresh Arm 2 collection twice that size)
-# followed by $n$ frames of the bent arm (the first $n$ test frames of its collection), so the link
-# is bent at frame $t_d = n$ (frames counted from 0; $D_t$ is the score of frame $t$). The
-# threshold is a quantile of the score on the other $n$ frames of the Arm 2 collection (the
-# validation frames $D^{\mathrm{val}}_v$), and `ffksm_lite.tasks.detection.detect`
-# declares damage at the first frame from $t_d$ on above it; frames before $t_d$ above it are
-# false alarms:
+# Every frame the detection sees is commanded off the babbling grid, so none is a pose the shipped
+# model trained on, and it uses three sets of frames that share none
+# (`ffksm_lite.tasks.damage.DetectionSets`). A fresh Arm 2 collection of $3n$ off-grid poses gives
+# the *threshold set* (its first $n$ frames, scores $D^{\mathrm{thr}}_v$), the undamaged half of a
+# *selection set* (the next $n$) and the undamaged half of the *stream* (the last $n$); the stream
+# goes on with $n$ frames of the bent arm from an off-grid collection of its own, so the link is
+# bent at frame $t_d = n$ (frames counted from 0; $D_t$ is the score of frame $t$).
+# `ffksm_lite.tasks.detection.detect` raises an alarm at every frame above the threshold; those
+# before $t_d$ are false alarms:
 #
-# $$\tau = Q_{0.995}\left(D_1^{\mathrm{val}}, \dots, D_n^{\mathrm{val}}\right), \qquad t^{*} = \min\{ t \ge t_d \mid D_t > \tau \},
+# $$\tau = Q_{0.995}\left(D_1^{\mathrm{thr}}, \dots, D_n^{\mathrm{thr}}\right), \qquad t^{*} = \min\{ t \ge t_d \mid D_t > \tau \},
 # \qquad F = \lvert \{ t < t_d \mid D_t > \tau \} \rvert ,$$
 #
 # with $Q_{0.995}$ numpy's linearly interpolated quantile (for $n \le 201$ it lies between the two
-# largest validation scores); the delay printed is $t^{*} - t_d$. How well a score separates the
+# largest threshold-set scores); the delay printed is $t^{*} - t_d$. An alarm that every frame
+# raises would find any damage at once, so the damage counts as **detected** only when both hold:
+# the first alarm comes within $\Delta$ frames of it and the undamaged frames raised at most a share
+# $f$ of false alarms,
+#
+# $$t^{*} - t_d \le \Delta \quad \text{and} \quad F / n \le f \qquad (\Delta = 5,\ f = 0.02:
+# \text{ the profile's } \texttt{damage.detect\_within\_frames},\ \texttt{damage.max\_false\_alarm\_share}).$$
+#
+# At ci scale the stream's 20 undamaged frames cannot show a 2% share (one alarm is 5%), so the
+# chapter reports the verdict there and asserts it at book scale. How well a score separates the
 # two halves of the stream, whatever the threshold, is the ROC AUC (`ffksm_lite.tasks.detection.roc_auc`,
 # the Mann-Whitney statistic, computed from ranks with ties averaged; here $n_{-} = n_{+} = n$):
 #
@@ -101,8 +112,9 @@ res = damage_experiment(run / "damage", P.damage)
 #
 # The paper's score $D_{\mathrm{mse}}$ is the headline detector (left). The second detector (right)
 # runs with whichever of $D_{\mathrm{mse}}$ and $D_{\mathrm{wrong}}$ has the larger AUC on a
-# *selection set* outside the stream (the validation frames against the last $n$ training frames
-# of the bent arm), so it is $D_{\mathrm{mse}}$ again when that separates better. $D_{\mathrm{wrong}}$
+# *selection set* outside the stream (its undamaged half against the last $n$ validation frames of
+# the bent arm's babbling, which the fine-tuning below neither trains on nor scores its curves
+# with), so it is $D_{\mathrm{mse}}$ again when that separates better. $D_{\mathrm{wrong}}$
 # was added after the MSE missed the book's first AUC bar, so it is a labelled alternative, never
 # the headline.
 
@@ -127,15 +139,19 @@ print(
 print("stream AUC: " + ", ".join(f"{k} {v:.3f}" for k, v in res.stream_auc_by_score.items()))
 for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected_score})", dsel)):
     print(
-        f"{name}: detected {det.delay_frames} frames after the damage; {det.false_alarms_before} false alarms before it; "
-        f"ROC AUC {det.auc:.3f}"
+        f"{name}: first alarm {det.delay_frames} frames after the damage; {det.false_alarms_before} false alarms of "
+        f"{det.damage_frame} before it; detected: {det.detected}; ROC AUC {det.auc:.3f}"
     )
+ov = res.stream_overlap
+print(
+    f"stream poses within {ov['tol_deg']} deg of a pose the model trained on: {ov['within_tol']} of {ov['n_test']} (nearest {ov['min_deg']:.1f} deg)"
+)
 
 # %% [markdown]
 # **Figure 8.1.** The score of every frame of the detection stream (frame index across, score on a
 # log scale up), left the paper's per-pixel MSE, right the score chosen on the selection set, each
 # panel's title giving its ROC AUC on the stream; the dashed black line marks where the link is bent
-# and the red line is the threshold, the 99.5% quantile of the score on undamaged validation frames.
+# and the red line is the threshold, the 99.5% quantile of the score on the threshold set's undamaged frames.
 # Look for the bent-arm frames right of the dashed line standing above the red line, and for
 # undamaged frames left of it that cross the line too (false alarms).
 
@@ -153,8 +169,9 @@ for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected
 # for $S$ = `P.damage.steps` steps, its learning rate warmed up over $\min(100, S/4)$ steps and
 # then cosine-decayed from 0.001 to 0.00002, with no restart check. Each curve is the mean
 # $D_{\mathrm{mse}}$ of the model being fine-tuned on the first `P.damage.eval_images` validation frames of
-# the bent arm, every eighth of the run. The printed figure compares the mean divergence $\bar{D}$ on the bent
-# arm's test frames outside the stream with the undamaged model's on the undamaged stream frames:
+# the bent arm, every eighth of the run. The printed figure compares the mean divergence $\bar{D}$ on the test
+# split of the bent arm's babbling (the stream's bent-arm frames are a collection of their own) with the
+# undamaged model's on the undamaged stream frames:
 #
 # $$\rho_N = \frac{\bar{D}_{\mathrm{test}}^{\mathrm{bent}}(\theta_N)}{\bar{D}_{\mathrm{stream}}^{\mathrm{undamaged}}(\theta_0)} ,$$
 #
@@ -257,15 +274,18 @@ summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r 
 # %% [markdown]
 # ## The claims
 #
-# The damage is detected with the paper's score; its ROC AUC is held to a floor of 0.5 (better
-# than chance) and reported against the 0.99 target, with the selected score's beside it;
+# The damage is detected with the paper's score (the first alarm within five frames, at most 2%
+# false alarms before it; asserted at book scale, reported at ci), and no stream frame is a pose the
+# model trained on (a check); its ROC AUC is held to a floor of 0.5 (better than chance) and
+# reported against the 0.99 target, with the selected score's beside it;
 # fine-tuning on the largest sample count lowers the divergence below the pre-damage model's; the
 # recovered end-effector model follows the spiral on the damaged arm better than the old one.
 
 # %%
-claims = ClaimChecks("08_damage_recovery")
+claims = ClaimChecks("08_damage_recovery", profile)
 stream_scale = f"{profile}, {P.damage.stream_frames} + {P.damage.stream_frames} stream frames"
-claims.check("damage_detected", d.detected_frame is not None, "per-pixel MSE", stream_scale)
+claims.check("damage_detected", d.detected, "per-pixel MSE", stream_scale)
+claims.check("damage_stream_overlap", res.stream_overlap["within_tol"], "", stream_scale)
 claims.check("damage_auc_mse", d.auc, scale=stream_scale)
 claims.check("damage_auc_selected", dsel.auc, res.selected_score, stream_scale)
 claims.check(
@@ -294,8 +314,8 @@ claims.assert_floors()
 # %% [markdown]
 # ## Exercises
 #
-# 1. **Change a parameter and predict.** The threshold is the 99.5% quantile of undamaged
-#    validation frames. Predict what a threshold 20% lower does to the false alarms before the
+# 1. **Change a parameter and predict.** The threshold is the 99.5% quantile of the threshold
+#    set's undamaged frames. Predict what a threshold 20% lower does to the false alarms before the
 #    damage and to the delay after it, then run the cell below on this chapter's stream.
 #    *Hint:* Figure 8.1's undamaged frames are not all alike: some poses show more of the arm.
 # 2. **Explain a failure.** A bend of the forearm changes only the silhouette beyond the elbow.
@@ -314,5 +334,5 @@ for scale in (1.0, 0.8):
     over = np.flatnonzero(stream[n:] > threshold)
     delay = int(over[0]) if len(over) else None
     print(
-        f"threshold x {scale}: {int((stream[:n] > threshold).sum())} false alarms of {n}, detected {delay} frames after the damage"
+        f"threshold x {scale}: {int((stream[:n] > threshold).sum())} false alarms of {n}, first alarm {delay} frames after the damage"
     )

@@ -99,7 +99,7 @@ print("bus:", bus_url, "(the emulated rig runs 8x faster than the wall clock)" i
 # %%
 move = encode(1, Command.MOVE_TIME_WRITE, pack_u16(500) + pack_u16(1000))
 print(" ".join(f"{b:02X}" for b in move))
-claims = ClaimChecks("09_real_robot")  # every figure this chapter claims, checked against the registry's bars
+claims = ClaimChecks("09_real_robot", profile)  # every figure this chapter claims, checked against the registry's bars
 claims.check("protocol_example_bytes", move == bytes.fromhex("55 55 01 07 01 F4 01 E8 03 16"))
 
 # %% [markdown]

@@ -81,7 +81,7 @@ options = DescriptionOptions(
     package_paths=tuple(map(str, package_paths)),
     xacro_args=tuple((k, str(v)) for k, v in xacro_args.items()),
 )
-claims = ClaimChecks("10_your_own_arm")  # every figure this chapter claims, checked against the registry's bars
+claims = ClaimChecks("10_your_own_arm", profile)  # every figure this chapter claims, checked against the registry's bars
 metrics = {"source": str(source)}
 if urdf is None:
     for f in sorted(p for p in (work / "src").rglob("*") if p.is_file()):

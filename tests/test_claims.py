@@ -37,7 +37,7 @@ def test_floor_and_target_verdicts():
     c = claim("om_over_nn")
     assert (c.floor_held(0.5), c.target_met(0.5)) == (True, False)
     assert (c.floor_held(0.6), c.target_met(0.4)) == (False, True)
-    assert c.asserts == "floor" and claim("rrt_collided").asserts == "target" and claim("nn_mse").asserts == "nothing"
+    assert c.asserts() == "floor" and claim("rrt_collided").asserts() == "target" and claim("nn_mse").asserts() == "nothing"
     strict = claim("ch3_om_over_nn")
     assert strict.floor_held(0.999) and not strict.floor_held(1.0)
 
@@ -54,10 +54,74 @@ def test_checks_record_every_figure_and_fail_loudly_on_a_missed_floor():
     checks.check("om_over_nn", 0.4, "arm2")
     checks.check("voxel_iou", 0.3, "arm1")
     checks.check("nn_mse", 0.01)  # reported only: no floor to miss
-    checks.check("damage_detected", None)  # not measured misses a floor
+    checks.check("rrt_collided", None)  # not measured misses a floor
     assert [v.floor_held for v in checks.verdicts] == [True, False, None, False]
-    with pytest.raises(ClaimFloorError, match=r"voxel_iou \[arm1\] = 0.3 misses its floor.*damage_detected"):
+    with pytest.raises(ClaimFloorError, match=r"voxel_iou \[arm1\] = 0.3 misses its floor.*rrt_collided"):
         checks.assert_floors()
+
+
+def test_a_book_floor_is_asserted_at_the_book_profile_only():
+    c = claim("om_mse_exact")
+    assert c.book_floor is not None and c.floor is None
+    at_book, at_ci = ClaimChecks("05_test", "book"), ClaimChecks("05_test", "ci")
+    worse = c.book_floor * 1.1  # a model a tenth worse than the book floor allows
+    assert at_book.check("om_mse_exact", worse, "arm2_body").floor_held is False
+    assert at_ci.check("om_mse_exact", worse, "arm2_body").floor_held is None  # ci: reported only
+    with pytest.raises(ClaimFloorError, match=r"om_mse_exact \[arm2_body\] = .* misses its book floor <= 0.0025"):
+        at_book.assert_floors()
+    assert c.floor_at("paper") is None and c.asserts("book") == "floor" and c.asserts("ci") == "nothing"
+    detected = claim("damage_detected")
+    assert detected.asserts("book") == "target" and detected.asserts("ci") == "nothing"
+
+
+def test_every_book_floor_sits_near_the_figure_it_guards_and_says_how_it_was_derived():
+    """A book floor within 25% of the book's recorded figure; a looser one would need its reason."""
+    recorded = {}
+    for f in sorted((ROOT / "book" / "results" / "book" / "metrics").glob("*.json")):
+        for v in json.loads(f.read_text())["claims"]:
+            recorded.setdefault(v["claim"], []).append(v["value"])
+    for c in registry().values():
+        if c.book_floor is None:
+            continue
+        assert c.book_floor_note, c.id
+        for value in recorded.get(c.id, []):
+            assert c.floor_held(value, "book"), f"{c.id}: the recorded {value} misses its own book floor {c.book_floor}"
+            if value:
+                assert abs(c.book_floor - value) <= 0.25 * abs(value), f"{c.id}: book floor {c.book_floor} far from {value}"
+
+
+def test_a_book_floor_needs_its_derivation_is_no_looser_than_the_ci_floor_and_a_kind_is_a_claim_or_a_check():
+    with pytest.raises(ValueError, match="book_floor_note"):
+        Claim("x", "x", "lower", "how", book_floor=1.0)
+    with pytest.raises(ValueError, match="kind"):
+        Claim("x", "x", "lower", "how", kind="guess")
+    with pytest.raises(ValueError, match="looser than its ci floor"):
+        Claim("x", "x", "lower", "how", floor=0.5, book_floor=0.6, book_floor_note="derived")
+    with pytest.raises(ValueError, match="looser than its ci floor"):
+        Claim("x", "x", "higher", "how", floor=0.5, book_floor=0.4, book_floor_note="derived")
+    assert Claim("x", "x", "higher", "how", floor=0.5, book_floor=0.5, book_floor_note="derived").floor_at("book") == 0.5
+
+
+def test_checks_are_listed_apart_from_the_claims_and_never_counted_as_claims_held(tmp_path):
+    from ffksm_lite.book.reproduce import _claims_summary
+
+    checks = ClaimChecks("01_test", "ci")
+    checks.check("capture_error_deg", 0.4)  # true by construction: a check
+    checks.check("ee_projection_gap_px", 0.5)
+    assert [v.kind for v in checks.verdicts] == ["check", "claim"]
+    assert "(check)" in checks.verdicts[0].line()
+    (tmp_path / "metrics").mkdir()
+    (tmp_path / "metrics" / "01_test.json").write_text(json.dumps({"claims": checks.to_list()}))
+    s = _claims_summary(tmp_path, "01_test")
+    assert (s["floors_asserted"], s["checks_passed"], s["checks"]) == (1, 1, 1)
+    for cid in ("capture_error_deg", "test_overlap", "model_size_kb", "xprime_spread_m", "seg_ee_iou", "spiral_reached"):
+        assert claim(cid).kind == "check", cid
+    rows = all_rows(ROOT / "book" / "results" / "book", ROOT)
+    assert {r.kind for r in rows} == {"claim", "check"}
+    from ffksm_lite.book.results import rows as row_cells
+
+    claim_texts = {r[0] for r in row_cells(ROOT / "book" / "results" / "book", ROOT)}
+    assert claim("capture_error_deg").text not in claim_texts
     with pytest.raises(KeyError, match="not in the registry"):
         checks.check("made_up_claim", 1.0)
 

@@ -19,11 +19,47 @@ def test_roc_auc_closed_forms():
 def test_detection_delay_and_false_alarms():
     val = np.linspace(0.0, 1.0, 1001)  # the 0.995 quantile is 0.995
     stream = np.array([0.1, 0.999, 0.2, 0.3, 0.5, 0.99, 2.0, 3.0])
-    r = detect(stream, damage_frame=4, validation_divergence=val)
+    r = detect(stream, damage_frame=4, threshold_divergence=val)
     assert r.threshold == pytest.approx(0.995)
     assert r.false_alarms_before == 1 and r.detected_frame == 6 and r.delay_frames == 2
     with pytest.raises(ValueError, match="inside the stream"):
         detect(stream, 0, val)
+
+
+def test_damage_is_detected_only_soon_after_it_and_with_few_false_alarms():
+    val = np.linspace(0.0, 1.0, 1001)
+    quiet, loud = np.full(100, 0.1), np.full(10, 2.0)
+    assert detect(np.concatenate([quiet, loud]), 100, val).detected
+    late = np.concatenate([quiet, np.full(6, 0.1), loud])  # the first alarm 6 frames after the damage
+    assert not detect(late, 100, val, max_delay_frames=5).detected and detect(late, 100, val, max_delay_frames=6).detected
+    always = np.full(110, 2.0)  # an alarm every frame raises "finds" the damage at once: no detection
+    r = detect(always, 100, val)
+    assert r.delay_frames == 0 and r.false_alarm_share == 1.0 and not r.detected
+    two = np.concatenate([quiet[:98], [2.0, 2.0], loud])  # 2 of 100 undamaged frames: the 2% allowed
+    assert detect(two, 100, val).detected and not detect(two, 100, val, max_false_alarm_share=0.01).detected
+    assert detect(two, 100, val).to_dict()["detected"] is True
+
+
+def test_the_detection_sets_share_no_frame_and_miss_every_fine_tuning_set():
+    from types import SimpleNamespace
+
+    from ffksm_lite.book.profiles import get_profile
+    from ffksm_lite.tasks.damage import DetectionSets
+
+    for profile in ("ci", "book", "paper"):
+        cfg = get_profile(profile).damage
+        n = cfg.stream_frames
+        n_test = round(cfg.damaged_samples / 6)
+        n_val = round((cfg.damaged_samples - n_test) * 0.2)
+        split = {"val": np.arange(n_val), "train": np.arange(n_val, cfg.damaged_samples - n_test)}
+        damaged = SimpleNamespace(indices=split.get)
+        sets = DetectionSets.of(np.zeros(3 * n), damaged, np.zeros(n), n)
+        undamaged = [set(sets.threshold), set(sets.selection_undamaged), set(sets.stream_undamaged)]
+        assert all(len(u) == n for u in undamaged) and not (undamaged[0] & undamaged[1] or undamaged[0] & undamaged[2])
+        assert not undamaged[1] & undamaged[2] and len(sets.stream_damaged) == n
+        curves = split["val"][: cfg.eval_images]  # what the fine-tuning curves score
+        assert len(sets.selection_damaged) == n and set(sets.selection_damaged).isdisjoint(curves), profile
+        assert set(sets.selection_damaged).isdisjoint(split["train"]), profile
 
 
 def test_frame_scores_mse_and_pixels_wrong_against_hand_values():

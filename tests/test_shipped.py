@@ -15,7 +15,7 @@ import pytest
 
 from ffksm_lite.collection.collect import collect_in_sim
 from ffksm_lite.collection.config import CollectConfig
-from ffksm_lite.paths import shipped_dir
+from ffksm_lite.paths import repository_root, shipped_dir
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm, evaluate_mse, training_overlap
 from ffksm_lite.selfmodel.shipped import RECIPES, Recipe, load_shipped, load_train_poses
@@ -99,3 +99,42 @@ def test_a_recipe_of_another_seed_is_refused_over_the_shipped_model_and_keeps_it
     for bad in (-1, 1.5, True):
         with pytest.raises(ValueError, match="training seed"):
             RECIPES["arm2_body"].with_seed(bad)
+
+
+def test_the_seed_spread_compares_only_seeds_of_one_recipe_on_one_test_set():
+    import importlib.util
+    import sys
+
+    path = repository_root() / "benchmarks" / "seed_spread.py"
+    sys.path.insert(0, str(path.parent))
+    try:
+        spec = importlib.util.spec_from_file_location("seed_spread", path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(path.parent))
+
+    def metrics(seed, om, test="a"):
+        scores = {"OM": {"mean": om}, "NN": {"mean": 0.01}}
+        return {
+            "recipe": {**RECIPES["arm2_body"].to_dict(), "init_seed": seed},
+            "test_set": {"sha256": test},
+            "mse": {**scores, "exact": scores},
+            "3d": {"voxel_iou": {"mean": 0.7 + seed / 100}},
+        }
+
+    s = mod.spread({"s0": metrics(0, 0.002), "s1": metrics(1, 0.003)})
+    assert s["seeds"] == [0, 1]
+    assert s["summary"]["om_mse_exact"]["mean"] == pytest.approx(0.0025)
+    assert s["summary"]["om_mse_exact"]["worst"] == 0.003 and s["summary"]["voxel_iou"]["worst"] == pytest.approx(0.7)
+    assert s["summary"]["om_over_nn_exact"]["sd"] == pytest.approx(0.0707, abs=1e-3)
+    with pytest.raises(ValueError, match="another test set"):
+        mod.spread({"s0": metrics(0, 0.002), "s1": metrics(1, 0.003, test="b")})
+    with pytest.raises(ValueError, match="own training seed"):
+        mod.spread({"s0": metrics(0, 0.002), "s1": metrics(0, 0.003)})
+    with pytest.raises(ValueError, match="at least two"):
+        mod.spread({"s0": metrics(0, 0.002)})
+    other = metrics(1, 0.003)
+    other["recipe"]["steps"] = 100
+    with pytest.raises(ValueError, match="another recipe"):
+        mod.spread({"s0": metrics(0, 0.002), "s1": other})

@@ -9,6 +9,14 @@ a small ci run cannot be asked for the target, and then labelled a floor with ``
 saying why). A claim without a floor is reported, not asserted; one without a target has no bar
 (a description).
 
+Two floors, where a learned figure has them: the **floor** is the regression guard a ci run can
+hold, and the **book floor** is what the chapter asserts when it runs at the book profile, near
+what the book measures, ``book_floor_note`` saying how it was derived (the spread of repeated
+runs, or standard errors of a fresh test set for a model whose weights are fixed). A figure true
+by construction (a capture rule, a constant, an identity) is a **check** (``kind: check``): it
+guards the pipeline, is asserted the same way, and is listed apart from the claims, never counted
+as a claim held.
+
 The claims are data, one file per chapter beside this module (``claims/NN_chapter.yaml``, and
 ``claims/benchmarks.yaml``), each claim a mapping of :class:`Claim`'s fields, so that its target,
 floor and source read at a glance; :func:`registry` reads them all once and refuses an unknown
@@ -32,6 +40,10 @@ __all__ = ["Claim", "registry", "claim", "claim_files", "Verdict", "ClaimChecks"
 
 #: the folder of the claims' data files
 CLAIMS_DIR = Path(__file__).with_name("claims")
+#: what a registry entry is: a claim of the book, or a check that is true by construction
+KINDS = ("claim", "check")
+#: the profile whose runs are held to the book floors
+BOOK_PROFILE = "book"
 
 
 @dataclass(frozen=True)
@@ -49,12 +61,28 @@ class Claim:
     floor: float | None = None
     floor_note: str = ""  # why the floor sits where it does (required where floor != target)
     strict: bool = False  # a floor / target that must be beaten, not only reached
+    book_floor: float | None = None  # asserted instead of the floor at the book profile
+    book_floor_note: str = ""  # how the book floor was derived (required with it)
+    kind: str = "claim"  # "claim", or "check": true by construction, listed apart
+    bar_changed: str = ""  # a bar set or moved after its figure was known, and how (shown in its rows)
 
     def __post_init__(self):
         if self.better not in ("lower", "higher"):
             raise ValueError(f"claim {self.id}: better must be 'lower' or 'higher', got {self.better!r}")
+        if self.kind not in KINDS:
+            raise ValueError(f"claim {self.id}: kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if self.floor is not None and self.target is not None and self.floor != self.target and not self.floor_note:
             raise ValueError(f"claim {self.id}: a floor below the target needs a floor_note saying why")
+        if self.book_floor is not None and not self.book_floor_note:
+            raise ValueError(f"claim {self.id}: a book floor needs a book_floor_note saying how it was derived")
+        if self.book_floor is not None and self.floor is not None and self._looser(self.book_floor, self.floor):
+            raise ValueError(
+                f"claim {self.id}: book floor {self.book_floor:g} is looser than its ci floor {self.floor:g}; "
+                "the book's own scale is held to at least what a ci run is"
+            )
+
+    def _looser(self, bar: float, than: float) -> bool:
+        return bar > than if self.better == "lower" else bar < than
 
     def _meets(self, value: float, bar: float | None) -> bool | None:
         if bar is None or value is None:
@@ -63,18 +91,24 @@ class Claim:
             return value < bar if self.strict else value <= bar
         return value > bar if self.strict else value >= bar
 
-    def floor_held(self, value: float) -> bool | None:
-        return self._meets(value, self.floor)
+    def floor_at(self, profile: str | None = None) -> float | None:
+        """The floor a figure measured at ``profile`` is held to: the book floor at the book
+        profile where there is one, else the floor (the paper profile's runs included: the book
+        has not measured their spread)."""
+        return self.book_floor if profile == BOOK_PROFILE and self.book_floor is not None else self.floor
+
+    def floor_held(self, value: float, profile: str | None = None) -> bool | None:
+        return self._meets(value, self.floor_at(profile))
 
     def target_met(self, value: float) -> bool | None:
         return self._meets(value, self.target)
 
-    @property
-    def asserts(self) -> str:
-        """What a notebook's assertion of this claim checks: "target", "floor" or "nothing"."""
-        if self.floor is None:
+    def asserts(self, profile: str | None = None) -> str:
+        """What a notebook's assertion of this claim checks at ``profile``: "target", "floor" or "nothing"."""
+        floor = self.floor_at(profile)
+        if floor is None:
             return "nothing"
-        return "target" if self.floor == self.target else "floor"
+        return "target" if floor == self.target else "floor"
 
     @property
     def op(self) -> str:
@@ -89,6 +123,10 @@ class Claim:
             parts.append(f"target {self.op} {self.target:g}" + (f" ({self.target_source})" if self.target_source else ""))
         if self.floor is not None and self.floor != self.target:
             parts.append(f"floor {self.op} {self.floor:g}")
+        if self.book_floor is not None:
+            parts.append(f"book floor {self.op} {self.book_floor:g}")
+        if self.bar_changed:
+            parts.append(f"set after its figure was known: {self.bar_changed}")
         return "; ".join(parts)
 
 
@@ -113,7 +151,7 @@ def _read_claims(path: Path) -> list[Claim]:
         unknown = sorted(set(item) - names)
         if unknown:
             raise ValueError(f"{where}: unknown fields {unknown} (a claim has {sorted(names)})")
-        for bar in ("target", "floor"):
+        for bar in ("target", "floor", "book_floor"):
             if item.get(bar) is not None and not isinstance(item[bar], (int, float)):
                 raise ValueError(f"{where}: its {bar} {item[bar]!r} is not a number (YAML reads 1e-9 as text: write 1.0e-9)")
         try:
@@ -154,6 +192,9 @@ class Verdict:
     floor_held: bool | None = None
     target_met: bool | None = None
     asserts: str = "nothing"
+    floor: float | None = None  # the floor it was held to (the book floor at the book profile)
+    kind: str = "claim"
+    profile: str | None = None  # the profile it was measured at
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -165,7 +206,8 @@ class Verdict:
         parts.append(f"target {'met' if self.target_met else 'missed'}" if self.target_met is not None else "")
         value = "(none)" if self.value is None else f"{self.value:.4g}"
         verdict = ", ".join(p for p in parts if p) or "reported only"
-        return f"{self.claim}{f' [{self.label}]' if self.label else ''} = {value}: {verdict}"
+        kind = " (check)" if self.kind == "check" else ""
+        return f"{self.claim}{kind}{f' [{self.label}]' if self.label else ''} = {value}: {verdict}"
 
     def _repr_pretty_(self, printer, cycle: bool) -> None:
         """What a notebook cell ending in ``claims.check(...)`` shows (IPython's display hook)."""
@@ -183,24 +225,30 @@ class ClaimChecks:
     ``check`` records a figure; ``assert_floors`` raises :class:`ClaimFloorError` naming every
     figure below its floor (the chapter's assertions), and ``to_list`` goes into the chapter's
     metrics so that the results table and the run summary can say which floors held and which
-    targets were met.
+    targets were met. ``profile``: the profile the chapter runs at, which picks the floors
+    (:meth:`Claim.floor_at`).
     """
 
     chapter: str
+    profile: str | None = None
     verdicts: list[Verdict] = field(default_factory=list)
 
     def check(self, claim_id: str, value, label: str = "", scale: str = "") -> Verdict:
         """Record ``value`` (a number or a bool; None: not measured, which misses any floor) for the claim."""
-        c = claim(claim_id)
+        c, p = claim(claim_id), self.profile
         v = None if value is None else float(value)
+        floor = c.floor_at(p)
         verdict = Verdict(
             claim_id,
             v,
             label,
             scale,
-            c.floor_held(v) if v is not None else (False if c.floor is not None else None),
+            c.floor_held(v, p) if v is not None else (False if floor is not None else None),
             c.target_met(v) if v is not None else None,
-            c.asserts,
+            c.asserts(p),
+            floor,
+            c.kind,
+            p,
         )
         self.verdicts.append(verdict)
         return verdict
@@ -212,7 +260,9 @@ class ClaimChecks:
         bad = self.failures()
         if bad:
             lines = [
-                f"{v.claim}{f' [{v.label}]' if v.label else ''} = {v.value} misses its floor ({claim(v.claim).bar_text()})"
+                f"{v.claim}{f' [{v.label}]' if v.label else ''} = {v.value} misses its "
+                f"{'book floor' if v.floor != claim(v.claim).floor else 'floor'} {claim(v.claim).op} {v.floor:g} "
+                f"({claim(v.claim).bar_text()})"
                 for v in bad
             ]
             raise ClaimFloorError(f"{self.chapter}: " + "; ".join(lines))

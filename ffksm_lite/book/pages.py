@@ -134,10 +134,17 @@ def times_block(root: Path) -> str:
 
 
 def results_block(root: Path) -> str:
-    """The full results table of the recorded book run, the shipped models and the benchmarks."""
+    """The full results table of the recorded book run, the shipped models and the benchmarks: the claims."""
     from ffksm_lite.book.results import table
 
     return table(recorded_run(root), root)
+
+
+def checks_block(root: Path) -> str:
+    """The checks of the same records: figures true by construction, which guard the pipeline."""
+    from ffksm_lite.book.results import table
+
+    return table(recorded_run(root), root, kind="check")
 
 
 def measurements_block(root: Path) -> str:
@@ -177,6 +184,7 @@ BLOCKS = {
     "headline": headline_block,
     "times": times_block,
     "results": results_block,
+    "checks": checks_block,
     "measurements": measurements_block,
     "package": package_block,
 }

@@ -100,14 +100,19 @@ def refresh_prose(source: Path, executed: Path) -> bool:
 
 def _claims_summary(run_dir: Path, chapter: str) -> dict:
     """What a chapter's claims say: its floors held (it asserts them, so a chapter that finished
-    held them all) and which of its targets were met and missed."""
+    held them all) and which of its targets were met and missed; its checks (figures true by
+    construction) are counted apart and never as claims."""
     path = run_dir / "metrics" / f"{chapter}.json"
-    verdicts = read_json(path).get("claims", []) if path.exists() else []
+    everything = read_json(path).get("claims", []) if path.exists() else []
+    verdicts = [v for v in everything if v.get("kind", "claim") == "claim"]
+    checks = [v for v in everything if v.get("kind", "claim") == "check"]
     with_target = [v for v in verdicts if v.get("target_met") is not None]
     name = lambda v: v["claim"] + (f" [{v['label']}]" if v.get("label") else "")  # noqa: E731
     return {
-        "floors_held": all(v.get("floor_held") is not False for v in verdicts),
+        "floors_held": all(v.get("floor_held") is not False for v in everything),
         "floors_asserted": sum(v.get("floor_held") is not None for v in verdicts),
+        "checks_passed": sum(v.get("floor_held") is True for v in checks),
+        "checks": len(checks),
         "targets_met": sum(bool(v["target_met"]) for v in with_target),
         "targets_checked": len(with_target),
         "targets_missed": [name(v) for v in with_target if not v["target_met"]],

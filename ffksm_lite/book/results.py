@@ -37,7 +37,8 @@ class Row:
 
     ``values`` maps each claim the row is judged on to its figure (one claim for most rows; a
     variant that must meet two bars, such as a query that is fast and exact, has two): the floor
-    held and the target met only if they are for all of them.
+    held and the target met only if they are for all of them. ``profile``: the profile the figure
+    was measured at, which picks its floor (the book floor at the book profile).
     """
 
     claim: str
@@ -48,10 +49,17 @@ class Row:
     source: str
     label: str = ""
     stale: bool = False
+    profile: str | None = None
+
+    @property
+    def kind(self) -> str:
+        """ "claim", or "check" (true by construction; listed apart)."""
+        return claim(self.claim).kind
 
     def verdicts(self) -> tuple[bool | None, bool | None]:
         """(floor held, target met) over the row's claims; a missing figure misses its bars."""
-        floors = [v is not None and claim(c).floor_held(v) for c, v in self.values.items() if claim(c).floor is not None]
+        p = self.profile
+        floors = [v is not None and claim(c).floor_held(v, p) for c, v in self.values.items() if claim(c).floor_at(p) is not None]
         targets = [v is not None and claim(c).target_met(v) for c, v in self.values.items() if claim(c).target is not None]
         return (all(floors) if floors else None), (all(targets) if targets else None)
 
@@ -92,11 +100,15 @@ class Row:
             "where": self.where,
             "source": self.source,
             "stale": self.stale,
+            "profile": self.profile,
+            "kind": self.kind,
         }
 
 
 #: the module that makes and scores the shipped models (``ship``, ``score_shipped``)
 SHIPPED_CODE = "ffksm_lite.selfmodel.ship"
+#: the profile the shipped models' figures are judged at: their recipes are the book's own
+SHIPPED_PROFILE = "book"
 
 
 def _stale(code: dict | None, root: Path, judged: set[str] | None = None) -> bool:
@@ -145,11 +157,12 @@ def _load(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def rows(run: Path | list[Path], root: Path | None = None, shipped: bool = True) -> list[list[str]]:
-    """Every row's cells, in the table's column order (:data:`HEADER`); a chapter's metrics come
-    from the first of the run folders ``run`` that has them. ``shipped=False`` leaves out the
-    shipped models' rows (a README that shows them in a table of their own)."""
-    return [r.cells() for r in all_rows(run, root, shipped)]
+def rows(run: Path | list[Path], root: Path | None = None, shipped: bool = True, kind: str = "claim") -> list[list[str]]:
+    """The cells of every row of ``kind`` ("claim" or "check"), in the table's column order
+    (:data:`HEADER`); a chapter's metrics come from the first of the run folders ``run`` that has
+    them. ``shipped=False`` leaves out the shipped models' rows (a README that shows them in a
+    table of their own)."""
+    return [r.cells() for r in all_rows(run, root, shipped) if r.kind == kind]
 
 
 def all_rows(run: Path | list[Path], root: Path | None = None, shipped: bool = True) -> list[Row]:
@@ -208,6 +221,7 @@ def chapter_rows(runs: list[Path], prefixes: tuple[str, ...], root: Path | None 
                     rec["chapter"],
                     v.get("label", ""),
                     stale,
+                    profile,
                 )
             )
     return out
@@ -228,14 +242,17 @@ def shipped_rows(root: Path | None = None) -> list[Row]:
         r, mse, scored, ov = m.recipe, m.mse, m.scored, m.overlap
         where, src = f"{machine_name(scored['machine'])}, {scored['date_utc'][:10]}", f"data/checkpoints/{name}/metrics.json"
         stale = _stale(scored.get("code"), root, judged)
-        trained = f"trained on {int(round(r.train_samples * 5 / 6 * 0.8))} images, {r.steps} steps in {m.train_minutes:.0f} min"
+        trained = (
+            f"trained on {int(round(r.train_samples * 5 / 6 * 0.8))} images, {r.steps} steps, seed {r.init_seed}, "
+            f"in {m.train_minutes:.0f} min ({_trained_where(path)})"
+        )
         fresh = (
             f"{mse.OM.n} off-grid poses (nearest training pose {ov.min_deg:.1f} deg at least, median "
             f"{ov.median_deg:.1f} deg); {trained}"
         )
 
         def row(cid, text, value, scale=fresh, label=name, values=None, where=where, src=src, stale=stale):
-            out.append(Row(cid, text, values or {cid: value}, scale, where, src, label, stale))
+            out.append(Row(cid, text, values or {cid: value}, scale, where, src, label, stale, SHIPPED_PROFILE))
 
         row("test_overlap", f"{ov.within_tol} of {ov.n_test}", ov.within_tol)
         if r.target == "body":
@@ -284,6 +301,16 @@ def shipped_rows(root: Path | None = None) -> list[Row]:
     return out
 
 
+def _trained_where(path: Path) -> str:
+    """Where and when a shipped model was trained (its record's ``trained`` provenance), apart from
+    where it was scored (the row's machine column), and whether its code changed during the run."""
+    trained = (_load(path) or {}).get("trained") or {}
+    machine, date = trained.get("machine") or {}, str(trained.get("date_utc", "?"))[:10]
+    edited = (trained.get("code") or {}).get("edited_during_run") or []
+    where = f"{machine_name(machine)}, {date}" if machine else f"machine not recorded, {date}"
+    return where + (f", {len(edited)} modules edited during the training" if edited else "")
+
+
 def benchmark_rows(root: Path | None = None) -> list[Row]:
     """The rows every benchmark's record carries (``benchmarks/results/*.json``, the format of
     ``benchmarks/results_format.py``: each row a claim, the figure as shown, the values judged, the
@@ -314,10 +341,10 @@ def _status(met) -> str:
     return "yes" if met else "**no**"
 
 
-def table(run, root: Path | None = None, shipped: bool = True) -> str:
-    """The rows as a Markdown table (``shipped``: as in :func:`rows`)."""
+def table(run, root: Path | None = None, shipped: bool = True, kind: str = "claim") -> str:
+    """The rows of ``kind`` as a Markdown table (``shipped``, ``kind``: as in :func:`rows`)."""
     lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows(run, root, shipped)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows(run, root, shipped, kind)]
     if len(lines) == 2:
         lines.append("| (no results yet: run `./dev book` and the benchmarks) |" + " |" * (len(HEADER) - 1))
     return "\n".join(lines)

@@ -49,7 +49,8 @@ def _reproduce(args, configs) -> int:
         missed = f"; targets missed: {', '.join(n['targets_missed'])}" if n.get("targets_missed") else ""
         print(
             f"{n['notebook']}: {'ran' if n.get('ran_now') else 'unchanged, skipped'}, {n['seconds']:.0f} s, "
-            f"{n.get('floors_asserted', 0)} floors held, {n.get('targets_met', 0)} of {n.get('targets_checked', 0)} targets met{missed}"
+            f"{n.get('floors_asserted', 0)} floors held, {n.get('targets_met', 0)} of {n.get('targets_checked', 0)} targets met, "
+            f"{n.get('checks_passed', 0)} of {n.get('checks', 0)} checks passed{missed}"
         )
     if summary["failure"]:
         failed = summary["failure"]["notebook"]

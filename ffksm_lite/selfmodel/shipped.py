@@ -93,8 +93,10 @@ RECIPES = {
         # the paper's protocol: 12,000 samples (8,000 train), a fresh set of 2,000 test poses
         Recipe("arm2_body", "arm2", "body", 12000, 0, 20000, 2000, 7),
         Recipe("arm2_ee", "arm2", "ee", 12000, 0, 4000, 500, 7, init_from="arm2_body", eval_every=1000),
-        # the same recipe as arm2_body, steps included: "no per-robot tuning"
-        Recipe("arm1_body", "arm1", "body", 12000, 0, 20000, 500, 7),
+        # the same recipe as arm2_body, steps included: "no per-robot tuning". Its 20,000 steps were
+        # chosen (up from 12,000) on the off-grid set of seed 7, so it is scored on seed 8, which no
+        # choice has seen
+        Recipe("arm1_body", "arm1", "body", 12000, 0, 20000, 500, 8),
     )
 }
 

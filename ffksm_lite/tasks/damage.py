@@ -5,9 +5,22 @@ spiral followed on the damaged arm before and after.
 The detection scores are :mod:`ffksm_lite.tasks.detection`'s, fine-tuning is training
 (:mod:`ffksm_lite.selfmodel.train`) started from the shipped models; what lives here is the
 protocol: which frames form the stream, which choose the score and the threshold, which are
-fine-tuned on and which test the recovery. :class:`DamageConfig` sets it, so chapter 8
-(``damage_experiment(run / "damage", P.damage)``) and ``python -m ffksm_lite damage --profile P``
-run the same experiment.
+fine-tuned on and which test the recovery. Detection uses three disjoint sets of frames, none of
+them a pose the shipped model trained on:
+
+* the **threshold set**: undamaged frames commanded off the babbling grid (the first
+  ``stream_frames`` of an off-grid Arm 2 collection), whose score quantile is the threshold;
+* the **selection set**: the next ``stream_frames`` of that collection against the last
+  ``stream_frames`` validation frames of the damaged arm's babbling (which fine-tuning neither
+  trains on nor scores its curve with), on which the second detector's score is chosen;
+* the **stream**: the last ``stream_frames`` of the undamaged collection, then as many frames of the
+  damaged arm, also commanded off the grid (a collection of its own).
+
+The stream's overlap with the shipped model's training and validation poses is computed and
+reported (``stream_overlap``; 0 required). Fine-tuning draws from the damaged arm's babbling on the
+grid, as the paper's robot babbles, and the recovery is scored on that collection's test split.
+:class:`DamageConfig` sets it, so chapter 8 (``damage_experiment(run / "damage", P.damage)``) and
+``python -m ffksm_lite damage --profile P`` run the same experiment.
 
 Explained in chapter 8 (``notebooks/08_damage_recovery``).
 """
@@ -26,18 +39,19 @@ from ffksm_lite.files import json_fields, read_json
 from ffksm_lite.paths import shipped_dir
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.selfmodel.checkpoint import load_checkpoint
+from ffksm_lite.selfmodel.evaluate import training_overlap
 from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
-from ffksm_lite.selfmodel.shipped import load_shipped
+from ffksm_lite.selfmodel.shipped import load_shipped, load_train_poses
 from ffksm_lite.selfmodel.train import train
 from ffksm_lite.selfmodel.train_config import TrainConfig
 from ffksm_lite.selfmodel.view import require_same_setup
 from ffksm_lite.tasks.detection import DetectionResult, detect, divergence, frame_scores, roc_auc
 from ffksm_lite.tasks.spiral import SpiralConfig, SpiralResult, run_spiral
 
-__all__ = ["DamageConfig", "RecoveryRun", "DamageResult", "damage_experiment", "finetune_config"]
+__all__ = ["DamageConfig", "DetectionSets", "RecoveryRun", "DamageResult", "damage_experiment", "finetune_config"]
 
-#: the seeds of the experiment's two collections, offset by DamageConfig.seed
-UNDAMAGED_SEED, DAMAGED_SEED = 21, 22
+#: the seeds of the experiment's collections, offset by DamageConfig.seed
+UNDAMAGED_SEED, DAMAGED_SEED, DAMAGED_STREAM_SEED = 21, 22, 23
 
 
 @dataclass(frozen=True)
@@ -51,7 +65,11 @@ class DamageConfig:
     stream_frames: int = option(500, "frames before and after the damage in the detection stream")
     spiral_points: int = option(200, "points of the spiral followed on the damaged arm, before and after recovery")
     eval_images: int = option(32, "held-out damaged frames each point of a fine-tuning curve scores")
-    seed: int = option(0, "offset of the two collections' seeds")
+    detect_within_frames: int = option(5, "the damage counts as detected only if the first alarm comes this many frames after it")
+    max_false_alarm_share: float = option(
+        0.02, "and only if at most this share of the stream's undamaged frames raised an alarm before it"
+    )
+    seed: int = option(0, "offset of the collections' seeds")
 
     def __post_init__(self):
         if min(self.steps, self.stream_frames, self.spiral_points, self.eval_images) < 1 or not self.sizes or min(self.sizes) < 1:
@@ -60,13 +78,20 @@ class DamageConfig:
                 f"stream_frames={self.stream_frames}, spiral_points={self.spiral_points}, eval_images={self.eval_images}, "
                 f"sizes={tuple(self.sizes)})"
             )
+        if self.detect_within_frames < 0 or not 0 <= self.max_false_alarm_share < 1:
+            raise ValueError(
+                f"detect_within_frames must be >= 0 and max_false_alarm_share in [0, 1), got "
+                f"{self.detect_within_frames} and {self.max_false_alarm_share}"
+            )
         probe = CollectConfig(n_samples=self.damaged_samples)  # checks the count and its splits
         n_test = int(round(self.damaged_samples * probe.test_fraction))
-        n_train = self.damaged_samples - n_test - int(round((self.damaged_samples - n_test) * probe.val_fraction))
-        if n_test < self.stream_frames or max(self.sizes) > n_train:
+        n_val = int(round((self.damaged_samples - n_test) * probe.val_fraction))
+        n_train = self.damaged_samples - n_test - n_val
+        if n_test < 1 or max(self.sizes) > n_train or self.stream_frames + self.eval_images > n_val:
             raise ValueError(
-                f"damaged_samples={self.damaged_samples} gives {n_train} training and {n_test} test frames: too few for "
-                f"sizes up to {max(self.sizes)} and stream_frames={self.stream_frames}"
+                f"damaged_samples={self.damaged_samples} gives {n_train} training, {n_val} validation and {n_test} test "
+                f"frames: too few for sizes up to {max(self.sizes)}, and for a selection set of stream_frames="
+                f"{self.stream_frames} beside the eval_images={self.eval_images} of the fine-tuning curves"
             )
 
     @property
@@ -111,6 +136,7 @@ class DamageResult:
     scored_damaged_frames: int = 0
     detection_score: str = "mse"
     validation_divergence_quantile: float = 0.995
+    stream_overlap: dict = field(default_factory=dict)  # the stream's poses against the model's training poses
 
     def to_dict(self) -> dict:
         return json_fields(self, ("stream_scores",))
@@ -142,21 +168,41 @@ class _Detection:
     undamaged_mse: float
 
 
-def _detect(body, undamaged, damaged, n: int) -> _Detection:
-    """Detection: the score is chosen and the threshold set on frames outside the stream (undamaged
-    validation frames, damaged training frames); the stream is undamaged then damaged test frames."""
-    d_test, d_select = damaged.indices("test"), damaged.indices("train")[-n:]  # the fine-tuning sets are the first N
-    val_s = frame_scores(body, undamaged.angles_deg[:n], undamaged.body_mask[:n])
-    sel_s = frame_scores(body, damaged.angles_deg[d_select], damaged.body_mask[d_select])
-    before_s = frame_scores(body, undamaged.angles_deg[n:], undamaged.body_mask[n:])
-    after_s = frame_scores(body, damaged.angles_deg[d_test[:n]], damaged.body_mask[d_test[:n]])
-    selection_auc = {k: roc_auc(val_s[k], sel_s[k]) for k in val_s}
+@dataclass(frozen=True)
+class DetectionSets:
+    """Which frames the detection uses (indices into the undamaged off-grid collection, the damaged
+    babbling and the damaged off-grid collection): three disjoint sets (the module's docstring)."""
+
+    threshold: np.ndarray  # undamaged
+    selection_undamaged: np.ndarray
+    selection_damaged: np.ndarray  # damaged babbling, the end of its validation split (the curves score its start)
+    stream_undamaged: np.ndarray
+    stream_damaged: np.ndarray  # damaged off-grid collection
+
+    @classmethod
+    def of(cls, undamaged, damaged, damaged_stream, n: int) -> DetectionSets:
+        u = np.arange(len(undamaged))
+        return cls(u[:n], u[n : 2 * n], damaged.indices("val")[-n:], u[2 * n : 3 * n], np.arange(len(damaged_stream))[:n])
+
+
+def _detect(body, undamaged, damaged, damaged_stream, sets: DetectionSets, cfg: DamageConfig) -> _Detection:
+    """Detection on :class:`DetectionSets`: the threshold from the threshold set, the second score
+    chosen on the selection set, both detectors run on the stream."""
+
+    def scores(ds, idx):
+        return frame_scores(body, ds.angles_deg[idx], ds.body_mask[idx])
+
+    thr_s = scores(undamaged, sets.threshold)
+    sel_u, sel_d = scores(undamaged, sets.selection_undamaged), scores(damaged, sets.selection_damaged)
+    before_s, after_s = scores(undamaged, sets.stream_undamaged), scores(damaged_stream, sets.stream_damaged)
+    selection_auc = {k: roc_auc(sel_u[k], sel_d[k]) for k in sel_u}
     score = max(selection_auc, key=selection_auc.get)
     stream = {k: np.concatenate([before_s[k], after_s[k]]) for k in before_s}
     n_before = len(before_s["mse"])
+    rule = {"max_delay_frames": cfg.detect_within_frames, "max_false_alarm_share": cfg.max_false_alarm_share}
     return _Detection(
-        detect(stream["mse"], n_before, val_s["mse"]),
-        detect(stream[score], n_before, val_s[score]),
+        detect(stream["mse"], n_before, thr_s["mse"], **rule),
+        detect(stream[score], n_before, thr_s[score], **rule),
         score,
         selection_auc,
         {k: roc_auc(before_s[k], after_s[k]) for k in before_s},
@@ -199,17 +245,21 @@ def damage_experiment(work_dir, config: DamageConfig | None = None, progress: bo
     body, _ = load_shipped("arm2_body")
     ee_sm, ee_meta = load_shipped("arm2_ee")
     arm3 = load_robot("arm3")
-    n = cfg.stream_frames
-    undamaged = simulated_dataset("arm2", 2 * n, work / "datasets", UNDAMAGED_SEED + cfg.seed, progress=progress)
-    damaged = simulated_dataset(arm3, cfg.damaged_samples, work / "datasets", DAMAGED_SEED + cfg.seed, progress=progress)
+    n, datasets = cfg.stream_frames, work / "datasets"
+    undamaged = simulated_dataset("arm2", 3 * n, datasets, UNDAMAGED_SEED + cfg.seed, schedule="offgrid", progress=progress)
+    damaged = simulated_dataset(arm3, cfg.damaged_samples, datasets, DAMAGED_SEED + cfg.seed, progress=progress)
+    damaged_stream = simulated_dataset(arm3, n, datasets, DAMAGED_STREAM_SEED + cfg.seed, schedule="offgrid", progress=progress)
     # the camera must be the models' own; the robot differs on purpose (that is the damage)
-    for ds, allowed in ((undamaged, ()), (damaged, ("robot",))):
+    for ds, allowed in ((undamaged, ()), (damaged, ("robot",)), (damaged_stream, ("robot",))):
         for sm in (body, ee_sm):
             require_same_setup(sm, ds, "damage experiment", allow=allowed)
-    det = _detect(body, undamaged, damaged, n)
+    sets = DetectionSets.of(undamaged, damaged, damaged_stream, n)
+    stream_deg = np.concatenate([undamaged.angles_deg[sets.stream_undamaged], damaged_stream.angles_deg[sets.stream_damaged]])
+    trained = load_train_poses("arm2_body")
+    stream_overlap = training_overlap(np.concatenate([trained["train_deg"], trained["val_deg"]]), stream_deg)
+    det = _detect(body, undamaged, damaged, damaged_stream, sets, cfg)
 
-    d_test = damaged.indices("test")
-    scored = d_test[n:] if len(d_test) > 2 * n else d_test  # recovery is tested outside the stream where it can be
+    scored = damaged.indices("test")  # the recovery's test frames: the damaged babbling's test split
     pre_mse = float(divergence(body, damaged.angles_deg[scored], damaged.body_mask[scored]).mean())
     recovery = _recover(body, damaged, scored, cfg, work, det.undamaged_mse, progress)
 
@@ -242,4 +292,5 @@ def damage_experiment(work_dir, config: DamageConfig | None = None, progress: bo
         spiral_before=before,
         spiral_after=after,
         scored_damaged_frames=int(len(scored)),
+        stream_overlap=stream_overlap,
     )

@@ -11,9 +11,11 @@ Damage is Arm 2's second link bent by 30 degrees (the book's ``arm3``), swapped 
   frames against damaged training frames) runs as ``detection_selected``, and the stream's AUC is
   reported for both. (The second score was added after MSE missed the book's first AUC bar, so it
   stays a labelled alternative, never the headline.) The threshold is a high quantile of the
-  score on the undamaged validation frames; damage is declared at the first frame above it.
-  Reported: the detection delay (frames after the swap), the false alarms before it, and the ROC
-  AUC separating damaged from undamaged frames of the stream.
+  score on undamaged frames outside the stream. The damage is **detected** when the first alarm
+  after it comes within ``max_delay_frames`` and the undamaged frames of the stream raised at most
+  ``max_false_alarm_share`` alarms: an alarm that any frame raises is no detection. Reported: the
+  detection delay (frames after the swap), the false alarms before it, and the ROC AUC separating
+  damaged from undamaged frames of the stream.
 * Recovery: the pre-damage model fine-tuned on N post-damage samples (``train`` with ``init_from``),
   its divergence on held-out damaged frames tracked during fine-tuning.
 
@@ -74,14 +76,29 @@ def roc_auc(scores_negative: np.ndarray, scores_positive: np.ndarray) -> float:
 @dataclass
 class DetectionResult:
     threshold: float
-    damage_frame: int  # index of the first damaged frame in the stream
+    damage_frame: int  # index of the first damaged frame in the stream (= the undamaged frames before it)
     detected_frame: int | None  # first frame at or after the damage above the threshold
     false_alarms_before: int  # undamaged frames of the stream above the threshold
     auc: float
+    max_delay_frames: int = 5
+    max_false_alarm_share: float = 0.02
 
     @property
     def delay_frames(self) -> int | None:
         return None if self.detected_frame is None else self.detected_frame - self.damage_frame
+
+    @property
+    def false_alarm_share(self) -> float:
+        return self.false_alarms_before / self.damage_frame
+
+    @property
+    def detected(self) -> bool:
+        """The first alarm after the damage within the stated delay, and few enough false alarms before it."""
+        return (
+            self.delay_frames is not None
+            and self.delay_frames <= self.max_delay_frames
+            and self.false_alarm_share <= self.max_false_alarm_share
+        )
 
     def to_dict(self) -> dict:
         return {
@@ -90,18 +107,32 @@ class DetectionResult:
             "detected_frame": self.detected_frame,
             "delay_frames": self.delay_frames,
             "false_alarms_before": self.false_alarms_before,
+            "false_alarm_share": self.false_alarm_share,
+            "max_delay_frames": self.max_delay_frames,
+            "max_false_alarm_share": self.max_false_alarm_share,
+            "detected": self.detected,
             "auc": self.auc,
         }
 
 
 def detect(
-    stream_divergence: np.ndarray, damage_frame: int, validation_divergence: np.ndarray, quantile: float = 0.995
+    stream_divergence: np.ndarray,
+    damage_frame: int,
+    threshold_divergence: np.ndarray,
+    quantile: float = 0.995,
+    max_delay_frames: int = 5,
+    max_false_alarm_share: float = 0.02,
 ) -> DetectionResult:
-    """Declare damage at the first frame whose divergence exceeds the ``quantile`` of undamaged validation frames."""
+    """Alarms at the frames whose divergence exceeds the ``quantile`` of ``threshold_divergence``
+    (undamaged frames outside the stream); the damage is detected as :attr:`DetectionResult.detected` says."""
     d = np.asarray(stream_divergence, float)
     if not 0 < damage_frame < len(d):
         raise ValueError(f"damage_frame must fall inside the stream of {len(d)} frames, got {damage_frame}")
-    threshold = float(np.quantile(np.asarray(validation_divergence, float), quantile))
+    if max_delay_frames < 0 or not 0 <= max_false_alarm_share < 1:
+        raise ValueError(
+            f"max_delay_frames must be >= 0 and max_false_alarm_share in [0, 1), got {max_delay_frames} and {max_false_alarm_share}"
+        )
+    threshold = float(np.quantile(np.asarray(threshold_divergence, float), quantile))
     above = d > threshold
     after = np.flatnonzero(above[damage_frame:])
     return DetectionResult(
@@ -110,4 +141,6 @@ def detect(
         int(damage_frame + after[0]) if len(after) else None,
         int(above[:damage_frame].sum()),
         roc_auc(d[:damage_frame], d[damage_frame:]),
+        max_delay_frames,
+        max_false_alarm_share,
     )

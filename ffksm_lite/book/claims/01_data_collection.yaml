@@ -1,6 +1,7 @@
 # 01: data collection
 
 - id: camera_centre_error
+  kind: check
   text: J projects to the image centre at 1 m (largest error of depth, u and v)
   better: lower
   how: the sim camera's pinhole model (01_data_collection)
@@ -12,6 +13,7 @@
   strict: true
 
 - id: feedback_rule_outcomes
+  kind: check
   text: the feedback rule captures a free move and flags a move into the floor (1 = both)
   better: higher
   how: two commands on the simulated arm (01_data_collection)
@@ -22,6 +24,7 @@
   floor: 1.0
 
 - id: schedule_prefix_covers_grid
+  kind: check
   text: the first 400 babbling commands visit all 21 grid values of every joint (1 = yes)
   better: higher
   how: ffksm_lite.collection.babble.BabbleSchedule (01_data_collection)
@@ -32,6 +35,7 @@
   floor: 1.0
 
 - id: capture_error_deg
+  kind: check
   text: recorded angles lie within the capture tolerance of their commands (largest joint error)
   better: lower
   how: max over samples and joints of |reached - commanded| (01_data_collection)
@@ -51,6 +55,7 @@
   strict: true
 
 - id: rerender_iou_min
+  kind: check
   text: 're-posing the arm at a sample''s recorded angles renders its image: worst silhouette IoU'
   better: higher
   how: pybullet exact masks, 8 samples (01_data_collection)
@@ -69,6 +74,7 @@
   strict: true
 
 - id: dropped_in_samples
+  kind: check
   text: commands dropped as collisions that appear among the samples
   better: lower
   how: 01_data_collection
@@ -77,6 +83,7 @@
   floor: 0.0
 
 - id: splits_as_paper
+  kind: check
   text: 'splits are the paper''s: 1/6 test, 8:2 train:validation (1 = yes)'
   better: higher
   how: 01_data_collection

@@ -11,6 +11,7 @@
   floor: 0.95
 
 - id: seg_ee_iou
+  kind: check
   text: 'segmented end-effector masks vs the exact masks: IoU'
   better: higher
   how: mean IoU over frames, robust median background (02_segmentation)

@@ -8,6 +8,8 @@
   target_source: learns at all
   floor: 1.0
   strict: true
+  book_floor: 0.38
+  book_floor_note: 'the worst of the book runs recorded at this scale (2 runs at 800 steps, 2026-12-19 and 12-21: 0.343-0.345), 10% further, rounded outward'
 
 - id: ch4_vr_over_black
   text: 'VR and VR+AT give only black images: the better one''s MSE / all-black'

@@ -17,6 +17,10 @@
   paper_source: Fig. 5
   target: 0.004
   target_source: 'the book''s goal: sharper than the paper''s 0.0046, a 2-degree image (a 1-degree one is 0.0023, measured)'
+  book_floor: 0.0025
+  book_floor_note: 'the shipped arm2_body re-scored in chapter 5 at book scale (0.00234 on 300 off-grid poses) plus three
+    standard errors of those poses (3 x 0.00080 / sqrt(300) = 0.00014, the SD of its 2,000-pose record), rounded up: its
+    weights are fixed, so a fresh test set is all a re-run varies; derived again whenever the model is re-shipped'
 
 - id: om_mse_other_arm
   text: per-pixel MSE of the self-model against the segmented masks
@@ -29,6 +33,9 @@
   text: per-pixel MSE of the self-model against the simulator's exact masks
   better: lower
   how: as om_mse_exact
+  book_floor: 0.0026
+  book_floor_note: 'the shipped arm1_body re-scored in chapter 5 at book scale (0.00243 on 300 off-grid poses) plus three
+    standard errors (3 x 0.0010 / sqrt(300) = 0.00017, the SD of its 500-pose record), rounded up; as om_mse_exact'
 
 - id: om_over_nn
   text: self-model / Nearest Neighbour per-pixel MSE
@@ -51,6 +58,10 @@
   target_source: 'the book''s goal: less than half of Nearest Neighbour''s error'
   floor: 0.52
   floor_note: the book's first bar (0.52 x NN), asserted in chapter 5 on fresh off-grid poses
+  book_floor: 0.24
+  book_floor_note: 'the worse of the two shipped body models re-scored in chapter 5 at book scale (arm1_body 0.205, arm2_body
+    0.202, 300 off-grid poses each) times one plus three relative standard errors of the ratio (0.135, taking OM''s and NN''s
+    errors as independent, which overstates it, from their recorded SDs), rounded up; as om_mse_exact'
 
 - id: nn_mse
   text: 'Nearest Neighbour baseline: per-pixel MSE'
@@ -82,6 +93,7 @@
   how: ffksm_lite.selfmodel.evaluate.evaluate_model
 
 - id: test_overlap
+  kind: check
   text: test poses within 0.5 deg (every joint) of a pose of the training run
   better: lower
   how: ffksm_lite.selfmodel.evaluate.training_overlap against the training set's train and validation poses
@@ -108,6 +120,11 @@
   floor: 0.45
   floor_note: says the body is there at all; set after the book-scale 0.50-0.55 was known, so it is
     no claim
+  book_floor: 0.65
+  book_floor_note: 'the worse of the two shipped body models in chapter 5 at book scale (arm1_body 0.681 on 50 off-grid poses,
+    SD 0.052) minus three standard errors (0.022), rounded down; it binds both (arm2_body''s 0.715, SD 0.038, alone would
+    allow 0.699); as om_mse_exact'
+  bar_changed: the floor of 0.45 was set once the book-scale 0.50-0.55 was known
 
 - id: voxel_iou_ee
   text: 'predicted end-effector link vs its true geometry: voxel IoU'
@@ -122,6 +139,9 @@
   target_source: 'the book''s goal: a half-degree end effector (0.5 deg on every joint moves it 3 mm, measured)'
   floor: 10.0
   floor_note: the book's first bar (10 mm), asserted at every scale
+  book_floor: 8.7
+  book_floor_note: 'the shipped arm2_ee in chapter 5 at book scale (7.64 mm on 200 off-grid poses) plus three standard errors
+    of a median (3 x 1.2533 x 3.71 mm / sqrt(200) = 0.99 mm, the SD of its 200-pose record), rounded up; as om_mse_exact'
 
 - id: ee_error_p90_mm
   text: 'end-effector estimate vs forward kinematics: 90th percentile error'

@@ -19,6 +19,8 @@
   paper_source: Fig. 3b
   floor: 0.5
   floor_note: 'half the problems solved; no target: the paper reports no rate'
+  book_floor: 0.8
+  book_floor_note: 'the worst of the book runs recorded at this scale (2 runs of 20 problems, 2026-12-18 and 12-21: 0.90-0.95 (one problem is 0.05)), 10% further, rounded outward'
 
 - id: rrt_true_goal_error_median_mm
   text: 'RRT: true end-effector goal error of the executed plans, median'

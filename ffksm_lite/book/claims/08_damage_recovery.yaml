@@ -9,8 +9,10 @@
   target: 0.99
   target_source: 'the book''s goal: the damage all but certain from the score alone'
   floor: 0.5
-  floor_note: better than chance; the book-scale 0.82 misses the target
+  floor_note: 'better than chance: what a ci stream of 20 + 20 frames can be asked; no book floor yet, the off-grid
+    stream has been run once at book scale'
   strict: true
+  bar_changed: the floor of 0.5 was set once a book-scale 0.82 was known
 
 - id: damage_auc_selected
   text: damage detection ROC AUC with the score chosen on the selection set
@@ -20,12 +22,24 @@
   target_source: 'the book''s goal: the damage all but certain from the score alone'
 
 - id: damage_detected
-  text: the damage is detected in the stream (1 = yes)
+  text: 'the damage is detected in the stream: first alarm within 5 frames, at most 2% false alarms before it (1 = yes)'
   better: higher
-  how: 08_damage_recovery
+  how: ffksm_lite.tasks.detection.DetectionResult.detected, the paper's per-pixel MSE score (08_damage_recovery)
+  paper: (detected; Fig. 4)
+  paper_source: Fig. 4
   target: 1.0
-  target_source: Fig. 4
-  floor: 1.0
+  target_source: 'paper: the robot notices the damage'
+  book_floor: 1.0
+  book_floor_note: 'the target itself, asserted at book scale; at ci the stream''s 20 undamaged frames cannot show a 2% false-alarm share (one alarm is 5%), so the verdict is reported there'
+
+- id: damage_stream_overlap
+  kind: check
+  text: detection stream poses within 0.5 deg (every joint) of a pose the shipped model trained or validated on
+  better: lower
+  how: ffksm_lite.selfmodel.evaluate.training_overlap against arm2_body's recorded training poses (08_damage_recovery)
+  target: 0.0
+  target_source: 'required: a test stream never overlaps training'
+  floor: 0.0
 
 - id: damage_recovery_vs_pre
   text: 'fine-tuning lowers the divergence: recovered MSE / pre-recovery MSE (largest size)'
@@ -60,3 +74,6 @@
   target_source: paper
   floor: 1.0
   strict: true
+  book_floor: 0.13
+  book_floor_note: 'the worst of the book runs recorded at this scale (3 runs of 200 points, 2026-12-18 to 12-21: 0.091-0.117),
+    10% further, rounded outward'

@@ -1,6 +1,7 @@
 # 09: the real robot
 
 - id: protocol_example_bytes
+  kind: check
   text: the LX move packet equals the servo manual's example byte for byte (1 = yes)
   better: higher
   how: ffksm_lite.rig.protocol.encode (09_real_robot)
@@ -9,6 +10,7 @@
   floor: 1.0
 
 - id: rig_dataset_complete
+  kind: check
   text: the rig filled its dataset and the film gave a sample for most commands (1 = yes)
   better: higher
   how: rig samples == asked, video samples >= 80% of the filmed commands (09_real_robot)
@@ -44,6 +46,8 @@
   target_source: 'paper: OM beats NN'
   floor: 1.0
   strict: true
+  book_floor: 0.33
+  book_floor_note: 'the worst of the book runs recorded at this scale (8 runs of the rig''s 400 images at 1,500 steps, 2026-12-18 to 12-21: 0.270-0.296), 10% further, rounded outward'
 
 - id: rig_iou_vs_truth
   text: 'rig self-model''s rendered silhouettes vs the simulator''s truth: IoU'
@@ -51,3 +55,5 @@
   how: 09_real_robot
   floor: 0.5
   floor_note: 'written before the first run; no target: the rig model trains for minutes'
+  book_floor: 0.62
+  book_floor_note: 'the worst of the book runs recorded at this scale (8 runs at 1,500 steps, 2026-12-18 to 12-21: 0.690-0.698), 10% further, rounded outward'

@@ -1,6 +1,7 @@
 # 10: your own arm (the book's desk_arm package, or a reader's description)
 
 - id: byo_description_read
+  kind: check
   text: a published description (xacro, package:// meshes in mm, continuous yaw, gripper) read into the four-joint
     arm (1 = yes)
   better: higher
@@ -10,6 +11,7 @@
   floor: 1.0
 
 - id: byo_fk_error
+  kind: check
   text: 'forward kinematics of the read description vs pybullet''s own: largest difference (m, rotation entries)'
   better: lower
   how: every link at 6 random poses, held fingers included (10_your_own_arm)
@@ -35,6 +37,7 @@
   floor: 0.9
 
 - id: byo_kept_colours_ee_iou
+  kind: check
   text: 'the desk arm in its own colours: segmented end effector vs exact masks, IoU'
   better: lower
   how: ffksm_lite.collection.checks.check_collection, --paint keep (10_your_own_arm)
@@ -76,6 +79,8 @@
   floor: 1.0
   floor_note: 'OM below NN: what a ci run of a few hundred steps can be asked'
   strict: true
+  book_floor: 0.31
+  book_floor_note: 'the worst of the book runs recorded at this scale (2 runs at 1,500 steps, 2026-12-19 and 12-21: 0.279 both), 10% further, rounded outward'
 
 - id: byo_om_over_black
   text: 'your own arm: self-model / all-black prediction MSE against exact masks'
@@ -84,6 +89,8 @@
   floor: 1.0
   floor_note: a model that learned anything beats predicting nothing
   strict: true
+  book_floor: 0.29
+  book_floor_note: 'the worst of the book runs recorded at this scale (2 runs at 1,500 steps, 2026-12-19 and 12-21: 0.256-0.257), 10% further, rounded outward'
 
 - id: byo_spiral_median_mm
   text: 'your own arm: the paper''s spiral by gradient IK through its end-effector model, true error median (mm)'
