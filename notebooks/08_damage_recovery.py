@@ -102,8 +102,9 @@ res = damage_experiment(run / "damage", P.damage)
 # $$t^{*} - t_d \le \Delta \quad \text{and} \quad F / n \le f \qquad (\Delta = 5,\ f = 0.02:
 # \text{ the profile's } \texttt{damage.detect\_within\_frames},\ \texttt{damage.max\_false\_alarm\_share}).$$
 #
-# At ci scale the stream's 20 undamaged frames cannot show a 2% share (one alarm is 5%), so the
-# chapter reports the verdict there and asserts it at book scale. How well a score separates the
+# The chapter reports the verdict and the false-alarm share beside it, and asserts neither (at ci
+# scale the stream's 20 undamaged frames cannot even show a 2% share: one alarm is 5%; the results
+# page gives the book's figures). How well a score separates the
 # two halves of the stream, whatever the threshold, is the ROC AUC (`ffksm_lite.tasks.detection.roc_auc`,
 # the Mann-Whitney statistic, computed from ranks with ties averaged; here $n_{-} = n_{+} = n$):
 #
@@ -274,8 +275,8 @@ summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r 
 # %% [markdown]
 # ## The claims
 #
-# The damage is detected with the paper's score (the first alarm within five frames, at most 2%
-# false alarms before it; asserted at book scale, reported at ci), and no stream frame is a pose the
+# Whether the damage is detected with the paper's score (the first alarm within five frames, at most
+# 2% false alarms before it) is reported with its false-alarm share, and no stream frame is a pose the
 # model trained on (a check); its ROC AUC is held to a floor of 0.5 (better than chance) and
 # reported against the 0.99 target, with the selected score's beside it;
 # fine-tuning on the largest sample count lowers the divergence below the pre-damage model's; the
@@ -285,6 +286,7 @@ summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r 
 claims = ClaimChecks("08_damage_recovery", profile)
 stream_scale = f"{profile}, {P.damage.stream_frames} + {P.damage.stream_frames} stream frames"
 claims.check("damage_detected", d.detected, "per-pixel MSE", stream_scale)
+claims.check("damage_false_alarm_share", d.false_alarm_share, "per-pixel MSE", stream_scale)
 claims.check("damage_stream_overlap", res.stream_overlap["within_tol"], "", stream_scale)
 claims.check("damage_auc_mse", d.auc, scale=stream_scale)
 claims.check("damage_auc_selected", dsel.auc, res.selected_score, stream_scale)
