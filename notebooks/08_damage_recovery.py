@@ -58,6 +58,7 @@ from ffksm_lite.selfmodel.checkpoint import load_checkpoint
 from ffksm_lite.selfmodel.query import VolumeConfig, true_occupancy, volume_query
 from ffksm_lite.selfmodel.shipped import load_shipped
 from ffksm_lite.tasks.damage import damage_experiment
+from ffksm_lite.tasks.detection import alarms
 from ffksm_lite.viz import plots
 
 P = get_profile(profile)
@@ -87,11 +88,13 @@ res = damage_experiment(run / "damage", P.damage)
 # *selection set* (the next $n$) and the undamaged half of the *stream* (the last $n$); the stream
 # goes on with $n$ frames of the bent arm from an off-grid collection of its own, so the link is
 # bent at frame $t_d = n$ (frames counted from 0; $D_t$ is the score of frame $t$).
-# `ffksm_lite.tasks.detection.detect` raises an alarm at every frame above the threshold; those
-# before $t_d$ are false alarms:
+# `ffksm_lite.tasks.detection.detect` raises an alarm at frame $t$ when it and the $k - 1$ frames
+# before it all score above the threshold (`ffksm_lite.tasks.detection.alarms`); alarms before $t_d$
+# are false alarms:
 #
-# $$\tau = Q_{0.995}\left(D_1^{\mathrm{thr}}, \dots, D_n^{\mathrm{thr}}\right), \qquad t^{*} = \min\{ t \ge t_d \mid D_t > \tau \},
-# \qquad F = \lvert \{ t < t_d \mid D_t > \tau \} \rvert ,$$
+# $$\tau = Q_{0.995}\left(D_1^{\mathrm{thr}}, \dots, D_n^{\mathrm{thr}}\right), \qquad
+# a_t = \mathbf{1}\left[ D_{t-k+1} > \tau, \dots, D_t > \tau \right], \qquad
+# t^{*} = \min\{ t \ge t_d \mid a_t \}, \qquad F = \sum_{t < t_d} a_t ,$$
 #
 # with $Q_{0.995}$ numpy's linearly interpolated quantile (for $n \le 201$ it lies between the two
 # largest threshold-set scores); the delay printed is $t^{*} - t_d$. An alarm that every frame
@@ -101,6 +104,15 @@ res = damage_experiment(run / "damage", P.damage)
 #
 # $$t^{*} - t_d \le \Delta \quad \text{and} \quad F / n \le f \qquad (\Delta = 5,\ f = 0.02:
 # \text{ the profile's } \texttt{damage.detect\_within\_frames},\ \texttt{damage.max\_false\_alarm\_share}).$$
+#
+# The persistence $k$ is what a bent link allows and a badly rendered pose does not: the bend stays
+# in every frame after it, while the stream's undamaged poses are fresh draws, so a lone frame over
+# $\tau$ is more often a pose the model renders poorly than a damage. Each detector's $k$ is the
+# smallest of `P.damage.alarm_persistence` (1, 2, 3) under which the damage is detected in the
+# *selection stream*, the selection set's undamaged frames followed by its bent ones
+# (`ffksm_lite.tasks.detection.choose_persistence`); the stream never chooses it. (Alarms at single
+# frames, $k = 1$, were the book's first rule; its first book run of the off-grid stream raised 5
+# false alarms in 100 undamaged frames, and the persistence was added after that run.)
 #
 # The chapter reports the verdict and the false-alarm share beside it, and asserts neither (at ci
 # scale the stream's 20 undamaged frames cannot even show a 2% share: one alarm is 5%; the results
@@ -124,6 +136,10 @@ d, dsel = res.detection, res.detection_selected
 fig, axes = plt.subplots(1, 2, figsize=(11, 3), sharex=True)
 for ax, det, score in zip(axes, (d, dsel), (res.detection_score, res.selected_score), strict=True):
     ax.plot(res.stream_scores[score], ".-", lw=0.8)
+    alarm = alarms(res.stream_scores[score], det.threshold, det.persistence_frames)
+    ax.plot(
+        np.flatnonzero(alarm), res.stream_scores[score][alarm], "rx", ms=5, label=f"alarm ({det.persistence_frames} in a row)"
+    )
     ax.axvline(det.damage_frame - 0.5, color="k", ls="--", label="link bent")
     ax.axhline(det.threshold, color="r", lw=0.8, label="threshold")
     ax.set(
@@ -140,7 +156,8 @@ print(
 print("stream AUC: " + ", ".join(f"{k} {v:.3f}" for k, v in res.stream_auc_by_score.items()))
 for name, det in (("per-pixel MSE (the paper's)", d), (f"selected ({res.selected_score})", dsel)):
     print(
-        f"{name}: first alarm {det.delay_frames} frames after the damage; {det.false_alarms_before} false alarms of "
+        f"{name}, alarms at {det.persistence_frames} frame(s) in a row over the threshold: first alarm "
+        f"{det.delay_frames} frames after the damage; {det.false_alarms_before} false alarms of "
         f"{det.damage_frame} before it; detected: {det.detected}; ROC AUC {det.auc:.3f}"
     )
 ov = res.stream_overlap
@@ -151,10 +168,12 @@ print(
 # %% [markdown]
 # **Figure 8.1.** The score of every frame of the detection stream (frame index across, score on a
 # log scale up), left the paper's per-pixel MSE, right the score chosen on the selection set, each
-# panel's title giving its ROC AUC on the stream; the dashed black line marks where the link is bent
-# and the red line is the threshold, the 99.5% quantile of the score on the threshold set's undamaged frames.
-# Look for the bent-arm frames right of the dashed line standing above the red line, and for
-# undamaged frames left of it that cross the line too (false alarms).
+# panel's title giving its ROC AUC on the stream; the dashed black line marks where the link is bent,
+# the red line is the threshold, the 99.5% quantile of the score on the threshold set's undamaged
+# frames, and red crosses are the frames that raise an alarm (the legend gives the run of frames
+# over the threshold an alarm needs). Look for the bent-arm frames right of the dashed line standing
+# above the red line, and for undamaged frames left of it that cross the line too: crosses there
+# are false alarms, a lone point over the line without one is what the persistence silenced.
 
 # %% [markdown]
 # ## Recovery (Fig. 4B): divergence on held-out damaged frames while fine-tuning

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ffksm_lite.tasks.detection import detect, roc_auc
+from ffksm_lite.tasks.detection import alarms, choose_persistence, detect, roc_auc
 
 
 def test_roc_auc_closed_forms():
@@ -38,6 +38,39 @@ def test_damage_is_detected_only_soon_after_it_and_with_few_false_alarms():
     two = np.concatenate([quiet[:98], [2.0, 2.0], loud])  # 2 of 100 undamaged frames: the 2% allowed
     assert detect(two, 100, val).detected and not detect(two, 100, val, max_false_alarm_share=0.01).detected
     assert detect(two, 100, val).to_dict()["detected"] is True
+
+
+def test_an_alarm_needs_its_run_of_frames_above_the_threshold():
+    s = np.array([2.0, 0.0, 2.0, 2.0, 0.0, 2.0, 2.0, 2.0])
+    np.testing.assert_array_equal(alarms(s, 1.0, 1), s > 1)
+    np.testing.assert_array_equal(alarms(s, 1.0, 2), [0, 0, 0, 1, 0, 0, 1, 1])
+    np.testing.assert_array_equal(alarms(s, 1.0, 3), [0, 0, 0, 0, 0, 0, 0, 1])
+    with pytest.raises(ValueError, match="persistence_frames"):
+        alarms(s, 1.0, 0)
+
+
+def test_persistence_silences_lone_false_alarms_and_is_chosen_on_the_selection_stream():
+    val = np.linspace(0.0, 1.0, 1001)
+    quiet = np.full(100, 0.1)
+    quiet[::20] = 2.0  # 5 lone undamaged frames over the threshold: 5% false alarms at one frame
+    stream = np.concatenate([quiet, np.full(10, 2.0)])
+    one, two = detect(stream, 100, val), detect(stream, 100, val, persistence_frames=2)
+    assert one.false_alarms_before == 5 and not one.detected
+    assert two.false_alarms_before == 0 and two.delay_frames == 1 and two.detected
+    assert two.to_dict()["persistence_frames"] == 2
+    assert choose_persistence(stream, 100, val) == 2  # the smallest candidate that detects
+    assert choose_persistence(np.concatenate([np.full(100, 0.1), np.full(10, 2.0)]), 100, val) == 1
+    never = np.concatenate([np.full(100, 2.0), np.full(10, 2.0)])  # every frame alarms: none detects
+    assert choose_persistence(never, 100, val, candidates=(1, 2, 4)) == 4
+    with pytest.raises(ValueError, match="candidates"):
+        choose_persistence(stream, 100, val, candidates=(0, 1))
+
+
+def test_alarm_persistence_longer_than_the_allowed_delay_is_refused():
+    from ffksm_lite.tasks.damage import DamageConfig
+
+    with pytest.raises(ValueError, match="alarm_persistence"):
+        DamageConfig(detect_within_frames=1, alarm_persistence=(1, 3))
 
 
 def test_the_detection_sets_share_no_frame_and_miss_every_fine_tuning_set():

@@ -12,7 +12,8 @@ them a pose the shipped model trained on:
   ``stream_frames`` of an off-grid Arm 2 collection), whose score quantile is the threshold;
 * the **selection set**: the next ``stream_frames`` of that collection against the last
   ``stream_frames`` validation frames of the damaged arm's babbling (which fine-tuning neither
-  trains on nor scores its curve with), on which the second detector's score is chosen;
+  trains on nor scores its curve with), on which the second detector's score and each detector's
+  alarm persistence are chosen;
 * the **stream**: the last ``stream_frames`` of the undamaged collection, then as many frames of the
   damaged arm, also commanded off the grid (a collection of its own).
 
@@ -45,7 +46,7 @@ from ffksm_lite.selfmodel.shipped import load_shipped, load_train_poses
 from ffksm_lite.selfmodel.train import train
 from ffksm_lite.selfmodel.train_config import TrainConfig
 from ffksm_lite.selfmodel.view import require_same_setup
-from ffksm_lite.tasks.detection import DetectionResult, detect, divergence, frame_scores, roc_auc
+from ffksm_lite.tasks.detection import DetectionResult, choose_persistence, detect, divergence, frame_scores, roc_auc
 from ffksm_lite.tasks.spiral import SpiralConfig, SpiralResult, run_spiral
 
 __all__ = ["DamageConfig", "DetectionSets", "RecoveryRun", "DamageResult", "damage_experiment", "finetune_config"]
@@ -69,6 +70,9 @@ class DamageConfig:
     max_false_alarm_share: float = option(
         0.02, "and only if at most this share of the stream's undamaged frames raised an alarm before it"
     )
+    alarm_persistence: tuple[int, ...] = option(
+        (1, 2, 3), "frames in a row above the threshold an alarm may need; the selection set picks the smallest that detects"
+    )
     seed: int = option(0, "offset of the collections' seeds")
 
     def __post_init__(self):
@@ -82,6 +86,15 @@ class DamageConfig:
             raise ValueError(
                 f"detect_within_frames must be >= 0 and max_false_alarm_share in [0, 1), got "
                 f"{self.detect_within_frames} and {self.max_false_alarm_share}"
+            )
+        if (
+            not self.alarm_persistence
+            or min(self.alarm_persistence) < 1
+            or max(self.alarm_persistence) > self.detect_within_frames + 1
+        ):
+            raise ValueError(
+                f"alarm_persistence must be frame counts from 1 to detect_within_frames + 1 = {self.detect_within_frames + 1} "
+                f"(a longer run cannot alarm in time), got {tuple(self.alarm_persistence)}"
             )
         probe = CollectConfig(n_samples=self.damaged_samples)  # checks the count and its splits
         n_test = int(round(self.damaged_samples * probe.test_fraction))
@@ -200,9 +213,13 @@ def _detect(body, undamaged, damaged, damaged_stream, sets: DetectionSets, cfg: 
     stream = {k: np.concatenate([before_s[k], after_s[k]]) for k in before_s}
     n_before = len(before_s["mse"])
     rule = {"max_delay_frames": cfg.detect_within_frames, "max_false_alarm_share": cfg.max_false_alarm_share}
+    persistence = {
+        k: choose_persistence(np.concatenate([sel_u[k], sel_d[k]]), len(sel_u[k]), thr_s[k], cfg.alarm_persistence, **rule)
+        for k in sel_u
+    }
     return _Detection(
-        detect(stream["mse"], n_before, thr_s["mse"], **rule),
-        detect(stream[score], n_before, thr_s[score], **rule),
+        detect(stream["mse"], n_before, thr_s["mse"], persistence_frames=persistence["mse"], **rule),
+        detect(stream[score], n_before, thr_s[score], persistence_frames=persistence[score], **rule),
         score,
         selection_auc,
         {k: roc_auc(before_s[k], after_s[k]) for k in before_s},

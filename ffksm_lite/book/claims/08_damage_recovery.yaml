@@ -24,19 +24,21 @@
 - id: damage_detected
   text: 'the damage is detected in the stream: first alarm within 5 frames, at most 2% false alarms before it (1 = yes)'
   better: higher
-  how: ffksm_lite.tasks.detection.DetectionResult.detected, the paper's per-pixel MSE score (08_damage_recovery)
+  how: ffksm_lite.tasks.detection.DetectionResult.detected, the paper's per-pixel MSE score, an alarm at the run of frames
+    over the threshold that the selection stream chose (08_damage_recovery)
   paper: (detected; Fig. 4)
   paper_source: Fig. 4
   target: 1.0
   target_source: 'paper: the robot notices the damage'
   bar_changed: 'a book floor of 1 (the target) was set before the off-grid stream ran at book scale, and removed when that
-    run missed it on false alarms (damage_false_alarm_share); the verdict is reported at every scale'
+    run missed it on false alarms (damage_false_alarm_share); the verdict is reported at every scale. Alarms needing a
+    run of frames over the threshold, chosen on the selection stream, were added after that run'
 
 - id: damage_false_alarm_share
   text: 'undamaged stream frames that raise an alarm before the damage (share), the paper''s per-pixel MSE'
   better: lower
   how: ffksm_lite.tasks.detection.DetectionResult.false_alarm_share, the threshold the 99.5% quantile of the threshold
-    set (08_damage_recovery)
+    set, an alarm the run of frames over it that the selection stream chose (08_damage_recovery)
   target: 0.02
   target_source: 'the book''s rule for a detection: an alarm that undamaged frames raise often detects nothing'
 
