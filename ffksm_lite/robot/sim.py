@@ -219,6 +219,16 @@ class SimBackend:
         return Capture(rgb, q_deg, self._time_s, gt)
 
     # --- simulator-only helpers ------------------------------------------------------------
+    def link_labels(self) -> np.ndarray:
+        """Which moving link the camera sees at each pixel now (H, W) int: the index into
+        ``robot.moving_links``, -1 where it sees none (the front-most surface decides)."""
+        _, seg = self.render()
+        obj, link = seg & ((1 << 24) - 1), (seg >> 24) - 1
+        labels = np.full(seg.shape, -1, dtype=np.int64)
+        for k, index in enumerate(self._moving_link_indices):
+            labels[(seg >= 0) & (obj == self.robot_id) & (link == index)] = k
+        return labels
+
     def render(self) -> tuple[np.ndarray, np.ndarray]:
         """One TinyRenderer frame: rgb (H, W, 3) uint8 and the raw segmentation mask (H, W) int."""
         s = self.scene
