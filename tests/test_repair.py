@@ -1,0 +1,82 @@
+"""The mount correction: a rigid motion of the body beyond a joint mount, applied to the shipped
+self-model, and fitted back from frames it rendered itself (a synthetic damage it can represent
+exactly)."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from ffksm_lite.robot.arms import load_robot
+from ffksm_lite.robot.transforms import make_T, rot_axis
+from ffksm_lite.selfmodel.correction import CorrectedSelfModel, axis_angle_matrix
+from ffksm_lite.tasks.repair import CorrectionDidNotConverge, FitConfig, fit_correction
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    from ffksm_lite.selfmodel.shipped import load_shipped
+
+    sm, _ = load_shipped("arm2_body")
+    return sm, load_robot("arm2")
+
+
+def test_axis_angle_matches_rodrigues_and_is_smooth_at_zero():
+    w = torch.tensor([0.3, -0.2, 0.5], dtype=torch.float64)
+    np.testing.assert_allclose(axis_angle_matrix(w).numpy(), rot_axis(w.numpy(), float(w.norm())), atol=1e-12)
+    zero = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    axis_angle_matrix(zero)[1, 0].backward()  # d R[1,0] / d omega_z = 1 at zero
+    np.testing.assert_allclose(zero.grad.numpy(), [0, 0, 1], atol=1e-12)
+
+
+def test_a_zero_correction_is_the_self_model_and_a_bend_moves_only_the_far_body(shipped):
+    sm, arm2 = shipped
+    c = CorrectedSelfModel(sm, arm2, "forearm", "A3")
+    q_deg = np.array([[10.0, 20.0, -30.0, 40.0]])
+    idx = torch.nonzero(sm.grid.hits).squeeze(1)[None, ::7]
+    angles = torch.as_tensor(np.radians(q_deg), dtype=torch.float32)
+    with torch.no_grad():
+        np.testing.assert_allclose(c.render_rays(angles, idx, 48), sm.render_rays(angles, idx, 48), atol=2e-5)
+        c.omega.copy_(torch.as_tensor(math.radians(25.0) * c.out_of_plane_axis, dtype=torch.float32))
+        T = arm2.link_poses(np.radians(q_deg[0]))
+        mount = T["forearm"] @ make_T(t=c.t_link_m)
+        turn = mount @ make_T(rot_axis(c.out_of_plane_axis, math.radians(25.0))) @ np.linalg.inv(mount)
+        as_points = lambda *X: torch.as_tensor(np.stack(X), dtype=torch.float32)[None]  # noqa: E731
+        upper_mid = (T["upper_arm"][:3, 3] + T["forearm"][:3, 3]) / 2  # 6 cm before the forearm's joint
+        ee = T["end_effector"][:3, 3]
+        # before the mount nothing moves; beyond it, the body is the old one carried by the bend (the
+        # soft cut still lets 1 - sigmoid(5) = 0.7% of the old body through 5 cm past the mount)
+        np.testing.assert_allclose(
+            c.occupancy(as_points(upper_mid), angles), sm.occupancy(as_points(upper_mid), angles), atol=1e-4
+        )
+        np.testing.assert_allclose(
+            c.occupancy(as_points((turn @ [*ee, 1.0])[:3]), angles), sm.occupancy(as_points(ee), angles), atol=1e-2
+        )
+        assert float(sm.occupancy(as_points(ee), angles)) > 0.1  # the end effector's centre is body
+    assert c.reading()["bend_out_of_plane_deg"] == pytest.approx(25.0, abs=1e-4) and abs(c.reading()["bend_in_plane_deg"]) < 1e-4
+
+
+def test_a_known_correction_is_fitted_back_from_four_frames(shipped):
+    sm, arm2 = shipped
+    truth = CorrectedSelfModel(sm, arm2, "forearm", "A3")
+    with torch.no_grad():
+        truth.omega.copy_(torch.as_tensor(math.radians(15.0) * truth.in_plane_axis, dtype=torch.float32))
+    q_deg = np.random.default_rng(2).uniform(-60, 60, (4, 4))
+    masks = truth.render_images(q_deg, n_samples=32).numpy() > 0.5
+    cfg = FitConfig(steps=60, rays_per_frame=128, n_samples=32)
+    fit = fit_correction(sm, arm2, "forearm", "A3", q_deg, masks, cfg)
+    assert fit.reading["bend_in_plane_deg"] == pytest.approx(15.0, abs=1.5), fit.reading
+    assert abs(fit.reading["bend_out_of_plane_deg"]) < 2.0 and fit.loss_after < fit.loss_before
+    with pytest.raises(CorrectionDidNotConverge, match="did not converge"):
+        fit_correction(
+            sm, arm2, "forearm", "A3", q_deg, masks, FitConfig(steps=3, rays_per_frame=16, n_samples=8, lr_rad=1e-9, lr_m=1e-9)
+        )
+
+
+def test_bad_corrections_are_refused(shipped):
+    sm, arm2 = shipped
+    with pytest.raises(ValueError, match="no joint"):
+        CorrectedSelfModel(sm, arm2, "forearm", "A2")
+    with pytest.raises(ValueError, match="frames"):
+        fit_correction(sm, arm2, "forearm", "A3", np.zeros((2, 4)), np.zeros((2, 5, 5), bool), FitConfig())
