@@ -114,3 +114,20 @@ def test_the_link_labels_cover_the_body_silhouette_exactly(case):
     np.testing.assert_array_equal(labels["test"] >= 0, nominal["test"])
     assert set(np.unique(labels["test"])) <= {-1, *range(len(links))}
     assert (labels["test"] == links.index("end_effector")).any()
+
+
+def test_the_confusion_matrix_counts_truth_against_answer():
+    from ffksm_lite.tasks.diagnosis import CaseDiagnosis, confusion, true_reading
+
+    cases = [
+        CaseDiagnosis({}, "none", "none", 0.95, 5),
+        CaseDiagnosis({}, "forearm", "forearm", 0.97, 6),
+        CaseDiagnosis({}, "forearm", "undecided", 0.6, None),
+        CaseDiagnosis({}, "wrist", "forearm", 0.91, 9),
+    ]
+    rows, cols, m = confusion(cases, ["upper_arm", "forearm", "wrist"])
+    assert rows == ["none", "upper_arm", "forearm", "wrist"] and cols[-1] == "undecided"
+    assert m[rows.index("forearm"), cols.index("forearm")] == 1 and m[rows.index("forearm"), cols.index("undecided")] == 1
+    assert m[rows.index("wrist"), cols.index("forearm")] == 1 and m.sum() == 4 and [c.correct for c in cases] == [1, 1, 0, 0]
+    r = true_reading({"kind": "shorten", "link": "forearm", "joint": "A3", "amount": 0.01})
+    assert r["shorten_m"] == 0.01 and r["bend_in_plane_deg"] == r["bend_out_of_plane_deg"] == 0.0
