@@ -190,7 +190,9 @@ def main() -> None:
         }
         table = read_json(args.out) if args.out.exists() else {"benchmark": "recipe_ablation", "results": {}}
         table["results"][f"{name}@{args.steps}"] = result
-        write(args.out, {k: v for k, v in table.items() if k != "tables"}, present)
+        # the record's own date and provenance are its latest entry's (each entry keeps its own)
+        latest = {k: result[k] for k in ("date_utc", "machine", "code", "versions") if k in result}
+        write(args.out, {**{k: v for k, v in table.items() if k != "tables"}, **latest}, present)
         print(
             f"{name:22s} {args.steps} steps {result['train_minutes']:5.1f} min  exact MSE {result['exact_mse']['mean']:.5f}  "
             f"segmented {result['segmented_mse']['mean']:.5f}  voxel IoU {result['voxel_iou']['mean']:.3f} "
