@@ -22,6 +22,7 @@ SCRIPTS = {
     "collect_speed": "collect_speed",
     "train_step": "train_step",
     "recipe_ablation": "recipe_ablation",
+    "silhouette_share": "recipe_ablation",
     "ci_time": "ci_time",
     "book_time_book": "book_time",
     "book_time_ci": "book_time",

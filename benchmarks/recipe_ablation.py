@@ -13,7 +13,9 @@ Training minutes come from the run's own metrics (evaluation excluded, restarts 
 all-black start included). Runs live in ``--runs`` (resumable; a finished run is only re-scored).
 
 Writes benchmarks/results/recipe_ablation.json (one entry per variant, with the machine and code
-it was measured on), which chapter 3's ablation table reads.
+it was measured on), which chapter 3's ablation table reads; ``--out`` another file keeps a
+comparison of its own (its stem names the record: ``silhouette_share.json``, chapter 3's
+silhouette-share table).
 """
 
 from __future__ import annotations
@@ -111,6 +113,13 @@ def score(run: Path, ds, n_images: int) -> dict:
     }
 
 
+#: a record's benchmark name (its file's stem) -> its table's title on the measurements page
+TITLES = {
+    "recipe_ablation": "The training recipe, one change at a time (validation poses only)",
+    "silhouette_share": "The share of rays started on the silhouette, chosen again (validation poses only)",
+}
+
+
 def present(record: dict) -> dict:
     """Its table on the measurements page: the variants, worst exact-mask MSE first, with where and
     when each was measured (:mod:`results_format`)."""
@@ -136,7 +145,7 @@ def present(record: dict) -> dict:
     return {
         "tables": [
             {
-                "title": "The training recipe, one change at a time (validation poses only)",
+                "title": TITLES.get(record.get("benchmark"), TITLES["recipe_ablation"]),
                 "header": [
                     "variant",
                     "what it changes",
@@ -188,7 +197,7 @@ def main() -> None:
             "date_utc": utc_timestamp(),
             **provenance(),
         }
-        table = read_json(args.out) if args.out.exists() else {"benchmark": "recipe_ablation", "results": {}}
+        table = read_json(args.out) if args.out.exists() else {"benchmark": args.out.stem, "results": {}}
         table["results"][f"{name}@{args.steps}"] = result
         # the record's own date and provenance are its latest entry's (each entry keeps its own)
         latest = {k: result[k] for k in ("date_utc", "machine", "code", "versions") if k in result}

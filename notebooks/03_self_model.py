@@ -229,9 +229,8 @@ for M in (16, 24, 64, 256):
 # ## Training
 #
 # Each step draws 32 training images and 64 rays from each, 5% of them starting on the
-# silhouette (silhouettes cover only 2 to 4% of a frame; measured on book-scale data, 5% gave a
-# test MSE of 0.32 x NN where 15% gave 0.50 x NN: more silhouette rays make fat blobs; those were
-# test-set scores, so the 5% was chosen on test data, as the README says) and 25%
+# silhouette (silhouettes cover only 2 to 4% of a frame; the share was first chosen on test-split
+# scores, and is chosen again on validation images below, where it is not confirmed) and 25%
 # within 2 pixels of its edge, on either side (where a sharp model and a blurred one differ). The
 # paper's two tricks are on: the first 200 steps draw rays from the central 50x50 crop only, and
 # a model still predicting only black at step 500 (halfway, in shorter runs) is restarted from a
@@ -316,6 +315,37 @@ if ablation:
 # the simulator's exact masks after 3,500 steps on the paper-scale Arm 2 data, the best variant
 # at the top; the green dotted line is the paper's Arm 2 test MSE, 0.0046 (its Fig. 5). Compare the variants with
 # the pixel clipped at one (names starting `om_clip`) with the paper's OM (`base`).
+
+# %% [markdown]
+# ### The silhouette share, chosen again on validation images
+#
+# The book's recipe with 0%, 5% (the shipped models') and 15% of each image's rays started on
+# the silhouette, everything else the same: 3,500 steps from the same seed on the Arm 2 data the
+# shipped model learns from (`data/cache/arm2_n12000_s0_w2`), scored on validation images as the
+# table above (`benchmarks/recipe_ablation.py --out benchmarks/results/silhouette_share.json`,
+# one seed each; a run that restarted after an all-black start went on from another seed).
+
+# %%
+share_file = repository_root() / "benchmarks" / "results" / "silhouette_share.json"
+share = json.loads(share_file.read_text())["results"] if share_file.exists() else {}
+default_share = TrainConfig().silhouette_fraction
+for r in sorted(share.values(), key=lambda r: r["train_overrides"].get("silhouette_fraction", default_share)):
+    frac = r["train_overrides"].get("silhouette_fraction", default_share)
+    print(
+        f"{100 * frac:3.0f}% on the silhouette: validation MSE {r['exact_mse']['mean']:.5f} exact, "
+        f"{r['segmented_mse']['mean']:.5f} segmented; voxel IoU {r['voxel_iou']['mean']:.3f}; restarts {r['restarts']}"
+    )
+if share:
+    best = min(share.values(), key=lambda r: r["exact_mse"]["mean"])
+    print(f"lowest validation MSE (exact masks): {100 * best['train_overrides'].get('silhouette_fraction', default_share):.0f}%")
+
+# %% [markdown]
+# On validation images the share is not confirmed: the run with no ray started on the silhouette
+# has the lowest MSE and 15% the highest (the figures above). One seed each at 3,500 steps cannot
+# say whether a difference of a few percent is the share's or the seed's; the headline recipe's
+# spread over three full-length seeds is about 1% (the measurements page). The shipped models keep
+# the 5% they were trained with; a change of recipe is to be judged over seeds at full length, on
+# validation data, before it ships.
 
 # %% [markdown]
 # ## What the paper's two tricks do
