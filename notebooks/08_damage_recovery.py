@@ -297,9 +297,10 @@ summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r 
 # Whether the damage is detected with the paper's score (the first alarm within five frames, at most
 # 2% false alarms before it, an alarm the run of frames over the threshold that the selection
 # stream chose) is reported with its false-alarm share, and no stream frame is a pose the
-# model trained on (a check); its ROC AUC is held to a floor of 0.5 (better than chance) and
-# reported against the 0.99 target, with the selected score's beside it;
-# fine-tuning on the largest sample count lowers the divergence below the pre-damage model's; the
+# model trained on (a check); its ROC AUC is held to a floor of 0.5 (better than chance; at book
+# scale to its book floor, the results page) and reported against the 0.99 target, with the
+# selected score's beside it; fine-tuning on the largest sample count lowers the divergence below
+# the pre-damage model's (at book scale to a third of it); the
 # recovered end-effector model follows the spiral on the damaged arm better than the old one.
 
 # %%

@@ -9,10 +9,13 @@
   target: 0.99
   target_source: 'the book''s goal: the damage all but certain from the score alone'
   floor: 0.5
-  floor_note: 'better than chance: what a ci stream of 20 + 20 frames can be asked; no book floor yet, the off-grid
-    stream has been run once at book scale'
+  floor_note: 'better than chance: what a ci stream of 20 + 20 frames can be asked'
   strict: true
   bar_changed: the floor of 0.5 was set once a book-scale 0.82 was known
+  book_floor: 0.87
+  book_floor_note: 'the book runs recorded with the off-grid stream (2 runs of 100 + 100 frames, 2026-12-21, the same shipped
+    model and stream: 0.967 both), 10% further, rounded outward; one stream, so it holds a regression of the score, not the
+    spread over streams'
 
 - id: damage_auc_selected
   text: damage detection ROC AUC with the score chosen on the selection set
@@ -61,6 +64,9 @@
   target_source: paper
   floor: 1.0
   strict: true
+  book_floor: 0.34
+  book_floor_note: 'the book runs recorded with the off-grid protocol (2 runs, 2026-12-21, 1,000 samples and 5,000 steps, the
+    second reusing the first''s fine-tuned model: 0.304 both), 10% further, rounded outward'
 
 - id: damage_recovery_ratio
   text: recovered MSE on the damaged arm / undamaged MSE, 100 samples
