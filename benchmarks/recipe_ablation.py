@@ -1,6 +1,7 @@
 """Benchmark: training recipes for the whole-body self-model, compared at one step budget on validation poses.
 
     ./dev run python benchmarks/recipe_ablation.py --variant base --variant om_clip --steps 3500
+    ./dev run python benchmarks/recipe_ablation.py --variant om_clip_edge25 --seed 1 --out benchmarks/results/silhouette_share.json
 
 Each variant changes one thing of the shipped recipe (or combines changes that each paid alone)
 and is trained from the same seed on the same data (the arm2 dataset the shipped model learns
@@ -130,7 +131,7 @@ def present(record: dict) -> dict:
         commit = (code.get("commit") or "?")[:7] + (" (dirty)" if code.get("dirty") else "")
         table.append(
             [
-                r["variant"],
+                r["variant"] + (f" (seed {r['seed']})" if r.get("seed") else ""),
                 r["changes"],
                 str(r["steps"]),
                 f"{r['train_minutes']:.1f}",
@@ -169,6 +170,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--variant", action="append", choices=sorted(VARIANTS), required=True)
     ap.add_argument("--steps", type=int, default=3500)
+    ap.add_argument("--seed", type=int, default=0, help="training seed (entries of seed N > 0 are keyed VARIANT@STEPS#sN)")
     ap.add_argument("--dataset", type=Path, default=repository_root() / "data" / "cache" / "arm2_n12000_s0_w2")
     ap.add_argument("--runs", type=Path, default=repository_root() / "runs" / "ablation")
     ap.add_argument("--images", type=int, default=256, help="validation images scored in 2D")
@@ -177,9 +179,11 @@ def main() -> None:
     ds = load_dataset(args.dataset)
     for name in args.variant:
         what, train_overrides, model_overrides = VARIANTS[name]
-        run = args.runs / f"{name}_{args.steps}"
+        tag = f"#s{args.seed}" if args.seed else ""
+        run = args.runs / (f"{name}_{args.steps}" + (f"_s{args.seed}" if args.seed else ""))
         # validation MSE in training only at the end (eval_every > steps): the variants are scored below
-        cfg = TrainConfig(**{"steps": args.steps, "eval_every": 100000, "checkpoint_every": 100000, **train_overrides})
+        base = {"steps": args.steps, "eval_every": 100000, "checkpoint_every": 100000, "seed": args.seed}
+        cfg = TrainConfig(**{**base, **train_overrides})
         train(ds, run, cfg, ModelConfig(**model_overrides), progress=False)
         metrics = read_json(run / "metrics.json")
         result = {
@@ -188,6 +192,7 @@ def main() -> None:
             "train_overrides": train_overrides,
             "model_overrides": model_overrides,
             "steps": args.steps,
+            "seed": args.seed,
             "dataset": str(args.dataset),
             "train_minutes": metrics["history"][-1]["train_s"] / 60,
             "restarts": metrics["restarts"],
@@ -198,7 +203,7 @@ def main() -> None:
             **provenance(),
         }
         table = read_json(args.out) if args.out.exists() else {"benchmark": args.out.stem, "results": {}}
-        table["results"][f"{name}@{args.steps}"] = result
+        table["results"][f"{name}@{args.steps}{tag}"] = result
         # the record's own date and provenance are its latest entry's (each entry keeps its own)
         latest = {k: result[k] for k in ("date_utc", "machine", "code", "versions") if k in result}
         write(args.out, {**{k: v for k, v in table.items() if k != "tables"}, **latest}, present)

@@ -329,15 +329,20 @@ if ablation:
 share_file = repository_root() / "benchmarks" / "results" / "silhouette_share.json"
 share = json.loads(share_file.read_text())["results"] if share_file.exists() else {}
 default_share = TrainConfig().silhouette_fraction
-for r in sorted(share.values(), key=lambda r: r["train_overrides"].get("silhouette_fraction", default_share)):
-    frac = r["train_overrides"].get("silhouette_fraction", default_share)
+by_share = {}
+for r in share.values():
+    by_share.setdefault(r["train_overrides"].get("silhouette_fraction", default_share), []).append(r)
+for frac, runs in sorted(by_share.items()):
+    runs = sorted(runs, key=lambda r: r.get("seed", 0))
+    exact = [r["exact_mse"]["mean"] for r in runs]
     print(
-        f"{100 * frac:3.0f}% on the silhouette: validation MSE {r['exact_mse']['mean']:.5f} exact, "
-        f"{r['segmented_mse']['mean']:.5f} segmented; voxel IoU {r['voxel_iou']['mean']:.3f}; restarts {r['restarts']}"
+        f"{100 * frac:3.0f}% on the silhouette, {len(runs)} seed(s): validation MSE (exact masks) mean {np.mean(exact):.5f} "
+        f"(seeds {', '.join(f'{e:.5f}' for e in exact)}); segmented {np.mean([r['segmented_mse']['mean'] for r in runs]):.5f}; "
+        f"voxel IoU {np.mean([r['voxel_iou']['mean'] for r in runs]):.3f}; restarts {[r['restarts'] for r in runs]}"
     )
-if share:
-    best = min(share.values(), key=lambda r: r["exact_mse"]["mean"])
-    print(f"lowest validation MSE (exact masks): {100 * best['train_overrides'].get('silhouette_fraction', default_share):.0f}%")
+if by_share:
+    best = min(by_share, key=lambda f: np.mean([r["exact_mse"]["mean"] for r in by_share[f]]))
+    print(f"lowest mean validation MSE (exact masks): {100 * best:.0f}%")
 
 # %% [markdown]
 # On validation images the share is not confirmed: the run with no ray started on the silhouette
