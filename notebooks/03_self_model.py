@@ -230,7 +230,7 @@ for M in (16, 24, 64, 256):
 #
 # Each step draws 32 training images and 64 rays from each, 5% of them starting on the
 # silhouette (silhouettes cover only 2 to 4% of a frame; the share was first chosen on test-split
-# scores, and is chosen again on validation images below, where it is not confirmed) and 25%
+# scores, and is chosen again on validation images below, over three seeds) and 25%
 # within 2 pixels of its edge, on either side (where a sharp model and a blurred one differ). The
 # paper's two tricks are on: the first 200 steps draw rays from the central 50x50 crop only, and
 # a model still predicting only black at step 500 (halfway, in shorter runs) is restarted from a
@@ -345,12 +345,12 @@ if by_share:
     print(f"lowest mean validation MSE (exact masks): {100 * best:.0f}%")
 
 # %% [markdown]
-# On validation images the share is not confirmed: the run with no ray started on the silhouette
-# has the lowest MSE and 15% the highest (the figures above). One seed each at 3,500 steps cannot
-# say whether a difference of a few percent is the share's or the seed's; the headline recipe's
-# spread over three full-length seeds is about 1% (the measurements page). The shipped models keep
-# the 5% they were trained with; a change of recipe is to be judged over seeds at full length, on
-# validation data, before it ships.
+# One seed was not enough to choose: from seed 0 alone, no silhouette rays looked best, and the
+# same 5% recipe moved by more than that difference from one seed to the next. Over three seeds
+# (0% and 5%; 15% from seed 0 only, the highest) the two shares' mean validation MSEs lie closer
+# together than the seeds of either do, and the 3D body's voxel IoU is higher with 5% in every seed
+# pair but the first, where they tie (the figures above). The 5% the shipped models were trained
+# with stays: on validation images it is as good in 2D and better in 3D.
 
 # %% [markdown]
 # ## What the paper's two tricks do
