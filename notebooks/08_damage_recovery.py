@@ -292,6 +292,208 @@ summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r 
 # for how closely each coloured path follows the black one.
 
 # %% [markdown]
+# ## Which link, and how much: the damage family
+#
+# The paper's robot notices that its body changed and fine-tunes the whole network; it never says
+# what broke. A kinematic self-model can say more, because the body is a chain: a bent or shortened
+# link moves everything beyond it and nothing before it. `ffksm_lite.robot.damage_family.damage_family`
+# generates the family from the robot's description, so that an arm of your own gets the same one:
+# every painted link that carries a joint (Arm 2's upper arm, forearm and wrist) bent at its far end
+# in the plane its joint turns it in and out of that plane, by each angle of
+# `P.diagnosis.family.bends_deg` with both signs, shortened by each length of
+# `P.diagnosis.family.shortenings_m`, and one undamaged control. Each case is a description the
+# simulator renders exactly (`damaged_robot` moves one joint's `<origin>` and parses the text again).
+#
+# **Localisation** (`ffksm_lite.tasks.localisation`). The self-model has no links, but the robot's
+# own description, posed at the measured angles, says which link each pixel of the undamaged body
+# belongs to (`SimBackend.link_labels`). For frame $t$ and link $k$ the region score is the
+# per-pixel MSE over the pixels $\Omega_k(A_t)$ given to $k$,
+#
+# $$s_{t,k} = \frac{1}{|\Omega_k(A_t)|} \sum_{(i,j) \in \Omega_k(A_t)} \left(\hat{I}_{ij}(A_t) - M_{t,ij}\right)^2 ,$$
+#
+# and link $k$ *elevates* in frame $t$ when $s_{t,k}$ exceeds the quantile $q$ of its scores on
+# undamaged off-grid frames (a calibration collection no case contains). Over $K$ frames, link $k$
+# elevates in $n_k$ of the $m_k$ frames that show it; the hypothesis "link $j$ is damaged" says the
+# links after $j$ moved and those up to $j$ did not, "none" that nothing moved, and each has the
+# Bernoulli log-likelihood
+#
+# $$\ell(h) = \sum_k n_k \log p_k(h) + (m_k - n_k) \log(1 - p_k(h)), \qquad
+# p_k(h) = \begin{cases} r & k \text{ moved under } h \\ 1 - q & \text{otherwise,} \end{cases}$$
+#
+# The answer is the hypothesis of largest posterior (uniform prior), read frame by frame from the
+# fifth on: the first answer whose posterior reaches 0.9 is given, and the frames it took counted;
+# a case that never reaches it within `P.diagnosis.frames` frames is **undecided**, never a guess.
+# $q$ and $r$ are chosen on a *selection family* of other angles and lengths, on collections of
+# other seeds (`P.diagnosis.selection`; at ci scale the defaults are kept), and the family below is
+# scored once with the choice.
+#
+# **Estimation** (`ffksm_lite.selfmodel.correction`, `ffksm_lite.tasks.repair`). The learned network
+# stays as it is; the body beyond a cut of the named link, at a fraction $f$ of its length, is
+# moved by a rigid motion $C = (\omega, \delta)$ in the cut's frame $T_{\mathrm{cut}}(A)$ (from the
+# description's joints):
+#
+# $$o'(X) = o(X)\,(1 - w(X)) + o(Y)\,w(Y), \qquad Y = T_{\mathrm{cut}}(A)\, C^{-1}\, T_{\mathrm{cut}}(A)^{-1} X,$$
+#
+# with $o$ the model's occupancy and $w$ a sigmoid of the distance past the cut (1 cm soft). Adam
+# fits $\omega$ and $\delta$ through the differentiable renderer to the first
+# `P.diagnosis.fit_frames` frames of the case, for $f = 1$ (the far end) and $f = 1/2$ (mid-length,
+# where the book's Arm 3 bends), keeping the cut that fits best. The rotation about the moving
+# joint's axis reads as the in-plane bend, about $a \times t$ as the out-of-plane bend, and
+# $-\delta \cdot t / |t|$ as the shortening.
+
+# %%
+from ffksm_lite.tasks.diagnosis import confusion, diagnose_family, true_reading
+
+arm2 = load_robot("arm2")
+diag = diagnose_family(before_sm, arm2, run / "damage" / "family", P.diagnosis)
+rows, cols, counts = confusion(diag.cases, diag.links)
+needed = [c.frames_needed for c in diag.cases if c.correct and c.frames_needed is not None]
+print(
+    f"{len(diag.cases)} cases, localised correctly {sum(c.correct for c in diag.cases)} ({diag.accuracy:.0%}), "
+    f"undecided {sum(c.answer == 'undecided' for c in diag.cases)}; frames a correct answer needed: "
+    f"median {np.median(needed) if needed else float('nan'):.0f}, most {diag.frames_needed_max}; "
+    f"{diag.seconds / 60:.1f} min for the family"
+)
+if diag.selection:
+    chosen = diag.localise
+    print(f"reading chosen on the selection family: quantile {chosen.quantile}, moved rate {chosen.moved_rate}")
+for c in diag.cases:
+    if not c.correct:
+        print(f"  wrong: {c.damage['name']} answered {c.answer} ({c.confidence:.2f}) after {c.frames_needed} frames")
+est = [(c, true_reading(c.damage)) for c in diag.cases if c.estimate is not None and c.correct]
+bends = [
+    (t[c.damage["kind"] + "_deg"], c.estimate[c.damage["kind"] + "_deg"], c.damage["kind"])
+    for c, t in est
+    if "bend" in c.damage["kind"]
+]
+shortenings = [
+    (1000 * t["shorten_m"], 1000 * c.estimate["shorten_m"], c.damage["link"]) for c, t in est if c.damage["kind"] == "shorten"
+]
+bend_err = np.abs([e - t for t, e, _ in bends]) if bends else np.array([np.nan])
+short_err = np.abs([e - t for t, e, _ in shortenings]) if shortenings else np.array([np.nan])
+print(
+    f"bends estimated within {np.median(bend_err):.1f} degrees (median; worst {np.max(bend_err):.1f}), shortenings within "
+    f"{np.median(short_err):.1f} mm (median; worst {np.max(short_err):.1f}), from {P.diagnosis.fit_frames} frames each"
+)
+fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), gridspec_kw={"width_ratios": [1.3, 1, 1]})
+plots.confusion_matrix(axes[0], rows, cols, counts, f"localisation: {diag.accuracy:.0%} correct")
+if bends:
+    plots.estimates_vs_truth(axes[1], *zip(*[(t, e) for t, e, _ in bends]), [k for *_, k in bends], "degrees", "bends")
+if shortenings:
+    plots.estimates_vs_truth(
+        axes[2], *zip(*[(t, e) for t, e, _ in shortenings]), [k for *_, k in shortenings], "mm", "shortenings"
+    )
+fig.tight_layout()
+
+# %% [markdown]
+# **Figure 8.5.** Left, the confusion matrix of the localiser over the damage family: rows the
+# damaged link (none for the control), columns the answer (undecided last), each cell the number
+# of cases; a perfect localiser fills the diagonal. Middle, the bend angle the correction estimated
+# against the true one (degrees, both signs; circles in plane, squares out of plane) for every case
+# the localiser named correctly; right, the same for the shortenings (mm, one marker per link). The
+# dotted line is a perfect estimate. Look for cases off the diagonal on the left, and for points
+# that fall short of the dotted line (a bend seen only partly).
+
+# %% [markdown]
+# ## The loop, online, and a repair from ten frames
+#
+# On the detection stream above, `ffksm_lite.tasks.online_repair.online_repair` runs detection,
+# localisation and repair one frame at a time, as the robot would: each arriving frame is rendered
+# and scored, whole and link by link; an alarm (the detection's threshold and persistence) starts
+# the localiser on the frames from the alarm on, for at most `P.repair.loop.max_frames` frames. An
+# answer of "none" dismisses the alarm; a link starts the repair, the correction fitted at that link
+# from the first `P.repair.loop.fit_frames` frames from the alarm on. Every step is timed as it runs,
+# so the seconds from the damage to the repaired model are what these two cores spent on it.
+#
+# The repair is then scored against the paper's fine-tuning (`ffksm_lite.tasks.self_repair.repair_experiment`):
+# for each $N$ of `P.damage.sizes`, the correction fitted at the named link from the same first $N$
+# training samples of the bent arm's babbling that the fine-tuning above trained on, and the
+# fine-tuned model, both scored by the per-pixel MSE on `P.repair.eval_frames` fresh poses of the
+# bent arm commanded off the babbling grid (exact masks). The reference is the shipped model on as
+# many fresh off-grid poses of the undamaged arm. The end-effector model carried by the loop's
+# correction (`ffksm_lite.selfmodel.correction.CorrectedEndEffector`: the old end effector moved by
+# $T_{\mathrm{cut}}\, C\, T_{\mathrm{cut}}^{-1}$, differentiable in all four angles) follows the
+# spiral on the bent arm, against the old model's spiral on the undamaged arm.
+
+# %%
+from ffksm_lite.tasks.self_repair import repair_experiment
+
+rep = repair_experiment(run / "damage", P.damage, res, P.repair)
+loop = rep.loop
+fig, ax = plt.subplots(figsize=(9, 3))
+ax.plot(loop.frame_mse, ".-", lw=0.8, color="tab:blue", label="divergence of each frame the loop read")
+ax.axvline(loop.damage_frame - 0.5, color="k", ls="--", label="link bent")
+ax.axhline(d.threshold, color="r", lw=0.8, label="alarm threshold")
+marks = {
+    "alarm": ("rx", "alarm"),
+    "dismissed": ("gv", "dismissed: no damage"),
+    "named": ("m^", "link named"),
+    "repaired": ("k*", "repaired"),
+    "undecided": ("yo", "undecided"),
+}
+for kind, (style, label) in marks.items():
+    at = [e.frame for e in loop.events if e.kind == kind]
+    if at:
+        ax.plot(at, np.nan_to_num(loop.frame_mse[at], nan=d.threshold), style, ms=8, label=label)
+ax.set(xlabel="stream frame", ylabel="divergence (MSE)", yscale="log")
+ax.legend(fontsize=7, ncol=3)
+fig.tight_layout()
+summary_loop = loop.to_dict()
+print(
+    f"false alarms before the damage: {summary_loop['false_alarms']} (dismissed by the localiser: "
+    f"{summary_loop['false_alarms_dismissed']}; repairs started on the undamaged arm: {summary_loop['repairs_before_damage']})"
+)
+if loop.fit is not None:
+    print(
+        f"named {loop.named_link}; repaired model {loop.frames_to_repair} frames after the damage, "
+        f"{loop.seconds_to_repair:.1f} s of computing; correction at {loop.fit.cut_fraction:g} of the link: "
+        + ", ".join(f"{k} {v:+.3f}" for k, v in loop.fit.reading.items())
+    )
+else:
+    print(f"no repair: {rep.note or [e.detail for e in loop.events[-1:]]}")
+
+# %% [markdown]
+# **Figure 8.6.** The loop on the stream (frame across, per-pixel MSE on a log scale up; frames the
+# loop did not need to read are left out): red crosses are alarms, green triangles alarms the
+# localiser dismissed (it found no damaged link), the magenta triangle the frame at which it named
+# a link, the black star the repaired model. Look for the gap between the dashed line (the damage)
+# and the star: that is how long the robot ran with a wrong body.
+
+# %%
+fig, ax = plt.subplots(figsize=(6, 3.4))
+for method, style, label in (("finetune", "o-", "the paper's fine-tuning"), ("correction", "s-", "correction at the named link")):
+    pts = rep.curve(method)
+    if pts:
+        ax.plot(list(pts), [p.mse for p in pts.values()], style, label=label)
+ax.axhline(rep.undamaged_mse, color="k", ls=":", label="undamaged model on the undamaged arm")
+ax.axhline(rep.unrepaired_mse, color="r", ls=":", label="no repair")
+if rep.loop_repaired_mse is not None:
+    ax.plot([P.repair.loop.fit_frames], [rep.loop_repaired_mse], "k*", ms=10, label="the loop's repair (stream frames)")
+ax.set(xscale="log", yscale="log", xlabel="post-damage samples", ylabel="MSE on fresh bent-arm poses")
+ax.legend(fontsize=7)
+fig.tight_layout()
+for p in rep.points:
+    print(
+        f"{p.method:10s} {p.samples:5d} samples: MSE {p.mse:.5f} = {p.ratio_to_undamaged:.2f} x undamaged, {p.seconds / 60:.2f} min"
+    )
+print(f"undamaged {rep.undamaged_mse:.5f}, no repair {rep.unrepaired_mse:.5f}, the loop's repair {rep.loop_repaired_mse}")
+if rep.spiral_corrected is not None:
+    print(
+        f"spiral median error: undamaged arm {rep.spiral_undamaged.true_error_mm.median:.1f} mm, bent arm through the "
+        f"corrected end-effector model {rep.spiral_corrected.true_error_mm.median:.1f} mm, fine-tuned "
+        f"{after.true_error_mm.median:.1f} mm, old model {before.true_error_mm.median:.1f} mm"
+    )
+
+# %% [markdown]
+# **Figure 8.7.** The repair curves: per-pixel MSE on fresh off-grid poses of the bent arm (log
+# scale) against the number of post-damage samples (log scale), for the paper's whole-network
+# fine-tuning (circles) and the correction fitted at the named link (squares), both from the same
+# samples; the black star is the loop's repair from its stream frames. The dotted black line is the
+# undamaged model on the undamaged arm (the level a perfect repair reaches), the dotted red line the
+# old model on the bent arm. Look for where each curve meets the black line, and how many samples
+# each needs to get there.
+
+# %% [markdown]
 # ## The claims
 #
 # Whether the damage is detected with the paper's score (the first alarm within five frames, at most
@@ -330,6 +532,34 @@ claims.check(
     f"end-effector model fine-tuned on {res.ee_finetune_samples} samples",
     f"{profile}, {P.damage.spiral_points} points",
 )
+family_scale = f"{profile}, {len(diag.cases)} cases, {P.diagnosis.frames} frames each"
+claims.check("damage_localised_share", diag.accuracy, "", family_scale)
+claims.check("damage_localised_frames_max", diag.frames_needed_max or 0, "", family_scale)
+fit_scale = f"{profile}, {P.diagnosis.fit_frames} frames, {P.diagnosis.fit.steps} steps"
+if bends:
+    claims.check("damage_bend_error_deg", float(np.median(bend_err)), f"{len(bends)} bends", fit_scale)
+if shortenings:
+    claims.check("damage_shortening_error_mm", float(np.median(short_err)), f"{len(shortenings)} shortenings", fit_scale)
+corr, fine = rep.curve("correction"), rep.curve("finetune")
+repair_scale = f"{profile}, {P.repair.eval_frames} fresh poses"
+if 10 in corr and 100 in fine:
+    claims.check("repair_correction10_over_finetune100", corr[10].mse / fine[100].mse, "", repair_scale)
+if 10 in corr:
+    claims.check("repair_correction10_over_undamaged", corr[10].ratio_to_undamaged, "", repair_scale)
+if rep.spiral_corrected is not None:
+    claims.check(
+        "repair_spiral_over_undamaged",
+        rep.spiral_corrected.true_error_mm.median / rep.spiral_undamaged.true_error_mm.median,
+        "the loop's correction",
+        f"{profile}, {P.damage.spiral_points} points",
+    )
+loop_scale = f"{profile}, {P.damage.stream_frames} + {P.damage.stream_frames} stream frames"
+if loop.repaired_frame is not None:
+    claims.check("repair_loop_seconds", loop.seconds_to_repair, "", loop_scale)
+    claims.check("repair_loop_frames", loop.frames_to_repair, "", loop_scale)
+claims.check("repair_loop_false_repairs", summary_loop["repairs_before_damage"], "", loop_scale)
+summary["diagnosis"] = diag.to_dict()
+summary["repair"] = rep.to_dict()
 save_metrics(run, "08_damage_recovery", {"profile": profile, **summary}, claims)
 print(claims.summary())
 claims.assert_floors()

@@ -329,6 +329,32 @@ metrics["spiral"] = {k: sp[k] for k in ("points", "converged_fraction", "true_er
 claims.check("byo_spiral_median_mm", sp["true_error_mm"]["median"], scale=f"{profile}, {sp['points']} spiral points")
 
 # %% [markdown]
+# ## Damaged: naming the broken link of this arm
+#
+# Chapter 8's damage family, generated from this arm's own description
+# (`ffksm_lite.robot.damage_family.damage_family`: every painted link that carries a joint, bent at
+# its far end in and out of the plane its joint turns in, and an undamaged control), diagnosed with
+# the whole-body model trained above (`ffksm_lite.tasks.diagnosis.diagnose_family`): each damaged
+# arm babbles off the grid in front of the same camera, the localiser names the link or says none
+# or undecided, and the correction fitted at the named link estimates the bend. The family is
+# small here (`P.own_arm.diagnosis`, the same at every profile); chapter 8 gives the book-scale figures for Arm 2.
+
+# %%
+from ffksm_lite.tasks.diagnosis import confusion, diagnose_family
+
+diag = diagnose_family(body, robot, work / "family", P.own_arm.diagnosis, scene=scene, progress=False)
+rows, cols, counts = confusion(diag.cases, diag.links)
+print(f"damageable links: {diag.links}; {len(diag.cases)} cases, {diag.accuracy:.0%} localised correctly")
+for c in diag.cases:
+    bend = c.estimate and c.estimate.get(f"{c.damage['kind']}_deg")
+    print(
+        f"  {c.damage['name']:40s} -> {c.answer:12s} ({c.confidence:.2f}, {c.frames_needed} frames)"
+        + (f", estimated {bend:+.1f} deg" if bend is not None else "")
+    )
+metrics["diagnosis"] = diag.to_dict()
+claims.check("byo_localised_share", diag.accuracy, "", f"{profile}, {len(diag.cases)} cases, {P.own_arm.diagnosis.frames} frames")
+
+# %% [markdown]
 # ## The claims
 #
 # A published description, read as ROS reads it, became the book's four-joint arm without an edit

@@ -116,7 +116,22 @@ def _verb_parser(name):
 
 
 @pytest.mark.parametrize(
-    "verb", ["collect", "ingest", "segment", "train", "evaluate", "ship", "ik", "plan", "damage", "reproduce", "book", "pages"]
+    "verb",
+    [
+        "collect",
+        "ingest",
+        "segment",
+        "train",
+        "evaluate",
+        "ship",
+        "ik",
+        "plan",
+        "damage",
+        "diagnose",
+        "reproduce",
+        "book",
+        "pages",
+    ],
 )
 def test_every_option_says_its_default(verb):
     import argparse
@@ -132,18 +147,31 @@ EXPERIMENTS = {
     "ik": ("SpiralConfig", "spiral", "06_ik_spiral", "spiral_experiment(P.spiral)"),
     "plan": ("PlanningConfig", "planning", "07_rrt_planning", "planning_experiment(P.planning)"),
     "damage": ("DamageConfig", "damage", "08_damage_recovery", 'damage_experiment(run / "damage", P.damage)'),
+    "damage:repair": (
+        "RepairConfig",
+        "repair",
+        "08_damage_recovery",
+        'repair_experiment(run / "damage", P.damage, res, P.repair)',
+    ),
+    "diagnose": (
+        "DiagnosisConfig",
+        "diagnosis",
+        "08_damage_recovery",
+        'diagnose_family(before_sm, arm2, run / "damage" / "family", P.diagnosis)',
+    ),
 }
 
 
 @pytest.mark.parametrize("profile", ["ci", "book", "paper"])
-@pytest.mark.parametrize("verb", sorted(EXPERIMENTS))
-def test_an_experiment_verb_at_a_profile_runs_its_chapter_at_that_profile(verb, profile):
+@pytest.mark.parametrize("entry", sorted(EXPERIMENTS))
+def test_an_experiment_verb_at_a_profile_runs_its_chapter_at_that_profile(entry, profile):
     """`VERB --profile P` builds the very config its chapter passes at P, and the chapter passes it whole."""
     from ffksm_lite.book.profiles import get_profile
     from ffksm_lite.cli.main import VERBS
     from ffksm_lite.cli.verbs import configs_of
 
-    key, section, chapter, call = EXPERIMENTS[verb]
+    verb = entry.split(":")[0]
+    key, section, chapter, call = EXPERIMENTS[entry]
     parser, _ = _verb_parser(verb)
     args = parser.parse_args([verb, "--profile", profile])
     verb_table = next(v for v in VERBS if v.name == verb)

@@ -24,9 +24,14 @@ import json
 from dataclasses import asdict, dataclass
 
 from ffksm_lite.config import option
+from ffksm_lite.robot.damage_family import FamilyConfig
 from ffksm_lite.tasks.damage import DamageConfig
+from ffksm_lite.tasks.diagnosis import DiagnosisConfig
+from ffksm_lite.tasks.online_repair import LoopConfig
 from ffksm_lite.tasks.planning import PlanningConfig
+from ffksm_lite.tasks.repair import FitConfig
 from ffksm_lite.tasks.rrt import PlannerConfig
+from ffksm_lite.tasks.self_repair import RepairConfig
 from ffksm_lite.tasks.spiral import SpiralConfig
 
 __all__ = [
@@ -79,6 +84,19 @@ class EvaluationScale:
     ee_poses: int = option(1000, "poses scored for the end-effector error")
 
 
+#: the correction's fit at ci scale: fewer, cheaper steps (the family's figures are the book's)
+_CI_FIT = FitConfig(steps=40)
+#: a small damage family, read as given: ci's Arm 2 family and the desk arm's at every profile
+_SMALL_DIAGNOSIS = DiagnosisConfig(
+    family=FamilyConfig(bends_deg=(30.0,), shortenings_m=()),
+    frames=10,
+    calibration_frames=30,
+    fit_frames=4,
+    fit=_CI_FIT,
+    select=False,
+)
+
+
 @dataclass(frozen=True)
 class RigScale:
     """Chapter 9: the (emulated) rig's collection, its filmed session and its self-model."""
@@ -101,6 +119,10 @@ class OwnArmScale:
         default_factory=lambda: SpiralConfig(points=200, threshold_poses=40),
         help="the spiral through its end-effector model (ik --checkpoint ... --dataset ...)",
     )
+    diagnosis: DiagnosisConfig = option(
+        default_factory=lambda: _SMALL_DIAGNOSIS,
+        help="its damage family diagnosed with its whole-body model (diagnose --urdf ... --checkpoint ...)",
+    )
 
 
 @dataclass(frozen=True)
@@ -115,6 +137,8 @@ class Profile:
     spiral: SpiralConfig
     planning: PlanningConfig
     damage: DamageConfig
+    repair: RepairConfig
+    diagnosis: DiagnosisConfig
     rig: RigScale
     own_arm: OwnArmScale
 
@@ -137,6 +161,8 @@ PROFILES = {
         spiral=SpiralConfig(points=100),
         planning=PlanningConfig(problems=4, check_configs=200, planner=PlannerConfig(time_limit_s=30.0)),
         damage=DamageConfig(sizes=(10, 50), steps=80, damaged_samples=200, stream_frames=20, spiral_points=20, eval_images=4),
+        repair=RepairConfig(loop=LoopConfig(fit=_CI_FIT), eval_frames=12),
+        diagnosis=_SMALL_DIAGNOSIS,
         rig=RigScale(samples=150, video_commands=30, train_steps=400),
         own_arm=OwnArmScale(
             framing_samples=30,
@@ -158,6 +184,8 @@ PROFILES = {
         damage=DamageConfig(
             sizes=(10, 100, 1000), steps=500, damaged_samples=1600, stream_frames=100, spiral_points=200, eval_images=32
         ),
+        repair=RepairConfig(eval_frames=100),
+        diagnosis=DiagnosisConfig(),
         rig=RigScale(samples=600, video_commands=120, train_steps=1500),
         own_arm=OwnArmScale(
             framing_samples=75,
@@ -179,6 +207,8 @@ PROFILES = {
         damage=DamageConfig(
             sizes=(10, 100, 1000, 10000), steps=5000, damaged_samples=16000, stream_frames=500, spiral_points=200, eval_images=32
         ),
+        repair=RepairConfig(eval_frames=500),
+        diagnosis=DiagnosisConfig(),
         rig=RigScale(samples=12000, video_commands=1000, train_steps=20000),
         own_arm=OwnArmScale(
             framing_samples=500,

@@ -49,7 +49,15 @@ from ffksm_lite.selfmodel.view import require_same_setup
 from ffksm_lite.tasks.detection import DetectionResult, choose_persistence, detect, divergence, frame_scores, roc_auc
 from ffksm_lite.tasks.spiral import SpiralConfig, SpiralResult, run_spiral
 
-__all__ = ["DamageConfig", "DetectionSets", "RecoveryRun", "DamageResult", "damage_experiment", "finetune_config"]
+__all__ = [
+    "DamageConfig",
+    "DetectionSets",
+    "RecoveryRun",
+    "DamageResult",
+    "damage_collections",
+    "damage_experiment",
+    "finetune_config",
+]
 
 #: the seeds of the experiment's collections, offset by DamageConfig.seed
 UNDAMAGED_SEED, DAMAGED_SEED, DAMAGED_STREAM_SEED = 21, 22, 23
@@ -247,6 +255,17 @@ def _recover(body, damaged, scored: np.ndarray, cfg: DamageConfig, work: Path, u
     return recovery
 
 
+def damage_collections(work_dir, config: DamageConfig, progress: bool = True):
+    """The experiment's three collections under ``work_dir/datasets`` (made once, then read back):
+    undamaged Arm 2 off the grid, the damaged arm's babbling, the damaged arm off the grid."""
+    n, datasets = config.stream_frames, Path(work_dir) / "datasets"
+    arm3 = load_robot("arm3")
+    undamaged = simulated_dataset("arm2", 3 * n, datasets, UNDAMAGED_SEED + config.seed, schedule="offgrid", progress=progress)
+    damaged = simulated_dataset(arm3, config.damaged_samples, datasets, DAMAGED_SEED + config.seed, progress=progress)
+    stream = simulated_dataset(arm3, n, datasets, DAMAGED_STREAM_SEED + config.seed, schedule="offgrid", progress=progress)
+    return undamaged, damaged, stream
+
+
 def damage_experiment(work_dir, config: DamageConfig | None = None, progress: bool = True) -> DamageResult:
     """Detection and recovery of the bent link with the shipped Arm 2 models (see the module docstring).
 
@@ -261,11 +280,8 @@ def damage_experiment(work_dir, config: DamageConfig | None = None, progress: bo
     work = Path(work_dir)
     body, _ = load_shipped("arm2_body")
     ee_sm, ee_meta = load_shipped("arm2_ee")
-    arm3 = load_robot("arm3")
-    n, datasets = cfg.stream_frames, work / "datasets"
-    undamaged = simulated_dataset("arm2", 3 * n, datasets, UNDAMAGED_SEED + cfg.seed, schedule="offgrid", progress=progress)
-    damaged = simulated_dataset(arm3, cfg.damaged_samples, datasets, DAMAGED_SEED + cfg.seed, progress=progress)
-    damaged_stream = simulated_dataset(arm3, n, datasets, DAMAGED_STREAM_SEED + cfg.seed, schedule="offgrid", progress=progress)
+    arm3, n = load_robot("arm3"), cfg.stream_frames
+    undamaged, damaged, damaged_stream = damage_collections(work, cfg, progress)
     # the camera must be the models' own; the robot differs on purpose (that is the damage)
     for ds, allowed in ((undamaged, ()), (damaged, ("robot",)), (damaged_stream, ("robot",))):
         for sm in (body, ee_sm):

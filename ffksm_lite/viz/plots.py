@@ -1,13 +1,13 @@
 """Figures shared by the notebooks (matplotlib only; nothing here is needed headless).
 
-Used by chapters 1 to 9 for their figures.
+Used by chapters 1 to 10 for their figures.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["show_images", "mask_comparison", "plot_joint_traces", "morphology_3d"]
+__all__ = ["show_images", "mask_comparison", "plot_joint_traces", "morphology_3d", "confusion_matrix", "estimates_vs_truth"]
 
 
 def show_images(images, titles=None, ncols: int = 6, size: float = 2.0, cmap=None, suptitle: str | None = None):
@@ -68,4 +68,30 @@ def morphology_3d(ax, predicted_m: np.ndarray, true_m: np.ndarray, title: str = 
     ax.set(xlim=(-0.3, 0.3), ylim=(-0.3, 0.3), zlim=(0.0, 0.5), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
     ax.set_box_aspect((1, 1, 0.83))
     ax.set_title(title, fontsize=8)
+    return ax
+
+
+def confusion_matrix(ax, rows: list[str], cols: list[str], counts: np.ndarray, title: str = ""):
+    """Counts (truth rows, answer columns) as a shaded table with the count in every cell."""
+    counts = np.asarray(counts)
+    ax.imshow(counts, cmap="Blues", vmin=0, vmax=max(1, counts.max()))
+    for (i, j), c in np.ndenumerate(counts):
+        ax.text(j, i, str(c), ha="center", va="center", color="w" if c > counts.max() / 2 else "k", fontsize=8)
+    ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right", fontsize=8)
+    ax.set_yticks(range(len(rows)), rows, fontsize=8)
+    ax.set(xlabel="answer", ylabel="damaged link (truth)", title=title)
+    return ax
+
+
+def estimates_vs_truth(ax, truth: np.ndarray, estimate: np.ndarray, kinds: list[str], unit: str, title: str = ""):
+    """Estimated against true damage, one marker per kind, with the identity line."""
+    truth, estimate = np.asarray(truth, float), np.asarray(estimate, float)
+    for kind, marker in zip(sorted(set(kinds)), "os^vD", strict=False):
+        sel = np.array([k == kind for k in kinds])
+        ax.plot(truth[sel], estimate[sel], marker, ls="none", label=kind.replace("_", " "), alpha=0.8)
+    if len(truth):
+        lim = np.nanmax(np.abs(np.concatenate([truth, estimate]))) * 1.1
+        ax.plot([-lim, lim], [-lim, lim], "k:", lw=0.8)
+    ax.set(xlabel=f"true ({unit})", ylabel=f"estimated ({unit})", title=title)
+    ax.legend(fontsize=7)
     return ax

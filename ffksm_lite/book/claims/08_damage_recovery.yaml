@@ -93,3 +93,78 @@
   book_floor: 0.13
   book_floor_note: 'the worst of the book runs recorded at this scale (3 runs of 200 points, 2026-12-18 to 12-21: 0.091-0.117),
     10% further, rounded outward'
+
+- id: damage_localised_share
+  text: 'cases of the damage family whose damaged link (or none, for the control) the localiser names correctly (share)'
+  better: higher
+  how: ffksm_lite.tasks.diagnosis.diagnose_family over ffksm_lite.robot.damage_family.damage_family, off-grid frames of
+    each damaged arm, the reading chosen on a selection family of other damages (08_damage_recovery)
+  paper: (the paper does not localise)
+  target: 0.98
+  target_source: 'the book''s goal for a kinematic self-model: the broken link all but always named; 90% required'
+
+- id: damage_localised_frames_max
+  kind: check
+  text: most frames a correct localisation needed
+  better: lower
+  how: the sequential answer stops at the profile's diagnosis.frames (20 at book scale), so this is at most that by
+    construction; reported to show how close to it the hardest case came (08_damage_recovery)
+  target: 20.0
+  target_source: 'the book''s requirement: localised from at most 20 frames'
+
+- id: damage_bend_error_deg
+  text: 'bend estimated by the correction from 10 frames: median absolute error over the correctly localised bends (degrees)'
+  better: lower
+  how: ffksm_lite.tasks.repair.fit_correction at the named link, read against the case's true bend (08_damage_recovery)
+  target: 1.0
+  target_source: 'the book''s goal: a bend read to a degree'
+
+- id: damage_shortening_error_mm
+  text: 'shortening estimated from 10 frames: median absolute error over the correctly localised shortenings (mm)'
+  better: lower
+  how: ffksm_lite.tasks.repair.fit_correction at the named link, read against the case's true shortening (08_damage_recovery)
+  target: 2.0
+  target_source: 'the book''s goal: a length change read to 2 mm'
+
+- id: repair_correction10_over_finetune100
+  text: 'the correction fitted from 10 post-damage samples against the paper''s fine-tuning on 100: MSE ratio on fresh
+    off-grid poses of the bent arm'
+  better: lower
+  how: ffksm_lite.tasks.self_repair.repair_experiment, the same first samples of the bent arm's babbling (08_damage_recovery)
+  target: 1.0
+  target_source: 'the book''s requirement: ten frames repair better than the paper''s hundred'
+  strict: true
+
+- id: repair_correction10_over_undamaged
+  text: 'the correction from 10 post-damage samples: MSE on the bent arm / the undamaged model''s on the undamaged arm'
+  better: lower
+  how: ffksm_lite.tasks.self_repair.repair_experiment, fresh off-grid poses of each arm (08_damage_recovery)
+  target: 1.5
+  target_source: 'the book''s goal: a repaired body nearly as sharp as the sound one'
+
+- id: repair_spiral_over_undamaged
+  text: 'spiral on the bent arm through the end-effector model carried by the loop''s correction: median true error /
+    the old model''s on the undamaged arm'
+  better: lower
+  how: ffksm_lite.selfmodel.correction.CorrectedEndEffector and ffksm_lite.tasks.spiral.run_spiral (08_damage_recovery)
+  target: 1.2
+  target_source: 'the book''s goal: the repaired arm plans nearly as well as the sound one'
+
+- id: repair_loop_seconds
+  text: 'the online loop: computing from the first damaged frame to the repaired model (seconds, 2 cores)'
+  better: lower
+  how: ffksm_lite.tasks.online_repair.online_repair on the detection stream, every step timed as it ran (08_damage_recovery)
+  target: 60.0
+  target_source: 'the book''s goal: repaired within a minute of computing on the machine it runs on'
+
+- id: repair_loop_frames
+  text: 'the online loop: frames from the first damaged frame to the repaired model'
+  better: lower
+  how: ffksm_lite.tasks.online_repair.online_repair on the detection stream (08_damage_recovery)
+
+- id: repair_loop_false_repairs
+  text: 'the online loop: repairs started on the undamaged part of the stream (false alarms the localiser did not dismiss)'
+  better: lower
+  how: ffksm_lite.tasks.online_repair.LoopResult, alarms before the damage whose localisation named a link (08_damage_recovery)
+  target: 0.0
+  target_source: 'the book''s goal: a false alarm is dismissed, never repaired'

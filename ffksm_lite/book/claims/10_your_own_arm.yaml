@@ -96,3 +96,11 @@
   text: 'your own arm: the paper''s spiral by gradient IK through its end-effector model, true error median (mm)'
   better: lower
   how: executed on the simulated arm, error against forward kinematics (10_your_own_arm)
+
+- id: byo_localised_share
+  text: 'the desk arm''s damage family: cases whose damaged link (or none) the localiser names correctly (share)'
+  better: higher
+  how: ffksm_lite.tasks.diagnosis.diagnose_family with the desk arm's whole-body model, a small family read as given
+    (10_your_own_arm)
+  target: 0.9
+  target_source: 'the book''s requirement for Arm 2 (chapter 8), asked of an arm of your own'
