@@ -38,6 +38,12 @@
 # arm's frames, and runs the spiral on the bent arm before and after. It prints warnings that the
 # robot differs from the models' training data (trained on 'arm2', this is 'arm3'): expected here,
 # since using Arm 2's models on the bent arm is the experiment, and asked for (`allow_mismatch`).
+#
+# The paper stops there; its robot never says what broke. The second half of the chapter does
+# what a kinematic self-model allows: it names the damaged link over a whole family of damaged
+# arms and estimates the damage, then runs detection, localisation and repair online on the
+# stream, and repairs the model from ten frames with a three-parameter correction, measured
+# against the paper's fine-tuning on the same samples.
 
 # %% tags=["parameters"]
 profile = "book"
@@ -402,7 +408,10 @@ fig.tight_layout()
 # and scored, whole and link by link; an alarm (the detection's threshold and persistence) starts
 # the localiser on the frames from the alarm on, for at most `P.repair.loop.max_frames` frames. An
 # answer of "none" dismisses the alarm; a link starts the repair, the correction fitted at that link
-# from the first `P.repair.loop.fit_frames` frames from the alarm on. Every step is timed as it runs,
+# from the first `P.repair.loop.fit_frames` frames from the alarm on, kept only if it removes at
+# least `P.repair.loop.min_repair_gain` of the old model's loss on those frames (a false alarm the
+# localiser took for a damage leaves little to remove). The loop reads the region scores as the
+# family above chose (`diag.localise`). Every step is timed as it runs,
 # so the seconds from the damage to the repaired model are what these two cores spent on it.
 #
 # The repair is then scored against the paper's fine-tuning (`ffksm_lite.tasks.self_repair.repair_experiment`):
@@ -418,13 +427,14 @@ fig.tight_layout()
 # %%
 from ffksm_lite.tasks.self_repair import repair_experiment
 
-rep = repair_experiment(run / "damage", P.damage, res, P.repair)
+rep = repair_experiment(run / "damage", P.damage, res, P.repair, localise=diag.localise)
 loop = rep.loop
 fig, ax = plt.subplots(figsize=(9, 3))
 ax.plot(loop.frame_mse, ".-", lw=0.8, color="tab:blue", label="divergence of each frame the loop read")
 ax.axvline(loop.damage_frame - 0.5, color="k", ls="--", label="link bent")
 ax.axhline(d.threshold, color="r", lw=0.8, label="alarm threshold")
 marks = {
+    "rejected": ("cs", "repair rejected: it did not pay"),
     "alarm": ("rx", "alarm"),
     "dismissed": ("gv", "dismissed: no damage"),
     "named": ("m^", "link named"),
@@ -441,7 +451,8 @@ fig.tight_layout()
 summary_loop = loop.to_dict()
 print(
     f"false alarms before the damage: {summary_loop['false_alarms']} (dismissed by the localiser: "
-    f"{summary_loop['false_alarms_dismissed']}; repairs started on the undamaged arm: {summary_loop['repairs_before_damage']})"
+    f"{summary_loop['false_alarms_dismissed']}; named a link: {summary_loop['names_before_damage']}, of which repairs "
+    f"rejected: {summary_loop['repairs_rejected_before_damage']}, kept: {summary_loop['repairs_before_damage']})"
 )
 if loop.fit is not None:
     print(
@@ -504,6 +515,16 @@ if rep.spiral_corrected is not None:
 # selected score's beside it; fine-tuning on the largest sample count lowers the divergence below
 # the pre-damage model's (at book scale to a third of it); the
 # recovered end-effector model follows the spiral on the damaged arm better than the old one.
+#
+# Beyond the paper: the share of the damage family localised correctly (required 90%, the goal
+# 98%) and the most frames a correct answer needed (at most `P.diagnosis.frames` by construction:
+# a check); the median errors of the estimated bends (goal 1 degree) and shortenings (goal 2 mm);
+# the correction from 10 samples against the paper's fine-tuning from 100 (required below it) and
+# against the undamaged model on its own arm (goal 1.5 times); the spiral through the corrected
+# end-effector model against the undamaged spiral (goal 1.2 times); and the loop's seconds and
+# frames from the damage to the repaired model (goal under a minute), with the repairs it started
+# on the undamaged arm (goal none). These are reported against their targets; the results page
+# gives the book's figures.
 
 # %%
 claims = ClaimChecks("08_damage_recovery", profile)

@@ -151,7 +151,7 @@ EXPERIMENTS = {
         "RepairConfig",
         "repair",
         "08_damage_recovery",
-        'repair_experiment(run / "damage", P.damage, res, P.repair)',
+        'repair_experiment(run / "damage", P.damage, res, P.repair',
     ),
     "diagnose": (
         "DiagnosisConfig",

@@ -57,6 +57,16 @@ def test_the_loop_names_the_bent_link_after_the_damage_and_repairs_the_model(wat
     assert report["named_link"] == "forearm" and report["fit"]["cut_fraction"] == 1.0
 
 
+def test_a_repair_that_does_not_pay_is_rejected_and_the_loop_goes_on(watched):
+    sm, arm2, angles, masks, threshold, calibration = watched
+    cfg = LoopConfig(fit_frames=6, fit=FAST_FIT, min_repair_gain=0.99)
+    res = online_repair(sm, arm2, angles, masks, 10, threshold, 1, calibration, cfg)
+    kinds = [e.kind for e in res.events]
+    assert "rejected" in kinds and "repaired" not in kinds and res.fit is None, res.events
+    assert res.frames_to_repair is None and res.to_dict()["repairs_before_damage"] == 0
+    assert kinds.index("rejected") < len(kinds) - 1 or res.events[-1].frame >= 10  # it read on after the rejection
+
+
 def test_a_stream_too_short_to_decide_says_so_and_bad_streams_are_refused(watched):
     sm, arm2, angles, masks, threshold, calibration = watched
     short = online_repair(sm, arm2, angles[:13], masks[:13], 10, threshold, 1, calibration, LoopConfig(fit=FAST_FIT))
@@ -66,3 +76,5 @@ def test_a_stream_too_short_to_decide_says_so_and_bad_streams_are_refused(watche
         online_repair(sm, arm2, angles, masks[:5], 10, threshold, 1, calibration)
     with pytest.raises(ValueError, match="min_frames"):
         LoopConfig(max_frames=2)
+    with pytest.raises(ValueError, match="min_repair_gain"):
+        LoopConfig(min_repair_gain=1.0)

@@ -15,6 +15,10 @@ angles and lengths, collections of other seeds): of the ``quantiles`` x ``moved_
 candidates, the one correct on most selection cases, the fewest frames on average breaking a tie.
 Its confidence standard (``localise.min_confidence``) and its minimum of frames are not chosen:
 they are what "confident" means. The family the chapter reports is scored once, with the choice.
+The book's first run tried quantiles of 0.95 to 0.99 only: the end effector's undamaged region
+scores have a long tail (its few pixels are mostly edge), so a moved end effector stayed under
+those quantiles and the wrist's damages read as none; the grid was widened to 0.8 after that run,
+the choice still made on the selection family.
 
 Explained in chapter 8 (``notebooks/08_damage_recovery``).
 """
@@ -74,8 +78,8 @@ class DiagnosisConfig:
     selection: FamilyConfig = option(
         FamilyConfig(bends_deg=(15.0, 25.0), shortenings_m=(0.015,)), "the damages the localiser's reading is chosen on"
     )
-    quantiles: tuple[float, ...] = option((0.95, 0.98, 0.99), "elevation quantiles the selection tries")
-    moved_rates: tuple[float, ...] = option((0.3, 0.5, 0.7), "moved links' elevation rates the selection tries")
+    quantiles: tuple[float, ...] = option((0.8, 0.9, 0.95, 0.98), "elevation quantiles the selection tries")
+    moved_rates: tuple[float, ...] = option((0.5, 0.7, 0.9), "moved links' elevation rates the selection tries")
     seed: int = option(0, "offset of the collections' seeds")
 
     def __post_init__(self):

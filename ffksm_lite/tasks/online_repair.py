@@ -12,7 +12,16 @@ on the frames from the alarm on, read one by one up to ``max_frames``:
 * **undecided** after ``max_frames`` leaves the model as it is and detection goes on;
 * a **link** starts the repair: the correction (:mod:`ffksm_lite.tasks.repair`) fitted at that
   link from the first ``fit_frames`` frames from the alarm on (waiting for them where the
-  localiser needed fewer). The loop ends with the repaired model.
+  localiser needed fewer). The repair is kept only if it pays: its loss near the silhouettes at
+  least ``min_repair_gain`` below the old model's on those frames; else it is **rejected** (a
+  false alarm the localiser took for a damage) and detection goes on. The loop ends with the
+  first repair kept.
+
+The localiser weighs the links as if their scores were independent, and a pose the model renders
+poorly raises them together, so a false alarm can name a link; the repair's gain is the second
+opinion. In the book's first run one did (the upper arm, on undamaged frames), and its correction
+gained 3%, where the corrections of real damages gained 45 to 60%: ``min_repair_gain`` of 20% was
+set after that run, between the two.
 
 The region scores' thresholds come from the damage experiment's threshold set (undamaged frames
 that are not in the stream). Every step is timed as it runs, so the seconds from the damage to the
@@ -43,14 +52,15 @@ class LoopConfig:
 
     max_frames: int = option(20, "frames the localiser may read after an alarm")
     fit_frames: int = option(10, "frames from the alarm on that the correction is fitted from")
+    min_repair_gain: float = option(0.2, "share of the old model's loss near the silhouettes a repair must remove to be kept")
     localise: LocaliseConfig = option(LocaliseConfig(), "how region scores become an answer")
     fit: FitConfig = option(FitConfig(), "how the correction is fitted")
 
     def __post_init__(self):
-        if self.max_frames < self.localise.min_frames or self.fit_frames < 1:
+        if self.max_frames < self.localise.min_frames or self.fit_frames < 1 or not 0 <= self.min_repair_gain < 1:
             raise ValueError(
                 f"max_frames ({self.max_frames}) must reach the localiser's min_frames ({self.localise.min_frames}) "
-                f"and fit_frames ({self.fit_frames}) be >= 1"
+                f", fit_frames ({self.fit_frames}) be >= 1 and min_repair_gain ({self.min_repair_gain}) lie in [0, 1)"
             )
 
     def to_dict(self) -> dict:
@@ -60,7 +70,7 @@ class LoopConfig:
 @dataclass
 class LoopEvent:
     frame: int  # the stream frame at which it happened (the last frame it read)
-    kind: str  # alarm, dismissed, undecided, named, repaired, not_converged
+    kind: str  # alarm, dismissed, undecided, named, repaired, rejected
     detail: str = ""
 
     def to_dict(self) -> dict:
@@ -85,13 +95,17 @@ class LoopResult:
 
     @property
     def frames_to_repair(self) -> int | None:
-        """Frames from the first damaged frame to the repaired model (inclusive), or None."""
-        return None if self.repaired_frame is None else self.repaired_frame - self.damage_frame + 1
+        """Frames from the first damaged frame to the repaired model (inclusive); None without a
+        repair, or with one kept before the damage (a false repair)."""
+        if self.repaired_frame is None or self.repaired_frame < self.damage_frame:
+            return None
+        return self.repaired_frame - self.damage_frame + 1
 
     @property
     def seconds_to_repair(self) -> float | None:
-        """Computing spent from the first damaged frame's arrival to the repaired model."""
-        if self.repaired_frame is None:
+        """Computing spent from the first damaged frame's arrival to the repaired model (None as
+        for :attr:`frames_to_repair`)."""
+        if self.frames_to_repair is None:
             return None
         return float(np.nansum(self.seconds_by_frame[self.damage_frame : self.repaired_frame + 1]))
 
@@ -106,7 +120,9 @@ class LoopResult:
             "seconds_to_repair": self.seconds_to_repair,
             "false_alarms": self.count("alarm", True),
             "false_alarms_dismissed": self.count("dismissed", True),
-            "repairs_before_damage": self.count("named", True),
+            "names_before_damage": self.count("named", True),
+            "repairs_rejected_before_damage": self.count("rejected", True),
+            "repairs_before_damage": self.count("repaired", True),
             "fit": None if self.fit is None else self.fit.to_dict(),
         }
 
@@ -207,12 +223,18 @@ def _run(stream: _Stream, robot, threshold, persistence_frames, calibration, cfg
                 fit = fit_correction(
                     sm, robot, answer, damageable[answer], angles[start : end + 1], masks[start : end + 1], cfg.fit
                 )
+                gain = 1 - fit.loss_after / fit.loss_before
             except CorrectionDidNotConverge as err:
-                spent[done] += time.perf_counter() - clock
-                events.append(LoopEvent(done, "not_converged", str(err)))
-                return events, answer, None, None
+                fit, gain, why = None, 0.0, str(err)
             spent[done] += time.perf_counter() - clock
-            events.append(LoopEvent(done, "repaired", f"{fit.cut_fraction:g} of the {answer}: {fit.reading}"))
-            return events, answer, fit, done
+            if fit is not None and gain >= cfg.min_repair_gain:
+                events.append(
+                    LoopEvent(done, "repaired", f"{fit.cut_fraction:g} of the {answer}, gain {gain:.0%}: {fit.reading}")
+                )
+                return events, answer, fit, done
+            if fit is not None:
+                why = f"the correction removed {gain:.0%} of the loss, under {cfg.min_repair_gain:.0%}"
+            events.append(LoopEvent(done, "rejected", why))
+            last = done
         t = last + 1
     return events, None, None, None

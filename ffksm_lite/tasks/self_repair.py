@@ -25,6 +25,7 @@ Explained in chapter 8 (``notebooks/08_damage_recovery``).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -43,7 +44,7 @@ from ffksm_lite.selfmodel.evaluate import evaluate_mse
 from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel.shipped import load_shipped
 from ffksm_lite.tasks.damage import DamageConfig, DamageResult, DetectionSets, damage_collections
-from ffksm_lite.tasks.localisation import LinkCalibration, link_labels_at, region_scores
+from ffksm_lite.tasks.localisation import LinkCalibration, LocaliseConfig, link_labels_at, region_scores
 from ffksm_lite.tasks.online_repair import LoopConfig, LoopResult, online_repair
 from ffksm_lite.tasks.repair import CorrectionDidNotConverge, CorrectionFit, fit_correction
 from ffksm_lite.tasks.spiral import SpiralConfig, SpiralResult, run_spiral
@@ -129,10 +130,14 @@ def repair_experiment(
     damage: DamageResult,
     config: RepairConfig | None = None,
     progress: bool = True,
+    localise: LocaliseConfig | None = None,
 ) -> RepairResult:
     """The loop, the repair curves and the spiral (the module docstring) after
-    ``damage_experiment(work_dir, damage_config)`` returned ``damage``."""
+    ``damage_experiment(work_dir, damage_config)`` returned ``damage``; ``localise``, where given,
+    replaces the loop's reading (chapter 8 passes the one its damage family chose)."""
     cfg = config or RepairConfig()
+    if localise is not None:
+        cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, localise=localise))
     work, datasets = Path(work_dir), Path(work_dir) / "datasets"
     body, _ = load_shipped("arm2_body")
     ee_sm, ee_meta = load_shipped("arm2_ee")
