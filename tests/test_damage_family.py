@@ -116,3 +116,14 @@ def test_bad_damages_are_refused_in_one_line(arm2):
         damaged_robot(arm2, Damage("bend_in_plane", "forearm", "A2", 5.0))
     with pytest.raises(ValueError, match="bends must lie"):
         FamilyConfig(bends_deg=(95.0,))
+
+
+def test_a_link_carrying_several_joints_is_bent_towards_the_end_effector(tmp_path):
+    from ffksm_lite.robot.description import DescriptionOptions, load_description
+    from ffksm_lite.robot.desk_arm import write_desk_arm_package
+
+    robot = load_description(write_desk_arm_package(tmp_path), DescriptionOptions())
+    pairs = damageable_links(robot)
+    assert len({link for link, _ in pairs}) == len(pairs)  # one mount per link
+    for damage in damage_family(robot, FamilyConfig(bends_deg=(30.0,), shortenings_m=())):
+        damaged_robot(robot, damage)  # every case of the family is a description the parser takes

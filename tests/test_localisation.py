@@ -105,6 +105,11 @@ def test_bad_inputs_to_the_localiser_are_refused(case):
     with pytest.raises(ValueError, match="alike"):
         region_scores(np.zeros((2, 4, 4)), np.zeros((2, 4, 5)), np.zeros((2, 4, 4)), 4)
     calibration = LinkCalibration.fit(links, np.zeros((20, len(links))), 0.98)
+    hidden = np.zeros((20, len(links)))
+    hidden[:, -1] = np.nan  # a link no frame shows (a frame without geometry) is left unread
+    unread = LinkCalibration.fit(links, hidden, 0.98)
+    assert np.isnan(unread.thresholds[-1]) and not np.isnan(unread.thresholds[:-1]).any()
+    assert localise(np.ones((6, len(links))), unread, [links[0]], LocaliseConfig()).elevated[links[-1]] == (0, 0)
     with pytest.raises(ValueError, match="not among the moving links"):
         localise(np.zeros((6, len(links))), calibration, ["elbow"], LocaliseConfig())
 

@@ -101,9 +101,22 @@ class FamilyConfig:
 
 def damageable_links(robot: RobotModel) -> list[tuple[str, str]]:
     """``(link, joint)`` pairs, in chain order: each painted (moving) link that carries a joint, and
-    that joint. The last link carries none and is damaged through the link before it."""
-    moving = set(robot.moving_links)
-    return [(j.parent, j.name) for j in robot.joints if j.parent in moving and j.child in moving]
+    that joint. The last link carries none and is damaged through the link before it. A link that
+    carries several (a palm with fingers and a tool frame) is bent where it carries the one towards
+    the end effector, or the first where none leads there. A link fixed to the one before it (a
+    palm on a wrist) is part of that link's body, damaged through it: it has no joint of its own
+    to bend in the plane of."""
+    moving = {j.child for j in robot.joints if j.kind == "revolute" and j.child in set(robot.moving_links)}
+    by_child = {j.child: j for j in robot.joints}
+    towards_ee, link = set(), robot.ee_link
+    while link in by_child:
+        towards_ee.add(by_child[link].name)
+        link = by_child[link].parent
+    chosen: dict[str, str] = {}
+    for j in robot.joints:
+        if j.parent in moving and j.child in robot.moving_links and (j.parent not in chosen or j.name in towards_ee):
+            chosen[j.parent] = j.name
+    return list(chosen.items())
 
 
 def damage_family(robot: RobotModel, config: FamilyConfig | None = None) -> list[Damage]:

@@ -121,7 +121,7 @@ class CaseDiagnosis:
 class DiagnosisResult:
     cases: list[CaseDiagnosis]
     links: list[str]  # the damageable links, chain order
-    calibration_thresholds: dict[str, float] = field(default_factory=dict)
+    calibration_thresholds: dict[str, float | None] = field(default_factory=dict)  # None: a link not read
     localise: LocaliseConfig | None = None  # the reading used (the selection's choice)
     selection: list[dict] = field(default_factory=list)  # per candidate: quantile, moved_rate, accuracy, mean frames
     seconds: float = 0.0
@@ -248,7 +248,7 @@ def diagnose_family(
         case.seconds = time.perf_counter() - start
         log.info("%s: %s (%.2f) after %s frames", damage.name, case.answer, case.confidence, needed)
         cases.append(case)
-    thresholds = dict(zip(links, map(float, calibration.thresholds), strict=True))
+    thresholds = {k: (float(v) if np.isfinite(v) else None) for k, v in zip(links, calibration.thresholds, strict=True)}
     return DiagnosisResult(cases, damageable, thresholds, loc, selection, time.perf_counter() - start_all)
 
 

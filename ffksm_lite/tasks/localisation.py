@@ -100,7 +100,8 @@ def region_scores(predictions: np.ndarray, masks: np.ndarray, labels: np.ndarray
 
 @dataclass(frozen=True)
 class LinkCalibration:
-    """Per-link elevation thresholds from region scores on undamaged frames."""
+    """Per-link elevation thresholds from region scores on undamaged frames (NaN for a link fewer
+    than 10 of them show: it is not read)."""
 
     links: tuple[str, ...]  # the moving links, in chain order
     thresholds: np.ndarray  # (L,)
@@ -112,10 +113,15 @@ class LinkCalibration:
         if s.ndim != 2 or s.shape[1] != len(links):
             raise ValueError(f"undamaged scores must be (frames, {len(links)} links), got {s.shape}")
         seen = (~np.isnan(s)).sum(axis=0)
-        if seen.min() < 10:
-            short = [link for link, n in zip(links, seen, strict=True) if n < 10]
-            raise ValueError(f"calibration needs at least 10 undamaged frames showing each link; too few show {short}")
-        return cls(tuple(links), np.nanquantile(s, quantile, axis=0), quantile)
+        if seen.max() < 10:
+            raise ValueError(
+                f"calibration needs at least 10 undamaged frames showing a link; the most any link shows is {seen.max()}"
+            )
+        # a link the camera (almost) never shows (a frame with no geometry, ``tool0``) is not read
+        thresholds = np.full(len(links), np.nan)
+        read = seen >= 10
+        thresholds[read] = np.nanquantile(s[:, read], quantile, axis=0)
+        return cls(tuple(links), thresholds, quantile)
 
 
 @dataclass(frozen=True)
@@ -148,8 +154,8 @@ def localise(scores: np.ndarray, calibration: LinkCalibration, damageable: list[
     unknown = [d for d in damageable if d not in links]
     if unknown:
         raise ValueError(f"damageable links {unknown} are not among the moving links {list(links)}")
-    shown = ~np.isnan(s)
-    up = shown & (np.nan_to_num(s, nan=-np.inf) > calibration.thresholds)
+    shown = ~np.isnan(s) & ~np.isnan(calibration.thresholds)  # an unread link counts for no hypothesis
+    up = shown & (np.nan_to_num(s, nan=-np.inf) > np.nan_to_num(calibration.thresholds, nan=np.inf))
     n, m = up.sum(axis=0), shown.sum(axis=0)
     p0, p1 = 1.0 - calibration.quantile, config.moved_rate
     ll_still = n * math.log(p0) + (m - n) * math.log(1 - p0)

@@ -102,6 +102,10 @@
   paper: (the paper does not localise)
   target: 0.98
   target_source: 'the book''s goal for a kinematic self-model: the broken link all but always named; 90% required'
+  book_floor: 0.65
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 0.721 both), 10% further, rounded outward'
+  floor: 0.65
+  floor_note: 'the book floor at every scale (ci runs measured 0.769 twice, on a family of 13 cases; a ci floor may not be tighter than the book''s)'
 
 - id: damage_localised_frames_max
   kind: check
@@ -111,6 +115,7 @@
     construction; reported to show how close to it the hardest case came (08_damage_recovery)
   target: 20.0
   target_source: 'the book''s requirement: localised from at most 20 frames'
+  floor: 20.0
 
 - id: damage_bend_error_deg
   text: 'bend estimated by the correction from 10 frames: median absolute error over the correctly localised bends (degrees)'
@@ -118,6 +123,10 @@
   how: ffksm_lite.tasks.repair.fit_correction at the named link, read against the case's true bend (08_damage_recovery)
   target: 1.0
   target_source: 'the book''s goal: a bend read to a degree'
+  book_floor: 1.2
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 1.07 degrees both), 10% further, rounded outward'
+  floor: 6.6
+  floor_note: 'the ci run recorded at this fit (2026-12-23, 4 frames and 40 steps per case, seeded: 5.98 degrees), 10% further, rounded outward'
 
 - id: damage_shortening_error_mm
   text: 'shortening estimated from 10 frames: median absolute error over the correctly localised shortenings (mm)'
@@ -125,6 +134,8 @@
   how: ffksm_lite.tasks.repair.fit_correction at the named link, read against the case's true shortening (08_damage_recovery)
   target: 2.0
   target_source: 'the book''s goal: a length change read to 2 mm'
+  book_floor: 1.5
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 1.35 mm both), 10% further, rounded outward'
 
 - id: repair_correction10_over_finetune100
   text: 'the correction fitted from 10 post-damage samples against the paper''s fine-tuning on 100: MSE ratio on fresh
@@ -134,6 +145,8 @@
   target: 1.0
   target_source: 'the book''s requirement: ten frames repair better than the paper''s hundred'
   strict: true
+  book_floor: 1.65
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 1.48 both, the correction fitted at the upper arm the loop named), 10% further, rounded outward'
 
 - id: repair_correction10_over_undamaged
   text: 'the correction from 10 post-damage samples: MSE on the bent arm / the undamaged model''s on the undamaged arm'
@@ -141,6 +154,10 @@
   how: ffksm_lite.tasks.self_repair.repair_experiment, fresh off-grid poses of each arm (08_damage_recovery)
   target: 1.5
   target_source: 'the book''s goal: a repaired body nearly as sharp as the sound one'
+  book_floor: 2.45
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 2.21 both), 10% further, rounded outward'
+  floor: 2.45
+  floor_note: 'the book floor at every scale (the ci run measured 1.49; a ci floor may not be tighter than the book''s)'
 
 - id: repair_spiral_over_undamaged
   text: 'spiral on the bent arm through the end-effector model carried by the loop''s correction: median true error /
@@ -149,6 +166,10 @@
   how: ffksm_lite.selfmodel.correction.CorrectedEndEffector and ffksm_lite.tasks.spiral.run_spiral (08_damage_recovery)
   target: 1.2
   target_source: 'the book''s goal: the repaired arm plans nearly as well as the sound one'
+  book_floor: 11.7
+  book_floor_note: 'the second book run recorded (2026-12-23: 10.6, through the correction the loop kept at the upper arm; the first, 9.7, kept a false repair since rejected), 10% further, rounded outward'
+  floor: 11.7
+  floor_note: 'the book floor at every scale (the ci run measured 1.35, its loop having named the forearm; a ci floor may not be tighter than the book''s)'
 
 - id: repair_loop_seconds
   text: 'the online loop: computing from the first damaged frame to the repaired model (seconds, 2 cores)'
@@ -163,8 +184,12 @@
   how: ffksm_lite.tasks.online_repair.online_repair on the detection stream (08_damage_recovery)
 
 - id: repair_loop_false_repairs
-  text: 'the online loop: repairs started on the undamaged part of the stream (false alarms the localiser did not dismiss)'
+  text: 'the online loop: repairs kept on the undamaged part of the stream (false alarms the localiser took for a damage
+    and whose repair paid)'
   better: lower
-  how: ffksm_lite.tasks.online_repair.LoopResult, alarms before the damage whose localisation named a link (08_damage_recovery)
+  how: ffksm_lite.tasks.online_repair.LoopResult, alarms before the damage that ended in a kept repair (08_damage_recovery)
   target: 0.0
   target_source: 'the book''s goal: a false alarm is dismissed, never repaired'
+  floor: 0.0
+  bar_changed: 'the floor was set after the book''s first run kept a false repair (1), when the repair''s gain check was added'
+
