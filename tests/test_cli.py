@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
         "ik",
         "plan",
         "damage",
+        "diagnose",
         "export-urdf",
         "reproduce",
         "book",
