@@ -37,7 +37,7 @@ import numpy as np
 
 from ffksm_lite.selfmodel.evaluate import evaluate_mse
 
-__all__ = ["divergence", "frame_scores", "DetectionResult", "detect", "choose_persistence", "roc_auc"]
+__all__ = ["divergence", "frame_scores", "DetectionResult", "alarms", "detect", "choose_persistence", "roc_auc"]
 
 log = logging.getLogger(__name__)
 
