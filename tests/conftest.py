@@ -40,6 +40,24 @@ def arm2():
 
 
 @pytest.fixture(scope="session")
+def exact_masks():
+    """``exact_masks(robot, angles_deg)``: the simulator's exact body masks (N, H, W) at those poses."""
+    import numpy as np
+
+    from ffksm_lite.robot.sim import SimBackend
+
+    def masks(robot, angles_deg):
+        with SimBackend(robot) as sim:
+            out = []
+            for q in angles_deg:
+                sim.set_joints_deg(q)
+                out.append(sim.capture().ground_truth.body_mask)
+        return np.stack(out)
+
+    return masks
+
+
+@pytest.fixture(scope="session")
 def small_dataset(tmp_path_factory, arm2):
     """60 arm2 samples, collected once; tests must not modify it."""
     from ffksm_lite.collection.collect import collect_in_sim

@@ -8,7 +8,6 @@ from scipy.ndimage import gaussian_filter
 
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.damage_family import Damage, damageable_links, damaged_robot
-from ffksm_lite.robot.sim import SimBackend
 from ffksm_lite.tasks.localisation import (
     NO_DAMAGE,
     UNDECIDED,
@@ -25,31 +24,22 @@ def arm2():
     return load_robot("arm2")
 
 
-def _masks(robot, angles_deg):
-    with SimBackend(robot) as sim:
-        out = []
-        for q in angles_deg:
-            sim.set_joints_deg(q)
-            out.append(sim.capture().ground_truth.body_mask)
-    return np.stack(out)
-
-
 def _soft(masks, blur_px):
     return np.stack([gaussian_filter(m.astype(float), blur_px) for m in masks]) if blur_px else masks.astype(float)
 
 
 @pytest.fixture(scope="module")
-def case(arm2):
+def case(arm2, exact_masks):
     rng = np.random.default_rng(3)
     calib_deg, test_deg = rng.uniform(-80, 80, (40, 4)), rng.uniform(-80, 80, (12, 4))
     links = arm2.moving_links
     labels = {"calib": link_labels_at(arm2, calib_deg), "test": link_labels_at(arm2, test_deg)}
-    nominal = {"calib": _masks(arm2, calib_deg), "test": _masks(arm2, test_deg)}
+    nominal = {"calib": exact_masks(arm2, calib_deg), "test": exact_masks(arm2, test_deg)}
     return arm2, links, test_deg, labels, nominal
 
 
 @pytest.mark.parametrize("blur_px", [0.0, 0.7])
-def test_the_damaged_link_is_named_and_the_control_is_not(case, blur_px):
+def test_the_damaged_link_is_named_and_the_control_is_not(case, blur_px, exact_masks):
     arm2, links, test_deg, labels, nominal = case
     cfg = LocaliseConfig()
     calibration = LinkCalibration.fit(
@@ -63,19 +53,19 @@ def test_the_damaged_link_is_named_and_the_control_is_not(case, blur_px):
         Damage("bend_in_plane", "upper_arm", "A2", -20.0),
         Damage("bend_out_of_plane", "wrist", "ee_mount", 30.0),
     ):
-        seen = _masks(damaged_robot(arm2, damage), test_deg)
+        seen = exact_masks(damaged_robot(arm2, damage), test_deg)
         found = localise(region_scores(pred, seen, labels["test"], len(links)), calibration, damageable, cfg)
         assert found.answer == damage.damaged_link, (damage.name, found.to_dict())
         assert found.confidence >= cfg.min_confidence and sum(found.posterior.values()) == pytest.approx(1.0)
     assert found.answer != NO_DAMAGE
 
 
-def test_too_few_frames_or_too_little_evidence_is_undecided(case):
+def test_too_few_frames_or_too_little_evidence_is_undecided(case, exact_masks):
     arm2, links, test_deg, labels, nominal = case
     cfg = LocaliseConfig(min_frames=5)
     scores = region_scores(nominal["calib"].astype(float), nominal["calib"], labels["calib"], len(links))
     calibration = LinkCalibration.fit(links, scores, cfg.quantile)
-    seen = _masks(damaged_robot(arm2, Damage("bend_out_of_plane", "forearm", "A3", 20.0)), test_deg[:3])
+    seen = exact_masks(damaged_robot(arm2, Damage("bend_out_of_plane", "forearm", "A3", 20.0)), test_deg[:3])
     short = localise(
         region_scores(nominal["test"][:3].astype(float), seen, labels["test"][:3], len(links)),
         calibration,

@@ -6,7 +6,6 @@ import pytest
 
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.damage_family import Damage, damaged_robot
-from ffksm_lite.robot.sim import SimBackend
 from ffksm_lite.tasks.localisation import LinkCalibration, LocaliseConfig, link_labels_at, region_scores
 from ffksm_lite.tasks.online_repair import LoopConfig, online_repair
 from ffksm_lite.tasks.repair import FitConfig
@@ -14,17 +13,8 @@ from ffksm_lite.tasks.repair import FitConfig
 FAST_FIT = FitConfig(steps=40, rays_per_frame=128, n_samples=32, cut_fractions=(1.0,))
 
 
-def _masks(robot, angles_deg):
-    with SimBackend(robot) as sim:
-        out = []
-        for q in angles_deg:
-            sim.set_joints_deg(q)
-            out.append(sim.capture().ground_truth.body_mask)
-    return np.stack(out)
-
-
 @pytest.fixture(scope="module")
-def watched():
+def watched(exact_masks):
     from ffksm_lite.selfmodel.evaluate import evaluate_mse
     from ffksm_lite.selfmodel.shipped import load_shipped
 
@@ -33,13 +23,13 @@ def watched():
     bent = damaged_robot(arm2, Damage("bend_in_plane", "forearm", "A3", 30.0))
     rng = np.random.default_rng(11)
     calib_deg, before_deg, after_deg = rng.uniform(-80, 80, (30, 4)), rng.uniform(-80, 80, (10, 4)), rng.uniform(-80, 80, (14, 4))
-    calib_masks = _masks(arm2, calib_deg)
+    calib_masks = exact_masks(arm2, calib_deg)
     pred = sm.render_images(calib_deg).numpy()
     scores = region_scores(pred, calib_masks, link_labels_at(arm2, calib_deg), len(arm2.moving_links))
     calibration = LinkCalibration.fit(arm2.moving_links, scores, LocaliseConfig().quantile)
     threshold = float(evaluate_mse(sm, calib_deg, calib_masks).max())
     angles = np.concatenate([before_deg, after_deg])
-    masks = np.concatenate([_masks(arm2, before_deg), _masks(bent, after_deg)])
+    masks = np.concatenate([exact_masks(arm2, before_deg), exact_masks(bent, after_deg)])
     return sm, arm2, angles, masks, threshold, calibration
 
 
