@@ -312,26 +312,30 @@ summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r 
 #
 # **Localisation** (`ffksm_lite.tasks.localisation`). The self-model has no links, but the robot's
 # own description, posed at the measured angles, says which link each pixel of the undamaged body
-# belongs to (`SimBackend.link_labels`). For frame $t$ and link $k$ the region score is the
-# per-pixel MSE over the pixels $\Omega_k(A_t)$ given to $k$,
+# belongs to (`SimBackend.link_labels`). A moved link also covers pixels the description leaves
+# empty, so link $k$'s region $\Omega_k(A_t)$ is its labelled pixels and the empty ones within $g$
+# pixels that lie nearest to it. For frame $t$ the region score is the per-pixel MSE over it,
 #
 # $$s_{t,k} = \frac{1}{|\Omega_k(A_t)|} \sum_{(i,j) \in \Omega_k(A_t)} \left(\hat{I}_{ij}(A_t) - M_{t,ij}\right)^2 ,$$
 #
-# and link $k$ *elevates* in frame $t$ when $s_{t,k}$ exceeds the quantile $q$ of its scores on
-# undamaged off-grid frames (a calibration collection no case contains). Over $K$ frames, link $k$
-# elevates in $n_k$ of the $m_k$ frames that show it; the hypothesis "link $j$ is damaged" says the
-# links after $j$ moved and those up to $j$ did not, "none" that nothing moved, and each has the
-# Bernoulli log-likelihood
+# graded by its rank $u_{t,k} \in (0, 1)$ among the same link's scores on undamaged off-grid
+# frames (a calibration collection no case contains). On an undamaged arm $u$ is uniform; a moved
+# link's ranks are taken to crowd towards 1 as $a u^{a-1}$ in a share $\eta$ of its frames and to stay
+# uniform in the rest (a pose that hides the move costs $\log(1 - \eta)$, not a veto). The hypothesis
+# "link $j$ is damaged" says the links after $j$ moved and those up to $j$ did not, "none" that
+# nothing moved; against none each has the log-likelihood
 #
-# $$\ell(h) = \sum_k n_k \log p_k(h) + (m_k - n_k) \log(1 - p_k(h)), \qquad
-# p_k(h) = \begin{cases} r & k \text{ moved under } h \\ 1 - q & \text{otherwise,} \end{cases}$$
+# $$\ell(h) = \sum_{k \text{ moved under } h} \; \sum_{t \text{ showing } k} \log\left(\eta\, a\, u_{t,k}^{a-1} + 1 - \eta\right).$$
 #
 # The answer is the hypothesis of largest posterior (uniform prior), read frame by frame from the
 # fifth on: the first answer whose posterior reaches 0.9 is given, and the frames it took counted;
 # a case that never reaches it within `P.diagnosis.frames` frames is **undecided**, never a guess.
-# $q$ and $r$ are chosen on a *selection family* of other angles and lengths, on collections of
-# other seeds (`P.diagnosis.selection`; at ci scale the defaults are kept), and the family below is
-# scored once with the choice.
+# $g$, $a$ and $\eta$ are chosen on a *selection family* of other angles and lengths, on collections
+# of other seeds (`P.diagnosis.selection`; at ci scale the book's choice is kept), and the family
+# below is scored once with the choice. (The book first counted *elevations*, scores over a
+# quantile of the undamaged ones, in a Bernoulli likelihood: 72% of this family, the wrist's
+# damages read as none, because the end effector's undamaged scores have a long tail that a
+# slightly moved end effector stays under. Grading every score keeps that evidence.)
 #
 # **Estimation** (`ffksm_lite.selfmodel.correction`, `ffksm_lite.tasks.repair`). The learned network
 # stays as it is; the body beyond a cut of the named link, at a fraction $f$ of its length, is
@@ -342,8 +346,10 @@ summary["recovery"] = {n: {k: v for k, v in r.items() if k != "curve"} for n, r 
 #
 # with $o$ the model's occupancy and $w$ a sigmoid of the distance past the cut (1 cm soft). Adam
 # fits $\omega$ and $\delta$ through the differentiable renderer to the first
-# `P.diagnosis.fit_frames` frames of the case, for $f = 1$ (the far end) and $f = 1/2$ (mid-length,
-# where the book's Arm 3 bends), keeping the cut that fits best. The rotation about the moving
+# `P.diagnosis.fit_frames` frames of the case, for $f = 1$ (the far end) and $f = 1/2$ (mid-length)
+# of the named link, and for $f = 1/2$ of the next link in the chain, keeping the cut that fits
+# best: a link bent part-way along (the book's Arm 3) moves only part of its region, and the
+# localiser, reading regions whole, names the link before it. The rotation about the moving
 # joint's axis reads as the in-plane bend, about $a \times t$ as the out-of-plane bend, and
 # $-\delta \cdot t / |t|$ as the shortening.
 
@@ -362,11 +368,18 @@ print(
 )
 if diag.selection:
     chosen = diag.localise
-    print(f"reading chosen on the selection family: quantile {chosen.quantile}, moved rate {chosen.moved_rate}")
+    print(
+        f"reading chosen on {len(diag.selection)} candidates of the selection family: regions grown {chosen.grow_px} px, "
+        f"shape a = {chosen.moved_shape:g}, share eta = {chosen.moved_share:g}"
+    )
 for c in diag.cases:
     if not c.correct:
         print(f"  wrong: {c.damage['name']} answered {c.answer} ({c.confidence:.2f}) after {c.frames_needed} frames")
 est = [(c, true_reading(c.damage)) for c in diag.cases if c.estimate is not None and c.correct]
+elsewhere = [c.damage["name"] for c, _ in est if c.estimate["link"] != c.damage["link"]]
+if elsewhere:
+    print(f"  fitted part-way along the next link (left out of the estimates): {', '.join(elsewhere)}")
+est = [(c, t) for c, t in est if c.estimate["link"] == c.damage["link"]]
 bends = [
     (t[c.damage["kind"] + "_deg"], c.estimate[c.damage["kind"] + "_deg"], c.damage["kind"])
     for c, t in est
@@ -457,7 +470,7 @@ print(
 if loop.fit is not None:
     print(
         f"named {loop.named_link}; repaired model {loop.frames_to_repair} frames after the damage, "
-        f"{loop.seconds_to_repair:.1f} s of computing; correction at {loop.fit.cut_fraction:g} of the link: "
+        f"{loop.seconds_to_repair:.1f} s of computing; correction at {loop.fit.cut_fraction:g} of the {loop.fit.link}: "
         + ", ".join(f"{k} {v:+.3f}" for k, v in loop.fit.reading.items())
     )
 else:

@@ -13,6 +13,7 @@ from ffksm_lite.tasks.localisation import (
     UNDECIDED,
     LinkCalibration,
     LocaliseConfig,
+    grow_labels,
     link_labels_at,
     localise,
     region_scores,
@@ -41,10 +42,12 @@ def case(arm2, exact_masks):
 @pytest.mark.parametrize("blur_px", [0.0, 0.7])
 def test_the_damaged_link_is_named_and_the_control_is_not(case, blur_px, exact_masks):
     arm2, links, test_deg, labels, nominal = case
-    cfg = LocaliseConfig()
-    calibration = LinkCalibration.fit(
-        links, region_scores(_soft(nominal["calib"], blur_px), nominal["calib"], labels["calib"], len(links)), cfg.quantile
-    )
+    # an exact render scores 0 on every undamaged frame, so any pixel it misses ranks above them all,
+    # and a moved link's pixels at a joint, grown into the region of the unmoved link before it,
+    # would count as fully as the moved link's own: exact renders are read with ungrown regions
+    cfg = LocaliseConfig(grow_px=0) if blur_px == 0 else LocaliseConfig()
+    calib_scores = region_scores(_soft(nominal["calib"], blur_px), nominal["calib"], labels["calib"], len(links), cfg.grow_px)
+    calibration = LinkCalibration.fit(links, calib_scores, cfg.grow_px)
     damageable = [link for link, _ in damageable_links(arm2)]
     pred = _soft(nominal["test"], blur_px)
     for damage in (
@@ -54,7 +57,7 @@ def test_the_damaged_link_is_named_and_the_control_is_not(case, blur_px, exact_m
         Damage("bend_out_of_plane", "wrist", "ee_mount", 30.0),
     ):
         seen = exact_masks(damaged_robot(arm2, damage), test_deg)
-        found = localise(region_scores(pred, seen, labels["test"], len(links)), calibration, damageable, cfg)
+        found = localise(region_scores(pred, seen, labels["test"], len(links), cfg.grow_px), calibration, damageable, cfg)
         assert found.answer == damage.damaged_link, (damage.name, found.to_dict())
         assert found.confidence >= cfg.min_confidence and sum(found.posterior.values()) == pytest.approx(1.0)
     assert found.answer != NO_DAMAGE
@@ -62,9 +65,9 @@ def test_the_damaged_link_is_named_and_the_control_is_not(case, blur_px, exact_m
 
 def test_too_few_frames_or_too_little_evidence_is_undecided(case, exact_masks):
     arm2, links, test_deg, labels, nominal = case
-    cfg = LocaliseConfig(min_frames=5)
+    cfg = LocaliseConfig(min_frames=5, grow_px=0)
     scores = region_scores(nominal["calib"].astype(float), nominal["calib"], labels["calib"], len(links))
-    calibration = LinkCalibration.fit(links, scores, cfg.quantile)
+    calibration = LinkCalibration.fit(links, scores, 0)
     seen = exact_masks(damaged_robot(arm2, Damage("bend_out_of_plane", "forearm", "A3", 20.0)), test_deg[:3])
     short = localise(
         region_scores(nominal["test"][:3].astype(float), seen, labels["test"][:3], len(links)),
@@ -73,35 +76,69 @@ def test_too_few_frames_or_too_little_evidence_is_undecided(case, exact_masks):
         cfg,
     )
     assert short.answer == UNDECIDED and short.frames == 3
-    # the end effector over its threshold in 2 of 10 frames, every other link in none: a moved end
-    # effector (rate 0.5) explains it with likelihood 0.5^10, an unmoved one (0.02) with 0.02^2 0.98^8;
-    # the forearm and upper-arm hypotheses also move links that never elevated (per link 0.5^10 against
-    # 0.98^10). The wrist's posterior is 0.74: not enough to answer
+    # 20 distinct undamaged scores per link; ten frames score every link below all of them (rank
+    # 0.5/21) but the end effector above all of them (rank 20.5/21) in six: under a moved link a rank
+    # u has density w a u^(a-1) + 1 - w against 1 unmoved, and each hypothesis moves the links after
+    # its own. The wrist's posterior falls short of the confidence standard
+    ranked = LinkCalibration.fit(links, np.tile(np.arange(1.0, 21.0)[:, None], (1, len(links))), 0)
     some = np.zeros((10, len(links)))
-    some[:2, -1] = calibration.thresholds[-1] + 1.0
-    found = localise(some, calibration, ["upper_arm", "forearm", "wrist"], LocaliseConfig(moved_rate=0.5))
-    likelihood = {"none": 0.02**2 * 0.98**8, "wrist": 0.5**10, "forearm": 0.5**20 / 0.98**10, "upper_arm": 0.5**30 / 0.98**20}
-    assert found.answer == UNDECIDED
-    assert found.confidence == pytest.approx(likelihood["wrist"] / sum(likelihood.values()), rel=1e-9)
-    assert found.elevated["end_effector"] == (2, 10)
+    some[:6, -1] = 100.0
+    a, w = 4.0, 0.8
+    found = localise(some, ranked, ["upper_arm", "forearm", "wrist"], LocaliseConfig(moved_shape=a, moved_share=w, grow_px=0))
+    low, high = np.log(w * a * (0.5 / 21) ** (a - 1) + 1 - w), np.log(w * a * (20.5 / 21) ** (a - 1) + 1 - w)
+    ee = 6 * high + 4 * low
+    ll = {"none": 0.0, "wrist": ee, "forearm": ee + 10 * low, "upper_arm": ee + 20 * low}
+    total = sum(np.exp(v) for v in ll.values())
+    assert found.answer == UNDECIDED and found.confidence == pytest.approx(max(np.exp(v) for v in ll.values()) / total)
+    assert found.posterior["wrist"] == pytest.approx(np.exp(ll["wrist"]) / total, rel=1e-9)
+    assert found.evidence["end_effector"] == (pytest.approx(ee), 10)
+    # four more frames with the end effector high make the wrist the confident answer
+    more = np.zeros((14, len(links)))
+    more[:10, -1] = 100.0
+    assert (
+        localise(more, ranked, ["upper_arm", "forearm", "wrist"], LocaliseConfig(moved_shape=a, moved_share=w, grow_px=0)).answer
+        == "wrist"
+    )
+
+
+def test_a_rank_is_the_mid_rank_among_the_undamaged_scores():
+    links = ("a", "b")
+    cal = LinkCalibration.fit(links, np.column_stack([np.arange(10.0), np.zeros(10)]), 0)
+    u = cal.ranks(np.array([[-1.0, 0.0], [4.0, 1.0], [np.nan, -1.0]]))
+    np.testing.assert_allclose(u[:2], [[0.5 / 11, 5.5 / 11], [5.0 / 11, 10.5 / 11]])  # ties split, a score among ten
+    assert np.isnan(u[2, 0]) and u[2, 1] == pytest.approx(0.5 / 11)
+
+
+def test_a_grown_region_takes_the_empty_pixels_nearest_each_link():
+    labels = np.full((1, 5, 9), -1)
+    labels[0, 2, 1], labels[0, 2, 7] = 0, 1
+    grown = grow_labels(labels, 2)[0]
+    assert (grown[2, 0:4] == 0).all() and (grown[2, 5:9] == 1).all() and grown[2, 4] == -1  # 3 px from both
+    assert grown[0, 1] == 0 and grown[0, 0] == -1 and grown[0, 3] == -1  # 2 px away; sqrt(5) and sqrt(8) > 2
+    np.testing.assert_array_equal(grow_labels(labels, 0), labels)
+    pred, mask = np.zeros((1, 5, 9)), np.zeros((1, 5, 9))
+    mask[0, 2, 2] = 1.0  # a pixel the description leaves empty but the camera sees, next to link 0
+    assert region_scores(pred, mask, labels, 2)[0, 0] == 0.0 and region_scores(pred, mask, labels, 2, 2)[0, 0] > 0
 
 
 def test_bad_inputs_to_the_localiser_are_refused(case):
     arm2, links, *_ = case
-    with pytest.raises(ValueError, match="quantile"):
-        LocaliseConfig(quantile=0.3)
+    with pytest.raises(ValueError, match="moved_shape"):
+        LocaliseConfig(moved_shape=1.0)
     with pytest.raises(ValueError, match="at least 10"):
-        LinkCalibration.fit(links, np.zeros((5, len(links))), 0.98)
+        LinkCalibration.fit(links, np.zeros((5, len(links))), 0)
     with pytest.raises(ValueError, match="alike"):
         region_scores(np.zeros((2, 4, 4)), np.zeros((2, 4, 5)), np.zeros((2, 4, 4)), 4)
-    calibration = LinkCalibration.fit(links, np.zeros((20, len(links))), 0.98)
+    calibration = LinkCalibration.fit(links, np.zeros((20, len(links))), 0)
     hidden = np.zeros((20, len(links)))
     hidden[:, -1] = np.nan  # a link no frame shows (a frame without geometry) is left unread
-    unread = LinkCalibration.fit(links, hidden, 0.98)
-    assert np.isnan(unread.thresholds[-1]) and not np.isnan(unread.thresholds[:-1]).any()
-    assert localise(np.ones((6, len(links))), unread, [links[0]], LocaliseConfig()).elevated[links[-1]] == (0, 0)
+    unread = LinkCalibration.fit(links, hidden, 0)
+    assert not unread.read[-1] and unread.read[:-1].all()
+    assert localise(np.ones((6, len(links))), unread, [links[0]], LocaliseConfig(grow_px=0)).evidence[links[-1]] == (0.0, 0)
     with pytest.raises(ValueError, match="not among the moving links"):
-        localise(np.zeros((6, len(links))), calibration, ["elbow"], LocaliseConfig())
+        localise(np.zeros((6, len(links))), calibration, ["elbow"], LocaliseConfig(grow_px=0))
+    with pytest.raises(ValueError, match="grow_px"):
+        localise(np.zeros((6, len(links))), calibration, [links[0]], LocaliseConfig(grow_px=3))
 
 
 def test_the_link_labels_cover_the_body_silhouette_exactly(case):

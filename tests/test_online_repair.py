@@ -25,8 +25,9 @@ def watched(exact_masks):
     calib_deg, before_deg, after_deg = rng.uniform(-80, 80, (30, 4)), rng.uniform(-80, 80, (10, 4)), rng.uniform(-80, 80, (14, 4))
     calib_masks = exact_masks(arm2, calib_deg)
     pred = sm.render_images(calib_deg).numpy()
-    scores = region_scores(pred, calib_masks, link_labels_at(arm2, calib_deg), len(arm2.moving_links))
-    calibration = LinkCalibration.fit(arm2.moving_links, scores, LocaliseConfig().quantile)
+    grow = LocaliseConfig().grow_px
+    scores = region_scores(pred, calib_masks, link_labels_at(arm2, calib_deg), len(arm2.moving_links), grow)
+    calibration = LinkCalibration.fit(arm2.moving_links, scores, grow)
     threshold = float(evaluate_mse(sm, calib_deg, calib_masks).max())
     angles = np.concatenate([before_deg, after_deg])
     masks = np.concatenate([exact_masks(arm2, before_deg), exact_masks(bent, after_deg)])

@@ -107,16 +107,18 @@ def test_the_corrected_end_effector_is_the_old_one_carried_by_the_correction():
     np.testing.assert_allclose(J + moved[k], corrected.world_np([0.0, 0.0, *a23[k]]), atol=0.02)  # the coarse grid's map
 
 
-def test_a_known_correction_is_fitted_back_from_four_frames_at_its_cut(shipped):
+def test_a_known_correction_is_fitted_back_from_four_frames_at_its_cut_along_the_next_link(shipped):
     sm, arm2 = shipped
     truth = CorrectedSelfModel(sm, arm2, "forearm", "A3", cut_fraction=0.5)
     with torch.no_grad():
         truth.omega.copy_(torch.as_tensor(math.radians(15.0) * truth.in_plane_axis, dtype=torch.float32))
     q_deg = np.random.default_rng(2).uniform(-60, 60, (4, 4))
     masks = truth.render_images(q_deg, n_samples=32).numpy() > 0.5
-    cfg = FitConfig(steps=60, rays_per_frame=128, n_samples=32, cut_fractions=(1.0, 0.5))
-    fit = fit_correction(sm, arm2, "forearm", "A3", q_deg, masks, cfg)
-    assert fit.cut_fraction == 0.5 and fit.loss_by_cut[0.5] < fit.loss_by_cut[1.0], fit.loss_by_cut
+    # the localiser names the link before a link bent part-way along (its region moves whole)
+    cfg = FitConfig(steps=60, rays_per_frame=128, n_samples=32, cut_fractions=(1.0,), next_link_cuts=(0.5,))
+    fit = fit_correction(sm, arm2, "upper_arm", "A2", q_deg, masks, cfg)
+    assert (fit.link, fit.joint, fit.cut_fraction) == ("forearm", "A3", 0.5), fit.loss_by_cut
+    assert fit.loss_by_cut["forearm@0.5"] < fit.loss_by_cut["upper_arm@1"], fit.loss_by_cut
     assert fit.reading["bend_in_plane_deg"] == pytest.approx(15.0, abs=1.5), fit.reading
     assert abs(fit.reading["bend_out_of_plane_deg"]) < 2.0 and fit.loss_after < fit.loss_before
     again = fit.corrected(sm, arm2)

@@ -9,16 +9,13 @@ counted. The per-link thresholds come from a collection of undamaged off-grid fr
 case contains. Where a link is named, the correction is fitted at that link from the first
 ``fit_frames`` frames and read against the case's true damage.
 
-How the localiser reads the scores (its elevation quantile and the rate at which a moved link is
-taken to elevate) is chosen (``select``) on a **selection family** of other damages (``selection``: other
-angles and lengths, collections of other seeds): of the ``quantiles`` x ``moved_rates``
-candidates, the one correct on most selection cases, the fewest frames on average breaking a tie.
-Its confidence standard (``localise.min_confidence``) and its minimum of frames are not chosen:
-they are what "confident" means. The family the chapter reports is scored once, with the choice.
-The book's first run tried quantiles of 0.95 to 0.99 only: the end effector's undamaged region
-scores have a long tail (its few pixels are mostly edge), so a moved end effector stayed under
-those quantiles and the wrist's damages read as none; the grid was widened to 0.8 after that run,
-the choice still made on the selection family.
+How the localiser reads the scores (how far a link's region grows, the shape and the share of a
+moved link's ranks) is chosen (``select``) on a **selection family** of other damages
+(``selection``: other angles and lengths, collections of other seeds): of the ``grow_pxs`` x
+``moved_shapes`` x ``moved_shares`` candidates, the one correct on most selection cases, the
+fewest frames on average breaking a tie. Its confidence standard (``localise.min_confidence``) and
+its minimum of frames are not chosen: they are what "confident" means. The family the chapter
+reports is scored once, with the choice.
 
 Explained in chapter 8 (``notebooks/08_damage_recovery``).
 """
@@ -72,25 +69,33 @@ class DiagnosisConfig:
     frames: int = option(20, "off-grid frames each case shows the localiser, at most")
     calibration_frames: int = option(100, "undamaged off-grid frames the per-link thresholds come from")
     fit_frames: int = option(10, "frames the correction is fitted from")
-    localise: LocaliseConfig = option(LocaliseConfig(), "how region scores become an answer (quantile and moved_rate: chosen)")
+    localise: LocaliseConfig = option(LocaliseConfig(), "how region scores become an answer (grow, shape and share: chosen)")
     fit: FitConfig = option(FitConfig(), "how the correction is fitted")
     select: bool = option(True, "choose the localiser's reading on the selection family (else: read as localise gives)")
     selection: FamilyConfig = option(
         FamilyConfig(bends_deg=(15.0, 25.0), shortenings_m=(0.015,)), "the damages the localiser's reading is chosen on"
     )
-    quantiles: tuple[float, ...] = option((0.8, 0.9, 0.95, 0.98), "elevation quantiles the selection tries")
-    moved_rates: tuple[float, ...] = option((0.5, 0.7, 0.9), "moved links' elevation rates the selection tries")
+    grow_pxs: tuple[int, ...] = option((0, 3, 6), "region growths the selection tries, pixels")
+    moved_shapes: tuple[float, ...] = option((2.0, 4.0, 8.0, 16.0), "moved links' rank shapes the selection tries")
+    moved_shares: tuple[float, ...] = option((0.5, 0.8, 0.95, 1.0), "moved links' shares of telling frames the selection tries")
     seed: int = option(0, "offset of the collections' seeds")
 
     def __post_init__(self):
-        for q in self.quantiles:
-            for r in self.moved_rates:
-                dataclasses.replace(self.localise, quantile=q, moved_rate=r)  # each candidate is a valid reading
+        self.candidates()  # each candidate is a valid reading, or the config is refused here
         if self.frames < self.localise.min_frames or not 1 <= self.fit_frames <= self.frames or self.calibration_frames < 10:
             raise ValueError(
                 f"frames ({self.frames}) must reach the localiser's min_frames ({self.localise.min_frames}), fit_frames "
                 f"({self.fit_frames}) lie in [1, frames], and calibration_frames ({self.calibration_frames}) be >= 10"
             )
+
+    def candidates(self) -> list[LocaliseConfig]:
+        """The readings the selection tries: ``localise`` with each grow, shape and share."""
+        return [
+            dataclasses.replace(self.localise, grow_px=g, moved_shape=a, moved_share=w)
+            for g in self.grow_pxs
+            for a in self.moved_shapes
+            for w in self.moved_shares
+        ]
 
     def to_dict(self) -> dict:
         return json_fields(self)
@@ -105,7 +110,7 @@ class CaseDiagnosis:
     answer: str  # a link, "none" or "undecided"
     confidence: float
     frames_needed: int | None  # frames read when the answer was given (None: undecided after all)
-    estimate: dict | None = None  # CorrectionFit.reading, where a link was named and the fit converged
+    estimate: dict | None = None  # CorrectionFit.reading, its link and cut, where a link was named and the fit converged
     fit_error: str | None = None
     seconds: float = 0.0
 
@@ -121,9 +126,8 @@ class CaseDiagnosis:
 class DiagnosisResult:
     cases: list[CaseDiagnosis]
     links: list[str]  # the damageable links, chain order
-    calibration_thresholds: dict[str, float | None] = field(default_factory=dict)  # None: a link not read
     localise: LocaliseConfig | None = None  # the reading used (the selection's choice)
-    selection: list[dict] = field(default_factory=list)  # per candidate: quantile, moved_rate, accuracy, mean frames
+    selection: list[dict] = field(default_factory=list)  # per candidate: grow_px, moved_shape, moved_share, accuracy, mean frames
     seconds: float = 0.0
 
     @property
@@ -142,7 +146,6 @@ class DiagnosisResult:
             "links": self.links,
             "accuracy": self.accuracy,
             "frames_needed_max": self.frames_needed_max,
-            "calibration_thresholds": self.calibration_thresholds,
             "localise": None if self.localise is None else json_fields(self.localise),
             "selection": self.selection,
             "seconds": self.seconds,
@@ -168,41 +171,52 @@ def _sequential(scores: np.ndarray, calibration, damageable, cfg: LocaliseConfig
     return found, None
 
 
-def _frames(sm, nominal, robot, n, root, seed, scene, progress):
+@dataclass
+class _Seen:
+    """One collection as the localiser sees it: the frames, the self-model's silhouettes and the
+    undamaged description's link labels; region scores at any growth, computed once each."""
+
+    ds: object
+    predictions: np.ndarray
+    labels: np.ndarray
+    n_links: int
+    _scores: dict = field(default_factory=dict, repr=False)
+
+    def scores(self, grow_px: int) -> np.ndarray:
+        if grow_px not in self._scores:
+            self._scores[grow_px] = region_scores(self.predictions, self.ds.body_mask, self.labels, self.n_links, grow_px)
+        return self._scores[grow_px]
+
+
+def _seen(sm, nominal, robot, n, root, seed, scene, progress) -> _Seen:
     ds = simulated_dataset(robot, n, root, seed, schedule="offgrid", scene=scene, progress=progress)
-    labels = link_labels_at(nominal, ds.angles_deg, scene)
     pred = sm.render_images(ds.angles_deg).cpu().numpy()
-    return ds, region_scores(pred, ds.body_mask, labels, len(nominal.moving_links))
-
-
-def _case_scores(sm, robot, family: list[Damage], n: int, root, first_seed: int, scene, progress):
-    """Per case, its collection and its region scores (frames, links)."""
-    return [_frames(sm, robot, damaged_robot(robot, d), n, root, first_seed + i, scene, progress) for i, d in enumerate(family)]
+    return _Seen(ds, pred, link_labels_at(nominal, ds.angles_deg, scene), len(nominal.moving_links))
 
 
 def choose_localise(
-    scores: list[np.ndarray], truths: list[str], calibration_of, damageable: list[str], cfg: DiagnosisConfig
+    seen: list[_Seen], truths: list[str], calibration_of, damageable: list[str], cfg: DiagnosisConfig
 ) -> tuple[LocaliseConfig, list[dict]]:
     """The candidate reading correct on most selection cases (fewest mean frames on a tie), and every
-    candidate's record; ``calibration_of(quantile)`` gives the per-link thresholds at a quantile."""
-    rows = []
-    for q in cfg.quantiles:
-        calibration = calibration_of(q)
-        for r in cfg.moved_rates:
-            loc = dataclasses.replace(cfg.localise, quantile=q, moved_rate=r)
-            answers = [_sequential(s, calibration, damageable, loc) for s in scores]
-            correct = [a.answer == t for (a, _), t in zip(answers, truths, strict=True)]
-            frames = [k for (_, k), ok in zip(answers, correct, strict=True) if ok and k is not None]
-            rows.append(
-                {
-                    "quantile": q,
-                    "moved_rate": r,
-                    "accuracy": float(np.mean(correct)),
-                    "mean_frames": float(np.mean(frames)) if frames else float("inf"),
-                }
-            )
-    best = max(rows, key=lambda row: (row["accuracy"], -row["mean_frames"]))
-    return dataclasses.replace(cfg.localise, quantile=best["quantile"], moved_rate=best["moved_rate"]), rows
+    candidate's record; ``calibration_of(grow_px)`` gives the undamaged calibration at a growth."""
+    rows, calibrations = [], {}
+    for loc in cfg.candidates():
+        if loc.grow_px not in calibrations:
+            calibrations[loc.grow_px] = calibration_of(loc.grow_px)
+        answers = [_sequential(case.scores(loc.grow_px), calibrations[loc.grow_px], damageable, loc) for case in seen]
+        correct = [a.answer == t for (a, _), t in zip(answers, truths, strict=True)]
+        frames = [k for (_, k), ok in zip(answers, correct, strict=True) if ok and k is not None]
+        rows.append(
+            {
+                "grow_px": loc.grow_px,
+                "moved_shape": loc.moved_shape,
+                "moved_share": loc.moved_share,
+                "accuracy": float(np.mean(correct)),
+                "mean_frames": float(np.mean(frames)) if frames else float("inf"),
+            }
+        )
+    best = max(range(len(rows)), key=lambda i: (rows[i]["accuracy"], -rows[i]["mean_frames"]))
+    return cfg.candidates()[best], rows
 
 
 def diagnose_family(
@@ -215,41 +229,45 @@ def diagnose_family(
     links = list(robot.moving_links)
     damageable = [link for link, _ in damageable_links(robot)]
     joint_of = dict(damageable_links(robot))
-    _, calib_scores = _frames(sm, robot, robot, cfg.calibration_frames, root, CALIBRATION_SEED + cfg.seed, scene, progress)
-    calibration_of = lambda q: LinkCalibration.fit(links, calib_scores, q)  # noqa: E731
+    undamaged = _seen(sm, robot, robot, cfg.calibration_frames, root, CALIBRATION_SEED + cfg.seed, scene, progress)
+    calibration_of = lambda g: LinkCalibration.fit(links, undamaged.scores(g), g)  # noqa: E731
     loc, selection = cfg.localise, []
     if cfg.select:
         chosen_on = damage_family(robot, cfg.selection)
-        sel = _case_scores(sm, robot, chosen_on, cfg.frames, root, FIRST_SELECTION_SEED + cfg.seed, scene, progress)
-        loc, selection = choose_localise(
-            [s for _, s in sel], [d.damaged_link for d in chosen_on], calibration_of, damageable, cfg
-        )
+        sel = [
+            _seen(sm, robot, damaged_robot(robot, d), cfg.frames, root, FIRST_SELECTION_SEED + cfg.seed + i, scene, progress)
+            for i, d in enumerate(chosen_on)
+        ]
+        loc, selection = choose_localise(sel, [d.damaged_link for d in chosen_on], calibration_of, damageable, cfg)
         log.info(
-            "localiser chosen on %d selection cases: quantile %s, moved_rate %s", len(chosen_on), loc.quantile, loc.moved_rate
+            "localiser chosen on %d selection cases: grow %s px, shape %s, share %s",
+            len(chosen_on),
+            loc.grow_px,
+            loc.moved_shape,
+            loc.moved_share,
         )
-    calibration = calibration_of(loc.quantile)
+    calibration = calibration_of(loc.grow_px)
     cases = []
     for i, damage in enumerate(damage_family(robot, cfg.family)):
         start = time.perf_counter()
-        ds, scores = _frames(
+        case_seen = _seen(
             sm, robot, damaged_robot(robot, damage), cfg.frames, root, FIRST_CASE_SEED + cfg.seed + i, scene, progress
         )
-        found, needed = _sequential(scores, calibration, damageable, loc)
+        found, needed = _sequential(case_seen.scores(loc.grow_px), calibration, damageable, loc)
         case = CaseDiagnosis(damage.to_dict(), damage.damaged_link, found.answer, found.confidence, needed)
         if found.answer in joint_of:
-            k = cfg.fit_frames
+            k, ds = cfg.fit_frames, case_seen.ds
             try:
                 fit = fit_correction(
                     sm, robot, found.answer, joint_of[found.answer], ds.angles_deg[:k], ds.body_mask[:k], cfg.fit
                 )
-                case.estimate = fit.reading | {"cut_fraction": fit.cut_fraction}
+                case.estimate = fit.reading | {"link": fit.link, "cut_fraction": fit.cut_fraction}
             except CorrectionDidNotConverge as err:
                 case.fit_error = str(err)
         case.seconds = time.perf_counter() - start
         log.info("%s: %s (%.2f) after %s frames", damage.name, case.answer, case.confidence, needed)
         cases.append(case)
-    thresholds = {k: (float(v) if np.isfinite(v) else None) for k, v in zip(links, calibration.thresholds, strict=True)}
-    return DiagnosisResult(cases, damageable, thresholds, loc, selection, time.perf_counter() - start_all)
+    return DiagnosisResult(cases, damageable, loc, selection, time.perf_counter() - start_all)
 
 
 def true_reading(damage: Damage | dict) -> dict[str, float]:

@@ -11,7 +11,7 @@ on the frames from the alarm on, read one by one up to ``max_frames``:
   goes on after the frames it read;
 * **undecided** after ``max_frames`` leaves the model as it is and detection goes on;
 * a **link** starts the repair: the correction (:mod:`ffksm_lite.tasks.repair`) fitted at that
-  link from the first ``fit_frames`` frames from the alarm on (waiting for them where the
+  link (or part-way along the next, where that fits better) from the first ``fit_frames`` frames from the alarm on (waiting for them where the
   localiser needed fewer). The repair is kept only if it pays: its loss near the silhouettes at
   least ``min_repair_gain`` below the old model's on those frames; else it is **rejected** (a
   false alarm the localiser took for a damage) and detection goes on. The loop ends with the
@@ -23,8 +23,8 @@ opinion. In the book's first run one did (the upper arm, on undamaged frames), a
 gained 3%, where the corrections of real damages gained 45 to 60%: ``min_repair_gain`` of 20% was
 set after that run, between the two.
 
-The region scores' thresholds come from the damage experiment's threshold set (undamaged frames
-that are not in the stream). Every step is timed as it runs, so the seconds from the damage to the
+The region scores' calibration comes from the damage experiment's threshold set (undamaged
+frames that are not in the stream). Every step is timed as it runs, so the seconds from the damage to the
 repaired model are what these cores spent on the frames that arrived in between.
 
 Explained in chapter 8 (``notebooks/08_damage_recovery``).
@@ -40,7 +40,7 @@ import numpy as np
 from ffksm_lite.config import option
 from ffksm_lite.files import json_fields
 from ffksm_lite.robot.damage_family import damageable_links
-from ffksm_lite.tasks.localisation import NO_DAMAGE, UNDECIDED, LinkCalibration, LocaliseConfig, localise
+from ffksm_lite.tasks.localisation import NO_DAMAGE, UNDECIDED, LinkCalibration, LocaliseConfig, localise, region_scores
 from ffksm_lite.tasks.repair import CorrectionDidNotConverge, CorrectionFit, FitConfig, fit_correction
 
 __all__ = ["LoopConfig", "LoopEvent", "LoopResult", "online_repair"]
@@ -130,8 +130,8 @@ class LoopResult:
 class _Stream:
     """The frames as they arrive: each rendered and scored once, whole and per link, and timed."""
 
-    def __init__(self, sm, sim, angles, masks, n_links):
-        self.sm, self.sim, self.angles, self.masks = sm, sim, angles, masks
+    def __init__(self, sm, sim, angles, masks, n_links, grow_px):
+        self.sm, self.sim, self.angles, self.masks, self.grow_px = sm, sim, angles, masks, grow_px
         N = len(angles)
         self.mse, self.region, self.spent = np.full(N, np.nan), np.full((N, n_links), np.nan), np.zeros(N)
 
@@ -139,14 +139,12 @@ class _Stream:
         if not np.isnan(self.mse[t]):
             return
         start = time.perf_counter()
-        pred = self.sm.render_images(self.angles[t : t + 1]).cpu().numpy()[0]
+        pred = self.sm.render_images(self.angles[t : t + 1]).cpu().numpy()
         self.sim.set_joints_deg(self.angles[t])
-        labels = self.sim.link_labels()  # the undamaged description at the measured angles
-        err = (pred - self.masks[t]) ** 2
-        self.mse[t] = err.mean()
-        for k in range(self.region.shape[1]):
-            inside = labels == k
-            self.region[t, k] = err[inside].mean() if inside.any() else np.nan
+        labels = self.sim.link_labels()[None]  # the undamaged description at the measured angles
+        mask = self.masks[t : t + 1]
+        self.mse[t] = float(((pred - mask) ** 2).mean())
+        self.region[t] = region_scores(pred, mask, labels, self.region.shape[1], self.grow_px)[0]
         self.spent[t] += time.perf_counter() - start
 
 
@@ -177,8 +175,12 @@ def online_repair(
         )
     if persistence_frames < 1:
         raise ValueError(f"persistence_frames must be >= 1, got {persistence_frames}")
+    if calibration.grow_px != cfg.localise.grow_px:
+        raise ValueError(
+            f"the calibration's region scores were taken with grow_px {calibration.grow_px}, the loop reads {cfg.localise.grow_px}"
+        )
     with SimBackend(robot, scene) as sim:
-        stream = _Stream(sm, sim, angles, masks, len(calibration.links))
+        stream = _Stream(sm, sim, angles, masks, len(calibration.links), calibration.grow_px)
         events, named, fit, repaired = _run(stream, robot, threshold, persistence_frames, calibration, cfg)
     return LoopResult(damage_frame, N, events, stream.mse, named, repaired, fit, stream.spent)
 
@@ -229,7 +231,7 @@ def _run(stream: _Stream, robot, threshold, persistence_frames, calibration, cfg
             spent[done] += time.perf_counter() - clock
             if fit is not None and gain >= cfg.min_repair_gain:
                 events.append(
-                    LoopEvent(done, "repaired", f"{fit.cut_fraction:g} of the {answer}, gain {gain:.0%}: {fit.reading}")
+                    LoopEvent(done, "repaired", f"{fit.cut_fraction:g} of the {fit.link}, gain {gain:.0%}: {fit.reading}")
                 )
                 return events, answer, fit, done
             if fit is not None:

@@ -16,9 +16,13 @@ time; the three-parameter correction (``dof``) read the wrist's bend about the r
 the rigid one, free to twist, turned it about another, and the two read the forearm alike.
 
 Where the link breaks is not known, so the correction is fitted once for each cut of
-``cut_fractions`` (the far end, where the family's damages sit, and mid-length, where the book's
-Arm 3 bends), and the cut whose corrected model fits best is kept: each fit, and the undamaged
-model, is scored on one fresh draw of ``check_rays_per_frame`` rays from every frame. The fit has
+``cut_fractions`` (the far end, where the family's damages sit, and mid-length), and once for
+each cut of ``next_link_cuts`` along the link after the named one in the chain: a link bent
+part-way along (the book's Arm 3, its forearm bent at mid-length) moves only the far part of its
+region, and the localiser, which reads regions whole, names the link before it (a break at that
+link's far end moves all of it). The cut whose corrected model fits best is kept, at whichever
+link it lies: each fit, and the undamaged model, is scored on one fresh draw of
+``check_rays_per_frame`` rays from every frame. The fit has
 converged when that score is below the undamaged model's by at least ``min_gain`` of it (a
 correction that gains less has found nothing); otherwise :class:`CorrectionDidNotConverge` says so.
 
@@ -35,6 +39,7 @@ import numpy as np
 import torch
 
 from ffksm_lite.config import option
+from ffksm_lite.robot.damage_family import damageable_links
 from ffksm_lite.selfmodel.correction import DOFS, CorrectedSelfModel
 
 __all__ = ["FitConfig", "CorrectionFit", "CorrectionDidNotConverge", "fit_correction"]
@@ -57,6 +62,7 @@ class FitConfig:
     ridge: float = option(1e-4, "weight of the squared rotation (rad) and translation (per 10 cm) in the loss")
     margin_px: int = option(3, "pixels around either silhouette that the rays are drawn from")
     cut_fractions: tuple[float, ...] = option((1.0, 0.5), "where along the link the break is tried (1: at the far end)")
+    next_link_cuts: tuple[float, ...] = option((0.5,), "where along the next link in the chain the break is also tried")
     softness_m: float = option(0.01, "width of the soft cut, metres")
     dof: str = option(
         "bends_and_length", "the correction's parameters: bends_and_length (the family's three) or rigid (six)", choices=DOFS
@@ -73,15 +79,19 @@ class FitConfig:
             raise ValueError(f"dof must be one of {', '.join(DOFS)}, got {self.dof!r}")
         if not self.softness_m > 0:
             raise ValueError(f"softness_m must be a positive length, got {self.softness_m}")
-        if not self.cut_fractions or not all(0 < f <= 1 for f in self.cut_fractions):
-            raise ValueError(f"cut_fractions must be fractions of the link's length in (0, 1], got {self.cut_fractions}")
+        if not self.cut_fractions or not all(0 < f <= 1 for f in (*self.cut_fractions, *self.next_link_cuts)):
+            raise ValueError(
+                f"cut_fractions (non-empty) and next_link_cuts must be fractions of a link's length in (0, 1], "
+                f"got {self.cut_fractions} and {self.next_link_cuts}"
+            )
         if not (self.lr_rad > 0 and self.lr_m > 0 and self.ridge >= 0 and 0 <= self.min_gain < 1):
             raise ValueError(f"learning rates must be positive, the ridge non-negative and min_gain in [0, 1), got {self}")
 
 
 @dataclass
 class CorrectionFit:
-    """A fitted correction: its reading as a damage, the loss curve, and what it cost."""
+    """A fitted correction: its reading as a damage, the loss curve, and what it cost. ``link`` is
+    where the best cut lies (the named link, or the next one in the chain)."""
 
     link: str
     joint: str
@@ -93,7 +103,7 @@ class CorrectionFit:
     omega_rad: list[float]
     delta_m: list[float]
     curve: list[float] = field(repr=False)
-    loss_by_cut: dict[float, float] = field(default_factory=dict)
+    loss_by_cut: dict[str, float] = field(default_factory=dict)  # per trial ("forearm@0.5"): its check loss
     seconds: float = 0.0
     frames: int = 0
 
@@ -108,7 +118,7 @@ class CorrectionFit:
     def to_dict(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in ("curve", "loss_by_cut")} | {
             "curve": [float(c) for c in self.curve],
-            "loss_by_cut": {str(k): float(v) for k, v in self.loss_by_cut.items()},
+            "loss_by_cut": {k: float(v) for k, v in self.loss_by_cut.items()},
         }
 
 
@@ -164,12 +174,24 @@ def _check_loss(model, angles, target, idx, n_samples: int, chunk_frames: int = 
     return total / idx.numel()
 
 
+def _trials(robot, link: str, joint: str, cfg: FitConfig) -> list[tuple[str, str, float]]:
+    """(link, joint, cut) of every fit to try: the named link's cuts, then the next link's."""
+    trials = [(link, joint, cut) for cut in cfg.cut_fractions]
+    chain = damageable_links(robot)
+    at = [i for i, (name, j) in enumerate(chain) if (name, j) == (link, joint)]
+    if at and at[0] + 1 < len(chain):
+        next_link, next_joint = chain[at[0] + 1]
+        trials += [(next_link, next_joint, cut) for cut in cfg.next_link_cuts]
+    return trials
+
+
 def fit_correction(
     sm, robot, link: str, joint: str, angles_deg: np.ndarray, masks: np.ndarray, config: FitConfig
 ) -> CorrectionFit:
     """Fit the correction of ``link`` (towards ``joint``'s mount) to K frames (angles (K, 4) in
-    degrees, masks (K, H, W) bool) seen by the camera of ``sm``, at each of the config's cuts;
-    returns the best fit, or raises :class:`CorrectionDidNotConverge`."""
+    degrees, masks (K, H, W) bool) seen by the camera of ``sm``, at each of the config's cuts
+    (the named link's, then the next link's); returns the best fit, or raises
+    :class:`CorrectionDidNotConverge`."""
     angles_deg, masks = np.asarray(angles_deg, float).reshape(-1, 4), np.asarray(masks, bool)
     if len(angles_deg) == 0 or masks.shape != (len(angles_deg), *sm.image_shape):
         raise ValueError(
@@ -184,21 +206,21 @@ def fit_correction(
     check = _draw(active, cfg.check_rays_per_frame, torch.Generator().manual_seed(cfg.seed + 1))
     loss_before = _check_loss(sm, angles, target, check, cfg.n_samples)
     fits = {}
-    for cut in cfg.cut_fractions:
-        corrected, curve = _fit_at_cut(sm, robot, link, joint, cut, angles, target, active, cfg)
-        fits[cut] = (_check_loss(corrected, angles, target, check, cfg.n_samples), corrected, curve)
-    best = min(fits, key=lambda c: fits[c][0])
+    for trial in _trials(robot, link, joint, cfg):
+        corrected, curve = _fit_at_cut(sm, robot, *trial, angles, target, active, cfg)
+        fits[trial] = (_check_loss(corrected, angles, target, check, cfg.n_samples), corrected, curve)
+    best = min(fits, key=lambda t: fits[t][0])
     loss_after, corrected, curve = fits[best]
     if not np.isfinite(loss_after) or loss_after > (1 - cfg.min_gain) * loss_before:
         raise CorrectionDidNotConverge(
-            f"the correction at {link}/{joint} did not converge: at its best cut ({best:g} of the link) it scores "
+            f"the correction at {link}/{joint} did not converge: at its best cut ({best[2]:g} of the {best[0]}) it scores "
             f"{loss_after:.5f}, not {cfg.min_gain:.0%} below the undamaged model's {loss_before:.5f} on the same "
             f"{len(angles_deg)} frames"
         )
     return CorrectionFit(
-        link,
-        joint,
-        best,
+        best[0],
+        best[1],
+        best[2],
         cfg.softness_m,
         corrected.reading(),
         loss_before,
@@ -206,7 +228,7 @@ def fit_correction(
         corrected.omega.detach().tolist(),
         corrected.delta_m.detach().tolist(),
         curve,
-        {c: f[0] for c, f in fits.items()},
+        {f"{t[0]}@{t[2]:g}": f[0] for t, f in fits.items()},
         time.perf_counter() - start,
         len(angles_deg),
     )

@@ -111,12 +111,12 @@ class RepairResult:
         }
 
 
-def _calibration(sm, robot, undamaged, sets: DetectionSets, quantile: float, scene) -> LinkCalibration:
+def _calibration(sm, robot, undamaged, sets: DetectionSets, grow_px: int, scene) -> LinkCalibration:
     idx = sets.threshold
     pred = sm.render_images(undamaged.angles_deg[idx]).cpu().numpy()
     labels = link_labels_at(robot, undamaged.angles_deg[idx], scene)
-    scores = region_scores(pred, undamaged.body_mask[idx], labels, len(robot.moving_links))
-    return LinkCalibration.fit(robot.moving_links, scores, quantile)
+    scores = region_scores(pred, undamaged.body_mask[idx], labels, len(robot.moving_links), grow_px)
+    return LinkCalibration.fit(robot.moving_links, scores, grow_px)
 
 
 def _finetune_seconds(run_dir: str) -> float:
@@ -145,7 +145,7 @@ def repair_experiment(
     undamaged, damaged, stream = damage_collections(work, damage_config, progress)
     sets = DetectionSets.of(undamaged, damaged, stream, damage_config.stream_frames)
 
-    calibration = _calibration(body, arm2, undamaged, sets, cfg.loop.localise.quantile, None)
+    calibration = _calibration(body, arm2, undamaged, sets, cfg.loop.localise.grow_px, None)
     angles = np.concatenate([undamaged.angles_deg[sets.stream_undamaged], stream.angles_deg[sets.stream_damaged]])
     masks = np.concatenate([undamaged.body_mask[sets.stream_undamaged], stream.body_mask[sets.stream_damaged]])
     det = damage.detection
