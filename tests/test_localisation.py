@@ -163,3 +163,27 @@ def test_the_confusion_matrix_counts_truth_against_answer():
     assert m[rows.index("wrist"), cols.index("forearm")] == 1 and m.sum() == 4 and [c.correct for c in cases] == [1, 1, 0, 0]
     r = true_reading({"kind": "shorten", "link": "forearm", "joint": "A3", "amount": 0.01})
     assert r["shorten_m"] == 0.01 and r["bend_in_plane_deg"] == r["bend_out_of_plane_deg"] == 0.0
+
+
+def test_a_users_arm_is_labelled_link_by_link_and_its_bent_upper_arm_named(tmp_path, exact_masks):
+    from ffksm_lite.robot.description import load_description
+    from ffksm_lite.robot.desk_arm import write_desk_arm_package
+
+    desk = load_description(write_desk_arm_package(tmp_path / "ws"))
+    rng = np.random.default_rng(5)
+    calib_deg, test_deg = rng.uniform(-60, 60, (20, 4)), rng.uniform(-60, 60, (8, 4))
+    labels, masks = link_labels_at(desk, calib_deg), exact_masks(desk, calib_deg)
+    np.testing.assert_array_equal(labels >= 0, masks)  # every pixel of the body belongs to one moving link
+    damageable = [link for link, _ in damageable_links(desk)]
+    assert all((labels == desk.moving_links.index(link)).any() for link in damageable)
+    cfg, blur = LocaliseConfig(), 0.7  # exact renders softened at the edges, as a learned model's are
+    n = len(desk.moving_links)
+    calibration = LinkCalibration.fit(
+        desk.moving_links, region_scores(_soft(masks, blur), masks, labels, n, cfg.grow_px), cfg.grow_px
+    )
+    bent = damaged_robot(desk, Damage("bend_in_plane", *damageable_links(desk)[0], 30.0))
+    scores = region_scores(
+        _soft(exact_masks(desk, test_deg), blur), exact_masks(bent, test_deg), link_labels_at(desk, test_deg), n, cfg.grow_px
+    )
+    found = localise(scores, calibration, damageable, cfg)
+    assert found.answer == damageable[0], found.to_dict()

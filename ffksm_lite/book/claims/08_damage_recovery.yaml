@@ -90,12 +90,12 @@
   target_source: paper
   floor: 1.0
   strict: true
-  book_floor: 0.11
-  book_floor_note: 'the book runs recorded: 3 runs of 200 points (2026-12-18 to 12-21) gave 0.091 to 0.117, the 2 of 2026-12-23
-    (one fresh fine-tuning, then reused) 0.091 both; 20% above the figure recorded, the nearest the registry allows. The
-    worst older run (0.117) would miss it: fine-tunings spread more than a floor near the figure allows'
-  bar_changed: 'the book floor moved from 0.13 to 0.11 when the runs of 2026-12-23 recorded 0.091 (a book floor sits within
-    25% of its figure)'
+  book_floor: 0.13
+  book_floor_note: 'the book runs recorded: 3 runs of 200 points (2026-12-18 to 12-21) gave 0.091 to 0.117, two of 2026-12-23
+    (one fresh fine-tuning, then reused) 0.091, a third with the same models 0.116; above the worst, within a quarter of
+    the figure recorded. The spiral through the same model spreads by a quarter from run to run (its IK iterations differ)'
+  bar_changed: 'the book floor moved from 0.13 to 0.11 when two runs of 2026-12-23 recorded 0.091, and back to 0.13 when
+    a third, with the same models, recorded 0.116'
 
 - id: damage_localised_share
   text: 'cases of the damage family whose damaged link (or none, for the control) the localiser names correctly (share)'
