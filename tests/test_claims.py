@@ -75,7 +75,8 @@ def test_a_book_floor_is_asserted_at_the_book_profile_only():
 
 
 def test_every_book_floor_sits_near_the_figure_it_guards_and_says_how_it_was_derived():
-    """A book floor within 25% of the book's recorded figure; a looser one would need its reason."""
+    """A book floor within 25% of the book's recorded figure, or within its measured spread between
+    book runs and a tenth more where that spread passes a quarter."""
     recorded = {}
     for f in sorted((ROOT / "book" / "results" / "book" / "metrics").glob("*.json")):
         for v in json.loads(f.read_text())["claims"]:
@@ -87,7 +88,8 @@ def test_every_book_floor_sits_near_the_figure_it_guards_and_says_how_it_was_der
         for value in recorded.get(c.id, []):
             assert c.floor_held(value, "book"), f"{c.id}: the recorded {value} misses its own book floor {c.book_floor}"
             if value:
-                assert abs(c.book_floor - value) <= 0.25 * abs(value), f"{c.id}: book floor {c.book_floor} far from {value}"
+                near = max(0.25, c.book_spread + 0.1 if c.book_spread else 0.0)
+                assert abs(c.book_floor - value) <= near * abs(value), f"{c.id}: book floor {c.book_floor} far from {value}"
 
 
 def test_a_book_floor_needs_its_derivation_is_no_looser_than_the_ci_floor_and_a_kind_is_a_claim_or_a_check():
@@ -100,6 +102,10 @@ def test_a_book_floor_needs_its_derivation_is_no_looser_than_the_ci_floor_and_a_
     with pytest.raises(ValueError, match="looser than its ci floor"):
         Claim("x", "x", "higher", "how", floor=0.5, book_floor=0.4, book_floor_note="derived")
     assert Claim("x", "x", "higher", "how", floor=0.5, book_floor=0.5, book_floor_note="derived").floor_at("book") == 0.5
+    with pytest.raises(ValueError, match="book_spread"):
+        Claim("x", "x", "lower", "how", book_floor=0.5, book_floor_note="derived", book_spread=0.1)  # a quarter needs none
+    with pytest.raises(ValueError, match="book_spread"):
+        Claim("x", "x", "lower", "how", book_spread=0.3)  # a spread without a book floor
 
 
 def test_checks_are_listed_apart_from_the_claims_and_never_counted_as_claims_held(tmp_path):

@@ -12,7 +12,9 @@ saying why). A claim without a floor is reported, not asserted; one without a ta
 Two floors, where a learned figure has them: the **floor** is the regression guard a ci run can
 hold, and the **book floor** is what the chapter asserts when it runs at the book profile, near
 what the book measures, ``book_floor_note`` saying how it was derived (the spread of repeated
-runs, or standard errors of a fresh test set for a model whose weights are fixed). A figure true
+runs, or standard errors of a fresh test set for a model whose weights are fixed). It sits within a
+quarter of the figure recorded, or, for a figure that spreads more between runs (``book_spread``,
+measured: the worst run over the best, less one), within that spread and a tenth more. A figure true
 by construction (a capture rule, a constant, an identity) is a **check** (``kind: check``): it
 guards the pipeline, is asserted the same way, and is listed apart from the claims, never counted
 as a claim held.
@@ -63,6 +65,7 @@ class Claim:
     strict: bool = False  # a floor / target that must be beaten, not only reached
     book_floor: float | None = None  # asserted instead of the floor at the book profile
     book_floor_note: str = ""  # how the book floor was derived (required with it)
+    book_spread: float = 0.0  # the figure's measured relative spread between book runs, where it passes a quarter
     kind: str = "claim"  # "claim", or "check": true by construction, listed apart
     bar_changed: str = ""  # a bar set or moved after its figure was known, and how (shown in its rows)
 
@@ -75,6 +78,11 @@ class Claim:
             raise ValueError(f"claim {self.id}: a floor below the target needs a floor_note saying why")
         if self.book_floor is not None and not self.book_floor_note:
             raise ValueError(f"claim {self.id}: a book floor needs a book_floor_note saying how it was derived")
+        if self.book_spread and (self.book_floor is None or not 0.25 < self.book_spread < 1):
+            raise ValueError(
+                f"claim {self.id}: book_spread (the figure's relative spread between book runs) is for a book floor whose "
+                f"figure spreads by more than a quarter and less than twofold, got {self.book_spread}"
+            )
         if self.book_floor is not None and self.floor is not None and self._looser(self.book_floor, self.floor):
             raise ValueError(
                 f"claim {self.id}: book floor {self.book_floor:g} is looser than its ci floor {self.floor:g}; "

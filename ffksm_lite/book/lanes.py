@@ -1,7 +1,8 @@
 """Lanes: independent chapters of a book run at once, each in its own process.
 
 Each lane's chapter runs in a child process (``python -m ffksm_lite.book.lanes SOURCE OUTPUT
-PARAMETERS RESULT``) with ``cores // jobs`` threads; a chapter starts once every chapter it reads
+PARAMETERS RESULT``) with ``cores // lanes`` threads, ``lanes`` the smaller of ``jobs`` and the
+chapters to run (one chapter alone gets every core); a chapter starts once every chapter it reads
 has finished, the next one the one with the longest chain of work behind it (measured durations).
 With one lane the chapters run in their order. A failing chapter lets the other lane's chapter
 finish and starts nothing new; an interrupted run stops every lane, kernels included. A chapter's
@@ -41,6 +42,7 @@ def cores() -> int:
 
 def run_lanes(todo, reads, last_seconds, out: Path, params: dict, jobs: int, starting, finished, bar) -> dict | None:
     """Run ``todo`` [(notebook, key)] in ``jobs`` lanes of child processes; the failure, or None."""
+    jobs = max(1, min(jobs, len(todo)))  # a lane with no chapter to run would only take threads from the others
     threads = max(1, cores() // jobs)
     pending = {nb.stem: (nb, key) for nb, key in todo}
     order = {stem: i for i, stem in enumerate(pending)}  # chapter order breaks ties

@@ -90,12 +90,10 @@
   target_source: paper
   floor: 1.0
   strict: true
-  book_floor: 0.13
-  book_floor_note: 'the book runs recorded: 3 runs of 200 points (2026-12-18 to 12-21) gave 0.091 to 0.117, two of 2026-12-23
-    (one fresh fine-tuning, then reused) 0.091, a third with the same models 0.116; above the worst, within a quarter of
-    the figure recorded. The spiral through the same model spreads by a quarter from run to run (its IK iterations differ)'
-  bar_changed: 'the book floor moved from 0.13 to 0.11 when two runs of 2026-12-23 recorded 0.091, and back to 0.13 when
-    a third, with the same models, recorded 0.116'
+  book_floor: 0.125
+  book_floor_note: 'the book runs recorded: 0.091 in the three runs of 2026-12-23 on two threads, 0.116 and 0.117 on one (the fine-tuned models reused; the IK''s iterations differ with the thread count), 0.091 to 0.117 in three older runs; above the worst, within the spread and a tenth of the figure recorded'
+  bar_changed: 'the book floor moved from 0.13 to 0.11 when two runs of 2026-12-23 recorded 0.091, and to 0.125 when a third, on one thread, recorded 0.116'
+  book_spread: 0.29
 
 - id: damage_localised_share
   text: 'cases of the damage family whose damaged link (or none, for the control) the localiser names correctly (share)'
@@ -105,10 +103,11 @@
   paper: (the paper does not localise)
   target: 0.98
   target_source: 'the book''s goal for a kinematic self-model: the broken link all but always named; 90% required'
-  book_floor: 0.65
-  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 0.721 both), 10% further, rounded outward'
-  floor: 0.65
-  floor_note: 'the book floor at every scale (ci runs measured 0.769 twice, on a family of 13 cases; a ci floor may not be tighter than the book''s)'
+  book_floor: 0.75
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits, one and two threads: 0.837 both), 10% further, rounded outward'
+  floor: 0.75
+  floor_note: 'the book floor at every scale (the ci run measured 0.923 on a family of 13 cases; a ci floor may not be tighter than the book''s)'
+  bar_changed: 'the floors moved from 0.65 to 0.75 when the graded localiser''s runs recorded 0.837 (book) and 0.923 (ci)'
 
 - id: damage_localised_frames_max
   kind: check
@@ -126,10 +125,10 @@
   how: ffksm_lite.tasks.repair.fit_correction at the named link, read against the case's true bend (08_damage_recovery)
   target: 1.0
   target_source: 'the book''s goal: a bend read to a degree'
-  book_floor: 1.2
-  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 1.07 degrees both), 10% further, rounded outward'
-  floor: 6.6
-  floor_note: 'the ci run recorded at this fit (2026-12-23, 4 frames and 40 steps per case, seeded: 5.98 degrees), 10% further, rounded outward'
+  book_floor: 1.3
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits, one and two threads: 1.16 degrees both), 10% further, rounded outward'
+  floor: 4.9
+  floor_note: 'the ci run recorded at this fit (2026-12-23, 4 frames and 40 steps per case, seeded: 4.45 degrees), 10% further, rounded outward'
 
 - id: damage_shortening_error_mm
   text: 'shortening estimated from 10 frames: median absolute error over the correctly localised shortenings (mm)'
@@ -137,8 +136,8 @@
   how: ffksm_lite.tasks.repair.fit_correction at the named link, read against the case's true shortening (08_damage_recovery)
   target: 2.0
   target_source: 'the book''s goal: a length change read to 2 mm'
-  book_floor: 1.5
-  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 1.35 mm both), 10% further, rounded outward'
+  book_floor: 1.4
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits, one and two threads: 1.25 mm both), 10% further, rounded outward'
 
 - id: repair_correction10_over_finetune100
   text: 'the correction fitted from 10 post-damage samples against the paper''s fine-tuning on 100: MSE ratio on fresh
@@ -148,8 +147,8 @@
   target: 1.0
   target_source: 'the book''s requirement: ten frames repair better than the paper''s hundred'
   strict: true
-  book_floor: 1.65
-  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 1.48 both, the correction fitted at the upper arm the loop named), 10% further, rounded outward'
+  book_floor: 1.15
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits, one and two threads: 1.010 both, the correction fitted part-way along the forearm, the next link after the upper arm the loop named), 10% further, rounded outward'
 
 - id: repair_correction10_over_undamaged
   text: 'the correction from 10 post-damage samples: MSE on the bent arm / the undamaged model''s on the undamaged arm'
@@ -157,9 +156,9 @@
   how: ffksm_lite.tasks.self_repair.repair_experiment, fresh off-grid poses of each arm (08_damage_recovery)
   target: 1.5
   target_source: 'the book''s goal: a repaired body nearly as sharp as the sound one'
-  book_floor: 2.45
-  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits: 2.21 both), 10% further, rounded outward'
-  floor: 2.45
+  book_floor: 1.7
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits, one and two threads: 1.51 both), 10% further, rounded outward'
+  floor: 1.7
   floor_note: 'the book floor at every scale (the ci run measured 1.49; a ci floor may not be tighter than the book''s)'
 
 - id: repair_spiral_over_undamaged
@@ -169,10 +168,10 @@
   how: ffksm_lite.selfmodel.correction.CorrectedEndEffector and ffksm_lite.tasks.spiral.run_spiral (08_damage_recovery)
   target: 1.2
   target_source: 'the book''s goal: the repaired arm plans nearly as well as the sound one'
-  book_floor: 11.7
-  book_floor_note: 'the second book run recorded (2026-12-23: 10.6, through the correction the loop kept at the upper arm; the first, 9.7, kept a false repair since rejected), 10% further, rounded outward'
-  floor: 11.7
-  floor_note: 'the book floor at every scale (the ci run measured 1.35, its loop having named the forearm; a ci floor may not be tighter than the book''s)'
+  book_floor: 1.2
+  book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, the same correction: 1.117 on one thread, 0.962 on two, the IK''s iterations differing), above the worst and within a quarter of the figure recorded'
+  floor: 1.5
+  floor_note: 'the ci run recorded (2026-12-23, the loop''s correction part-way along the forearm: 1.36), 10% further, rounded outward'
 
 - id: repair_loop_seconds
   text: 'the online loop: computing from the first damaged frame to the repaired model (seconds, 2 cores)'
