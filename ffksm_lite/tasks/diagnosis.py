@@ -5,9 +5,10 @@ For every case of :func:`ffksm_lite.robot.damage_family.damage_family` (the unda
 among them) the damaged arm babbles ``frames`` poses off the grid (a collection of its own, so
 none is a pose the self-model trained on), and the localiser reads them one at a time: its answer
 is the first one it gives with confidence (a sequential decision), and the frames it needed are
-counted. The per-link thresholds come from a collection of undamaged off-grid frames that no
-case contains. Where a link is named, the correction is fitted at that link from the first
-``fit_frames`` frames and read against the case's true damage.
+counted. Each link's undamaged scores (the calibration) come from a collection of undamaged
+off-grid frames that no case contains. Where a link is named, the correction is fitted at that
+link (or part-way along the next) from the first ``fit_frames`` frames and read against the
+case's true damage.
 
 How the localiser reads the scores (how far a link's region grows, the shape and the share of a
 moved link's ranks) is chosen (``select``) on a **selection family** of other damages
@@ -67,7 +68,7 @@ class DiagnosisConfig:
 
     family: FamilyConfig = option(FamilyConfig(), "which damages the family holds")
     frames: int = option(20, "off-grid frames each case shows the localiser, at most")
-    calibration_frames: int = option(100, "undamaged off-grid frames the per-link thresholds come from")
+    calibration_frames: int = option(100, "undamaged off-grid frames the per-link calibration comes from")
     fit_frames: int = option(10, "frames the correction is fitted from")
     localise: LocaliseConfig = option(LocaliseConfig(), "how region scores become an answer (grow, shape and share: chosen)")
     fit: FitConfig = option(FitConfig(), "how the correction is fitted")

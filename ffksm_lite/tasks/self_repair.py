@@ -5,9 +5,9 @@ It follows :func:`ffksm_lite.tasks.damage.damage_experiment` (whose fine-tuned m
 and reads the same collections. Three things are measured:
 
 * **the loop** (:mod:`ffksm_lite.tasks.online_repair`) on the damage experiment's stream, with
-  its threshold and alarm persistence, the region thresholds from its threshold set: the link it
-  names, the frames and the seconds from the damage to the repaired model, and the false alarms
-  it raised and dismissed;
+  its threshold and alarm persistence, the region scores' calibration from its threshold set: the
+  link it names, the frames and the seconds from the damage to the repaired model, and the false
+  alarms it raised and dismissed;
 * **the repair curves**: for each post-damage sample count N of the damage experiment, the
   correction fitted at the named link from the first N training samples of the damaged arm's
   babbling (the samples its fine-tuning trained on), against the fine-tuned model; both scored by
