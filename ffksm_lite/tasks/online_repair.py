@@ -11,8 +11,8 @@ on the frames from the alarm on, read one by one up to ``max_frames``:
   goes on after the frames it read;
 * **undecided** after ``max_frames`` leaves the model as it is and detection goes on;
 * a **link** starts the repair: the correction (:mod:`ffksm_lite.tasks.repair`) fitted at that
-  link (or part-way along the next, where that fits better) from the first ``fit_frames`` frames from the alarm on (waiting for them where the
-  localiser needed fewer). The repair is kept only if it pays: its loss near the silhouettes at
+  link (or part-way along the next, where that fits better) from the first ``fit_frames`` frames
+  from the alarm on (waiting for them where the localiser needed fewer). The repair is kept only if it pays: its loss near the silhouettes at
   least ``min_repair_gain`` below the old model's on those frames; else it is **rejected** (a
   false alarm the localiser took for a damage) and detection goes on. The loop ends with the
   first repair kept.
@@ -24,8 +24,8 @@ gained 3%, where the corrections of real damages gained 45 to 60%: ``min_repair_
 set after that run, between the two.
 
 The region scores' calibration comes from the damage experiment's threshold set (undamaged
-frames that are not in the stream). Every step is timed as it runs, so the seconds from the damage to the
-repaired model are what these cores spent on the frames that arrived in between.
+frames that are not in the stream). Every step is timed as it runs, so the seconds from the
+damage to the repaired model are what these cores spent on the frames that arrived in between.
 
 Explained in chapter 8 (``notebooks/08_damage_recovery``).
 """

@@ -22,9 +22,9 @@ part-way along (the book's Arm 3, its forearm bent at mid-length) moves only the
 region, and the localiser, which reads regions whole, names the link before it (a break at that
 link's far end moves all of it). The cut whose corrected model fits best is kept, at whichever
 link it lies: each fit, and the undamaged model, is scored on one fresh draw of
-``check_rays_per_frame`` rays from every frame. The fit has
-converged when that score is below the undamaged model's by at least ``min_gain`` of it (a
-correction that gains less has found nothing); otherwise :class:`CorrectionDidNotConverge` says so.
+``check_rays_per_frame`` rays from every frame. The fit has converged when that score is below
+the undamaged model's by at least ``min_gain`` of it (a correction that gains less has found
+nothing); otherwise :class:`CorrectionDidNotConverge` says so.
 
 Explained in chapter 8 (``notebooks/08_damage_recovery``).
 """
