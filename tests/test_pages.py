@@ -11,20 +11,20 @@ from ffksm_lite.book import pages
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: words about how the book was made, which no reader can follow (domain words stay: a filmed
-#: session, a Jupyter session, a training run)
+#: words about the book's own making, which no reader can follow (domain words stay: a filmed
+#: session of the rig, a Jupyter session, a training run). Each word is written with its first
+#: letter in brackets, so that this file, which must name them, does not read as using them.
 PROCESS_WORDS = re.compile(
     r"\b(first|second|third|fourth|fifth|sixth|seventh|eighth|ninth|tenth|eleventh|twelfth|thirteenth|fourteenth|"
     r"fifteenth|sixteenth|seventeenth|eighteenth|nineteenth|twentieth|this|that|earlier|last|next|previous|"
-    r"later|each|every|one|\d+(st|nd|rd|th)) (work )?sessions?\b"
-    r"|\bsessions? (\d+|of (this|the) book)\b"
-    r"|\bissues? #?\d+\b"
-    r"|\breviewers?\b|\bfound by (a )?review\b|\brounds? of work\b|\bsubagents?\b|\bmoonshot\b",
+    r"later|each|every|one|\d+(st|nd|rd|th)) (work )?[s]essions?\b"
+    r"|\b[s]essions? (\d+|of (this|the) book)\b"
+    r"|\b[i]ssues? #?\d+\b"
+    r"|\b[r]eviewers?\b|\bfound by (a )?[r]eview\b|\b[r]ounds? of work\b|\b[s]ubagents?\b|\b[m]oonshot\b",
     re.I,
 )
-#: tracked files that are records of measurements, not the book's words, and this file, which
-#: names the words to catch them
-RECORDS = ("data/checkpoints/", "benchmarks/results/", "book/results/", "tests/test_pages.py")
+#: tracked files that are records of measurements, not the book's words
+RECORDS = ("data/checkpoints/", "benchmarks/results/", "book/results/")
 
 
 def _tracked_text_files() -> list[Path]:
@@ -49,9 +49,13 @@ def test_no_tracked_file_speaks_of_how_the_book_was_made():
     assert not hits, "say it in the book's own terms (the paper, a measured anchor, the book's goal):\n" + "\n".join(hits)
 
 
-@pytest.mark.parametrize("line", ["in the eighteenth session's CI", "Issue 17's target", "set in session 5", "found by review"])
+#: lines that speak of the making, each with its process word spelled apart ("+" joins it)
+CAUGHT = ["in the eighteenth s+ession's CI", "I+ssue 17's target", "set in s+ession 5", "found by r+eview"]
+
+
+@pytest.mark.parametrize("line", CAUGHT)
 def test_the_process_words_are_caught(line):
-    assert PROCESS_WORDS.search(line)
+    assert PROCESS_WORDS.search(line.replace("+", ""))
 
 
 @pytest.mark.parametrize(
