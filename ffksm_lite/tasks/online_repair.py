@@ -12,10 +12,10 @@ on the frames from the alarm on, read one by one up to ``max_frames``:
 * **undecided** after ``max_frames`` leaves the model as it is and detection goes on;
 * a **link** starts the repair: the correction (:mod:`ffksm_lite.tasks.repair`) fitted at that
   link (or part-way along the next, where that fits better) from the first ``fit_frames`` frames
-  from the alarm on (waiting for them where the localiser needed fewer). The repair is kept only if it pays: its loss near the silhouettes at
-  least ``min_repair_gain`` below the old model's on those frames; else it is **rejected** (a
-  false alarm the localiser took for a damage) and detection goes on. The loop ends with the
-  first repair kept.
+  from the alarm on (waiting for them where the localiser needed fewer). The repair is kept only
+  if it pays: its loss near the silhouettes at least ``min_repair_gain`` below the old model's on
+  those frames; else it is **rejected** (a false alarm the localiser took for a damage) and
+  detection goes on. The loop ends with the first repair kept.
 
 The localiser weighs the links as if their scores were independent, and a pose the model renders
 poorly raises them together, so a false alarm can name a link; the repair's gain is the second
