@@ -42,8 +42,8 @@
 # The paper stops there; its robot never says what broke. The second half of the chapter does
 # what a kinematic self-model allows: it names the damaged link over a whole family of damaged
 # arms and estimates the damage, then runs detection, localisation and repair online on the
-# stream, and repairs the model from ten frames with a three-parameter correction, measured
-# against the paper's fine-tuning on the same samples.
+# stream, and repairs the model from ten frames with a three-parameter correction and a short
+# fine-tuning through it, measured against the paper's fine-tuning on the same samples.
 
 # %% tags=["parameters"]
 profile = "book"
@@ -423,19 +423,26 @@ fig.tight_layout()
 # answer of "none" dismisses the alarm; a link starts the repair, the correction fitted at that link
 # from the first `P.repair.loop.fit_frames` frames from the alarm on, kept only if it removes at
 # least `P.repair.loop.min_repair_gain` of the old model's loss on those frames (a false alarm the
-# localiser took for a damage leaves little to remove). The loop reads the region scores as the
-# family above chose (`diag.localise`). Every step is timed as it runs,
-# so the seconds from the damage to the repaired model are what these two cores spent on it.
+# localiser took for a damage leaves little to remove). A kept correction is then refined
+# (`ffksm_lite.tasks.refine`): `P.repair.loop.refine.steps` steps of Adam fine-tune a copy of the
+# network through the fitted correction, on the same frames, so that the network takes up what a
+# rigid motion beyond a cut cannot say (the true break is no plane, and the network's body near the
+# cut straddles it) while the correction keeps the bulk of the damage. Its recipe was chosen on the
+# validation split of the bent arm's babbling. The loop reads the region scores as the family above
+# chose (`diag.localise`). Every step is timed as it runs, so the seconds from the damage to the
+# repaired model are what these two cores spent on it.
 #
 # The repair is then scored against the paper's fine-tuning (`ffksm_lite.tasks.self_repair.repair_experiment`):
 # for each $N$ of `P.damage.sizes`, the correction fitted at the named link from the same first $N$
-# training samples of the bent arm's babbling that the fine-tuning above trained on, and the
-# fine-tuned model, both scored by the per-pixel MSE on `P.repair.eval_frames` fresh poses of the
+# training samples of the bent arm's babbling that the fine-tuning above trained on, that
+# correction refined on the same samples, and the fine-tuned model, all scored by the per-pixel
+# MSE on `P.repair.eval_frames` fresh poses of the
 # bent arm commanded off the babbling grid (exact masks). The reference is the shipped model on as
 # many fresh off-grid poses of the undamaged arm. The end-effector model carried by the loop's
 # correction (`ffksm_lite.selfmodel.correction.CorrectedEndEffector`: the old end effector moved by
 # $T_{\mathrm{cut}}\, C\, T_{\mathrm{cut}}^{-1}$, differentiable in all four angles) follows the
-# spiral on the bent arm, against the old model's spiral on the undamaged arm.
+# spiral on the bent arm, against the old model's spiral on the undamaged arm (the refinement
+# fine-tunes the whole-body network, which the spiral does not read).
 
 # %%
 from ffksm_lite.tasks.self_repair import repair_experiment
@@ -470,7 +477,8 @@ print(
 if loop.fit is not None:
     print(
         f"named {loop.named_link}; repaired model {loop.frames_to_repair} frames after the damage, "
-        f"{loop.seconds_to_repair:.1f} s of computing; correction at {loop.fit.cut_fraction:g} of the {loop.fit.link}: "
+        f"{loop.seconds_to_repair:.1f} s of computing (the refinement {loop.refined.seconds if loop.refined else 0:.1f} s); "
+        f"correction at {loop.fit.cut_fraction:g} of the {loop.fit.link}: "
         + ", ".join(f"{k} {v:+.3f}" for k, v in loop.fit.reading.items())
     )
 else:
@@ -485,7 +493,12 @@ else:
 
 # %%
 fig, ax = plt.subplots(figsize=(6, 3.4))
-for method, style, label in (("finetune", "o-", "the paper's fine-tuning"), ("correction", "s-", "correction at the named link")):
+curves = (
+    ("finetune", "o-", "the paper's fine-tuning"),
+    ("correction", "s-", "correction at the named link"),
+    ("refined", "D-", "the correction, then refined"),
+)
+for method, style, label in curves:
     pts = rep.curve(method)
     if pts:
         ax.plot(list(pts), [p.mse for p in pts.values()], style, label=label)
@@ -500,7 +513,10 @@ for p in rep.points:
     print(
         f"{p.method:10s} {p.samples:5d} samples: MSE {p.mse:.5f} = {p.ratio_to_undamaged:.2f} x undamaged, {p.seconds / 60:.2f} min"
     )
-print(f"undamaged {rep.undamaged_mse:.5f}, no repair {rep.unrepaired_mse:.5f}, the loop's repair {rep.loop_repaired_mse}")
+print(
+    f"undamaged {rep.undamaged_mse:.5f}, no repair {rep.unrepaired_mse:.5f}, the loop's correction "
+    f"{rep.loop_corrected_mse}, refined {rep.loop_repaired_mse}"
+)
 if rep.spiral_corrected is not None:
     print(
         f"spiral median error: undamaged arm {rep.spiral_undamaged.true_error_mm.median:.1f} mm, bent arm through the "
@@ -511,8 +527,9 @@ if rep.spiral_corrected is not None:
 # %% [markdown]
 # **Figure 8.7.** The repair curves: per-pixel MSE on fresh off-grid poses of the bent arm (log
 # scale) against the number of post-damage samples (log scale), for the paper's whole-network
-# fine-tuning (circles) and the correction fitted at the named link (squares), both from the same
-# samples; the black star is the loop's repair from its stream frames. The dotted black line is the
+# fine-tuning (circles), the correction fitted at the named link (squares) and that correction
+# refined (diamonds), all from the same samples; the black star is the loop's repair (refined) from
+# its stream frames. The dotted black line is the
 # undamaged model on the undamaged arm (the level a perfect repair reaches), the dotted red line the
 # old model on the bent arm. Look for where each curve meets the black line, and how many samples
 # each needs to get there.
@@ -532,8 +549,9 @@ if rep.spiral_corrected is not None:
 # Beyond the paper: the share of the damage family localised correctly (required 90%, the goal
 # 98%) and the most frames a correct answer needed (at most `P.diagnosis.frames` by construction:
 # a check); the median errors of the estimated bends (goal 1 degree) and shortenings (goal 2 mm);
-# the correction from 10 samples against the paper's fine-tuning from 100 (required below it) and
-# against the undamaged model on its own arm (goal 1.5 times); the spiral through the corrected
+# the repair from 10 samples (the correction refined) against the paper's fine-tuning from 100
+# (required below it) and against the undamaged model on its own arm (goal 1.5 times), and the same
+# two ratios for the correction alone; the spiral through the corrected
 # end-effector model against the undamaged spiral (goal 1.2 times); and the loop's seconds and
 # frames from the damage to the repaired model (goal under a minute), with the repairs it started
 # on the undamaged arm (goal none). These are reported against their targets; the results page
@@ -574,8 +592,12 @@ if bends:
     claims.check("damage_bend_error_deg", float(np.median(bend_err)), f"{len(bends)} bends", fit_scale)
 if shortenings:
     claims.check("damage_shortening_error_mm", float(np.median(short_err)), f"{len(shortenings)} shortenings", fit_scale)
-corr, fine = rep.curve("correction"), rep.curve("finetune")
+corr, refined, fine = rep.curve("correction"), rep.curve("refined"), rep.curve("finetune")
 repair_scale = f"{profile}, {P.repair.eval_frames} fresh poses"
+if 10 in refined and 100 in fine:
+    claims.check("repair10_over_finetune100", refined[10].mse / fine[100].mse, "", repair_scale)
+if 10 in refined:
+    claims.check("repair10_over_undamaged", refined[10].ratio_to_undamaged, "", repair_scale)
 if 10 in corr and 100 in fine:
     claims.check("repair_correction10_over_finetune100", corr[10].mse / fine[100].mse, "", repair_scale)
 if 10 in corr:

@@ -29,6 +29,7 @@ from ffksm_lite.tasks.damage import DamageConfig
 from ffksm_lite.tasks.diagnosis import DiagnosisConfig
 from ffksm_lite.tasks.online_repair import LoopConfig
 from ffksm_lite.tasks.planning import PlanningConfig
+from ffksm_lite.tasks.refine import RefineConfig
 from ffksm_lite.tasks.repair import FitConfig
 from ffksm_lite.tasks.rrt import PlannerConfig
 from ffksm_lite.tasks.self_repair import RepairConfig
@@ -161,7 +162,7 @@ PROFILES = {
         spiral=SpiralConfig(points=100),
         planning=PlanningConfig(problems=4, check_configs=200, planner=PlannerConfig(time_limit_s=30.0)),
         damage=DamageConfig(sizes=(10, 50), steps=80, damaged_samples=200, stream_frames=20, spiral_points=20, eval_images=4),
-        repair=RepairConfig(loop=LoopConfig(fit=_CI_FIT), eval_frames=12),
+        repair=RepairConfig(loop=LoopConfig(fit=_CI_FIT, refine=RefineConfig(steps=30)), eval_frames=12),
         diagnosis=_SMALL_DIAGNOSIS,
         rig=RigScale(samples=150, video_commands=30, train_steps=400),
         own_arm=OwnArmScale(

@@ -15,7 +15,8 @@ on the frames from the alarm on, read one by one up to ``max_frames``:
   from the alarm on (waiting for them where the localiser needed fewer). The repair is kept only
   if it pays: its loss near the silhouettes at least ``min_repair_gain`` below the old model's on
   those frames; else it is **rejected** (a false alarm the localiser took for a damage) and
-  detection goes on. The loop ends with the first repair kept.
+  detection goes on. A kept correction is then refined (:mod:`ffksm_lite.tasks.refine`: the
+  network fine-tuned through it on the same frames), and the loop ends with that repaired model.
 
 The localiser weighs the links as if their scores were independent, and a pose the model renders
 poorly raises them together, so a false alarm can name a link; the repair's gain is the second
@@ -41,6 +42,7 @@ from ffksm_lite.config import option
 from ffksm_lite.files import json_fields
 from ffksm_lite.robot.damage_family import damageable_links
 from ffksm_lite.tasks.localisation import NO_DAMAGE, UNDECIDED, LinkCalibration, LocaliseConfig, localise, region_scores
+from ffksm_lite.tasks.refine import RefineConfig, Refined, RefineDiverged, refine_corrected
 from ffksm_lite.tasks.repair import CorrectionDidNotConverge, CorrectionFit, FitConfig, fit_correction
 
 __all__ = ["LoopConfig", "LoopEvent", "LoopResult", "online_repair"]
@@ -55,6 +57,7 @@ class LoopConfig:
     min_repair_gain: float = option(0.2, "share of the old model's loss near the silhouettes a repair must remove to be kept")
     localise: LocaliseConfig = option(LocaliseConfig(), "how region scores become an answer")
     fit: FitConfig = option(FitConfig(), "how the correction is fitted")
+    refine: RefineConfig = option(RefineConfig(), "how the network is then fine-tuned through it")
 
     def __post_init__(self):
         if self.max_frames < self.localise.min_frames or self.fit_frames < 1 or not 0 <= self.min_repair_gain < 1:
@@ -89,6 +92,14 @@ class LoopResult:
     repaired_frame: int | None = None
     fit: CorrectionFit | None = None
     seconds_by_frame: np.ndarray = field(default=None, repr=False)  # (frames,) computing spent on each frame's arrival
+    refined: Refined | None = field(default=None, repr=False)  # the repaired model: the correction, then the refinement
+
+    def repaired_model(self, sm, robot):
+        """The model the loop ended with: the refined one, or ``sm`` with the correction alone where the
+        refinement diverged; None without a repair."""
+        if self.fit is None:
+            return None
+        return self.refined.model if self.refined is not None else self.fit.corrected(sm, robot)
 
     def count(self, kind: str, before_damage: bool) -> int:
         return sum(1 for e in self.events if e.kind == kind and (e.frame < self.damage_frame) == before_damage)
@@ -124,6 +135,7 @@ class LoopResult:
             "repairs_rejected_before_damage": self.count("rejected", True),
             "repairs_before_damage": self.count("repaired", True),
             "fit": None if self.fit is None else self.fit.to_dict(),
+            "refined": None if self.refined is None else self.refined.to_dict(),
         }
 
 
@@ -181,8 +193,8 @@ def online_repair(
         )
     with SimBackend(robot, scene) as sim:
         stream = _Stream(sm, sim, angles, masks, len(calibration.links), calibration.grow_px)
-        events, named, fit, repaired = _run(stream, robot, threshold, persistence_frames, calibration, cfg)
-    return LoopResult(damage_frame, N, events, stream.mse, named, repaired, fit, stream.spent)
+        events, named, fit, repaired, refined = _run(stream, robot, threshold, persistence_frames, calibration, cfg)
+    return LoopResult(damage_frame, N, events, stream.mse, named, repaired, fit, stream.spent, refined)
 
 
 def _run(stream: _Stream, robot, threshold, persistence_frames, calibration, cfg: LoopConfig):
@@ -217,7 +229,7 @@ def _run(stream: _Stream, robot, threshold, persistence_frames, calibration, cfg
             end = start + cfg.fit_frames - 1
             if end >= N:
                 events.append(LoopEvent(N - 1, "undecided", f"the stream ended before {cfg.fit_frames} frames to fit from"))
-                return events, answer, None, None
+                return events, answer, None, None, None
             for u in range(last + 1, end + 1):
                 stream.arrive(u)
             done, clock = max(last, end), time.perf_counter()
@@ -228,15 +240,21 @@ def _run(stream: _Stream, robot, threshold, persistence_frames, calibration, cfg
                 gain = 1 - fit.loss_after / fit.loss_before
             except CorrectionDidNotConverge as err:
                 fit, gain, why = None, 0.0, str(err)
-            spent[done] += time.perf_counter() - clock
             if fit is not None and gain >= cfg.min_repair_gain:
+                refined, note = None, f", refined in {cfg.refine.steps} steps"
+                try:
+                    refined = refine_corrected(fit, sm, robot, angles[start : end + 1], masks[start : end + 1], cfg.refine)
+                except RefineDiverged as err:
+                    note = f"; the correction alone ({err})"
+                spent[done] += time.perf_counter() - clock
                 events.append(
-                    LoopEvent(done, "repaired", f"{fit.cut_fraction:g} of the {fit.link}, gain {gain:.0%}: {fit.reading}")
+                    LoopEvent(done, "repaired", f"{fit.cut_fraction:g} of the {fit.link}, gain {gain:.0%}{note}: {fit.reading}")
                 )
-                return events, answer, fit, done
+                return events, answer, fit, done, refined
+            spent[done] += time.perf_counter() - clock
             if fit is not None:
                 why = f"the correction removed {gain:.0%} of the loss, under {cfg.min_repair_gain:.0%}"
             events.append(LoopEvent(done, "rejected", why))
             last = done
         t = last + 1
-    return events, None, None, None
+    return events, None, None, None, None

@@ -10,7 +10,8 @@ and reads the same collections. Three things are measured:
   alarms it raised and dismissed;
 * **the repair curves**: for each post-damage sample count N of the damage experiment, the
   correction fitted at the named link from the first N training samples of the damaged arm's
-  babbling (the samples its fine-tuning trained on), against the fine-tuned model; both scored by
+  babbling (the samples its fine-tuning trained on), and that correction refined
+  (:mod:`ffksm_lite.tasks.refine`, on the same N samples), against the fine-tuned model; all scored by
   the per-pixel MSE on ``eval_frames`` fresh poses of the damaged arm off the babbling grid (exact
   masks), with the minutes each took. The reference is the shipped model on as many fresh off-grid
   poses of the undamaged arm;
@@ -18,7 +19,8 @@ and reads the same collections. Three things are measured:
   correction (:class:`ffksm_lite.selfmodel.correction.CorrectedEndEffector`), against the
   undamaged spiral (the same model on the undamaged arm).
 
-Fine-tuning the corrected model is not tried: the correction is the repair here.
+The spiral's end-effector model carries the correction alone: the refinement fine-tunes the
+whole-body network, which the spiral does not read.
 
 Explained in chapter 8 (``notebooks/08_damage_recovery``).
 """
@@ -46,6 +48,7 @@ from ffksm_lite.selfmodel.shipped import load_shipped
 from ffksm_lite.tasks.damage import DamageConfig, DamageResult, DetectionSets, damage_collections
 from ffksm_lite.tasks.localisation import LinkCalibration, LocaliseConfig, link_labels_at, region_scores
 from ffksm_lite.tasks.online_repair import LoopConfig, LoopResult, online_repair
+from ffksm_lite.tasks.refine import RefineDiverged, refine_corrected
 from ffksm_lite.tasks.repair import CorrectionDidNotConverge, CorrectionFit, fit_correction
 from ffksm_lite.tasks.spiral import SpiralConfig, SpiralResult, run_spiral
 
@@ -78,7 +81,7 @@ class RepairConfig:
 class RepairPoint:
     """One repair from ``samples`` post-damage samples, scored on the fresh damaged poses."""
 
-    method: str  # correction or finetune
+    method: str  # correction, refined (the correction, then the refinement) or finetune
     samples: int
     mse: float
     ratio_to_undamaged: float
@@ -94,7 +97,8 @@ class RepairResult:
     loop: LoopResult
     undamaged_mse: float  # the shipped model on fresh off-grid poses of the undamaged arm
     unrepaired_mse: float  # the shipped model on the fresh damaged poses
-    loop_repaired_mse: float | None  # the loop's corrected model on them
+    loop_repaired_mse: float | None  # the loop's repaired model on them (the correction refined)
+    loop_corrected_mse: float | None = None  # the loop's correction alone on them
     points: list[RepairPoint] = field(default_factory=list)
     spiral_undamaged: SpiralResult | None = None
     spiral_corrected: SpiralResult | None = None
@@ -170,7 +174,8 @@ def repair_experiment(
     if loop.fit is None:
         result.note = "the loop named no link and fitted no correction: no correction to score"
         return result
-    result.loop_repaired_mse = score(loop.fit.corrected(body, arm2))
+    result.loop_repaired_mse = score(loop.repaired_model(body, arm2))
+    result.loop_corrected_mse = score(loop.fit.corrected(body, arm2))
     joint = dict(damageable_links(arm2))[loop.named_link]
     train_idx = damaged.indices("train")
     for n in sorted(damage.recovery):
@@ -185,6 +190,13 @@ def repair_experiment(
         seconds = time.perf_counter() - start
         mse = score(fit.corrected(body, arm2))
         result.points.append(RepairPoint("correction", n, mse, mse / undamaged_mse, seconds, fit))
+        try:
+            refined = refine_corrected(fit, body, arm2, damaged.angles_deg[idx], damaged.body_mask[idx], cfg.loop.refine)
+        except RefineDiverged as err:
+            log.warning("%s samples: %s", n, err)
+            continue
+        mse = score(refined.model)
+        result.points.append(RepairPoint("refined", n, mse, mse / undamaged_mse, seconds + refined.seconds))
 
     threshold_ee = ee_meta["occupancy_threshold"]["chosen"]
     spiral = SpiralConfig(points=damage_config.spiral_points)

@@ -139,6 +139,23 @@
   book_floor: 1.4
   book_floor_note: 'the two book runs recorded with this protocol (2026-12-23, seeded collections and fits, one and two threads: 1.25 mm both), 10% further, rounded outward'
 
+- id: repair10_over_finetune100
+  text: 'the repair from 10 post-damage samples (the correction, then the network fine-tuned through it) against the
+    paper''s fine-tuning on 100: MSE ratio on fresh off-grid poses of the bent arm'
+  better: lower
+  how: ffksm_lite.tasks.self_repair.repair_experiment, ffksm_lite.tasks.refine.refine_corrected, the same first samples of the bent arm's babbling (08_damage_recovery)
+  target: 1.0
+  target_source: 'the book''s requirement: ten frames repair better than the paper''s hundred'
+  strict: true
+
+- id: repair10_over_undamaged
+  text: 'the repair from 10 post-damage samples (the correction, then refined): MSE on the bent arm / the undamaged
+    model''s on the undamaged arm'
+  better: lower
+  how: ffksm_lite.tasks.self_repair.repair_experiment, fresh off-grid poses of each arm (08_damage_recovery)
+  target: 1.5
+  target_source: 'the book''s goal: a repaired body nearly as sharp as the sound one'
+
 - id: repair_correction10_over_finetune100
   text: 'the correction fitted from 10 post-damage samples against the paper''s fine-tuning on 100: MSE ratio on fresh
     off-grid poses of the bent arm'
