@@ -34,6 +34,7 @@ import torch
 from ffksm_lite.config import option
 from ffksm_lite.files import json_fields
 from ffksm_lite.selfmodel.correction import CorrectedSelfModel
+from ffksm_lite.tasks.repair import checked_frames, draw_rays, near_silhouettes
 
 __all__ = ["RefineConfig", "Refined", "RefineDiverged", "refine_corrected"]
 
@@ -77,38 +78,19 @@ class Refined:
         return {"steps": len(self.curve), "seconds": self.seconds, "curve": [float(c) for c in self.curve]}
 
 
-def _near_pools(model: CorrectedSelfModel, angles_deg: np.ndarray, masks: np.ndarray, margin_px: int) -> list[torch.Tensor]:
-    from scipy.ndimage import binary_dilation
-
-    pred = model.render_images(angles_deg).numpy() > 0.5
-    hits = model.sm.grid.hits.cpu().numpy().reshape(model.image_shape)
-    pools = []
-    for p, m in zip(pred, masks, strict=True):
-        near = binary_dilation(p | m, iterations=margin_px) if margin_px else (p | m)
-        idx = np.flatnonzero(near & hits)
-        pools.append(torch.as_tensor(idx if len(idx) else np.flatnonzero(hits), dtype=torch.long))
-    return pools
-
-
 def refine_corrected(fit, sm, robot, angles_deg: np.ndarray, masks: np.ndarray, config: RefineConfig) -> Refined:
     """Fine-tune a copy of ``sm``'s network through the correction ``fit``
     (:class:`~ffksm_lite.tasks.repair.CorrectionFit`) on K frames (angles (K, 4) in degrees,
     masks (K, H, W) bool); ``sm`` itself is left as it was."""
     cfg, start = config, time.perf_counter()
-    angles_deg, masks = np.asarray(angles_deg, float).reshape(-1, 4), np.asarray(masks, bool)
-    if len(angles_deg) == 0 or masks.shape != (len(angles_deg), *sm.image_shape):
-        raise ValueError(
-            f"need K >= 1 frames of {sm.image_shape} masks for K poses, got {masks.shape} for {len(angles_deg)} poses"
-        )
-    if not np.all(np.isfinite(angles_deg)):
-        raise ValueError(f"the {len(angles_deg)} frames' joint angles must be finite")
+    angles_deg, masks = checked_frames(sm, angles_deg, masks)
     model = fit.corrected(copy.deepcopy(sm), robot)
     for p in model.parameters():  # the correction is held where the fit left it
         p.requires_grad_(False)
     weights = list(model.sm.model.parameters())
     if cfg.steps == 0:
         return Refined(model, [], time.perf_counter() - start)
-    near = _near_pools(model, angles_deg, masks, cfg.margin_px)
+    near = near_silhouettes(model, model.sm.grid, angles_deg, masks, cfg.margin_px)
     hits = torch.nonzero(model.sm.grid.hits).squeeze(1)
     angles = torch.as_tensor(np.radians(angles_deg), dtype=torch.float32)
     target = torch.as_tensor(masks.reshape(len(masks), -1), dtype=torch.float32)
@@ -122,10 +104,7 @@ def refine_corrected(fit, sm, robot, angles_deg: np.ndarray, masks: np.ndarray, 
     try:
         for step in range(cfg.steps):
             frames = torch.randperm(K, generator=gen)[: cfg.frames_per_step] if K > cfg.frames_per_step else torch.arange(K)
-            pools = [near[int(f)] for f in frames]
-            drawn = torch.stack(
-                [pool[torch.randint(len(pool), (cfg.rays_per_frame - n_uniform,), generator=gen)] for pool in pools]
-            )
+            drawn = draw_rays([near[int(f)] for f in frames], cfg.rays_per_frame - n_uniform, gen)
             uniform = hits[torch.randint(len(hits), (len(frames), n_uniform), generator=gen)]
             idx = torch.cat([drawn, uniform], 1)
             loss = ((model.render_rays(angles[frames], idx, cfg.n_samples) - torch.gather(target[frames], 1, idx)) ** 2).mean()

@@ -42,7 +42,15 @@ from ffksm_lite.config import option
 from ffksm_lite.robot.damage_family import damageable_links
 from ffksm_lite.selfmodel.correction import DOFS, CorrectedSelfModel
 
-__all__ = ["FitConfig", "CorrectionFit", "CorrectionDidNotConverge", "fit_correction"]
+__all__ = [
+    "FitConfig",
+    "CorrectionFit",
+    "CorrectionDidNotConverge",
+    "fit_correction",
+    "checked_frames",
+    "near_silhouettes",
+    "draw_rays",
+]
 
 
 class CorrectionDidNotConverge(RuntimeError):
@@ -122,12 +130,26 @@ class CorrectionFit:
         }
 
 
-def _active(sm, angles_deg: np.ndarray, masks: np.ndarray, margin_px: int) -> list[torch.Tensor]:
-    """Per frame, the pixel indices near the observed or the predicted silhouette."""
+def checked_frames(sm, angles_deg, masks) -> tuple[np.ndarray, np.ndarray]:
+    """K frames to fit to, as arrays (angles (K, 4) degrees, masks (K, H, W) bool), or ValueError
+    saying what is wrong with them."""
+    angles_deg, masks = np.asarray(angles_deg, float).reshape(-1, 4), np.asarray(masks, bool)
+    if len(angles_deg) == 0 or masks.shape != (len(angles_deg), *sm.image_shape):
+        raise ValueError(
+            f"need K >= 1 frames of {sm.image_shape} masks for K poses, got {masks.shape} for {len(angles_deg)} poses"
+        )
+    if not np.all(np.isfinite(angles_deg)):
+        raise ValueError(f"the {len(angles_deg)} frames' joint angles must be finite")
+    return angles_deg, masks
+
+
+def near_silhouettes(model, grid, angles_deg: np.ndarray, masks: np.ndarray, margin_px: int) -> list[torch.Tensor]:
+    """Per frame, the indices of the pixels of ``grid`` within ``margin_px`` of the observed
+    silhouette or of the one ``model`` renders (all the grid's pixels where there are none)."""
     from scipy.ndimage import binary_dilation
 
-    pred = sm.render_images(angles_deg).numpy() > 0.5
-    hits = sm.grid.hits.cpu().numpy().reshape(sm.image_shape)
+    pred = model.render_images(angles_deg).numpy() > 0.5
+    hits = grid.hits.cpu().numpy().reshape(model.image_shape)
     out = []
     for p, m in zip(pred, masks, strict=True):
         near = binary_dilation(p | m, iterations=margin_px) if margin_px else (p | m)
@@ -136,7 +158,8 @@ def _active(sm, angles_deg: np.ndarray, masks: np.ndarray, margin_px: int) -> li
     return out
 
 
-def _draw(active: list[torch.Tensor], rays: int, gen: torch.Generator) -> torch.Tensor:
+def draw_rays(active: list[torch.Tensor], rays: int, gen: torch.Generator) -> torch.Tensor:
+    """``rays`` pixel indices from each frame's pool (len(active), rays)."""
     return torch.stack([a[torch.randint(len(a), (rays,), generator=gen)] for a in active])
 
 
@@ -154,7 +177,7 @@ def _fit_at_cut(sm, robot, link, joint, cut, angles, target, active, cfg: FitCon
     K, curve = len(angles), []
     for _ in range(cfg.steps):
         frames = torch.randperm(K, generator=gen)[: cfg.frames_per_step] if K > cfg.frames_per_step else torch.arange(K)
-        idx = _draw([active[int(f)] for f in frames], cfg.rays_per_frame, gen)
+        idx = draw_rays([active[int(f)] for f in frames], cfg.rays_per_frame, gen)
         fit = ((corrected.render_rays(angles[frames], idx, cfg.n_samples) - torch.gather(target[frames], 1, idx)) ** 2).mean()
         ridge = cfg.ridge * ((corrected.omega**2).sum() + ((corrected.delta_m / 0.1) ** 2).sum())
         opt.zero_grad()
@@ -192,18 +215,12 @@ def fit_correction(
     degrees, masks (K, H, W) bool) seen by the camera of ``sm``, at each of the config's cuts
     (the named link's, then the next link's); returns the best fit, or raises
     :class:`CorrectionDidNotConverge`."""
-    angles_deg, masks = np.asarray(angles_deg, float).reshape(-1, 4), np.asarray(masks, bool)
-    if len(angles_deg) == 0 or masks.shape != (len(angles_deg), *sm.image_shape):
-        raise ValueError(
-            f"need K >= 1 frames of {sm.image_shape} masks for K poses, got {masks.shape} for {len(angles_deg)} poses"
-        )
-    if not np.all(np.isfinite(angles_deg)):
-        raise ValueError(f"the {len(angles_deg)} frames' joint angles must be finite")
+    angles_deg, masks = checked_frames(sm, angles_deg, masks)
     cfg, start = config, time.perf_counter()
-    active = _active(sm, angles_deg, masks, cfg.margin_px)
+    active = near_silhouettes(sm, sm.grid, angles_deg, masks, cfg.margin_px)
     angles = torch.as_tensor(np.radians(angles_deg), dtype=torch.float32)
     target = torch.as_tensor(masks.reshape(len(masks), -1), dtype=torch.float32)
-    check = _draw(active, cfg.check_rays_per_frame, torch.Generator().manual_seed(cfg.seed + 1))
+    check = draw_rays(active, cfg.check_rays_per_frame, torch.Generator().manual_seed(cfg.seed + 1))
     loss_before = _check_loss(sm, angles, target, check, cfg.n_samples)
     fits = {}
     for trial in _trials(robot, link, joint, cfg):
