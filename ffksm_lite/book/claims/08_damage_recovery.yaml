@@ -147,6 +147,8 @@
   target: 1.0
   target_source: 'the book''s requirement: ten frames repair better than the paper''s hundred'
   strict: true
+  book_floor: 0.85
+  book_floor_note: 'the book run recorded with this protocol (2026-12-24, seeded collections, fits and refinement, two threads: 0.758), 12% further, rounded outward; one run (the correction it refines read the same on one and two threads, the refinement''s own spread between runs is not measured)'
 
 - id: repair10_over_undamaged
   text: 'the repair from 10 post-damage samples (the correction, then refined): MSE on the bent arm / the undamaged
@@ -155,6 +157,10 @@
   how: ffksm_lite.tasks.self_repair.repair_experiment, fresh off-grid poses of each arm (08_damage_recovery)
   target: 1.5
   target_source: 'the book''s goal: a repaired body nearly as sharp as the sound one'
+  book_floor: 1.25
+  book_floor_note: 'the book run recorded with this protocol (2026-12-24, seeded, two threads: 1.131), 10% further, rounded outward; one run'
+  floor: 1.7
+  floor_note: 'the ci run recorded (2026-12-24, 30 refinement steps: 1.53, where the correction alone gave 1.49 on the same 12 fresh poses; the ci recipe was not chosen on validation), 10% further, rounded outward'
 
 - id: repair_correction10_over_finetune100
   text: 'the correction fitted from 10 post-damage samples against the paper''s fine-tuning on 100: MSE ratio on fresh
