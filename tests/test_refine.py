@@ -9,7 +9,7 @@ import torch
 
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.selfmodel.correction import CorrectedSelfModel
-from ffksm_lite.tasks.refine import RefineConfig, refine_corrected
+from ffksm_lite.tasks.refine import RefineConfig, RefineDiverged, refine_corrected
 from ffksm_lite.tasks.repair import CorrectionFit
 
 
@@ -59,3 +59,11 @@ def test_no_steps_is_the_correction_alone_and_bad_input_is_refused(case):
         refine_corrected(fit, sm, arm2, q_deg[:2], np.zeros((2, 5, 5), bool), RefineConfig(steps=1))
     with pytest.raises(ValueError, match="uniform_share"):
         RefineConfig(uniform_share=1.5)
+
+
+def test_a_refinement_that_diverges_says_so_and_leaves_the_shipped_model_alone(case):
+    sm, arm2, q_deg, masks, fit = case
+    before = [p.detach().clone() for p in sm.model.parameters()]
+    with pytest.raises(RefineDiverged, match="diverged at step"):
+        refine_corrected(fit, sm, arm2, q_deg[:2], masks[:2], RefineConfig(steps=20, lr=1e30, rays_per_frame=16, n_samples=8))
+    assert all(torch.equal(p, q) for p, q in zip(sm.model.parameters(), before, strict=True))
