@@ -36,17 +36,19 @@ def _mse(model, q_deg, masks) -> float:
 
 def test_the_refinement_takes_up_what_the_correction_cannot_say_and_leaves_the_shipped_model_alone(case):
     sm, arm2, q_deg, masks, fit = case
+    for p in sm.model.parameters():  # as a model in training would be: a refinement of the shipped weights would clear it
+        p.requires_grad_(True)
     before = [p.detach().clone() for p in sm.model.parameters()]
     train, held = slice(0, 6), slice(6, 8)
     cfg = RefineConfig(steps=40, lr=3e-4, rays_per_frame=128, n_samples=32)
     refined = refine_corrected(fit, sm, arm2, q_deg[train], masks[train], cfg)
-    corrected = fit.corrected(sm, arm2)
+    still_trainable = all(p.requires_grad for p in sm.model.parameters())
+    corrected = fit.corrected(sm, arm2)  # wraps the shipped model itself, and freezes it
     assert len(refined.curve) == 40 and refined.seconds > 0
     assert _mse(refined.model, q_deg[train], masks[train]) < 0.8 * _mse(corrected, q_deg[train], masks[train])
     assert _mse(refined.model, q_deg[held], masks[held]) < _mse(corrected, q_deg[held], masks[held])
     assert refined.model.reading() == pytest.approx(corrected.reading())  # the correction is held
-    for p, q in zip(sm.model.parameters(), before, strict=True):
-        assert torch.equal(p, q) and not p.requires_grad
+    assert still_trainable and all(torch.equal(p, q) for p, q in zip(sm.model.parameters(), before, strict=True))
 
 
 def test_no_steps_is_the_correction_alone_and_bad_input_is_refused(case):
@@ -63,6 +65,8 @@ def test_no_steps_is_the_correction_alone_and_bad_input_is_refused(case):
 
 def test_a_refinement_that_diverges_says_so_and_leaves_the_shipped_model_alone(case):
     sm, arm2, q_deg, masks, fit = case
+    for p in sm.model.parameters():  # as a model in training would be: a refinement of the shipped weights would clear it
+        p.requires_grad_(True)
     before = [p.detach().clone() for p in sm.model.parameters()]
     with pytest.raises(RefineDiverged, match="diverged at step"):
         refine_corrected(fit, sm, arm2, q_deg[:2], masks[:2], RefineConfig(steps=20, lr=1e30, rays_per_frame=16, n_samples=8))

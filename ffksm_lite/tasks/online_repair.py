@@ -240,18 +240,19 @@ def _run(stream: _Stream, robot, threshold, persistence_frames, calibration, cfg
                 gain = 1 - fit.loss_after / fit.loss_before
             except CorrectionDidNotConverge as err:
                 fit, gain, why = None, 0.0, str(err)
-            if fit is not None and gain >= cfg.min_repair_gain:
+            kept = fit is not None and gain >= cfg.min_repair_gain
+            if kept:
                 refined, note = None, f", refined in {cfg.refine.steps} steps"
                 try:
                     refined = refine_corrected(fit, sm, robot, angles[start : end + 1], masks[start : end + 1], cfg.refine)
                 except RefineDiverged as err:
                     note = f"; the correction alone ({err})"
-                spent[done] += time.perf_counter() - clock
+            spent[done] += time.perf_counter() - clock
+            if kept:
                 events.append(
                     LoopEvent(done, "repaired", f"{fit.cut_fraction:g} of the {fit.link}, gain {gain:.0%}{note}: {fit.reading}")
                 )
                 return events, answer, fit, done, refined
-            spent[done] += time.perf_counter() - clock
             if fit is not None:
                 why = f"the correction removed {gain:.0%} of the loss, under {cfg.min_repair_gain:.0%}"
             events.append(LoopEvent(done, "rejected", why))

@@ -9,9 +9,16 @@ fine-tuning cannot learn (it overfits them: chapter 8's curves).
 
 Each step reads ``frames_per_step`` of the K frames (all of them when K is smaller) and draws
 ``rays_per_frame`` rays from each: a share ``1 - uniform_share`` near either silhouette (the
-observed mask or the corrected model's prediction, dilated by ``margin_px``), the rest uniform
-over the rays that meet the scene's ball, so that the body far from the silhouettes is held too.
-The learning rate falls from ``lr`` to zero on a cosine.
+observed mask or the undamaged model's prediction, dilated by ``margin_px``: the pools the
+correction was fitted on), the rest uniform over the rays that meet the scene's ball, so that
+the body far from the silhouettes is held too. The learning rate falls from ``lr`` to zero on a
+cosine.
+
+The pools were first drawn near the corrected model's prediction, which the corrected model had
+to render whole, frame by frame, at every pixel: 15 of the 18 minutes a refinement from 1,000
+samples took. Where the correction fits, its silhouette lies on the observed one, whose
+neighbourhood is in the pools already; the undamaged model renders its own coarse to fine, all
+frames at once.
 
 The recipe (150 steps at 1e-4) was chosen on the validation split of the bent arm's babbling
 (40 frames, never the fresh poses the repairs are scored on), from the correction fitted to 10
@@ -90,7 +97,7 @@ def refine_corrected(fit, sm, robot, angles_deg: np.ndarray, masks: np.ndarray, 
     weights = list(model.sm.model.parameters())
     if cfg.steps == 0:
         return Refined(model, [], time.perf_counter() - start)
-    near = near_silhouettes(model, model.sm.grid, angles_deg, masks, cfg.margin_px)
+    near = near_silhouettes(sm, sm.grid, angles_deg, masks, cfg.margin_px)
     hits = torch.nonzero(model.sm.grid.hits).squeeze(1)
     angles = torch.as_tensor(np.radians(angles_deg), dtype=torch.float32)
     target = torch.as_tensor(masks.reshape(len(masks), -1), dtype=torch.float32)
@@ -112,7 +119,7 @@ def refine_corrected(fit, sm, robot, angles_deg: np.ndarray, masks: np.ndarray, 
             loss.backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(weights, float("inf"))
             if not (torch.isfinite(loss) and torch.isfinite(grad_norm)):
-                raise RefineDiverged(f"the refinement diverged at step {step + 1} of {cfg.steps}: loss {float(loss)}")
+                raise RefineDiverged(f"the refinement diverged at step {step + 1} of {cfg.steps}: loss {float(loss.detach())}")
             opt.step()
             sched.step()
             curve.append(float(loss.detach()))
