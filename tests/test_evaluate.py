@@ -17,7 +17,7 @@ from ffksm_lite.selfmodel.evaluate import (
     nearest_pose_distance_deg,
     training_overlap,
 )
-from ffksm_lite.selfmodel.query import chamfer_mm, voxel_iou
+from ffksm_lite.selfmodel.query import RayRead, chamfer_mm, voxel_iou
 
 TRAIN_DEG = np.array([[0.0, 0, 0, 0], [10, 0, 0, 0], [0, 20, 0, 0], [0, 0, 30, 0]])
 
@@ -135,7 +135,7 @@ def test_voxel_iou_and_chamfer_on_known_shapes():
     assert chamfer_mm(p, p[:0]) == float("inf")
 
 
-def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
+def test_the_shipped_threshold_and_ray_read_are_chosen_on_validation_poses_only(monkeypatch):
     from ffksm_lite.selfmodel import ship, shipped
 
     seen = {}
@@ -155,6 +155,15 @@ def test_the_shipped_threshold_is_chosen_on_validation_poses_only(monkeypatch):
     ds = _dataset(np.zeros((30, 4)), ["train"] * 10 + ["val"] * 10 + ["test"] * 10, np.zeros((30, 2, 2), bool), cls=_WithRobot)
     ship.choose_threshold(None, ds, shipped.RECIPES["arm2_body"])
     assert len(seen["indices"]) and set(seen["indices"]) <= set(ds.indices("val"))
+
+    def spy_read(sm, ds, indices, links=None):
+        seen["read_indices"] = np.asarray(indices)
+        return RayRead(), {"0.5/0.7": 0.5}
+
+    monkeypatch.setattr(ship, "choose_ray_read", spy_read)
+    read, entry = ship.choose_read(None, ds, shipped.RECIPES["arm2_body"])
+    assert entry["chosen"] == read.to_dict() and entry["val_poses"] == len(seen["read_indices"])
+    assert set(seen["read_indices"]) <= set(ds.indices("val"))
 
 
 def test_uniform_schedule_is_off_grid_seeded_and_resumable():

@@ -5,7 +5,16 @@ import pytest
 import torch
 
 from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
-from ffksm_lite.selfmodel.query import VolumeConfig, chamfer_mm, end_effector_world, true_occupancy, volume_query, voxel_iou
+from ffksm_lite.selfmodel.query import (
+    RayRead,
+    Volume,
+    VolumeConfig,
+    chamfer_mm,
+    end_effector_world,
+    true_occupancy,
+    volume_query,
+    voxel_iou,
+)
 from ffksm_lite.selfmodel.view import SelfModel, ViewGeometry
 
 
@@ -133,3 +142,36 @@ def test_end_effector_model_uses_the_models_own_occupancy_and_is_differentiable(
             fd.append(((ee.world(a + d) - ee.world(a - d)).sum() / 2e-3).item())
     np.testing.assert_allclose(a.grad.numpy(), fd, rtol=0.02, atol=1e-4)
     assert np.abs(fd).max() > 0.01
+
+
+def test_the_read_along_each_ray_keeps_the_samples_near_its_peak_where_the_pixel_shows_the_body():
+    occupancy = np.array(
+        [
+            [0.2, 0.2, 0.2, 0.2, 0.2],  # a thick chord: low everywhere, the pixel full
+            [0.0, 0.9, 0.1, 0.0, 0.0],  # a thin one: one high sample
+            [0.05, 0.3, 0.05, 0.0, 0.0],  # a faint ray, its pixel 0.4: no body there
+        ],
+        np.float32,
+    )
+    v = Volume(occupancy, np.zeros((3, 5, 3)), np.ones(3, bool), 0.25, np.ones(3, np.float32))
+    by_ray = RayRead(ray_fraction=0.5, pixel_threshold=0.7).occupied(v)
+    np.testing.assert_array_equal(by_ray, [[1, 1, 1, 1, 1], [0, 1, 0, 0, 0], [0, 0, 0, 0, 0]])
+    # one threshold cannot say the same: the thick chord's samples lie below the faint ray's peak
+    np.testing.assert_array_equal(v.occupied, [[0, 0, 0, 0, 0], [0, 1, 0, 0, 0], [0, 1, 0, 0, 0]])
+    with pytest.raises(ValueError, match="ray_fraction"):
+        RayRead(ray_fraction=0.0)
+    with pytest.raises(ValueError, match="pixel_threshold"):
+        RayRead(pixel_threshold=1.0)
+
+
+def test_the_chosen_ray_read_scores_in_evaluate_3d_what_it_scored_when_chosen(small_dataset):
+    from ffksm_lite.selfmodel.evaluate import choose_ray_read, evaluate_3d
+
+    sm = _ball_model(small_dataset, [0.05, 0.0, 0.18], radius_m=0.06)
+    poses = np.arange(2)
+    read, by_read = choose_ray_read(sm, small_dataset, poses, fractions=(0.3, 0.9), pixel_thresholds=(0.2, 0.6))
+    assert set(by_read) == {"0.3/0.2", "0.3/0.6", "0.9/0.2", "0.9/0.6"}
+    assert by_read[f"{read.ray_fraction:g}/{read.pixel_threshold:g}"] == max(by_read.values())
+    scored = evaluate_3d(sm, small_dataset, poses, 0.1, ray_read=read).summary()
+    assert scored["voxel_iou"]["mean"] == pytest.approx(max(by_read.values()))
+    assert scored["ray_read"] == read.to_dict()

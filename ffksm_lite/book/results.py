@@ -24,6 +24,7 @@ from pathlib import Path
 from ffksm_lite.book.claims import claim
 from ffksm_lite.book.fingerprint import modules_changed
 from ffksm_lite.paths import measurements_dir, repository_root
+from ffksm_lite.selfmodel.query import RayRead
 from ffksm_lite.selfmodel.shipped import ShippedMetrics
 
 __all__ = ["Row", "rows", "table", "HEADER", "machine_name"]
@@ -292,6 +293,15 @@ def shipped_rows(root: Path | None = None) -> list[Row]:
             d3.voxel_iou.mean,
             f"{d3.voxel_iou.n} off-grid poses, threshold {d3.threshold:g} (chosen on validation)",
         )
+        ray = m.body_3d_ray
+        if ray is not None and r.target == "body":
+            read = RayRead(**ray.ray_read)
+            row(
+                "voxel_iou_per_ray",
+                f"{ray.voxel_iou.mean:.3f} +- {ray.voxel_iou.sd:.3f}; Chamfer median {ray.chamfer_median_mm:.1f} mm",
+                ray.voxel_iou.mean,
+                f"{ray.voxel_iou.n} off-grid poses, {read.label()} (chosen on validation)",
+            )
         e = m.ee_error_mm
         if e and e.median is not None:
             row("ee_error_median_mm", f"{e.median:.1f} mm", e.median, f"{e.n} off-grid poses")

@@ -169,6 +169,7 @@ def _ship(args, configs) -> int:
         "exact": {"OM": asdict(ex.OM), "NN": asdict(ex.NN), "OM_over_NN": ex.OM_over_NN} if ex else None,
         "overlap": asdict(m.overlap),
         "3d": asdict(m.body_3d),
+        "3d_ray": asdict(m.body_3d_ray) if m.body_3d_ray else None,
         "ee_error_mm": asdict(m.ee_error_mm) if m.ee_error_mm else None,
     }
     return report(summary, None)

@@ -7,8 +7,10 @@
 
 And in 3D, which the paper could not measure on a real robot (:func:`evaluate_3d`): the occupied
 points of the volume query against the simulator's true body at the same points, as voxel IoU
-and Chamfer distance in mm; and the end-effector model's estimate against forward kinematics
-(:func:`end_effector_errors_mm`).
+and Chamfer distance in mm, read by the model's threshold or along each ray
+(:class:`~ffksm_lite.selfmodel.query.RayRead`), each chosen on validation poses
+(:func:`choose_occupancy_threshold`, :func:`choose_ray_read`); and the end-effector model's
+estimate against forward kinematics (:func:`end_effector_errors_mm`).
 
 Scores are per test image (mean over its pixels); reported as mean and standard deviation,
 against two truths where the test set has both: the segmented masks the model learns from (the
@@ -39,6 +41,7 @@ from ffksm_lite.robot.body import RobotBody
 from ffksm_lite.selfmodel.query import (
     EndEffectorConfig,
     EndEffectorModel,
+    RayRead,
     VolumeConfig,
     chamfer_mm,
     true_occupancy,
@@ -62,6 +65,7 @@ __all__ = [
     "Evaluation3D",
     "evaluate_3d",
     "choose_occupancy_threshold",
+    "choose_ray_read",
     "end_effector_errors_mm",
     "OVERLAP_TOL_DEG",
 ]
@@ -276,6 +280,7 @@ class Evaluation3D:
     iou: np.ndarray  # (N,) voxel IoU per pose
     chamfer_mm: np.ndarray  # (N,)
     threshold: float
+    ray_read: RayRead | None = None  # the read along each ray, where it replaced the threshold
 
     def summary(self) -> dict:
         finite = self.chamfer_mm[np.isfinite(self.chamfer_mm)]
@@ -284,7 +289,17 @@ class Evaluation3D:
             "voxel_iou": Summary.of(self.iou).to_dict(),
             "chamfer_mm": {**chamfer, "n_empty": int((~np.isfinite(self.chamfer_mm)).sum())},
             "threshold": self.threshold,
+            "ray_read": None if self.ray_read is None else self.ray_read.to_dict(),
         }
+
+
+def _volumes(sm, ds: Dataset, indices, links, config: VolumeConfig):
+    """Per pose of ``indices``: its volume query and the true body of ``links`` at its points."""
+    body = RobotBody(ds.robot)
+    links = links or ds.robot.moving_links
+    for i in indices:
+        v = volume_query(sm, ds.angles_deg[i], config)
+        yield v, true_occupancy(body, v.points_world, ds.angles_deg[i], links)
 
 
 def evaluate_3d(
@@ -294,23 +309,22 @@ def evaluate_3d(
     threshold: float,
     links: tuple[str, ...] | None = None,
     config: VolumeConfig | None = None,
+    ray_read: RayRead | None = None,
 ) -> Evaluation3D:
     """Voxel IoU and Chamfer distance of the predicted body at the poses ``ds.angles_deg[indices]``.
 
     The true body is the simulator's solid geometry of ``links`` (default: the links the
     self-model models, those carried by the pitch joint), tested at the same 100x100x64 query
-    points; a point is predicted occupied when visibility * density exceeds ``threshold``.
+    points; a point is predicted occupied when visibility * density exceeds ``threshold``, or,
+    given a ``ray_read``, where that read along its ray says so.
     """
-    body = RobotBody(ds.robot)
-    links = links or ds.robot.moving_links
     cfg = VolumeConfig(**{**(config.__dict__ if config else {}), "threshold": threshold})
     ious, chamfers = [], []
-    for i in indices:
-        v = volume_query(sm, ds.angles_deg[i], cfg)
-        truth = true_occupancy(body, v.points_world, ds.angles_deg[i], links)
-        ious.append(voxel_iou(v.occupied, truth))
-        chamfers.append(chamfer_mm(v.points_world[v.occupied], v.points_world[truth]))
-    return Evaluation3D(np.array(ious), np.array(chamfers), threshold)
+    for v, truth in _volumes(sm, ds, indices, links, cfg):
+        occupied = v.occupied if ray_read is None else ray_read.occupied(v)
+        ious.append(voxel_iou(occupied, truth))
+        chamfers.append(chamfer_mm(v.points_world[occupied], v.points_world[truth]))
+    return Evaluation3D(np.array(ious), np.array(chamfers), threshold, ray_read)
 
 
 def choose_occupancy_threshold(
@@ -328,16 +342,32 @@ def choose_occupancy_threshold(
     chords, and its interior settles near one over their length in samples (about 0.25). A fixed
     0.5 finds nothing under either. Returns (threshold, {threshold: IoU}).
     """
-    body = RobotBody(ds.robot)
-    links = links or ds.robot.moving_links
     scores = {float(t): [] for t in candidates}
-    for i in indices:
-        v = volume_query(sm, ds.angles_deg[i], VolumeConfig(threshold=min(candidates)))
-        truth = true_occupancy(body, v.points_world, ds.angles_deg[i], links)
+    for v, truth in _volumes(sm, ds, indices, links, VolumeConfig(threshold=min(candidates))):
         for t in scores:
             scores[t].append(voxel_iou(v.occupancy > t, truth))
     mean = {t: float(np.mean(s)) for t, s in scores.items()}
     return max(mean, key=mean.get), mean
+
+
+def choose_ray_read(
+    sm,
+    ds: Dataset,
+    indices: np.ndarray,
+    fractions=(0.3, 0.4, 0.5, 0.6, 0.7),
+    pixel_thresholds=(0.5, 0.6, 0.7, 0.8, 0.9),
+    links: tuple[str, ...] | None = None,
+) -> tuple[RayRead, dict]:
+    """The read along each ray (:class:`~ffksm_lite.selfmodel.query.RayRead`) with the best mean
+    voxel IoU on ``indices`` (validation poses, never test ones), over every pair of ``fractions``
+    and ``pixel_thresholds``. Returns (read, {"fraction/pixel": IoU})."""
+    reads = [RayRead(f, p) for f in fractions for p in pixel_thresholds]
+    scores = {r: [] for r in reads}
+    for v, truth in _volumes(sm, ds, indices, links, VolumeConfig()):
+        for r in reads:
+            scores[r].append(voxel_iou(r.occupied(v), truth))
+    best = max(reads, key=lambda r: np.mean(scores[r]))
+    return best, {f"{r.ray_fraction:g}/{r.pixel_threshold:g}": float(np.mean(scores[r])) for r in reads}
 
 
 def end_effector_errors_mm(sm_ee, ds: Dataset, indices: np.ndarray, threshold: float) -> np.ndarray:

@@ -15,6 +15,14 @@ Two ways to answer the same question:
   ``tests/test_query.py`` checks that the two give the same occupied points, and
   ``benchmarks/volume_query.py`` times both.
 
+A point is occupied, in the paper's read, when its occupancy exceeds one threshold
+(:attr:`Volume.occupied`). Occupancy along a ray through the body sums to about one, so it is
+high on a thin chord and low on a thick one, and one threshold either thins the thick parts or
+swells the thin ones: the 3D read is blurrier than the silhouettes. :class:`RayRead` reads each
+ray by itself, as its silhouette does: where the pixel the samples render shows the body, the
+samples whose occupancy reaches a share of that ray's peak. The threshold stays what the
+collision test and the end effector use: they ask about points that lie on no camera ray.
+
 The end effector of an end-effector model (paper, Methods "Utilizing FFKSM for Joint Angle
 Optimization") is the mean of its occupied points; here each point weighs its occupancy above
 the threshold, so that the estimate moves continuously with the angles.
@@ -44,6 +52,7 @@ from ffksm_lite.selfmodel.view import SelfModel
 __all__ = [
     "VolumeConfig",
     "Volume",
+    "RayRead",
     "EndEffectorConfig",
     "EndEffectorModel",
     "volume_query",
@@ -117,6 +126,34 @@ class Volume:
             return np.full(3, np.nan)
         w = self.occupancy[occ] - self.threshold
         return (self.points_world[occ] * w[:, None]).sum(0) / w.sum()
+
+
+@dataclass(frozen=True)
+class RayRead:
+    """The 3D read that follows the silhouette (the module docstring): sample ``k`` of ray ``i`` is
+    occupied when the ray's rendered pixel exceeds ``pixel_threshold`` and its occupancy reaches
+    ``ray_fraction`` of the ray's largest, ``o_ik >= ray_fraction * max_k' o_ik'``."""
+
+    ray_fraction: float = option(0.5, "share of its ray's peak occupancy a sample must reach")
+    pixel_threshold: float = option(0.7, "rendered pixel value above which a ray shows the body")
+
+    def __post_init__(self):
+        if not (0 < self.ray_fraction <= 1 and 0 <= self.pixel_threshold < 1):
+            raise ValueError(
+                f"ray_fraction must lie in (0, 1] and pixel_threshold in [0, 1), got {self.ray_fraction} and {self.pixel_threshold}"
+            )
+
+    def occupied(self, volume: Volume) -> np.ndarray:
+        """(H*W, M) bool: the samples of ``volume`` this read calls occupied."""
+        occ = volume.occupancy
+        shows = volume.rendered() > self.pixel_threshold
+        return shows[:, None] & (occ >= self.ray_fraction * occ.max(axis=1, keepdims=True))
+
+    def label(self) -> str:
+        return f"{self.ray_fraction:g} of each ray's peak where its pixel exceeds {self.pixel_threshold:g}"
+
+    def to_dict(self) -> dict:
+        return {"ray_fraction": self.ray_fraction, "pixel_threshold": self.pixel_threshold}
 
 
 def _angles_rad(angles_deg, device) -> torch.Tensor:

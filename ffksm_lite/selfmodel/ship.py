@@ -5,7 +5,9 @@ own collection, training and evaluation: it collects the recipe's dataset in the
 ``cache``, resumable), trains (under ``runs``, resumable), chooses the occupancy threshold on
 validation poses, writes ``model.pt``, ``config.json`` and ``metrics.json`` into
 ``data/checkpoints/NAME`` and scores it (:func:`score_shipped`): on a fresh test set collected off
-the babbling grid, which shares no pose with the training data, and on the paper's own split.
+the babbling grid, which shares no pose with the training data, and on the paper's own split. The
+scoring chooses the 3D read along each ray (:class:`~ffksm_lite.selfmodel.query.RayRead`) on the
+same validation poses as the threshold, and scores the 3D body by both reads.
 The recipes fix every size: the shipped models are made at the paper's protocol whatever profile
 the chapters run at, so ``ship`` takes no ``--profile``.
 
@@ -25,17 +27,36 @@ from ffksm_lite.files import atomic_write_json, read_json, sha256_file, utc_time
 from ffksm_lite.paths import shipped_dir
 from ffksm_lite.provenance import provenance
 from ffksm_lite.selfmodel.checkpoint import export_model, load_checkpoint
-from ffksm_lite.selfmodel.evaluate import choose_occupancy_threshold, end_effector_errors_mm, evaluate_3d, evaluate_model
+from ffksm_lite.selfmodel.evaluate import (
+    choose_occupancy_threshold,
+    choose_ray_read,
+    end_effector_errors_mm,
+    evaluate_3d,
+    evaluate_model,
+)
+from ffksm_lite.selfmodel.query import RayRead
 from ffksm_lite.selfmodel.shipped import Recipe, ShippedMetrics, load_shipped, recipe, write_train_poses
 from ffksm_lite.selfmodel.train import train
 from ffksm_lite.stats import Summary
 
-__all__ = ["ship", "score_shipped", "choose_threshold"]
+__all__ = ["ship", "score_shipped", "choose_threshold", "choose_read"]
 
 log = logging.getLogger(__name__)
 
 #: what scoring rewrites of a shipped model's metrics.json (the rest is what its training recorded)
-SCORED_KEYS = ("test_set", "mse", "mse_paper_split", "3d", "ee_error_mm", "eval_minutes", "machine", "date_utc", "scored")
+SCORED_KEYS = (
+    "test_set",
+    "mse",
+    "mse_paper_split",
+    "3d",
+    "ray_read",
+    "3d_ray",
+    "ee_error_mm",
+    "eval_minutes",
+    "machine",
+    "date_utc",
+    "scored",
+)
 
 
 def _training_set(r: Recipe, cache: Path, progress: bool):
@@ -52,6 +73,14 @@ def choose_threshold(sm, ds, r: Recipe, poses: int = 10) -> tuple[float, dict, n
     val = ds.indices("val")[:poses]
     threshold, by_threshold = choose_occupancy_threshold(sm, ds, val, links=_links(ds, r))
     return threshold, by_threshold, val
+
+
+def choose_read(sm, ds, r: Recipe, poses: int = 10) -> tuple[RayRead, dict]:
+    """The read along each ray with the best voxel IoU on the poses :func:`choose_threshold` uses:
+    the metrics' ``ray_read`` entry and the read."""
+    val = ds.indices("val")[:poses]
+    read, by_read = choose_ray_read(sm, ds, val, links=_links(ds, r))
+    return read, {"chosen": read.to_dict(), "val_voxel_iou": by_read, "val_poses": len(val)}
 
 
 def ship(
@@ -117,9 +146,10 @@ def ship(
     return score_shipped(name, out_root, cache, progress)
 
 
-def _scores(sm, ds, test, r: Recipe, threshold: float) -> dict:
+def _scores(sm, ds, test, r: Recipe, threshold: float, ray_read: RayRead) -> dict:
     """The scores a shipped model's metrics.json holds: 2D on the off-grid test set and on the
-    paper's split, 3D, and (an end-effector model) the end-effector error."""
+    paper's split, 3D by the threshold and along each ray, and (an end-effector model) the
+    end-effector error."""
     ev = evaluate_model(sm, ds, test, r.target, split=None)
     paper = evaluate_model(sm, ds, ds, r.target, split="test")
     all_test = np.arange(len(test))
@@ -138,6 +168,7 @@ def _scores(sm, ds, test, r: Recipe, threshold: float) -> dict:
             **paper.summary(),
         },
         "3d": evaluate_3d(sm, test, all_test[: r.poses_3d], threshold, _links(ds, r)).summary(),
+        "3d_ray": evaluate_3d(sm, test, all_test[: r.poses_3d], threshold, _links(ds, r), ray_read=ray_read).summary(),
     }
     if r.target == "ee":
         err = end_effector_errors_mm(sm, test, all_test[: r.ee_poses], threshold)
@@ -153,7 +184,8 @@ def score_shipped(
     on the paper's split; rewrites its metrics.json (what training recorded is kept) and returns it,
     read into fields. A model trained from another seed is scored on the same test set.
 
-    The occupancy threshold is the one shipped with the model (chosen on validation poses).
+    The occupancy threshold is the one shipped with the model (chosen on validation poses); the
+    read along each ray is chosen here, on the same poses (:func:`choose_read`).
     """
     folder = (Path(root) if root else shipped_dir()) / name
     cache = Path(cache)
@@ -170,7 +202,8 @@ def score_shipped(
     write_train_poses(folder, ds)
     t0 = time.perf_counter()
     metrics = {k: v for k, v in old.items() if k not in SCORED_KEYS}
-    metrics.update(recipe=r.to_dict(), **_scores(sm, ds, test, r, float(old["occupancy_threshold"]["chosen"])))
+    ray_read, metrics["ray_read"] = choose_read(sm, ds, r)
+    metrics.update(recipe=r.to_dict(), **_scores(sm, ds, test, r, float(old["occupancy_threshold"]["chosen"]), ray_read))
     metrics["eval_minutes"] = (time.perf_counter() - t0) / 60
     metrics["scored"] = {"date_utc": utc_timestamp(), **provenance()}
     atomic_write_json(folder / "config.json", {**config, "recipe": r.to_dict(), "test_set_sha256": metrics["test_set"]["sha256"]})

@@ -127,11 +127,13 @@ class Overlap:
 
 @dataclass(frozen=True)
 class Body3D:
-    """The 3D body against the true one on test poses: voxel IoU and Chamfer distance."""
+    """The 3D body against the true one on test poses: voxel IoU and Chamfer distance, read by the
+    threshold or (``ray_read``: its ray fraction and pixel threshold) along each ray."""
 
     threshold: float
     voxel_iou: Summary
     chamfer_median_mm: float
+    ray_read: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -145,6 +147,7 @@ class ShippedMetrics:
     mse_paper_split: Scores | None
     overlap: Overlap
     body_3d: Body3D
+    body_3d_ray: Body3D | None  # read along each ray (None before the scoring chose that read)
     ee_error_mm: Summary | None  # against forward kinematics, mm (end-effector models)
     train_minutes: float
     size_bytes: int
@@ -172,8 +175,17 @@ class ShippedMetrics:
             return Scores(*stats, need(d, "OM_over_NN", at=at), exact)
 
         ov = need(m, "test_set", "overlap")
-        d3 = need(m, "3d")
         ee = m.get("ee_error_mm")
+
+        def body_3d(key: str) -> Body3D:
+            d = need(m, key)
+            return Body3D(
+                need(d, "threshold", at=(key,)),
+                stat(d, "voxel_iou", (key,)),
+                need(d, "chamfer_mm", "median", at=(key,)),
+                d.get("ray_read"),
+            )
+
         return cls(
             name=need(m, "recipe", "name"),
             recipe=Recipe(**need(m, "recipe")),
@@ -182,9 +194,8 @@ class ShippedMetrics:
             overlap=Overlap(
                 *(need(ov, k, at=("test_set", "overlap")) for k in ("n_test", "within_tol", "min_deg", "median_deg"))
             ),
-            body_3d=Body3D(
-                need(d3, "threshold", at=("3d",)), stat(d3, "voxel_iou", ("3d",)), need(d3, "chamfer_mm", "median", at=("3d",))
-            ),
+            body_3d=body_3d("3d"),
+            body_3d_ray=body_3d("3d_ray") if "3d_ray" in m else None,
             ee_error_mm=Summary.from_dict(ee, f"{source}: ee_error_mm") if ee else None,
             train_minutes=need(m, "train_minutes"),
             size_bytes=need(m, "size_bytes"),
