@@ -7,7 +7,7 @@
 # `pages` are the book's own pages (book/<page>.md), built beside the chapters.
 title: "Teaching Robots to Build Simulations of Themselves: an executable reproduction"
 # the README's figure: the image of the cell captioned so in that chapter of the recorded run
-figure: {chapter: 05_morphology_and_evaluation, caption: "Figure 5.4."}
+figure: {chapter: 05_morphology_and_evaluation, caption: "Figure 5.5."}
 headline:
   - {claim: om_mse_exact, label: arm2_body}
   - {claim: voxel_iou, label: arm2_body}

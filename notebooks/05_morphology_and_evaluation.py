@@ -48,8 +48,14 @@ from ffksm_lite.book.profiles import get_profile
 from ffksm_lite.collection.simulated import simulated_dataset
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.body import RobotBody
-from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm, evaluate_3d, nearest_neighbour_rendered, training_overlap
-from ffksm_lite.selfmodel.query import VolumeConfig, true_occupancy, volume_query
+from ffksm_lite.selfmodel.evaluate import (
+    end_effector_errors_mm,
+    evaluate_3d,
+    nearest_neighbour_rendered,
+    offset_body_iou,
+    training_overlap,
+)
+from ffksm_lite.selfmodel.query import RayRead, VolumeConfig, true_occupancy, volume_query
 from ffksm_lite.selfmodel.shipped import load_shipped, load_train_poses
 from ffksm_lite.viz import plots
 
@@ -277,6 +283,67 @@ for name in ("arm1_body", "arm2_body"):
     )
 
 # %% [markdown]
+# ## A 3D read that follows the silhouette
+#
+# One threshold $\tau$ reads every ray alike, but occupancy along a ray through the body sums to
+# about one (chapter 3): high on a thin chord, low on a thick one. A threshold low enough for the
+# thick parts swells the thin ones, one high enough for the thin parts hollows the thick ones, and
+# the 3D body comes out blurrier than the silhouettes the model renders. Read each ray by itself
+# instead, as its pixel is: where the rendered pixel $\hat I_{ij}$ shows the body, the samples whose
+# occupancy reaches a share $f$ of that ray's peak (`ffksm_lite.selfmodel.query.RayRead`),
+#
+# $$Q^{\mathrm{ray}}_{\mathrm{occupied}} = \{ q_{ijk} \mid \hat I_{ij} > p,\;
+# \sigma_{ijk}\, \alpha_{ijk} \ge f \max_{k'} \sigma_{ijk'}\, \alpha_{ijk'} \} ,$$
+#
+# with $f$ and $p$ chosen, like $\tau$, on validation poses when the model was scored
+# (`ffksm_lite.selfmodel.evaluate.choose_ray_read`). The threshold stays the read of the collision
+# test (chapter 7) and of the end effector (below): they ask about points that lie on no camera ray.
+# What is a good IoU? The anchors are the exact body itself with every joint off by one or half a
+# degree (signs at random, `ffksm_lite.selfmodel.evaluate.offset_body_iou`), at the same query
+# points and poses: the shipped Arm 2 model's silhouettes score about what the exact arm one degree
+# off scores (chapter 3), so the target for its 3D read is that anchor, 0.77 (the half-degree
+# anchor is the moonshot).
+
+# %%
+for name in ("arm1_body", "arm2_body"):
+    sm, m = models[name]
+    ds = fresh[m["recipe"]["robot"]]
+    read = RayRead(**m["ray_read"]["chosen"])
+    poses = np.arange(min(P.evaluation.poses_3d, len(ds)))
+    e = evaluate_3d(sm, ds, poses, m["occupancy_threshold"]["chosen"], ray_read=read).summary()
+    metrics_3d[name]["fresh_per_ray"] = e
+    metrics_3d[name]["exact_body_off_deg"] = {str(d): float(offset_body_iou(sm, ds, poses, d).mean()) for d in (1.0, 0.5)}
+    claims.check("voxel_iou_per_ray", e["voxel_iou"]["mean"], name, f"{profile}, {e['voxel_iou']['n']} off-grid poses")
+    print(
+        f"{name}, read along each ray ({read.label()}): voxel IoU {e['voxel_iou']['mean']:.3f} +- "
+        f"{e['voxel_iou']['sd']:.3f}, Chamfer median {e['chamfer_mm']['median']:.1f} mm "
+        f"(by the threshold {metrics_3d[name]['fresh']['voxel_iou']['mean']:.3f}; recorded along each ray: "
+        f"{m['3d_ray']['voxel_iou']['mean']:.3f}); the exact body with every joint 1 / 0.5 degree off: "
+        + " / ".join(f"{v:.3f}" for v in metrics_3d[name]["exact_body_off_deg"].values())
+    )
+
+fig, ax = plt.subplots(figsize=(7.5, 3.2))
+bars = {
+    "threshold": [metrics_3d[n]["fresh"]["voxel_iou"]["mean"] for n in metrics_3d],
+    "along each ray": [metrics_3d[n]["fresh_per_ray"]["voxel_iou"]["mean"] for n in metrics_3d],
+    "exact body, 1 deg off": [metrics_3d[n]["exact_body_off_deg"]["1.0"] for n in metrics_3d],
+    "exact body, 0.5 deg off": [metrics_3d[n]["exact_body_off_deg"]["0.5"] for n in metrics_3d],
+}
+for k, (label, values) in enumerate(bars.items()):
+    ax.bar(np.arange(len(metrics_3d)) + 0.2 * (k - 1.5), values, 0.2, label=label)
+ax.set_xticks(np.arange(len(metrics_3d)), list(metrics_3d))
+ax.set_ylim(0.5, 1.0)
+ax.set_ylabel("voxel IoU vs the true body")
+ax.legend(fontsize=8, ncol=2, loc="upper left")
+fig.tight_layout()
+
+# %% [markdown]
+# **Figure 5.3.** Voxel IoU against the true body on the fresh off-grid poses, per whole-body model:
+# the model read by its threshold, the model read along each ray, and the exact body with every
+# joint one and half a degree off at the same points. Look for how much of the gap between the
+# threshold's bar and the one-degree anchor the read along each ray closes.
+
+# %% [markdown]
 # ## The end effector
 #
 # The paper fine-tunes the whole-body model on images that keep only the blue end effector. Where
@@ -338,7 +405,7 @@ save_metrics(
 )
 
 # %% [markdown]
-# **Figure 5.3.** Histogram of the end-effector model's error, the distance in mm between where it
+# **Figure 5.4.** Histogram of the end-effector model's error, the distance in mm between where it
 # believes the end effector is and the true end effector by forward kinematics, over the fresh
 # off-grid poses (vertical axis: number of poses). Look for the bulk of the poses below the 10 mm
 # that the chapter asserts for the median.
@@ -354,7 +421,7 @@ save_metrics(
 # * against the exact masks the whole-body models beat Nearest Neighbour by the required margin
 #   (floor 0.52 x NN; target 0.45 x NN);
 # * in 3D the predicted body overlaps the true one (a floor of 0.45 voxel IoU that only says the body
-#   is there; the target, 0.7, is reported);
+#   is there; the target, 0.7, is reported), and more of it read along each ray (target 0.77);
 # * the end-effector model's median error is within 10 mm (the target itself).
 
 # %%
@@ -382,7 +449,7 @@ print("one update: " + ", ".join(f"{k} {1000 * v:.0f} ms" for k, v in first.seco
 viewer.figure(first)  # the starting pose, as a static figure (what the HTML book shows)
 
 # %% [markdown]
-# **Figure 5.4.** The viewer at the starting pose $A = (0, 20, -30, 30)$ degrees, Arm 2: the true
+# **Figure 5.5.** The viewer at the starting pose $A = (0, 20, -30, 30)$ degrees, Arm 2: the true
 # silhouette from pybullet (left), the shipped whole-body model's rendered silhouette on a grey scale
 # from 0 to 1 (middle), and in 3D the points the model calls occupied (green) over points on the true
 # body's surface (black), world axes in metres (right); the title gives the pose and the update time.
@@ -395,9 +462,9 @@ if not headless():  # in JupyterLab: drag the sliders (executed headless, the st
     display(viewer.widget(start))
 
 # %% [markdown]
-# **Figure 5.5.** In JupyterLab only: four sliders, one per joint angle $A_0$ to $A_3$ in degrees,
-# above the three panels of Figure 5.4, redrawn for the chosen angles as a slider moves. Executed
-# headless (the tests, `reproduce`, the HTML book) this cell shows nothing and Figure 5.4 stands for it.
+# **Figure 5.6.** In JupyterLab only: four sliders, one per joint angle $A_0$ to $A_3$ in degrees,
+# above the three panels of Figure 5.5, redrawn for the chosen angles as a slider moves. Executed
+# headless (the tests, `reproduce`, the HTML book) this cell shows nothing and Figure 5.5 stands for it.
 
 # %% [markdown]
 # ## Exercises

@@ -48,6 +48,7 @@ from ffksm_lite.selfmodel.query import (
     volume_query,
     voxel_iou,
 )
+from ffksm_lite.selfmodel.rays import sample_along
 from ffksm_lite.selfmodel.view import SelfModel, require_same_setup
 from ffksm_lite.stats import Summary
 
@@ -66,6 +67,7 @@ __all__ = [
     "evaluate_3d",
     "choose_occupancy_threshold",
     "choose_ray_read",
+    "offset_body_iou",
     "end_effector_errors_mm",
     "OVERLAP_TOL_DEG",
 ]
@@ -368,6 +370,25 @@ def choose_ray_read(
             scores[r].append(voxel_iou(r.occupied(v), truth))
     best = max(reads, key=lambda r: np.mean(scores[r]))
     return best, {f"{r.ray_fraction:g}/{r.pixel_threshold:g}": float(np.mean(scores[r])) for r in reads}
+
+
+def offset_body_iou(
+    sm, ds: Dataset, indices: np.ndarray, offset_deg: float, links: tuple[str, ...] | None = None, seed: int = 0
+) -> np.ndarray:
+    """(N,) voxel IoU, at ``sm``'s query points, of the true body at each pose of ``indices``
+    against the true body with every joint ``offset_deg`` off (each joint's sign drawn at random,
+    seeded): what a model that knew its body exactly but its angles only to ``offset_deg`` would
+    score, the anchor the 3D reads are judged by."""
+    body = RobotBody(ds.robot)
+    links = links or ds.robot.moving_links
+    H, W = sm.image_shape
+    points = sample_along(sm.grid, torch.arange(H * W, device=sm.device), VolumeConfig().n_samples)[0].cpu().numpy()
+    signs = np.random.default_rng(seed).choice([-1.0, 1.0], size=(len(indices), 4))
+    out = []
+    for i, s in zip(indices, signs, strict=True):
+        truth = true_occupancy(body, points, ds.angles_deg[i], links)
+        out.append(voxel_iou(true_occupancy(body, points, ds.angles_deg[i] + offset_deg * s, links), truth))
+    return np.array(out)
 
 
 def end_effector_errors_mm(sm_ee, ds: Dataset, indices: np.ndarray, threshold: float) -> np.ndarray:
