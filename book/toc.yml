@@ -11,6 +11,7 @@ figure: {chapter: 05_morphology_and_evaluation, caption: "Figure 5.5."}
 headline:
   - {claim: om_mse_exact, label: arm2_body}
   - {claim: voxel_iou, label: arm2_body}
+  - {claim: voxel_iou_per_ray, label: arm2_body}
   - {claim: om_over_nn_exact, label: arm1_body}
   - {claim: ee_error_median_mm, label: arm2_ee}
 chapters:
