@@ -126,6 +126,24 @@
     allow 0.699); as om_mse_exact'
   bar_changed: the floor of 0.45 was set once the book-scale 0.50-0.55 was known
 
+- id: voxel_iou_per_ray
+  text: 'predicted 3D body read along each ray vs the simulator''s true body: voxel IoU'
+  better: higher
+  how: 100x100x64 query points; where a ray's pixel shows the body, its samples that reach a share of the ray's peak, share
+    and pixel level chosen on validation poses (ffksm_lite.selfmodel.query.RayRead)
+  paper: (not measurable on the real robot)
+  paper_source: Results, Morphology Prediction
+  target: 0.77
+  target_source: 'the book''s goal: the 3D as sharp as the 2D (the exact Arm 2 body with every joint one degree off, where the
+    model''s silhouettes sit, scores 0.76 to 0.80 depending on the poses: chapter 5 measures it beside the model)'
+  floor: 0.65
+  floor_note: 'the worse of the two shipped body models in chapter 5 at ci scale (arm1_body 0.695 on 8 off-grid poses, SD
+    0.040) minus three standard errors (0.043), rounded down'
+  book_floor: 0.69
+  book_floor_note: 'the worse of the two shipped body models in chapter 5 at book scale (arm1_body 0.707 on 50 off-grid poses,
+    SD 0.038) minus three standard errors (0.016), rounded down; it binds both (arm2_body''s 0.725, SD 0.047, alone would
+    allow 0.705); the shipped records'' own 50 test poses gave 0.719 and 0.726'
+
 - id: voxel_iou_ee
   text: 'predicted end-effector link vs its true geometry: voxel IoU'
   better: higher
