@@ -300,10 +300,10 @@ for name in ("arm1_body", "arm2_body"):
 # test (chapter 7) and of the end effector (below): they ask about points that lie on no camera ray.
 # What is a good IoU? The anchors are the exact body itself with every joint off by one or half a
 # degree (signs at random, `ffksm_lite.selfmodel.evaluate.offset_body_iou`), at the same query
-# points and poses: the shipped Arm 2 model's silhouettes score about what the exact arm one degree
-# off scores (chapter 3), so the target for its 3D read is that anchor, 0.77 on the poses it was
-# first measured on (other poses move it by a few hundredths: the cell prints it for these); the
-# half-degree anchor is the moonshot.
+# points and poses. The target is the one-degree anchor, a 3D body as sharp as a model that knew
+# its shape exactly and its angles to a degree: 0.77 on the poses it was first measured on (other
+# poses move it by a few hundredths; the cell prints it for these). The half-degree anchor is the
+# moonshot.
 
 # %%
 for name in ("arm1_body", "arm2_body"):

@@ -134,8 +134,8 @@
   paper: (not measurable on the real robot)
   paper_source: Results, Morphology Prediction
   target: 0.77
-  target_source: 'the book''s goal: the 3D as sharp as the 2D (the exact Arm 2 body with every joint one degree off, where the
-    model''s silhouettes sit, scores 0.76 to 0.80 depending on the poses: chapter 5 measures it beside the model)'
+  target_source: 'the book''s goal: a 3D body as sharp as the exact one with every joint one degree off (0.77 on the Arm 2 poses
+    it was first measured on, 0.76 to 0.80 on others: chapter 5 measures it beside the model)'
   floor: 0.65
   floor_note: 'the worse of the two shipped body models in chapter 5 at ci scale (arm1_body 0.695 on 8 off-grid poses, SD
     0.040) minus three standard errors (0.043), rounded down'
