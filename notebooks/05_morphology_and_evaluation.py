@@ -303,7 +303,7 @@ for name in ("arm1_body", "arm2_body"):
 # points and poses. The target is the one-degree anchor, a 3D body as sharp as a model that knew
 # its shape exactly and its angles to a degree: 0.77 on the poses it was first measured on (other
 # poses move it by a few hundredths; the cell prints it for these). The half-degree anchor is the
-# moonshot.
+# book's further goal.
 
 # %%
 for name in ("arm1_body", "arm2_body"):
