@@ -48,6 +48,7 @@ from ffksm_lite.book.profiles import get_profile
 from ffksm_lite.collection.simulated import simulated_dataset
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.body import RobotBody
+from ffksm_lite.selfmodel.ee_read import shipped_ee_threshold
 from ffksm_lite.selfmodel.evaluate import (
     end_effector_errors_mm,
     evaluate_3d,
@@ -364,16 +365,28 @@ fig.tight_layout()
 # $$\hat{p}_{\mathrm{ee}} = J + R_{\mathrm{yaw}}(A_0)\, R_{\mathrm{pitch}}(A_1)\, e'(A_2, A_3),
 # \qquad \mathrm{error} = \lVert \hat{p}_{\mathrm{ee}} - p_{\mathrm{FK}}(A) \rVert,$$
 #
-# with $\tau$ the end-effector model's own threshold, $p_{\mathrm{FK}}(A)$ the true end effector and the
-# error reported in mm. Where no point exceeds $\tau$ the estimate is undefined (counted, left out of
-# the statistics). The paper's estimate is the plain mean of the points of non-zero density
-# (chapter 6); weights that fall to zero at the threshold keep the estimate and its gradient
-# continuous (README, "The end effector").
+# with $p_{\mathrm{FK}}(A)$ the true end effector and the error reported in mm. Where no point exceeds
+# $\tau$ the estimate is undefined (counted, left out of the statistics). The paper's estimate is the
+# plain mean of the points of non-zero density (chapter 6); weights that fall to zero at the
+# threshold keep the estimate and its gradient continuous (the decisions page, "The end effector").
+#
+# The threshold $\tau$ is the end-effector read's own, not the one the 3D body is read by. The
+# voxel-IoU threshold keeps the field's confident core, and that core sits toward the side the
+# camera sees; the whole field is better centred. So $\tau$ is chosen on validation poses of the
+# training set, for the least median error against forward kinematics
+# (`ffksm_lite.selfmodel.ee_read.choose_ee_threshold`). The next cell prints what each threshold
+# scored there. The fresh poses below are scored only at the chosen one.
 
 # %%
 sm_ee, m_ee = models["arm2_ee"]
 ds = fresh["arm2"]
-err = end_effector_errors_mm(sm_ee, ds, np.arange(min(P.evaluation.ee_poses, len(ds))), m_ee["occupancy_threshold"]["chosen"])
+read = m_ee["ee_read"]
+print(
+    f"end-effector read chosen on {read['val_poses']} validation poses: threshold {read['chosen']:g} "
+    f"(the 3D body's: {m_ee['occupancy_threshold']['chosen']:g}); validation median error by threshold (mm): "
+    + ", ".join(f"{t}: {v:.2f}" for t, v in read["val_median_mm"].items() if v is not None)
+)
+err = end_effector_errors_mm(sm_ee, ds, np.arange(min(P.evaluation.ee_poses, len(ds))), shipped_ee_threshold(m_ee))
 ok = err[np.isfinite(err)]
 ee = {
     "median_mm": float(np.median(ok)),

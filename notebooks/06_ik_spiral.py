@@ -103,7 +103,7 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 # with $\sigma \alpha$ evaluated at $(A_2, A_3)$. The plain mean of a set of fixed points moves only
 # when points enter or leave the set: it jumps, and on a fixed grid it has no gradient in $A_2$ and
 # $A_3$; the weights fall to zero at the threshold instead, and occupancy, not density alone, is what
-# the images fix (chapter 5; README, "The end effector"). The book's $p_{ee}$ is differentiable in all
+# the images fix (chapter 5; the decisions page, "The end effector"). The book's $p_{ee}$ is differentiable in all
 # four angles: in $A_0$ and $A_1$ through the rotation, in $A_2$ and $A_3$ through the network.
 #
 # IK for one target $x^*$ (`ffksm_lite.tasks.ik.solve_ik`) minimises
@@ -243,12 +243,13 @@ claims.assert_floors()
 # %%
 import numpy as np
 
+from ffksm_lite.selfmodel.ee_read import shipped_ee_threshold
 from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel.shipped import load_shipped
 from ffksm_lite.tasks.ik import IKConfig, solve_ik
 
 ee_sm, ee_meta = load_shipped("arm2_ee")
-ee_model = EndEffectorModel(ee_sm, EndEffectorConfig(threshold=ee_meta["occupancy_threshold"]["chosen"]))
+ee_model = EndEffectorModel(ee_sm, EndEffectorConfig(threshold=shipped_ee_threshold(ee_meta)))
 target = result.targets_world_m[len(result.targets_world_m) // 2]
 for start in ((0.0, 30.0, 45.0, 45.0), (0.0, 30.0, -45.0, -45.0)):
     sol = solve_ik(ee_model, target, start, IKConfig(max_iterations=200))

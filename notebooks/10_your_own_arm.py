@@ -286,16 +286,16 @@ show_images(
 # ## The end effector, and the spiral
 #
 # As chapter 6 does for arm2: the end-effector model is fine-tuned from the whole-body one on the
-# blue masks (`train` with `target="ee"` and `init_from`), and its occupancy threshold $\tau$ is
-# the candidate with the best mean voxel IoU against the end-effector link on validation poses
-# (`ffksm_lite.selfmodel.evaluate.choose_occupancy_threshold`, called by
-# `ffksm_lite.tasks.spiral.spiral_experiment_own`). The paper's end effector is the mean of the
+# blue masks (`train` with `target="ee"` and `init_from`), and its end-effector threshold $\tau$ is
+# the candidate whose estimate lies nearest forward kinematics (least median error) on validation
+# poses (`ffksm_lite.selfmodel.ee_read.choose_ee_threshold`, called by
+# `ffksm_lite.tasks.spiral.spiral_experiment_own`), as the shipped model's is (chapter 5). The paper's end effector is the mean of the
 # query points the model fills, for joint angles $\theta$:
 #
 # $$Q_{\mathrm{occupied}} = \{q \in Q \mid \sigma(q) > 0\}, \qquad
 # p_{\mathrm{ee}}(\theta) = \frac{1}{\lvert Q_{\mathrm{occupied}} \rvert} \sum_{q \in Q_{\mathrm{occupied}}} q .$$
 #
-# The book's (`ffksm_lite.selfmodel.query.EndEffectorModel`; README, "The end effector") weighs each point
+# The book's (`ffksm_lite.selfmodel.query.EndEffectorModel`; the decisions page, "The end effector") weighs each point
 # by its occupancy $o$ (visibility times density, not density alone) above the threshold, so that
 # the estimate and its gradient move continuously, and computes it in $X'$, on grid points whose
 # coordinate features are cached, before turning it into the world:

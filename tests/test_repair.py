@@ -81,12 +81,13 @@ def test_the_torch_kinematics_are_the_descriptions_and_differentiable():
 
 
 def test_the_corrected_end_effector_is_the_old_one_carried_by_the_correction():
+    from ffksm_lite.selfmodel.ee_read import shipped_ee_threshold
     from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
     from ffksm_lite.selfmodel.shipped import load_shipped
 
     ee_sm, meta = load_shipped("arm2_ee")
     arm2 = load_robot("arm2")
-    ee = EndEffectorModel(ee_sm, EndEffectorConfig(meta["occupancy_threshold"]["chosen"]))
+    ee = EndEffectorModel(ee_sm, EndEffectorConfig(shipped_ee_threshold(meta)))
     c = CorrectedSelfModel(ee_sm, arm2, "forearm", "A3", cut_fraction=0.5)
     q_deg = np.array([15.0, 30.0, -20.0, 35.0])
     np.testing.assert_allclose(CorrectedEndEffector(ee, c).world_np(q_deg), ee.world_np(q_deg), atol=1e-6)

@@ -17,6 +17,7 @@ from ffksm_lite.collection.collect import collect_in_sim
 from ffksm_lite.collection.config import CollectConfig
 from ffksm_lite.paths import repository_root, shipped_dir
 from ffksm_lite.robot.arms import load_robot
+from ffksm_lite.selfmodel.ee_read import shipped_ee_threshold
 from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm, evaluate_mse, training_overlap
 from ffksm_lite.selfmodel.shipped import RECIPES, Recipe, load_shipped, load_train_poses
 
@@ -70,7 +71,7 @@ def test_shipped_checkpoint_scores_its_recorded_mse_on_fresh_off_grid_poses(name
 def test_shipped_end_effector_model_finds_the_end_effector(fresh_sets):
     sm, recorded = load_shipped("arm2_ee")
     ds = fresh_sets["arm2"]
-    err = end_effector_errors_mm(sm, ds, np.arange(20), recorded["occupancy_threshold"]["chosen"])
+    err = end_effector_errors_mm(sm, ds, np.arange(20), shipped_ee_threshold(recorded))
     assert np.median(err) <= recorded["ee_error_mm"]["p90"], f"median {np.median(err):.1f} mm on fresh poses"
 
 

@@ -7,7 +7,9 @@ validation poses, writes ``model.pt``, ``config.json`` and ``metrics.json`` into
 ``data/checkpoints/NAME`` and scores it (:func:`score_shipped`): on a fresh test set collected off
 the babbling grid, which shares no pose with the training data, and on the paper's own split. The
 scoring chooses the 3D read along each ray (:class:`~ffksm_lite.selfmodel.query.RayRead`) on the
-same validation poses as the threshold, and scores the 3D body by both reads.
+same validation poses as the threshold, and scores the 3D body by both reads; an end-effector
+model's read of its end effector gets its own threshold, chosen on validation poses against
+forward kinematics (:mod:`ffksm_lite.selfmodel.ee_read`), and its error is scored with it.
 The recipes fix every size: the shipped models are made at the paper's protocol whatever profile
 the chapters run at, so ``ship`` takes no ``--profile``.
 
@@ -27,6 +29,7 @@ from ffksm_lite.files import atomic_write_json, read_json, sha256_file, utc_time
 from ffksm_lite.paths import shipped_dir
 from ffksm_lite.provenance import provenance
 from ffksm_lite.selfmodel.checkpoint import export_model, load_checkpoint
+from ffksm_lite.selfmodel.ee_read import choose_ee_threshold
 from ffksm_lite.selfmodel.evaluate import (
     choose_occupancy_threshold,
     choose_ray_read,
@@ -39,7 +42,7 @@ from ffksm_lite.selfmodel.shipped import Recipe, ShippedMetrics, load_shipped, r
 from ffksm_lite.selfmodel.train import train
 from ffksm_lite.stats import Summary
 
-__all__ = ["ship", "score_shipped", "choose_threshold", "choose_read"]
+__all__ = ["ship", "score_shipped", "choose_threshold", "choose_read", "choose_ee_read"]
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +54,7 @@ SCORED_KEYS = (
     "3d",
     "ray_read",
     "3d_ray",
+    "ee_read",
     "ee_error_mm",
     "eval_minutes",
     "machine",
@@ -77,10 +81,17 @@ def choose_threshold(sm, ds, r: Recipe, poses: int = 10) -> tuple[float, dict, n
 
 def choose_read(sm, ds, r: Recipe, poses: int = 10) -> tuple[RayRead, dict]:
     """The read along each ray with the best voxel IoU on the poses :func:`choose_threshold` uses:
-    the metrics' ``ray_read`` entry and the read."""
+    the read and the metrics' ``ray_read`` entry."""
     val = ds.indices("val")[:poses]
     read, by_read = choose_ray_read(sm, ds, val, links=_links(ds, r))
     return read, {"chosen": read.to_dict(), "val_voxel_iou": by_read, "val_poses": len(val)}
+
+
+def choose_ee_read(sm_ee, ds, poses: int = 80) -> tuple[float, dict]:
+    """The end-effector read's threshold, with the least median error against forward kinematics
+    on the first ``poses`` validation poses of the training set: the threshold and the metrics'
+    ``ee_read`` entry (:func:`~ffksm_lite.selfmodel.ee_read.choose_ee_threshold`)."""
+    return choose_ee_threshold(sm_ee, ds, ds.indices("val")[:poses])
 
 
 def ship(
@@ -146,10 +157,10 @@ def ship(
     return score_shipped(name, out_root, cache, progress)
 
 
-def _scores(sm, ds, test, r: Recipe, threshold: float, ray_read: RayRead) -> dict:
+def _scores(sm, ds, test, r: Recipe, threshold: float, ray_read: RayRead, ee_threshold: float | None) -> dict:
     """The scores a shipped model's metrics.json holds: 2D on the off-grid test set and on the
     paper's split, 3D by the threshold and along each ray, and (an end-effector model) the
-    end-effector error."""
+    end-effector error, read at ``ee_threshold``."""
     ev = evaluate_model(sm, ds, test, r.target, split=None)
     paper = evaluate_model(sm, ds, ds, r.target, split="test")
     all_test = np.arange(len(test))
@@ -171,7 +182,7 @@ def _scores(sm, ds, test, r: Recipe, threshold: float, ray_read: RayRead) -> dic
         "3d_ray": evaluate_3d(sm, test, all_test[: r.poses_3d], threshold, _links(ds, r), ray_read=ray_read).summary(),
     }
     if r.target == "ee":
-        err = end_effector_errors_mm(sm, test, all_test[: r.ee_poses], threshold)
+        err = end_effector_errors_mm(sm, test, all_test[: r.ee_poses], ee_threshold)
         ok = err[np.isfinite(err)]  # NaN: the model saw no end effector at that pose
         out["ee_error_mm"] = {**Summary.of(ok).to_dict(), "poses": int(len(err)), "n_nothing_occupied": int(len(err) - len(ok))}
     return out
@@ -185,7 +196,8 @@ def score_shipped(
     read into fields. A model trained from another seed is scored on the same test set.
 
     The occupancy threshold is the one shipped with the model (chosen on validation poses); the
-    read along each ray is chosen here, on the same poses (:func:`choose_read`).
+    read along each ray is chosen here, on the same poses (:func:`choose_read`), and an
+    end-effector model's read of its end effector on more of them (:func:`choose_ee_read`).
     """
     folder = (Path(root) if root else shipped_dir()) / name
     cache = Path(cache)
@@ -203,7 +215,11 @@ def score_shipped(
     t0 = time.perf_counter()
     metrics = {k: v for k, v in old.items() if k not in SCORED_KEYS}
     ray_read, metrics["ray_read"] = choose_read(sm, ds, r)
-    metrics.update(recipe=r.to_dict(), **_scores(sm, ds, test, r, float(old["occupancy_threshold"]["chosen"]), ray_read))
+    ee_threshold = None
+    if r.target == "ee":
+        ee_threshold, metrics["ee_read"] = choose_ee_read(sm, ds)
+    threshold = float(old["occupancy_threshold"]["chosen"])
+    metrics.update(recipe=r.to_dict(), **_scores(sm, ds, test, r, threshold, ray_read, ee_threshold))
     metrics["eval_minutes"] = (time.perf_counter() - t0) / 60
     metrics["scored"] = {"date_utc": utc_timestamp(), **provenance()}
     atomic_write_json(folder / "config.json", {**config, "recipe": r.to_dict(), "test_set_sha256": metrics["test_set"]["sha256"]})

@@ -40,6 +40,7 @@ from ffksm_lite.files import json_fields, read_json
 from ffksm_lite.paths import shipped_dir
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.selfmodel.checkpoint import load_checkpoint
+from ffksm_lite.selfmodel.ee_read import shipped_ee_threshold
 from ffksm_lite.selfmodel.evaluate import training_overlap
 from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel.shipped import load_shipped, load_train_poses
@@ -297,7 +298,7 @@ def damage_experiment(work_dir, config: DamageConfig | None = None, progress: bo
     recovery = _recover(body, damaged, scored, cfg, work, det.undamaged_mse, progress)
 
     # the end effector on the damaged arm, before and after its own fine-tuning
-    threshold_ee = ee_meta["occupancy_threshold"]["chosen"]
+    threshold_ee = shipped_ee_threshold(ee_meta)
     ee_folder = work / "recovery" / f"ee_n{cfg.ee_samples}"
     train(
         damaged,

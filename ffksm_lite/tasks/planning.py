@@ -23,6 +23,7 @@ from ffksm_lite.files import json_fields
 from ffksm_lite.paths import scenes_dir
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.sim import SimBackend
+from ffksm_lite.selfmodel.ee_read import shipped_ee_threshold
 from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel.shipped import load_shipped
 from ffksm_lite.stats import Summary
@@ -241,7 +242,7 @@ def planning_experiment(config: PlanningConfig | None = None, progress: bool = T
     body, body_meta = load_shipped("arm2_body")
     ee_sm, ee_meta = load_shipped("arm2_ee")
     checker = CollisionChecker(body, scene, body_meta["occupancy_threshold"]["chosen"], cfg.margin_m)
-    ee = EndEffectorModel(ee_sm, EndEffectorConfig(threshold=ee_meta["occupancy_threshold"]["chosen"]))
+    ee = EndEffectorModel(ee_sm, EndEffectorConfig(threshold=shipped_ee_threshold(ee_meta)))
     robot = load_robot("arm2")
     rng = np.random.default_rng(cfg.seed)
     with SimBackend(robot) as sim:

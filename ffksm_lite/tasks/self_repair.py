@@ -42,6 +42,7 @@ from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.damage_family import damageable_links
 from ffksm_lite.selfmodel.checkpoint import load_checkpoint
 from ffksm_lite.selfmodel.correction import CorrectedEndEffector
+from ffksm_lite.selfmodel.ee_read import shipped_ee_threshold
 from ffksm_lite.selfmodel.evaluate import evaluate_mse
 from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel.shipped import load_shipped
@@ -198,7 +199,7 @@ def repair_experiment(
         mse = score(refined.model)
         result.points.append(RepairPoint("refined", n, mse, mse / undamaged_mse, seconds + refined.seconds))
 
-    threshold_ee = ee_meta["occupancy_threshold"]["chosen"]
+    threshold_ee = shipped_ee_threshold(ee_meta)
     spiral = SpiralConfig(points=damage_config.spiral_points)
     ee = EndEffectorModel(ee_sm, EndEffectorConfig(threshold_ee))
     result.spiral_undamaged = run_spiral(ee, arm2, spiral, progress)

@@ -26,7 +26,7 @@ from ffksm_lite.files import json_fields
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.sim import SimBackend
 from ffksm_lite.selfmodel.checkpoint import load_checkpoint
-from ffksm_lite.selfmodel.evaluate import choose_occupancy_threshold
+from ffksm_lite.selfmodel.ee_read import choose_ee_threshold, shipped_ee_threshold
 from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel.shipped import RECIPES, load_shipped
 from ffksm_lite.stats import Summary
@@ -49,7 +49,7 @@ class SpiralConfig:
         (0.0, 30.0, 45.0, 45.0), "joint angles the first solve starts from", metavar=("A0", "A1", "A2", "A3")
     )
     threshold_poses: int = option(
-        10, "with a model of your own arm: validation poses its occupancy threshold is chosen on (voxel IoU)"
+        10, "with a model of your own arm: validation poses its end-effector threshold is chosen on (against forward kinematics)"
     )
     ik: IKConfig = option(default_factory=IKConfig, help="the gradient IK")
 
@@ -98,7 +98,7 @@ def spiral_experiment(config: SpiralConfig | None = None, progress: bool = True)
     """The book's spiral experiment with a shipped end-effector model on its own (simulated) arm."""
     cfg = config or SpiralConfig()
     sm, meta = load_shipped(cfg.model)
-    ee = EndEffectorModel(sm, EndEffectorConfig(threshold=meta["occupancy_threshold"]["chosen"]))
+    ee = EndEffectorModel(sm, EndEffectorConfig(threshold=shipped_ee_threshold(meta, cfg.model)))
     out = run_spiral(ee, load_robot(meta["recipe"]["robot"]), cfg, progress)
     out.model = cfg.model
     return out
@@ -107,9 +107,10 @@ def spiral_experiment(config: SpiralConfig | None = None, progress: bool = True)
 def spiral_experiment_own(checkpoint, ds, config: SpiralConfig | None = None, progress: bool = True) -> SpiralResult:
     """The spiral experiment with an end-effector model trained on your own arm's dataset ``ds``.
 
-    The occupancy threshold is chosen on ``config.threshold_poses`` validation poses of ``ds`` (voxel
-    IoU of the end-effector link, :func:`~ffksm_lite.selfmodel.evaluate.choose_occupancy_threshold`),
-    as the shipped models' are; the trajectory is executed on ``ds.robot`` in the simulator.
+    The end-effector read's threshold is chosen on ``config.threshold_poses`` validation poses of
+    ``ds`` (the least median error against forward kinematics,
+    :func:`~ffksm_lite.selfmodel.ee_read.choose_ee_threshold`), as the shipped model's is; the
+    trajectory is executed on ``ds.robot`` in the simulator.
     """
     cfg = config or SpiralConfig()
     sm = load_checkpoint(checkpoint)
@@ -121,7 +122,7 @@ def spiral_experiment_own(checkpoint, ds, config: SpiralConfig | None = None, pr
     val = ds.indices("val")[: cfg.threshold_poses]
     if len(val) == 0:
         raise ValueError(f"{ds.path}: no validation poses to choose the end-effector threshold on")
-    threshold, _ = choose_occupancy_threshold(sm, ds, val, links=(ds.robot.ee_link,))
+    threshold, _ = choose_ee_threshold(sm, ds, val)
     out = run_spiral(EndEffectorModel(sm, EndEffectorConfig(threshold=threshold)), ds.robot, cfg, progress)
     out.model = str(checkpoint)
     return out
