@@ -421,8 +421,8 @@ save_metrics(
 # %% [markdown]
 # **Figure 5.4.** Histogram of the end-effector model's error, the distance in mm between where it
 # believes the end effector is and the true end effector by forward kinematics, over the fresh
-# off-grid poses (vertical axis: number of poses). Look for the bulk of the poses below the 10 mm
-# that the chapter asserts for the median.
+# off-grid poses (vertical axis: number of poses). Look for the bulk of the poses below the 5 mm
+# that the chapter asserts for the median at book scale.
 
 # %% [markdown]
 # ## The claims
@@ -436,7 +436,8 @@ save_metrics(
 #   (floor 0.52 x NN; target 0.45 x NN);
 # * in 3D the predicted body overlaps the true one (a floor of 0.45 voxel IoU that only says the body
 #   is there; the target, 0.7, is reported), and more of it read along each ray (target 0.77);
-# * the end-effector model's median error is within 10 mm (the target itself).
+# * the end-effector model's median error, read at its own threshold, is within 10 mm at every scale
+#   and within 5 mm at book scale (the target, 3 mm, is reported).
 
 # %%
 print(claims.summary())

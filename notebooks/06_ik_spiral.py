@@ -209,8 +209,9 @@ fig.tight_layout()
 # ## The claim
 #
 # The true end effector follows the spiral. The chapter asserts that every waypoint was reached
-# by the simulated motors and, as a floor, a median true error under 10 mm at any profile; the
-# book's targets (5 mm median, 10 mm 90th percentile) are reported beside it. IK through the
+# by the simulated motors and, as a floor, a median true error under 10 mm at any profile and
+# the book floors at book scale (set near what the book measured); the book's targets (3 mm
+# median, 6 mm 90th percentile: a half-degree end effector) are reported beside it. IK through the
 # end-effector model cannot be much more accurate than that model itself (chapter 5 measures its
 # error against forward kinematics); the authors' stored end-effector comparisons show 14 to 21 mm.
 

@@ -4,8 +4,9 @@ A fresh test set is collected off the babbling grid (uniform random joint angles
 none of its poses may lie within 0.5 degree of a pose the model trained on (the shipped
 ``train_poses.npz``). The model's mean per-pixel MSE there against the exact masks must lie
 within four standard errors of the recorded mean (the standard error of a difference of two means,
-from the recorded per-image SD and both sets' sizes), and beat the all-black image. The end-effector model's median error on fresh poses must
-stay within the recorded 90th percentile. Every shipped metrics.json carries its provenance.
+from the recorded per-image SD and both sets' sizes), and beat the all-black image. The end-effector model's median error on fresh
+poses, read at its end-effector threshold, must lie within four standard errors of a median above the recorded median (the recorded
+SD). Every shipped metrics.json carries its provenance.
 """
 
 import json
@@ -71,8 +72,12 @@ def test_shipped_checkpoint_scores_its_recorded_mse_on_fresh_off_grid_poses(name
 def test_shipped_end_effector_model_finds_the_end_effector(fresh_sets):
     sm, recorded = load_shipped("arm2_ee")
     ds = fresh_sets["arm2"]
-    err = end_effector_errors_mm(sm, ds, np.arange(20), shipped_ee_threshold(recorded))
-    assert np.median(err) <= recorded["ee_error_mm"]["p90"], f"median {np.median(err):.1f} mm on fresh poses"
+    err = end_effector_errors_mm(sm, ds, np.arange(len(ds)), shipped_ee_threshold(recorded))
+    rec = recorded["ee_error_mm"]
+    bound = rec["median"] + 4 * 1.2533 * rec["sd"] / np.sqrt(len(err))  # the standard error of a median, normal errors
+    assert np.median(err) <= bound, (
+        f"median {np.median(err):.1f} mm on {len(err)} fresh poses, recorded {rec['median']:.1f} (bound {bound:.1f})"
+    )
 
 
 def test_shipped_metrics_read_into_fields_and_a_missing_entry_is_named(tmp_path):

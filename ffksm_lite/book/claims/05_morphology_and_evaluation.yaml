@@ -152,19 +152,26 @@
 - id: ee_error_median_mm
   text: 'end-effector estimate vs forward kinematics: median error'
   better: lower
-  how: the occupancy-weighted mean of the end-effector model's occupied points (ffksm_lite.selfmodel.evaluate.end_effector_errors_mm)
+  how: the occupancy-weighted mean of the end-effector model's occupied points above the end-effector read's threshold,
+    chosen on validation poses (ffksm_lite.selfmodel.ee_read; ffksm_lite.selfmodel.evaluate.end_effector_errors_mm)
   target: 3.0
   target_source: 'the book''s goal: a half-degree end effector (0.5 deg on every joint moves it 3 mm, measured)'
   floor: 10.0
   floor_note: the book's first bar (10 mm), asserted at every scale
-  book_floor: 8.7
-  book_floor_note: 'the shipped arm2_ee in chapter 5 at book scale (7.64 mm on 200 off-grid poses) plus three standard errors
-    of a median (3 x 1.2533 x 3.71 mm / sqrt(200) = 0.99 mm, the SD of its 200-pose record), rounded up; as om_mse_exact'
+  book_floor: 5.0
+  book_floor_note: 'the shipped arm2_ee in chapter 5 at book scale, read at its end-effector threshold (4.17 mm on 200
+    off-grid poses), plus three standard errors of a median (3 x 1.2533 x 2.87 mm / sqrt(200) = 0.76 mm, the SD of its
+    200-pose record), rounded up; as om_mse_exact'
+  bar_changed: 'the book floor moved from 8.7 to 5.0 when the end effector got its own read: chapter 5 measured 7.64 mm at the
+    voxel-IoU threshold (0.14), 4.17 mm at the read''s (0)'
 
 - id: ee_error_p90_mm
   text: 'end-effector estimate vs forward kinematics: 90th percentile error'
   better: lower
   how: as ee_error_median_mm
+  book_floor: 9.6
+  book_floor_note: 'the shipped arm2_ee in chapter 5 at book scale, read at its end-effector threshold (8.66 mm on 200 off-grid
+    poses; 12.11 at the voxel-IoU threshold), 10% further, rounded outward'
 
 - id: ee_mse
   text: 'end-effector model: per-pixel MSE against the segmented blue masks'

@@ -26,6 +26,9 @@
   text: 'RRT: true end-effector goal error of the executed plans, median'
   better: lower
   how: as rrt_true_success
+  book_floor: 5.5
+  book_floor_note: 'the book run recorded with the end-effector read (20 problems, 2026-12-24: 5.0 mm; 8.0 at the voxel-IoU
+    threshold), 10% further, rounded outward'
 
 - id: rrt_time_max_s
   text: 'RRT: planning time, worst problem'

@@ -90,9 +90,12 @@
   target_source: paper
   floor: 1.0
   strict: true
-  book_floor: 0.125
-  book_floor_note: 'the book runs recorded: 0.091 in the three runs of 2026-12-23 on two threads, 0.116 and 0.117 on one (the fine-tuned models reused; the IK''s iterations differ with the thread count), 0.091 to 0.117 in three older runs; above the worst, within the spread and a tenth of the figure recorded'
-  bar_changed: 'the book floor moved from 0.13 to 0.11 when two runs of 2026-12-23 recorded 0.091, and to 0.125 when a third, on one thread, recorded 0.116'
+  book_floor: 0.1
+  book_floor_note: 'the book run recorded with the end-effector read (2026-12-24, two threads: 0.075), a third above it, rounded:
+    the runs at the voxel-IoU threshold spread by a quarter between two threads and one (0.091 and 0.116-0.117, the
+    fine-tuned models reused; the IK''s iterations differ with the thread count)'
+  bar_changed: 'the book floor moved from 0.13 to 0.11 when two runs of 2026-12-23 recorded 0.091, to 0.125 when a third, on
+    one thread, recorded 0.116, and to 0.1 when the end effector got its own read (0.075)'
   book_spread: 0.29
 
 - id: damage_localised_share
