@@ -1,5 +1,5 @@
-"""The end-effector read's threshold: the least median error on validation poses, a threshold that
-loses the end effector at some pose never chosen, and a shipped model without one named."""
+"""The end-effector read's threshold: the least median error on validation poses among the
+thresholds that lose the end effector at the fewest poses, and a shipped model without one named."""
 
 from types import SimpleNamespace
 
@@ -29,17 +29,29 @@ def test_the_threshold_with_the_least_median_error_is_chosen_and_each_recorded(m
     assert entry["val_p90_mm"]["0"] == pytest.approx(np.percentile([3.0, 4.0, 9.0], 90))
 
 
-def test_a_threshold_that_loses_the_end_effector_at_a_pose_is_not_chosen(monkeypatch):
+def test_a_threshold_that_loses_the_end_effector_at_more_poses_is_not_chosen(monkeypatch):
     table = {0.0: [5.0, 5.0], 0.3: [1.0, np.nan]}
     monkeypatch.setattr(ee_read, "end_effector_errors_mm", _errors_by_threshold(table))
     chosen, entry = choose_ee_threshold(None, SimpleNamespace(path="ds"), np.arange(2), thresholds=(0.0, 0.3))
-    assert chosen == 0.0 and entry["val_median_mm"]["0.3"] is None
+    assert chosen == 0.0 and entry["val_median_mm"]["0.3"] == 1.0 and entry["val_lost"] == {"0": 0, "0.3": 1}
 
 
-def test_no_usable_threshold_or_no_poses_is_one_clear_error(monkeypatch):
-    monkeypatch.setattr(ee_read, "end_effector_errors_mm", _errors_by_threshold({0.5: [np.nan]}))
-    with pytest.raises(ValueError, match="nothing occupied at some of the 1 poses at every threshold tried"):
-        choose_ee_threshold(None, SimpleNamespace(path="ds"), np.arange(1), thresholds=(0.5,))
+def test_a_barely_trained_model_that_loses_a_pose_at_every_threshold_still_gets_a_read(monkeypatch):
+    table = {0.0: [6.0, 2.0, np.nan], 0.1: [1.0, np.nan, np.nan], 0.2: [4.0, 3.0, np.nan]}
+    monkeypatch.setattr(ee_read, "end_effector_errors_mm", _errors_by_threshold(table))
+    chosen, entry = choose_ee_threshold(None, SimpleNamespace(path="ds"), np.arange(3), thresholds=(0.0, 0.1, 0.2))
+    assert chosen == 0.2  # of the two that lose one pose, the lower median (3.5 against 4); 0.1 loses two
+    assert entry["val_lost"] == {"0": 1, "0.1": 2, "0.2": 1}
+
+
+def test_a_model_that_finds_its_end_effector_nowhere_is_read_whole_with_a_warning(monkeypatch, caplog):
+    monkeypatch.setattr(ee_read, "end_effector_errors_mm", _errors_by_threshold({0.0: [np.nan], 0.5: [np.nan]}))
+    chosen, entry = choose_ee_threshold(None, SimpleNamespace(path="ds"), np.arange(1), thresholds=(0.5, 0.0))
+    assert chosen == 0.0 and entry["val_lost"] == {"0.5": 1, "0": 1} and entry["val_median_mm"]["0"] is None
+    assert "nothing occupied at any of the 1 validation poses" in caplog.text
+
+
+def test_no_poses_is_one_clear_error():
     with pytest.raises(ValueError, match="no poses"):
         choose_ee_threshold(None, SimpleNamespace(path="ds"), np.arange(0))
 

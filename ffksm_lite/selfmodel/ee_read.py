@@ -19,11 +19,15 @@ Explained in chapter 5 (``notebooks/05_morphology_and_evaluation``); chapters 6 
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from ffksm_lite.selfmodel.evaluate import end_effector_errors_mm
 
 __all__ = ["EE_THRESHOLDS", "choose_ee_threshold", "shipped_ee_threshold"]
+
+log = logging.getLogger(__name__)
 
 #: the thresholds tried, from the plain occupancy-weighted mean (0) up to where the arm2_ee's core
 #: thins out (at 0.3 it calls nothing occupied at some poses)
@@ -33,26 +37,46 @@ EE_THRESHOLDS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.14, 0.2)
 def choose_ee_threshold(sm_ee, ds, indices, thresholds=EE_THRESHOLDS) -> tuple[float, dict]:
     """The threshold whose estimate has the lowest median error (mm) against forward kinematics
     at the poses ``indices`` of ``ds`` (validation poses), and what each scored:
-    ``(threshold, {"chosen", "val_median_mm", "val_p90_mm", "val_poses"})``. A threshold at which
-    the model calls nothing occupied at any of the poses is not chosen."""
+    ``(threshold, {"chosen", "val_median_mm", "val_p90_mm", "val_lost", "val_poses"})``.
+
+    A threshold at which the model calls nothing occupied at some pose loses its end effector
+    there: the thresholds that lose the fewest poses compete (all of them, for a model that finds
+    its end effector everywhere), their errors taken over the poses they find. A model barely
+    trained may lose a pose at every threshold and still get a read. One that finds its end
+    effector at none of the poses leaves nothing to choose by: it gets the lowest threshold, the
+    read that weighs the whole field, with a warning."""
     indices = np.asarray(indices)
     if len(indices) == 0:
         raise ValueError(f"{ds.path}: no poses to choose the end-effector threshold on")
-    median, p90 = {}, {}
+    median, p90, lost = {}, {}, {}
     for t in thresholds:
         err = end_effector_errors_mm(sm_ee, ds, indices, t)
-        key = f"{t:g}"
-        finite = bool(np.all(np.isfinite(err)))
-        median[key] = float(np.median(err)) if finite else None
-        p90[key] = float(np.percentile(err, 90)) if finite else None
+        key, found = f"{t:g}", err[np.isfinite(err)]
+        lost[key] = int(len(err) - len(found))
+        median[key] = float(np.median(found)) if len(found) else None
+        p90[key] = float(np.percentile(found, 90)) if len(found) else None
     usable = [t for t in thresholds if median[f"{t:g}"] is not None]
-    if not usable:
-        raise ValueError(
-            f"{ds.path}: the end-effector model calls nothing occupied at some of the {len(indices)} poses "
-            f"at every threshold tried ({', '.join(f'{t:g}' for t in thresholds)})"
+    if usable:
+        fewest = min(lost[f"{t:g}"] for t in usable)
+        chosen = min((t for t in usable if lost[f"{t:g}"] == fewest), key=lambda t: median[f"{t:g}"])
+    else:
+        chosen = min(thresholds)
+        log.warning(
+            "%s: the end-effector model calls nothing occupied at any of the %d validation poses at every threshold "
+            "tried (%s); reading it at the lowest, %g (train it longer for a read chosen on its poses)",
+            ds.path,
+            len(indices),
+            ", ".join(f"{t:g}" for t in thresholds),
+            chosen,
         )
-    chosen = min(usable, key=lambda t: median[f"{t:g}"])
-    return float(chosen), {"chosen": float(chosen), "val_median_mm": median, "val_p90_mm": p90, "val_poses": int(len(indices))}
+    entry = {
+        "chosen": float(chosen),
+        "val_median_mm": median,
+        "val_p90_mm": p90,
+        "val_lost": lost,
+        "val_poses": int(len(indices)),
+    }
+    return float(chosen), entry
 
 
 def shipped_ee_threshold(metrics: dict, name: str = "arm2_ee") -> float:
