@@ -8,8 +8,9 @@ validation poses, writes ``model.pt``, ``config.json`` and ``metrics.json`` into
 the babbling grid, which shares no pose with the training data, and on the paper's own split. The
 scoring chooses the 3D read along each ray (:class:`~ffksm_lite.selfmodel.query.RayRead`) on the
 same validation poses as the threshold, and scores the 3D body by both reads; an end-effector
-model's read of its end effector gets its own threshold, chosen on validation poses against
-forward kinematics (:mod:`ffksm_lite.selfmodel.ee_read`), and its error is scored with it.
+model's read of its end effector gets its own threshold, chosen against forward kinematics on
+validation poses off the babbling grid (:func:`ee_validation_set`, :mod:`ffksm_lite.selfmodel.ee_read`),
+and its error is scored with it.
 The recipes fix every size: the shipped models are made at the paper's protocol whatever profile
 the chapters run at, so ``ship`` takes no ``--profile``.
 
@@ -42,7 +43,7 @@ from ffksm_lite.selfmodel.shipped import Recipe, ShippedMetrics, load_shipped, r
 from ffksm_lite.selfmodel.train import train
 from ffksm_lite.stats import Summary
 
-__all__ = ["ship", "score_shipped", "choose_threshold", "choose_read", "choose_ee_read"]
+__all__ = ["ship", "score_shipped", "choose_threshold", "choose_read", "choose_ee_read", "ee_validation_set"]
 
 log = logging.getLogger(__name__)
 
@@ -87,11 +88,21 @@ def choose_read(sm, ds, r: Recipe, poses: int = 10) -> tuple[RayRead, dict]:
     return read, {"chosen": read.to_dict(), "val_voxel_iou": by_read, "val_poses": len(val)}
 
 
-def choose_ee_read(sm_ee, ds, poses: int = 80) -> tuple[float, dict]:
+def ee_validation_set(r: Recipe, cache: Path, progress: bool):
+    """The poses an end-effector model's read is chosen on: collected off the babbling grid with
+    the recipe's own seed, which neither the training data nor the test set shares."""
+    return simulated_dataset(r.robot, r.ee_val_samples, cache, r.ee_val_seed, "offgrid", progress=progress)
+
+
+def choose_ee_read(sm_ee, val, poses: int = 80) -> tuple[float, dict]:
     """The end-effector read's threshold, with the least median error against forward kinematics
-    on the first ``poses`` validation poses of the training set: the threshold and the metrics'
-    ``ee_read`` entry (:func:`~ffksm_lite.selfmodel.ee_read.choose_ee_threshold`)."""
-    return choose_ee_threshold(sm_ee, ds, ds.indices("val")[:poses])
+    on the first ``poses`` poses of the validation set ``val`` (:func:`ee_validation_set`): the
+    threshold and the metrics' ``ee_read`` entry (:func:`~ffksm_lite.selfmodel.ee_read.choose_ee_threshold`)."""
+    threshold, entry = choose_ee_threshold(sm_ee, val, np.arange(min(poses, len(val))))
+    return threshold, {
+        **entry,
+        "val_set": {"path": str(val.path), "schedule": "offgrid", "sha256": val.manifest["files"]["arrays.npz"]},
+    }
 
 
 def ship(
@@ -197,7 +208,7 @@ def score_shipped(
 
     The occupancy threshold is the one shipped with the model (chosen on validation poses); the
     read along each ray is chosen here, on the same poses (:func:`choose_read`), and an
-    end-effector model's read of its end effector on more of them (:func:`choose_ee_read`).
+    end-effector model's read of its end effector on its own off-grid validation poses (:func:`choose_ee_read`).
     """
     folder = (Path(root) if root else shipped_dir()) / name
     cache = Path(cache)
@@ -217,7 +228,7 @@ def score_shipped(
     ray_read, metrics["ray_read"] = choose_read(sm, ds, r)
     ee_threshold = None
     if r.target == "ee":
-        ee_threshold, metrics["ee_read"] = choose_ee_read(sm, ds)
+        ee_threshold, metrics["ee_read"] = choose_ee_read(sm, ee_validation_set(r, cache, progress))
     threshold = float(old["occupancy_threshold"]["chosen"])
     metrics.update(recipe=r.to_dict(), **_scores(sm, ds, test, r, threshold, ray_read, ee_threshold))
     metrics["eval_minutes"] = (time.perf_counter() - t0) / 60

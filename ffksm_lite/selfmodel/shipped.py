@@ -69,12 +69,23 @@ class Recipe:
     poses_3d: int = 50  # poses of the fresh test set scored in 3D (voxel IoU, Chamfer)
     ee_poses: int = 200  # poses scored for end-effector error (end-effector models)
     init_seed: int = 0  # the training's seed (initialisation, batches, jitter); the shipped model is 0
+    ee_position_weight: float = 0.0  # TrainConfig's: the end effector's position supervised beside its masks
+    # an end-effector model's read is chosen on poses off the babbling grid, collected with this seed
+    # (on-grid validation poses repeat training poses, which a position-supervised model has learned)
+    ee_val_seed: int = 9
+    ee_val_samples: int = 200
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     def train_config(self) -> TrainConfig:
-        return TrainConfig(steps=self.steps, target=self.target, eval_every=self.eval_every, seed=self.init_seed)
+        return TrainConfig(
+            steps=self.steps,
+            target=self.target,
+            eval_every=self.eval_every,
+            seed=self.init_seed,
+            ee_position_weight=self.ee_position_weight,
+        )
 
     def with_seed(self, seed: int) -> Recipe:
         """The same recipe trained from another seed (the spread of a recipe over seeds)."""
@@ -92,7 +103,9 @@ RECIPES = {
     for r in (
         # the paper's protocol: 12,000 samples (8,000 train), a fresh set of 2,000 test poses
         Recipe("arm2_body", "arm2", "body", 12000, 0, 20000, 2000, 7),
-        Recipe("arm2_ee", "arm2", "ee", 12000, 0, 4000, 500, 7, init_from="arm2_body", eval_every=1000),
+        # its end effector's position supervised beside its masks (ffksm_lite.selfmodel.ee_position):
+        # adopted on validation poses off the babbling grid (benchmarks/ee_position_supervision.py)
+        Recipe("arm2_ee", "arm2", "ee", 12000, 0, 4000, 500, 7, init_from="arm2_body", eval_every=1000, ee_position_weight=1e-3),
         # the same recipe as arm2_body, steps included: "no per-robot tuning". Its 20,000 steps were
         # chosen (up from 12,000) on the off-grid set of seed 7, so it is scored on seed 8, which no
         # choice has seen

@@ -13,6 +13,8 @@ is a batch of rays drawn across many images, which gives the optimiser many pose
   same pixel);
 * the kinematic encoder runs once per image (:meth:`FFKSM.image_bias`);
 * Adam with warm-up and cosine decay;
+* for an end-effector model, optionally (``ee_position_weight``), its read position against the
+  known one at a few training poses per step (:mod:`ffksm_lite.selfmodel.ee_position`);
 * the renderer: by default the book's OM clipped at one (:func:`~ffksm_lite.selfmodel.render.render_om_clip`);
   the paper's OM and the two NeRF renderers of chapter 4 are one option away.
 
@@ -67,6 +69,7 @@ from ffksm_lite.files import atomic_write_json, read_json
 from ffksm_lite.runlock import run_lock
 from ffksm_lite.selfmodel.checkpoint import CheckpointError, read_checkpoint, save_training_state, self_model_from_state
 from ffksm_lite.selfmodel.distributed import BatchRenderer, Dist, agree, join_process_group
+from ffksm_lite.selfmodel.ee_position import ee_position_loss_mm2, ee_positions_virtual
 from ffksm_lite.selfmodel.evaluate import evaluate_mse
 from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
 from ffksm_lite.selfmodel.precision import use_bf16
@@ -198,6 +201,7 @@ class _Training:
         self.init_from, self.allow_mismatch = init_from, allow_mismatch
         self.init_path = Path(init_from) / "checkpoint.pt" if init_from is not None and Path(init_from).is_dir() else init_from
         self._init_state: dict | None = None
+        self.ee_true: torch.Tensor | None = None  # the supervised end-effector positions in X' (ee_position_weight)
         self.geometry = ViewGeometry.from_dataset(ds)
         self.ckpt = run_dir / "checkpoint.pt"
 
@@ -315,6 +319,10 @@ class _Training:
                 angles_all[images].to(device), torch.as_tensor(pix, device=device), cfg.samples_per_ray, jitter.to(device)
             )
         loss = torch.mean((pred.float() - target) ** 2)
+        if cfg.ee_position_weight > 0:  # every process supervises the same poses: the mean over processes is the loss
+            k = st.rng.integers(0, len(self.train_idx), cfg.ee_position_poses)
+            a23 = angles_all[self.train_idx[k], 2:4].to(device)
+            loss = loss + cfg.ee_position_weight * ee_position_loss_mm2(st.sm.model, self.ee_true[k].to(device), a23)
         st.opt.zero_grad(set_to_none=True)
         loss.backward()
         # before the step: a NaN loss or gradient must not reach the weights (nor a checkpoint)
@@ -401,6 +409,8 @@ class _Training:
             cfg.edge_px if cfg.edge_fraction else 0,
         )
         angles_all = torch.as_tensor(np.radians(self.ds.angles_deg), dtype=torch.float32)
+        if cfg.ee_position_weight > 0:
+            self.ee_true = ee_positions_virtual(self.ds, self.train_idx, st.sm.J, st.sm.yaw_axis, st.sm.pitch_axis)
         targets_flat = torch.as_tensor(self.masks.reshape(len(self.masks), -1))
         # a short run (fewer steps than the paper's check) checks for all-black halfway instead
         check_step = min(cfg.restart_check_step, cfg.steps // 2) if cfg.restart_check_step else 0

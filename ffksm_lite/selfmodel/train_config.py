@@ -6,6 +6,7 @@ Explained in chapter 3 (``notebooks/03_self_model``).
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import asdict, dataclass
 
@@ -58,6 +59,13 @@ class TrainConfig:
         "renderer: OM clipped at one (the book's), OM (the paper's), VR or VR+AT",
         choices=tuple(RENDERERS),
     )
+    # measured on validation poses off the babbling grid (chapter 5, benchmarks/ee_position_supervision.py)
+    ee_position_weight: float = option(
+        0.0,
+        "weight of the end effector's position loss (mm^2, against forward kinematics) beside the image loss; "
+        "0 learns from images alone, as the paper does (ffksm_lite.selfmodel.ee_position)",
+    )
+    ee_position_poses: int = option(8, "training poses per step whose end-effector position is supervised")
     seed: int = option(0, "seed of the initialisation, the batches and the jitter")
     eval_every: int = option(500, "validation MSE every N steps")
     eval_images: int = option(64, "validation images scored each time")
@@ -82,6 +90,12 @@ class TrainConfig:
         if self.edge_px < 1:
             raise ValueError(f"edge_px must be >= 1, got {self.edge_px}")
         check_bf16(self.bf16)
+        if not (math.isfinite(self.ee_position_weight) and self.ee_position_weight >= 0):
+            raise ValueError(f"ee_position_weight must be a finite number >= 0, got {self.ee_position_weight}")
+        if self.ee_position_weight > 0 and self.target != "ee":
+            raise ValueError("ee_position_weight supervises an end-effector model's position: it needs target='ee'")
+        if self.ee_position_poses < 1:
+            raise ValueError(f"ee_position_poses must be >= 1, got {self.ee_position_poses}")
         if min(self.steps, self.images_per_batch, self.rays_per_image, self.samples_per_ray, self.eval_samples) < 1:
             raise ValueError("steps, batch sizes and sample counts must be >= 1")
         for name in ("eval_every", "eval_images", "checkpoint_every"):
@@ -106,7 +120,13 @@ class TrainConfig:
     NOT_IDENTITY = ("checkpoint_every", "checkpoint_every_s", "device")
 
     #: what a run trained before a setting existed did, for config files that lack it
-    BEFORE_IT_EXISTED = (("edge_fraction", 0.0), ("edge_px", 2), ("sample_positions", "stratified"))
+    BEFORE_IT_EXISTED = (
+        ("edge_fraction", 0.0),
+        ("edge_px", 2),
+        ("sample_positions", "stratified"),
+        ("ee_position_weight", 0.0),
+        ("ee_position_poses", 8),
+    )
 
 
 def config_differences(old: dict, new: dict) -> list[str]:
