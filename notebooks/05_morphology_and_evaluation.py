@@ -37,6 +37,7 @@ profile = "book"
 run_dir = "../runs/book"
 
 # %%
+import json
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -46,6 +47,7 @@ from ffksm_lite.book.chapter import save_metrics
 from ffksm_lite.book.claims import ClaimChecks
 from ffksm_lite.book.profiles import get_profile
 from ffksm_lite.collection.simulated import simulated_dataset
+from ffksm_lite.paths import repository_root
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.robot.body import RobotBody
 from ffksm_lite.selfmodel.ee_read import shipped_ee_threshold
@@ -372,17 +374,28 @@ fig.tight_layout()
 #
 # The threshold $\tau$ is the end-effector read's own, not the one the 3D body is read by. The
 # voxel-IoU threshold keeps the field's confident core, and that core sits toward the side the
-# camera sees; the whole field is better centred. So $\tau$ is chosen on validation poses of the
-# training set, for the least median error against forward kinematics
-# (`ffksm_lite.selfmodel.ee_read.choose_ee_threshold`). The next cell prints what each threshold
-# scored there. The fresh poses below are scored only at the chosen one.
+# camera sees; the whole field is better centred. So $\tau$ is chosen on validation poses, for
+# the least median error against forward kinematics
+# (`ffksm_lite.selfmodel.ee_read.choose_ee_threshold`): poses collected off the babbling grid with
+# a seed of their own, which neither the training data nor the test set shares. The next cell
+# prints what each threshold scored there. The fresh poses below are scored only at the chosen one.
+#
+# **A departure from the paper.** The paper's end-effector model learns from the end effector's
+# masks alone. A mask pins the end effector's silhouette to a pixel, but the read above only as
+# well as the field's blur is symmetric about it. Where the end effector's position is known at the
+# training poses (forward kinematics in simulation, a measured marker on a rig), the book's
+# `arm2_ee` also learns it directly: beside the image loss, each training step adds the squared
+# distance (in mm², weighted 10⁻³) between this very read, at $\tau = 0$ on a cube centred on the
+# known position, and the known position, over 8 training poses
+# (`ffksm_lite.selfmodel.ee_position`, `TrainConfig.ee_position_weight`). The section after the
+# histogram compares it with the masks alone, on validation poses.
 
 # %%
 sm_ee, m_ee = models["arm2_ee"]
 ds = fresh["arm2"]
 read = m_ee["ee_read"]
 print(
-    f"end-effector read chosen on {read['val_poses']} validation poses: threshold {read['chosen']:g} "
+    f"end-effector read chosen on {read['val_poses']} off-grid validation poses: threshold {read['chosen']:g} "
     f"(the 3D body's: {m_ee['occupancy_threshold']['chosen']:g}); validation median error by threshold (mm): "
     + ", ".join(f"{t}: {v:.2f}" for t, v in read["val_median_mm"].items() if v is not None)
 )
@@ -423,6 +436,30 @@ save_metrics(
 # believes the end effector is and the true end effector by forward kinematics, over the fresh
 # off-grid poses (vertical axis: number of poses). Look for the bulk of the poses below the 5 mm
 # that the chapter asserts for the median at book scale.
+
+# %% [markdown]
+# ### The end effector's position supervised, against its masks alone
+#
+# The same recipe (4,000 steps from the shipped whole-body model, the same data and seed) trained
+# with and without the position loss, both read at their own thresholds chosen on off-grid
+# validation poses 0 to 79 and scored on poses 80 to 199 of the same collection, which no choice
+# has seen: the end-effector error against forward kinematics, and the end-effector masks (what
+# both learn from) against the segmented ones, so that a position bought with blurrier masks would
+# show. The rule, fixed before either was scored: supervision ships if its median error is lower
+# and its mask MSE at most 10% above that of the masks alone. These come from
+# `benchmarks/ee_position_supervision.py` and are not re-measured here.
+
+# %%
+sup_file = repository_root() / "benchmarks" / "results" / "ee_position_supervision.json"
+sup = json.loads(sup_file.read_text()) if sup_file.exists() else None
+if sup is not None:
+    for key, label in (("images_only", "masks alone (the paper's)"), ("supervised", "masks + position")):
+        v = sup["variants"][key]
+        print(
+            f"{label:26s} threshold {v['threshold']:<5g} median {v['ee_median_mm']:.2f} mm, p90 {v['ee_p90_mm']:.2f} mm, "
+            f"lost at {v['ee_lost']} poses; end-effector mask MSE {v['ee_mask_mse']:.5f}"
+        )
+    print(f"decision: {sup['decision']}")
 
 # %% [markdown]
 # ## The claims

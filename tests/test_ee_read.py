@@ -70,3 +70,35 @@ def test_the_shipped_end_effector_model_records_its_read():
     assert read["chosen"] == shipped_ee_threshold(metrics)
     scored = {float(t): v for t, v in read["val_median_mm"].items() if v is not None}
     assert scored[read["chosen"]] == min(scored.values())
+
+
+class _Collection(SimpleNamespace):
+    """A stand-in for a collected dataset: its path, manifest and number of poses."""
+
+    def __len__(self):
+        return self.n
+
+
+def test_a_shipped_end_effector_read_is_chosen_off_the_grid_on_a_collection_of_its_own(monkeypatch):
+    from ffksm_lite.selfmodel import ship
+    from ffksm_lite.selfmodel.shipped import recipe
+
+    asked = {}
+
+    def fake_collection(robot, n_samples, root, seed, schedule, progress):
+        asked.update(robot=robot, n=n_samples, seed=seed, schedule=schedule)
+        return _Collection(path="val", manifest={"files": {"arrays.npz": "abc"}}, n=n_samples)
+
+    monkeypatch.setattr(ship, "simulated_dataset", fake_collection)
+    r = recipe("arm2_ee")
+    val = ship.ee_validation_set(r, "cache", progress=False)
+    assert asked == {"robot": "arm2", "n": r.ee_val_samples, "seed": r.ee_val_seed, "schedule": "offgrid"}
+    assert r.ee_val_seed not in (r.train_seed, r.test_seed)  # shares its poses with neither
+
+    monkeypatch.setattr(
+        ee_read, "end_effector_errors_mm", _errors_by_threshold({t: [2.0 + t] * 80 for t in ee_read.EE_THRESHOLDS})
+    )
+    chosen, entry = ship.choose_ee_read(None, val)
+    assert (
+        chosen == 0.0 and entry["val_poses"] == 80 and entry["val_set"] == {"path": "val", "schedule": "offgrid", "sha256": "abc"}
+    )

@@ -7,11 +7,12 @@ it. The 3D body's threshold (:func:`~ffksm_lite.selfmodel.evaluate.choose_occupa
 the best voxel IoU) keeps only the confident core of a blurred field. That is right for a shape,
 but the core is not centred on the end effector: the model is sure of what the camera sees and
 less sure of the far side. For a position, the whole field weighs in better, and the blur on
-either side averages out. The shipped ``arm2_ee`` has its best voxel IoU at 0.14. On 80 validation
-poses of its training set, its median error against forward kinematics falls with the threshold,
-from 6.4 mm at 0.14 to 4.1 mm at 0.05 and 3.0 mm at 0. So the end-effector read gets its own
-threshold, chosen here on validation poses. Forward kinematics is known in simulation and
-measured on a rig. The test poses are scored with the chosen threshold afterwards (the shipped
+either side averages out. The ``arm2_ee`` trained on its masks alone had its best voxel IoU at
+0.14; on 80 validation poses of its training set, its median error against forward kinematics fell
+with the threshold, from 6.4 mm at 0.14 to 4.1 mm at 0.05 and 3.0 mm at 0. So the end-effector read
+gets its own threshold, chosen here on validation poses (for the shipped models, poses off the
+babbling grid: :func:`~ffksm_lite.selfmodel.ship.ee_validation_set`). Forward kinematics is known
+in simulation and measured on a rig. The test poses are scored with the chosen threshold afterwards (the shipped
 models' ``ee_read`` entry and ``ee_error_mm``). The 3D body keeps the IoU's threshold.
 
 Explained in chapter 5 (``notebooks/05_morphology_and_evaluation``); chapters 6 to 8 and 10 use it.
