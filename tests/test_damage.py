@@ -110,3 +110,14 @@ def test_frame_scores_mse_and_pixels_wrong_against_hand_values():
     s = frame_scores(Fixed(), np.zeros((2, 4)), masks, batch=2)
     np.testing.assert_allclose(s["mse"], [(0.16 + 0.16 + 0 + 0) / 4, (0.25 + 0.25 + 0.01 + 0.01) / 4], rtol=1e-6)
     np.testing.assert_allclose(s["pixels_wrong"], [0.0, 0.5])  # 0.5 is not above 0.5: two pixels called empty
+
+
+def test_a_fine_tune_lives_in_a_folder_named_by_the_checkpoint_it_starts_from(tmp_path):
+    from ffksm_lite.tasks.damage import fine_tune_folder
+
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    a.write_bytes(b"one model")
+    b.write_bytes(b"another model")
+    assert fine_tune_folder(tmp_path, "ee_n1000", a) == fine_tune_folder(tmp_path, "ee_n1000", a)
+    assert fine_tune_folder(tmp_path, "ee_n1000", a) != fine_tune_folder(tmp_path, "ee_n1000", b)  # a changed model starts afresh
+    assert fine_tune_folder(tmp_path, "ee_n1000", a).parent == tmp_path / "recovery"

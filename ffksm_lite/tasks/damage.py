@@ -36,7 +36,7 @@ import numpy as np
 from ffksm_lite.collection.config import CollectConfig
 from ffksm_lite.collection.simulated import simulated_dataset
 from ffksm_lite.config import option
-from ffksm_lite.files import json_fields, read_json
+from ffksm_lite.files import json_fields, read_json, sha256_file
 from ffksm_lite.paths import shipped_dir
 from ffksm_lite.robot.arms import load_robot
 from ffksm_lite.selfmodel.checkpoint import load_checkpoint
@@ -58,6 +58,7 @@ __all__ = [
     "damage_collections",
     "damage_experiment",
     "finetune_config",
+    "fine_tune_folder",
 ]
 
 #: the seeds of the experiment's collections, offset by DamageConfig.seed
@@ -237,16 +238,25 @@ def _detect(body, undamaged, damaged, damaged_stream, sets: DetectionSets, cfg: 
     )
 
 
+def fine_tune_folder(work: Path, name: str, init: Path) -> Path:
+    """Where the fine-tune ``name`` of the checkpoint ``init`` lives under ``work``: named by the
+    checkpoint's checksum as well, so that when a shipped model changes, its fine-tunes start afresh
+    beside the old ones instead of resuming a folder fine-tuned from the old model (a run folder
+    records the path it started from, not the checkpoint's content)."""
+    return work / "recovery" / f"{name}_from_{sha256_file(init)[:12]}"
+
+
 def _recover(body, damaged, scored: np.ndarray, cfg: DamageConfig, work: Path, undamaged_mse: float, progress: bool):
     """The whole-body model fine-tuned on the first N damaged training samples, for each N; scored on ``scored``."""
     recovery = {}
+    init = shipped_dir() / "arm2_body" / "model.pt"
     for n in cfg.sizes:
-        folder = work / "recovery" / f"body_n{n}"
+        folder = fine_tune_folder(work, f"body_n{n}", init)
         sm = train(
             damaged,
             folder,
             finetune_config(cfg.steps, cfg.eval_images, body.renderer),
-            init_from=shipped_dir() / "arm2_body" / "model.pt",
+            init_from=init,
             progress=progress,
             train_images=n,
             allow_mismatch=("robot",),
@@ -299,12 +309,13 @@ def damage_experiment(work_dir, config: DamageConfig | None = None, progress: bo
 
     # the end effector on the damaged arm, before and after its own fine-tuning
     threshold_ee = shipped_ee_threshold(ee_meta)
-    ee_folder = work / "recovery" / f"ee_n{cfg.ee_samples}"
+    ee_init = shipped_dir() / "arm2_ee" / "model.pt"
+    ee_folder = fine_tune_folder(work, f"ee_n{cfg.ee_samples}", ee_init)
     train(
         damaged,
         ee_folder,
         finetune_config(cfg.steps, cfg.eval_images, ee_sm.renderer, target="ee", evaluations=4),
-        init_from=shipped_dir() / "arm2_ee" / "model.pt",
+        init_from=ee_init,
         progress=progress,
         train_images=cfg.ee_samples,
         allow_mismatch=("robot",),

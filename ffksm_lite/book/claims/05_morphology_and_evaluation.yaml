@@ -158,20 +158,23 @@
   target_source: 'the book''s goal: a half-degree end effector (0.5 deg on every joint moves it 3 mm, measured)'
   floor: 10.0
   floor_note: the book's first bar (10 mm), asserted at every scale
-  book_floor: 5.0
-  book_floor_note: 'the shipped arm2_ee in chapter 5 at book scale, read at its end-effector threshold (4.17 mm on 200
-    off-grid poses), plus three standard errors of a median (3 x 1.2533 x 2.87 mm / sqrt(200) = 0.76 mm, the SD of its
-    200-pose record), rounded up; as om_mse_exact'
-  bar_changed: 'the book floor moved from 8.7 to 5.0 when the end effector got its own read: chapter 5 measured 7.64 mm at the
-    voxel-IoU threshold (0.14), 4.17 mm at the read''s (0)'
+  book_floor: 3.5
+  book_floor_note: 'the shipped arm2_ee (its position supervised) in chapter 5 at book scale, read at its end-effector
+    threshold (2.88 mm on 200 off-grid poses), plus two and a half standard errors of a median (2.5 x 1.2533 x 2.90 mm /
+    sqrt(200) = 0.64 mm, the SD of its 200-pose record), rounded down to stay within a quarter of the figure'
+  bar_changed: 'the book floor moved from 8.7 to 5.0 when the end effector got its own read (chapter 5 measured 7.64 mm at the
+    voxel-IoU threshold (0.14), 4.17 mm at the read''s (0)), and to 3.5 when its position was supervised beside its masks
+    (2.88 mm)'
 
 - id: ee_error_p90_mm
   text: 'end-effector estimate vs forward kinematics: 90th percentile error'
   better: lower
   how: as ee_error_median_mm
-  book_floor: 9.6
-  book_floor_note: 'the shipped arm2_ee in chapter 5 at book scale, read at its end-effector threshold (8.66 mm on 200 off-grid
-    poses; 12.11 at the voxel-IoU threshold), 10% further, rounded outward'
+  book_floor: 8.7
+  book_floor_note: 'the shipped arm2_ee (its position supervised) in chapter 5 at book scale, read at its end-effector
+    threshold (7.87 mm on 200 off-grid poses), 10% further, rounded outward'
+  bar_changed: 'the book floor moved from 9.6 to 8.7 when the end effector''s position was supervised beside its masks (8.66
+    mm before, from its masks alone)'
 
 - id: ee_mse
   text: 'end-effector model: per-pixel MSE against the segmented blue masks'

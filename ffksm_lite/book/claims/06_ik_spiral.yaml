@@ -20,10 +20,11 @@
   target_source: 'the book''s goal: a half-degree self-model (0.5 deg on every joint moves the end effector 3 mm, measured; the first bar was 5 mm)'
   floor: 10.0
   floor_note: 'twice the book''s first bar of 5 mm'
-  book_floor: 4.6
-  book_floor_note: 'the book run recorded with the end-effector read (1,000 points, 2026-12-24: 4.17 mm), 10% further, rounded outward'
-  bar_changed: 'the book floor moved from 4.9 to 4.6 when the end effector got its own read; two runs at the voxel-IoU threshold
-    had measured 4.27-4.46 mm'
+  book_floor: 4.1
+  book_floor_note: 'the book run recorded with the position-supervised end-effector model (1,000 points, 2026-12-24:
+    3.73 mm), 10% further, rounded outward'
+  bar_changed: 'the book floor moved from 4.9 to 4.6 when the end effector got its own read (two runs at the voxel-IoU
+    threshold had measured 4.27-4.46 mm, one at the read''s 4.17), and to 4.1 when its position was supervised (3.73 mm)'
 
 - id: spiral_error_p90_mm
   text: 'spiral: true end-effector error, 90th percentile'
@@ -31,10 +32,11 @@
   how: as spiral_error_median_mm
   target: 6.0
   target_source: 'the book''s goal, twice the median''s (the first bar was 10 mm)'
-  book_floor: 12.4
-  book_floor_note: 'the book run recorded with the end-effector read (1,000 points, 2026-12-24: 11.26 mm), 10% further, rounded
-    outward; the read at the voxel-IoU threshold had a shorter tail along the spiral (8.58-8.83 mm), though a longer one
-    on random poses (chapter 5)'
+  book_floor: 9.3
+  book_floor_note: 'the book run recorded with the position-supervised end-effector model (1,000 points, 2026-12-24:
+    8.43 mm), 10% further, rounded outward'
+  bar_changed: 'the book floor moved from 12.4 to 9.3 when the end effector''s position was supervised (11.26 mm before, from
+    its masks alone, read at threshold 0; 8.58-8.83 at the voxel-IoU threshold)'
 
 - id: spiral_solve_s_per_1000
   text: 'spiral: IK solve time per 1000 points'

@@ -26,9 +26,10 @@
   text: 'RRT: true end-effector goal error of the executed plans, median'
   better: lower
   how: as rrt_true_success
-  book_floor: 5.5
-  book_floor_note: 'the book run recorded with the end-effector read (20 problems, 2026-12-24: 5.0 mm; 8.0 at the voxel-IoU
-    threshold), 10% further, rounded outward'
+  book_floor: 4.6
+  book_floor_note: 'the book run recorded with the position-supervised end-effector model (20 problems, 2026-12-24: 4.13 mm;
+    5.0 from its masks alone, 8.0 at the voxel-IoU threshold), 10% further, rounded outward'
+  bar_changed: 'the book floor moved from 5.5 to 4.6 when the end effector''s position was supervised (4.13 mm)'
 
 - id: rrt_time_max_s
   text: 'RRT: planning time, worst problem'
