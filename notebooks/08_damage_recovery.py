@@ -544,7 +544,8 @@ if rep.spiral_corrected is not None:
 # scale to its book floor, the results page) and reported against the 0.99 target, with the
 # selected score's beside it; fine-tuning on the largest sample count lowers the divergence below
 # the pre-damage model's (at book scale to a third of it); the
-# recovered end-effector model follows the spiral on the damaged arm better than the old one.
+# recovered end-effector model follows the spiral on the damaged arm better than the old one, and
+# its own median error is reported against the sound arm's goal (chapter 6's 3 mm).
 #
 # Beyond the paper: the share of the damage family localised correctly (required 90%, the goal
 # 98%) and the most frames a correct answer needed (at most `P.diagnosis.frames` by construction:
@@ -578,12 +579,12 @@ for n, r in res.recovery.items():
         f"{n} samples",
         f"{profile}, {P.damage.steps} steps",
     )
+spiral_scale = f"{profile}, {P.damage.spiral_points} points"
+finetuned = f"end-effector model fine-tuned on {res.ee_finetune_samples} samples"
 claims.check(
-    "damage_spiral_after_over_before",
-    after.true_error_mm.median / before.true_error_mm.median,
-    f"end-effector model fine-tuned on {res.ee_finetune_samples} samples",
-    f"{profile}, {P.damage.spiral_points} points",
+    "damage_spiral_after_over_before", after.true_error_mm.median / before.true_error_mm.median, finetuned, spiral_scale
 )
+claims.check("damage_spiral_after_mm", after.true_error_mm.median, finetuned, spiral_scale)
 family_scale = f"{profile}, {len(diag.cases)} cases, {P.diagnosis.frames} frames each"
 claims.check("damage_localised_share", diag.accuracy, "", family_scale)
 claims.check("damage_localised_frames_max", diag.frames_needed_max or 0, "", family_scale)
@@ -607,7 +608,7 @@ if rep.spiral_corrected is not None:
         "repair_spiral_over_undamaged",
         rep.spiral_corrected.true_error_mm.median / rep.spiral_undamaged.true_error_mm.median,
         "the loop's correction",
-        f"{profile}, {P.damage.spiral_points} points",
+        spiral_scale,
     )
 loop_scale = f"{profile}, {P.damage.stream_frames} + {P.damage.stream_frames} stream frames"
 if loop.repaired_frame is not None:

@@ -4,8 +4,16 @@ Spiral Trajectory", "Utilizing FFKSM for Joint Angle Optimization"; Extended Dat
 The self-model is the only kinematics used: the end effector is
 :class:`~ffksm_lite.selfmodel.query.EndEffectorModel`'s estimate (the mean of the end-effector model's
 occupied points), differentiable in the four joint angles. For one target, Adam (lr 0.04, on the
-angles in radians) lowers the squared distance until it is below ``loss_threshold_m2`` (the
-paper's 1e-5) or 1000 iterations pass; the angles are clipped to the joint limits after every step.
+angles in radians) lowers the squared distance until it is below ``loss_threshold_m2`` or 1000
+iterations pass; the angles are clipped to the joint limits after every step.
+
+The threshold departs from the paper's. The paper prints "10e-5" for an MSE loss; read as 1e-5
+m^2 of squared distance, a solve may stop 3.2 mm short of its target, and along the 1000-point
+spiral, whose consecutive targets are about 0.4 mm apart, a warm start already below it is kept
+unmoved, so the solution trails the spiral. The book stops at 2.5e-7 m^2 (0.5 mm): of the
+thresholds measured on a validation spiral (``benchmarks/ik_threshold.py``: chapter 6's spiral
+turned 90 degrees about its axis), the loosest whose true median and p90 came within 10% of the
+best; it costs about nine times the solve time of the paper's.
 Along a trajectory each target starts from the previous solution (warm start), which also picks,
 among the configurations that reach a point, the one nearest the previous configuration; the
 first target starts from the given start configuration, and from map starts (below) only if that fails.
@@ -92,7 +100,9 @@ class IKConfig:
     """Gradient IK through an end-effector self-model (chapter 6, the paper's Eq. for the IK loss)."""
 
     lr: float = option(0.04, "learning rate of Adam on the joint angles")
-    loss_threshold_m2: float = option(1e-5, "stop when the squared distance to the target is below this, m^2 (3.2 mm)")
+    loss_threshold_m2: float = option(
+        2.5e-7, "stop when the squared distance to the target is below this, m^2 (0.5 mm; the paper's reads 1e-5)"
+    )
     max_iterations: int = option(1000, "iterations per start at most")
     limits_deg: tuple[float, float] = option((-90.0, 90.0), "joint range")
     first_starts: int = option(4, "at most this many starts for the first target of a trajectory")
