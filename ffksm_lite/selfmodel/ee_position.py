@@ -27,7 +27,7 @@ import torch
 from ffksm_lite.collection.dataset import Dataset
 from ffksm_lite.selfmodel.model import FFKSM, occupancy_from_heads
 from ffksm_lite.selfmodel.query import _cube
-from ffksm_lite.selfmodel.rays import first_two_joints_rotation
+from ffksm_lite.selfmodel.rays import world_to_virtual_torch
 
 __all__ = ["ee_positions_virtual", "ee_position_loss_mm2", "CUBE_HALF_WIDTH_M", "CUBE_SPACING_M"]
 
@@ -46,9 +46,9 @@ def ee_positions_virtual(ds: Dataset, frames: np.ndarray, J_world, yaw_axis, pit
     robot = ds.robot
     world = np.stack([robot.ee_position_world(np.radians(a)) for a in angles_deg])
     angles = torch.as_tensor(np.radians(angles_deg), dtype=torch.float32)
-    R = first_two_joints_rotation(angles, yaw_axis.cpu().float(), pitch_axis.cpu().float())
-    offset = torch.as_tensor(world, dtype=torch.float32) - J_world.cpu().float()
-    return torch.einsum("bi,bij->bj", offset, R)
+    X_world = torch.as_tensor(world, dtype=torch.float32)[:, None]
+    J, yaw, pitch = (t.cpu().float() for t in (J_world, yaw_axis, pitch_axis))
+    return world_to_virtual_torch(X_world, angles, J, yaw, pitch)[:, 0]
 
 
 def ee_position_loss_mm2(

@@ -209,17 +209,17 @@
   how: ffksm_lite.selfmodel.correction.CorrectedEndEffector and ffksm_lite.tasks.spiral.run_spiral (08_damage_recovery)
   target: 1.2
   target_source: 'the book''s goal: the repaired arm plans nearly as well as the sound one'
-  book_floor: 2.1
+  book_floor: 1.7
   book_floor_note: 'the book run recorded with the position-supervised end-effector model (2026-12-24, two threads: 1.31,
     the corrected spiral 4.70 mm over the sound arm''s 3.58), 15% further, rounded outward: two runs with the same
     correction spread by 16% between one thread and two (1.117 and 0.962, 2026-12-23)'
   bar_changed: 'the book floor was the target (1.2) until the end effector''s position was supervised: the sound arm''s
     spiral, the ratio''s denominator, sharpened (4.51 to 3.58 mm) and the spiral through the ten-frame correction did not
     follow (4.56 to 4.70 mm), so the ratio went from 1.0-1.1 to 1.31; the ci floor moved from 1.5 to 2.1 for the same
-    reason (1.36 recorded before, 2026-12-23)'
-  floor: 2.1
-  floor_note: 'the ci run recorded with the position-supervised end-effector model (2026-12-24: 1.89, the corrected spiral
-    6.42 mm over the sound arm''s 3.40), 10% further, rounded outward'
+    reason (1.36 recorded before, 2026-12-23, 1.89 after), and to 1.7 when the IK stopped at 0.5 mm (1.47)'
+  floor: 1.7
+  floor_note: 'the ci run recorded with the IK stopping at 0.5 mm (2026-12-24: 1.47, the corrected spiral 5.06 mm over the
+    sound arm''s 3.45), 15% further, rounded outward: the IK''s iterations differ with the thread count'
 
 - id: repair_loop_seconds
   text: 'the online loop: computing from the first damaged frame to the repaired model (seconds, 2 cores)'
