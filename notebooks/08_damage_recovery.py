@@ -581,9 +581,7 @@ for n, r in res.recovery.items():
     )
 spiral_scale = f"{profile}, {P.damage.spiral_points} points"
 finetuned = f"end-effector model fine-tuned on {res.ee_finetune_samples} samples"
-claims.check(
-    "damage_spiral_after_over_before", after.true_error_mm.median / before.true_error_mm.median, finetuned, spiral_scale
-)
+claims.check("damage_spiral_after_over_before", after.true_error_mm.median / before.true_error_mm.median, finetuned, spiral_scale)
 claims.check("damage_spiral_after_mm", after.true_error_mm.median, finetuned, spiral_scale)
 family_scale = f"{profile}, {len(diag.cases)} cases, {P.diagnosis.frames} frames each"
 claims.check("damage_localised_share", diag.accuracy, "", family_scale)
