@@ -56,6 +56,33 @@ def test_the_batched_loss_is_the_pose_by_pose_read_and_has_a_finite_gradient():
     assert grads and all(torch.isfinite(g).all() for g in grads) and any(g.abs().sum() > 0 for g in grads)
 
 
+class _Faint(torch.nn.Module):
+    """A stand-in field with one raw density everywhere and full visibility."""
+
+    def __init__(self, raw: float):
+        super().__init__()
+        self.raw = torch.nn.Parameter(torch.tensor(raw))
+
+    def image_bias(self, a23_rad):
+        return torch.zeros(a23_rad.shape[0], 1)
+
+    def points(self, X, bias):
+        return torch.ones(X.shape[:2]), self.raw.expand(X.shape[:2])
+
+
+def test_a_pose_where_the_model_sees_nothing_costs_the_cube_half_width_squared_and_pulls_occupancy_in():
+    true_v = torch.tensor([[0.10, 0.02, 0.15], [0.0, -0.1, 0.05]])
+    a23 = torch.zeros(2, 2)
+    lost_mm2 = (1000 * CUBE_HALF_WIDTH_M) ** 2
+    empty = _Faint(-1.0)  # no density anywhere: nothing to read, nothing to follow
+    assert ee_position_loss_mm2(empty, true_v, a23).item() == pytest.approx(lost_mm2, rel=1e-6)
+    faint = _Faint(1e-12)  # a density too faint to read (float32 occupancy 0) whose gradient is alive
+    loss = ee_position_loss_mm2(faint, true_v, a23)
+    assert loss.item() == pytest.approx(lost_mm2, rel=1e-6)
+    loss.backward()
+    assert faint.raw.grad is not None and faint.raw.grad.item() < 0  # a descent step raises the occupancy
+
+
 def test_the_weight_supervises_only_an_end_effector_model_and_must_be_a_number_at_or_above_zero():
     with pytest.raises(ValueError, match="target='ee'"):
         TrainConfig(ee_position_weight=1e-3, target="body")
