@@ -26,10 +26,12 @@
   text: 'RRT: true end-effector goal error of the executed plans, median'
   better: lower
   how: as rrt_true_success
-  book_floor: 4.6
-  book_floor_note: 'the book run recorded with the position-supervised end-effector model (20 problems, 2026-12-24: 4.13 mm;
-    5.0 from its masks alone, 8.0 at the voxel-IoU threshold), 10% further, rounded outward'
-  bar_changed: 'the book floor moved from 5.5 to 4.6 when the end effector''s position was supervised (4.13 mm)'
+  book_floor: 2.2
+  book_floor_note: 'the book run recorded with the IK stopping at 0.5 mm (20 problems, one thread, 2026-12-24: 1.95 mm; 4.13
+    at the paper''s 3.2 mm, 5.0 from the end effector''s masks alone, 8.0 at the voxel-IoU threshold), 10% further, rounded
+    outward'
+  bar_changed: 'the book floor moved from 5.5 to 4.6 when the end effector''s position was supervised (4.13 mm), and to 2.2
+    when the goal''s IK stopped at 0.5 mm rather than 3.2 (1.95 mm)'
 
 - id: rrt_time_max_s
   text: 'RRT: planning time, worst problem'

@@ -90,14 +90,15 @@
   target_source: paper
   floor: 1.0
   strict: true
-  book_floor: 0.14
-  book_floor_note: 'the book run recorded with the position-supervised end-effector model (2026-12-24, two threads: 0.112,
-    after 4.20 mm over before 37.4), a quarter above it: the runs at the voxel-IoU threshold spread by a quarter between two
+  book_floor: 0.075
+  book_floor_note: 'the book run recorded with the IK stopping at 0.5 mm (2026-12-24, one thread: 0.059, after 2.85 mm over
+    before 48.0), a quarter above it: the runs at the voxel-IoU threshold spread by a quarter between two
     threads and one (0.091 and 0.116-0.117, the fine-tuned models reused; the IK''s iterations differ with the thread count)'
   bar_changed: 'the book floor moved from 0.13 to 0.11 when two runs of 2026-12-23 recorded 0.091, to 0.125 when a third, on
     one thread, recorded 0.116, to 0.1 when the end effector got its own read (0.075), and to 0.14 when its position was
     supervised: the old model on the damaged arm, the ratio''s denominator, went 60.9 to 37.4 mm while the recovered
-    spiral sharpened (4.58 to 4.20 mm), so the recovered spiral''s own median is held beside it (damage_spiral_after_mm)'
+    spiral sharpened (4.58 to 4.20 mm), so the recovered spiral''s own median is held beside it (damage_spiral_after_mm);
+    to 0.075 when the IK stopped at 0.5 mm (0.059)'
   book_spread: 0.29
 
 - id: damage_spiral_after_mm
@@ -109,9 +110,9 @@
   paper_source: Fig. 4
   target: 3.0
   target_source: 'the book''s goal: the recovered arm follows the spiral as the sound arm is asked to (chapter 6''s 3 mm)'
-  book_floor: 4.6
-  book_floor_note: 'the book run recorded with the position-supervised end-effector model (2026-12-24, two threads: 4.20 mm),
-    10% further, rounded outward'
+  book_floor: 3.2
+  book_floor_note: 'the book run recorded with the IK stopping at 0.5 mm (2026-12-24, one thread: 2.85 mm; 4.20 at the
+    paper''s 3.2 mm), 10% further, rounded outward'
 
 - id: damage_localised_share
   text: 'cases of the damage family whose damaged link (or none, for the control) the localiser names correctly (share)'
@@ -209,17 +210,18 @@
   how: ffksm_lite.selfmodel.correction.CorrectedEndEffector and ffksm_lite.tasks.spiral.run_spiral (08_damage_recovery)
   target: 1.2
   target_source: 'the book''s goal: the repaired arm plans nearly as well as the sound one'
-  book_floor: 1.7
-  book_floor_note: 'the book run recorded with the position-supervised end-effector model (2026-12-24, two threads: 1.31,
-    the corrected spiral 4.70 mm over the sound arm''s 3.58), 15% further, rounded outward: two runs with the same
-    correction spread by 16% between one thread and two (1.117 and 0.962, 2026-12-23)'
+  book_floor: 1.9
+  book_floor_note: 'the book run recorded with the IK stopping at 0.5 mm (2026-12-24, one thread: 1.64, the corrected spiral
+    3.60 mm over the sound arm''s 2.20), 15% further, rounded outward: two runs with the same correction spread by 16%
+    between one thread and two (1.117 and 0.962, 2026-12-23)'
   bar_changed: 'the book floor was the target (1.2) until the end effector''s position was supervised: the sound arm''s
     spiral, the ratio''s denominator, sharpened (4.51 to 3.58 mm) and the spiral through the ten-frame correction did not
-    follow (4.56 to 4.70 mm), so the ratio went from 1.0-1.1 to 1.31; the ci floor moved from 1.5 to 2.1 for the same
-    reason (1.36 recorded before, 2026-12-23, 1.89 after), and to 1.7 when the IK stopped at 0.5 mm (1.47)'
-  floor: 1.7
-  floor_note: 'the ci run recorded with the IK stopping at 0.5 mm (2026-12-24: 1.47, the corrected spiral 5.06 mm over the
-    sound arm''s 3.45), 15% further, rounded outward: the IK''s iterations differ with the thread count'
+    follow (4.56 to 4.70 mm), so the ratio went from 1.0-1.1 to 1.31, and to 1.64 when the IK stopped at 0.5 mm (both
+    spirals sharper, the sound one more); the ci floor moved from 1.5 to 2.1 for the same
+    reason (1.36 recorded before, 2026-12-23, 1.89 after), to 1.7 when the IK stopped at 0.5 mm (1.47), and to 1.9, the book floor, which a ci floor may not pass'
+  floor: 1.9
+  floor_note: 'the book floor at every scale (the ci run measured 1.47 with the IK stopping at 0.5 mm, 2026-12-24; a ci
+    floor may not be tighter than the book''s)'
 
 - id: repair_loop_seconds
   text: 'the online loop: computing from the first damaged frame to the repaired model (seconds, 2 cores)'
