@@ -22,7 +22,7 @@
 # The robot has no kinematic equations, only its end-effector self-model (chapter 5): where it
 # believes its end effector is, for any joint angles, differentiably. Inverse kinematics is then
 # gradient descent on the angles: Adam (lr 0.04) lowers the squared distance between the believed
-# end effector and the target until it is below 1e-6 m^2 (1 mm), or 1000 iterations pass. Along the
+# end effector and the target until it is below 2.5e-7 m^2 (0.5 mm), or 1000 iterations pass. Along the
 # spiral each point starts from the previous solution. Where that warm start stalls in a local
 # minimum, the solver restarts from the configurations the model itself maps nearest to the
 # target (`ffksm_lite.tasks.ik.map_starts`: the self-model puts the end effector at J + R(A0, A1) e'(A2, A3),
@@ -120,12 +120,12 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 # $$\theta_t = \mathrm{clip}_{[-\pi/2,\, \pi/2]}\left(\theta_{t-1} -
 # \eta\, \frac{m_t / (1 - \beta_1^t)}{\sqrt{v_t / (1 - \beta_2^t)} + \epsilon}\right), \qquad \eta = 0.04 .$$
 #
-# It stops at the first $t$ with $\mathcal{L}(\theta_t) < 10^{-6}\ \mathrm{m}^2$ (1 mm), at $t = 1000$, or
+# It stops at the first $t$ with $\mathcal{L}(\theta_t) < 2.5 \times 10^{-7}\ \mathrm{m}^2$ (0.5 mm), at $t = 1000$, or
 # when the best loss has fallen by less than 1% over the last 100 iterations (the book's patience),
 # and answers with the iterate of lowest loss. Two readings of the paper here: it names an MSE loss,
 # and the book sums the three squared coordinate differences (three times their mean); and it prints
 # the threshold as "10e-5", read as ${10}^{-5}$ (literally ${10}^{-4}$; as a mean over coordinates that
-# would stop up to 17 mm from the target). The book departs from it and stops at ${10}^{-6}$: at
+# would stop up to 17 mm from the target). The book departs from it and stops at $2.5 \times {10}^{-7}$: at
 # ${10}^{-5}\ \mathrm{m}^2$ a solve may stop 3.2 mm short, and the spiral's consecutive targets are
 # about 0.4 mm apart, so a warm start that "converged" for the last target is kept unmoved for the
 # next ones and the solution trails the spiral. The threshold was chosen on a validation spiral (this
