@@ -18,8 +18,9 @@ Gauss-Newton (Levenberg-Marquardt) step through the same self-model,
 with J the 3 x 4 Jacobian of the believed end effector (by autograd, three backward passes), a
 step of at most ``lm_max_step_rad`` in any joint, and lambda divided by 3 after a step that lowers
 the loss and multiplied by 4 (the step refused) after one that does not. On a validation spiral
-(``benchmarks/ik_solver.py``: chapter 6's spiral turned 90 degrees about its axis) it needs about
-two iterations a point, each about twice as dear as Adam's, for a lower true error.
+(``benchmarks/ik_solver.py``: chapter 6's spiral turned 90 degrees about its axis) it solved in a
+small fraction of Adam's time with no larger true error, each of its iterations costing about two
+of Adam's (the Jacobian's three backward passes); the figures are on the measurements page.
 
 The threshold departs from the paper's too. The paper prints "10e-5" for an MSE loss; read as 1e-5
 m^2 of squared distance, a solve may stop 3.2 mm short of its target, and along the 1000-point
