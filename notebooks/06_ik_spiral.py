@@ -21,9 +21,8 @@
 #
 # The robot has no kinematic equations, only its end-effector self-model (chapter 5): where it
 # believes its end effector is, for any joint angles, differentiably. Inverse kinematics is then
-# a descent on the angles through that model: damped Gauss-Newton steps (the paper's Adam, kept as an
-# option, circles in more slowly) lower the squared distance between the believed end effector and
-# the target until it is below 2.5e-7 m^2 (0.5 mm), or 1000 iterations pass. Along the
+# gradient descent on the angles: Adam (lr 0.04) lowers the squared distance between the believed
+# end effector and the target until it is below 2.5e-7 m^2 (0.5 mm), or 1000 iterations pass. Along the
 # spiral each point starts from the previous solution. Where that warm start stalls in a local
 # minimum, the solver restarts from the configurations the model itself maps nearest to the
 # target (`ffksm_lite.tasks.ik.map_starts`: the self-model puts the end effector at J + R(A0, A1) e'(A2, A3),
@@ -111,27 +110,19 @@ print(f"placed in the book's world by + {SPIRAL_OFFSET_M} m")
 #
 # $$\mathcal{L}(\theta) = \lVert p_{ee}(\theta) - x^* \rVert^2$$
 #
-# by damped Gauss-Newton (Levenberg-Marquardt) steps on the angles in radians, clipped to the joint
-# limits after every step, with $J_t$ the $3 \times 4$ Jacobian of $p_{ee}$ at $\theta_t$ (by autograd
-# through the network and the rotation):
+# with Adam at the paper's learning rate, on the angles in radians, clipped to the joint limits after
+# every step (a fresh optimiser for every start, $m_0 = v_0 = 0$; PyTorch's $\beta_1 = 0.9$,
+# $\beta_2 = 0.999$, $\epsilon = 10^{-8}$, which the paper does not give):
 #
-# $$\Delta_t = J_t^{\top} \left(J_t J_t^{\top} + \lambda_t I\right)^{-1} \left(p_{ee}(\theta_t) - x^*\right), \qquad
-# \theta_{t+1} = \mathrm{clip}_{[-\pi/2,\, \pi/2]}\left(\theta_t - \Delta_t\right),$$
+# $$g_t = \nabla_{\theta} \mathcal{L}(\theta_{t-1}), \qquad m_t = \beta_1 m_{t-1} + (1 - \beta_1)\, g_t,
+# \qquad v_t = \beta_2 v_{t-1} + (1 - \beta_2)\, g_t^2,$$
 #
-# each step shortened to move no joint by more than 0.1 rad; a step that lowers $\mathcal{L}$ is
-# taken and divides $\lambda$ by 3 (from $10^{-3}\ \mathrm{m}^2$), one that does not is refused and
-# multiplies it by 4. This departs from the paper, which steps with Adam (lr 0.04; kept as
-# `IKConfig(solver="adam")`). Adam's first steps move every joint by about its learning rate, 2.3
-# degrees, whatever the distance to the target, so a warm start 0.4 mm from its target overshoots
-# and circles back in over tens of iterations; the damped step scales with the distance. The choice
-# was made on a validation spiral (this chapter's, turned 90 degrees about its axis;
-# `benchmarks/ik_solver.py`, the measurements page), by a rule fixed before the run: the damped step
-# ships if its true median and p90 are within 10% of Adam's and it solves in at most half the time.
+# $$\theta_t = \mathrm{clip}_{[-\pi/2,\, \pi/2]}\left(\theta_{t-1} -
+# \eta\, \frac{m_t / (1 - \beta_1^t)}{\sqrt{v_t / (1 - \beta_2^t)} + \epsilon}\right), \qquad \eta = 0.04 .$$
 #
-# It stops at the first $t$ with $\mathcal{L}(\theta_t) < 2.5 \times 10^{-7}\ \mathrm{m}^2$ (0.5 mm), at $t = 1000$, when
-# the loss has fallen by less than 1% over the last 10 iterations (the book's patience; 100 for
-# Adam), or when $\lambda$ passes $10^{2}\ \mathrm{m}^2$ (no step it allows lowers the loss), and
-# answers with the iterate of lowest loss. Two readings of the paper here: it names an MSE loss,
+# It stops at the first $t$ with $\mathcal{L}(\theta_t) < 2.5 \times 10^{-7}\ \mathrm{m}^2$ (0.5 mm), at $t = 1000$, or
+# when the best loss has fallen by less than 1% over the last 100 iterations (the book's patience),
+# and answers with the iterate of lowest loss. Two readings of the paper here: it names an MSE loss,
 # and the book sums the three squared coordinate differences (three times their mean); and it prints
 # the threshold as "10e-5", read as ${10}^{-5}$ (literally ${10}^{-4}$; as a mean over coordinates that
 # would stop up to 17 mm from the target). The book departs from it and stops at $2.5 \times {10}^{-7}$: at

@@ -306,9 +306,9 @@ show_images(
 # with $q$ on a 4 mm grid filling a 72 mm cube around a first estimate from a 15 mm grid over the
 # reach ball (the cube is rebuilt when the estimate moves 8 mm from its centre). Gradient IK
 # (`ffksm_lite.tasks.ik.solve_trajectory`, chapter 6) lowers $L(A) = \lVert \hat{p}_{\mathrm{ee}}(A) - p^{*} \rVert^2$
-# by damped Gauss-Newton steps through the model's Jacobian (the angles clipped to the limits after
-# every step) until $L < 2.5 \times 10^{-7}\ \mathrm{m}^2$, 1000 iterations pass or the loss
-# stalls, each target starting from the previous solution. The targets are chapter 6's spiral, $x = 0.01\,t + 0.02$,
+# with Adam (learning rate 0.04, the angles clipped to the limits after every step) until
+# $L < 2.5 \times 10^{-7}\ \mathrm{m}^2$, 1000 iterations pass or the loss stalls, each target
+# starting from the previous solution. The targets are chapter 6's spiral, $x = 0.01\,t + 0.02$,
 # $y = 0.008\,t \sin t$, $z = 0.008\,t \cos t + 0.08$ (metres), moved by (0.08, 0, 0.14) m as for
 # Arm 2 (not re-placed for this arm), with $t$ spread evenly over $[0, 4\pi]$ at
 # `P.own_arm.spiral.points` points: the whole spiral, sampled more coarsely than in chapter 6. The

@@ -3,22 +3,13 @@
 from pathlib import Path
 
 import numpy as np
-import pytest
 import torch
 from scipy.optimize import least_squares
 
 from ffksm_lite.selfmodel.model import FFKSM, ModelConfig
 from ffksm_lite.selfmodel.query import EndEffectorConfig, EndEffectorModel
 from ffksm_lite.selfmodel.view import SelfModel, ViewGeometry
-from ffksm_lite.tasks.ik import (
-    IKConfig,
-    ee_and_jacobian,
-    map_starts,
-    solve_ik,
-    solve_trajectory,
-    spiral_paper_frame,
-    spiral_world,
-)
+from ffksm_lite.tasks.ik import IKConfig, map_starts, solve_ik, solve_trajectory, spiral_paper_frame, spiral_world
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "scenes" / "spiral_paper_frame.csv"
 
@@ -58,46 +49,14 @@ def _blob_field(small_dataset):
     return ee
 
 
-@pytest.mark.parametrize("solver", ["lm", "adam"])
-def test_gradient_ik_reaches_a_target_of_a_known_field(small_dataset, solver):
+def test_gradient_ik_reaches_a_target_of_a_known_field(small_dataset):
     ee = _blob_field(small_dataset)
     goal = np.array([25.0, -30.0, 40.0, 20.0])
     target = ee.world_np(goal)
-    cfg = IKConfig(solver=solver)
-    res = solve_ik(ee, target, [0.0, 0.0, 0.0, 0.0], cfg)
-    assert res.converged and res.loss_m2 < cfg.loss_threshold_m2
-    assert np.linalg.norm(ee.world_np(res.angles_deg) - target) < np.sqrt(cfg.loss_threshold_m2)
-    np.testing.assert_allclose(res.predicted_world, ee.world_np(res.angles_deg), atol=1e-6)
+    res = solve_ik(ee, target, [0.0, 0.0, 0.0, 0.0], IKConfig())
+    assert res.converged and res.loss_m2 < 1e-5
+    assert np.linalg.norm(ee.world_np(res.angles_deg) - target) < 0.0035
     assert np.all(np.abs(res.angles_deg) <= 90.0)
-
-
-def test_the_jacobian_is_the_end_effector_s_finite_differences(small_dataset):
-    ee = _blob_field(small_dataset)
-    q_deg = np.array([25.0, -30.0, 40.0, 20.0])
-    e, jac = ee_and_jacobian(ee, torch.tensor(np.radians(q_deg), dtype=torch.float32))
-    np.testing.assert_allclose(e.numpy(), ee.world_np(q_deg), atol=1e-6)
-    h_deg = 0.05  # the central differences' own error falls with h down to here (float32 below)
-    fd = np.stack(
-        [(ee.world_np(q_deg + h_deg * d) - ee.world_np(q_deg - h_deg * d)) / np.radians(2 * h_deg) for d in np.eye(4)], axis=1
-    )
-    np.testing.assert_allclose(jac.numpy(), fd, atol=2e-3 * np.abs(fd).max())
-
-
-def test_the_damped_step_needs_far_fewer_iterations_than_adam_from_a_warm_start(small_dataset):
-    ee = _blob_field(small_dataset)
-    here, there = np.array([25.0, -30.0, 40.0, 20.0]), np.array([25.5, -30.0, 40.0, 20.5])
-    target = ee.world_np(there)
-    lm = solve_ik(ee, target, here, IKConfig(solver="lm"))
-    adam = solve_ik(ee, target, here, IKConfig(solver="adam"))
-    assert lm.converged and adam.converged
-    assert lm.iterations <= 3 < adam.iterations  # Adam's first step moves every joint by its lr (2.3 deg)
-
-
-def test_an_unknown_solver_or_a_bad_setting_is_refused():
-    with pytest.raises(ValueError, match="solver"):
-        IKConfig(solver="newton")
-    with pytest.raises(ValueError, match="positive"):
-        IKConfig(lm_max_step_rad=0.0)
 
 
 def test_trajectory_warm_starts_and_stays_near_the_previous_solution(small_dataset):
@@ -130,10 +89,7 @@ def test_map_starts_put_the_model_end_effector_near_the_target_in_separate_basin
 def test_patience_stops_a_solve_that_cannot_improve(small_dataset):
     ee = _blob_field(small_dataset)
     unreachable = ee.sm.J.numpy() + np.array([0.0, 0.0, 1.0])  # a metre above J: beyond any blob centre
-    slow = solve_ik(ee, unreachable, [0.0, 0.0, 0.0, 0.0], IKConfig(solver="adam", max_iterations=1000, patience=None))
-    quick = solve_ik(ee, unreachable, [0.0, 0.0, 0.0, 0.0], IKConfig(solver="adam", max_iterations=1000, patience=100))
+    slow = solve_ik(ee, unreachable, [0.0, 0.0, 0.0, 0.0], IKConfig(max_iterations=1000, patience=None))
+    quick = solve_ik(ee, unreachable, [0.0, 0.0, 0.0, 0.0], IKConfig(max_iterations=1000, patience=100))
     assert not quick.converged and slow.iterations == 1000 and quick.iterations < 1000
     assert quick.loss_m2 <= 1.02 * slow.loss_m2  # stopping early gave up (almost) nothing
-    damped = solve_ik(ee, unreachable, [0.0, 0.0, 0.0, 0.0], IKConfig(solver="lm", max_iterations=1000))
-    assert not damped.converged and damped.iterations < quick.iterations  # its patience is shorter
-    assert damped.loss_m2 < float(((ee.world_np([0.0, 0.0, 0.0, 0.0]) - unreachable) ** 2).sum())

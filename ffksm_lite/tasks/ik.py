@@ -3,43 +3,26 @@ Spiral Trajectory", "Utilizing FFKSM for Joint Angle Optimization"; Extended Dat
 
 The self-model is the only kinematics used: the end effector is
 :class:`~ffksm_lite.selfmodel.query.EndEffectorModel`'s estimate (the mean of the end-effector model's
-occupied points), differentiable in the four joint angles. For one target the squared distance is
-lowered until it is below ``loss_threshold_m2`` or ``max_iterations`` pass; the angles are clipped
-to the joint limits after every step.
+occupied points), differentiable in the four joint angles. For one target, Adam (lr 0.04, on the
+angles in radians) lowers the squared distance until it is below ``loss_threshold_m2`` or 1000
+iterations pass; the angles are clipped to the joint limits after every step.
 
-The step departs from the paper's. The paper steps with Adam (lr 0.04 on the angles in radians;
-``IKConfig(solver="adam")``). Adam's first steps are about lr in every joint whatever the
-distance (2.3 degrees, a centimetre at the end effector), so a solve from a warm start 0.4 mm away
-overshoots and circles in for 15 to 30 iterations. The book's default (``solver="lm"``) is a damped
-Gauss-Newton (Levenberg-Marquardt) step through the same self-model,
-
-    theta <- clip(theta - J^T (J J^T + lambda I)^-1 (p(theta) - x*)),
-
-with J the 3 x 4 Jacobian of the believed end effector (by autograd, three backward passes), a
-step of at most ``lm_max_step_rad`` in any joint, and lambda divided by 3 after a step that lowers
-the loss and multiplied by 4 (the step refused) after one that does not. On a validation spiral
-(``benchmarks/ik_solver.py``: chapter 6's spiral turned 90 degrees about its axis) it solved in a
-small fraction of Adam's time with no larger true error, each of its iterations costing about two
-of Adam's (the Jacobian's three backward passes); the figures are on the measurements page.
-
-The threshold departs from the paper's too. The paper prints "10e-5" for an MSE loss; read as 1e-5
+The threshold departs from the paper's. The paper prints "10e-5" for an MSE loss; read as 1e-5
 m^2 of squared distance, a solve may stop 3.2 mm short of its target, and along the 1000-point
 spiral, whose consecutive targets are about 0.4 mm apart, a warm start already below it is kept
 unmoved, so the solution trails the spiral. The book stops at 2.5e-7 m^2 (0.5 mm): of the
-thresholds measured on the validation spiral (``benchmarks/ik_threshold.py``, with Adam), the
-loosest whose true median and p90 came within 10% of the best.
-
+thresholds measured on a validation spiral (``benchmarks/ik_threshold.py``: chapter 6's spiral
+turned 90 degrees about its axis), the loosest whose true median and p90 came within 10% of the
+best; it costs about nine times the solve time of the paper's.
 Along a trajectory each target starts from the previous solution (warm start), which also picks,
 among the configurations that reach a point, the one nearest the previous configuration; the
 first target starts from the given start configuration, and from map starts (below) only if that fails.
 
 Two additions to the paper's rule, both for speed and both switchable off in :class:`IKConfig`:
 
-- *Patience.* A solve also stops when its best loss has not fallen by 1% over the last
-  ``patience`` iterations (``lm_patience`` for the damped step, whose solve also ends once the
-  damping passes :data:`LM_MAX_DAMPING_M2`: no step it allows lowers the loss). With Adam,
-  unconverged solves are the ones that run the full 1000 iterations (about 10 s each on 2 CPU
-  cores); at ci scale 11 of 200 spiral points took 90% of the solve time that way.
+- *Patience.* A solve also stops when its best loss has not fallen by 1% over the last 100
+  iterations. Unconverged solves are the ones that run the full 1000 iterations (about 10 s
+  each on 2 CPU cores); at ci scale 11 of 200 spiral points took 90% of the solve time that way.
 - *Retries from the self-model's own map.* Where the warm start does not converge (it sits in a
   local minimum of the learnt field: at the far end of the book's spiral the warm start kept the
   elbow bent at 36 deg and stalled 14 mm short, while the true arm reaches it with the elbow at
@@ -86,7 +69,6 @@ __all__ = [
     "IKConfig",
     "IKResult",
     "solve_ik",
-    "ee_and_jacobian",
     "map_starts",
     "solve_trajectory",
     "execute_trajectory",
@@ -100,10 +82,6 @@ log = logging.getLogger(__name__)
 # limits). Offsets (0.10, 0, 0.12) and (0.05, 0, 0.14) needed A3 or A2 within 2 deg of a limit;
 # (0.06, 0, 0.16) left points unreachable.
 SPIRAL_OFFSET_M = (0.08, 0.0, 0.14)
-
-#: the damped step's lambda, m^2: where it starts each solve, its floor, and past which a solve ends
-LM_START_DAMPING_M2, LM_MIN_DAMPING_M2, LM_MAX_DAMPING_M2 = 1e-3, 1e-7, 1e2
-SOLVERS = ("lm", "adam")
 
 
 def spiral_paper_frame(n_points: int = 1000) -> np.ndarray:
@@ -121,10 +99,7 @@ def spiral_world(n_points: int = 1000, offset_m=SPIRAL_OFFSET_M) -> np.ndarray:
 class IKConfig:
     """Gradient IK through an end-effector self-model (chapter 6, the paper's Eq. for the IK loss)."""
 
-    solver: str = option("lm", "the step: lm (damped Gauss-Newton, the book's) or adam (the paper's)")
-    lr: float = option(0.04, "learning rate of Adam on the joint angles (solver adam)")
-    lm_max_step_rad: float = option(0.1, "the damped step's largest move of any joint, radians (solver lm)")
-    lm_patience: int | None = option(10, "solver lm: stop when the best loss fell < 1% in this many iterations (None: never)")
+    lr: float = option(0.04, "learning rate of Adam on the joint angles")
     loss_threshold_m2: float = option(
         2.5e-7, "stop when the squared distance to the target is below this, m^2 (0.5 mm; the paper's reads 1e-5)"
     )
@@ -132,19 +107,8 @@ class IKConfig:
     limits_deg: tuple[float, float] = option((-90.0, 90.0), "joint range")
     first_starts: int = option(4, "at most this many starts for the first target of a trajectory")
     retry_starts: int = option(4, "map starts for a later target whose warm start did not converge (0: none)")
-    patience: int | None = option(
-        100, "solver adam: stop when the best loss fell < 1% in this many iterations (None: the paper's rule)"
-    )
+    patience: int | None = option(100, "stop when the best loss fell < 1% in this many iterations (None: the paper's rule)")
     map_step_deg: float = option(10.0, "grid of the start map (map_starts)")
-
-    def __post_init__(self):
-        if self.solver not in SOLVERS:
-            raise ValueError(f"IK solver must be one of {SOLVERS}, got {self.solver!r}")
-        if not self.loss_threshold_m2 > 0 or self.max_iterations < 0 or not self.lm_max_step_rad > 0:
-            raise ValueError(
-                f"loss_threshold_m2 and lm_max_step_rad must be positive and max_iterations >= 0, got "
-                f"{self.loss_threshold_m2}, {self.lm_max_step_rad} and {self.max_iterations}"
-            )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -168,19 +132,8 @@ def solve_ik(ee: EndEffectorModel, target_world, start_deg, config: IKConfig | N
         raise ValueError(
             f"IK needs 4 finite start angles and a finite 3D target, got {start.tolist()} and {np.asarray(target_world).tolist()}"
         )
-    a0 = torch.tensor(np.radians(np.clip(start, *cfg.limits_deg)), dtype=torch.float32, device=ee.sm.device)
-    loss_v, sol, it = (_solve_lm if cfg.solver == "lm" else _solve_adam)(ee, target, a0, cfg)
-    with torch.no_grad():
-        pred = ee.world(sol).cpu().numpy().astype(np.float64)
-    # clip again in degrees: float32 radians at a limit can come back a hair outside it
-    angles = np.clip(np.degrees(sol.cpu().numpy().astype(np.float64)), *cfg.limits_deg)
-    return IKResult(angles, loss_v, it, loss_v < cfg.loss_threshold_m2, pred)
-
-
-def _solve_adam(ee: EndEffectorModel, target: torch.Tensor, a0: torch.Tensor, cfg: IKConfig):
-    """The paper's step: Adam on the angles. Returns the lowest loss, its angles (rad) and the iterations."""
     lo, hi = np.radians(cfg.limits_deg)
-    a = a0.clone().requires_grad_(True)
+    a = torch.tensor(np.radians(np.clip(start, *cfg.limits_deg)), dtype=torch.float32, device=ee.sm.device, requires_grad=True)
     opt = torch.optim.Adam([a], lr=cfg.lr)
     loss_v, it, best = float("inf"), 0, (float("inf"), a.detach().clone())
     best_at_check, last_check = float("inf"), 0
@@ -205,53 +158,12 @@ def _solve_adam(ee: EndEffectorModel, target: torch.Tensor, a0: torch.Tensor, cf
         opt.step()
         with torch.no_grad():
             a.clamp_(lo, hi)
-    return best[0], best[1], it
-
-
-def ee_and_jacobian(ee: EndEffectorModel, angles_rad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
-    """The believed end effector (3,) at four angles (4,) radians and its Jacobian (3, 4) in
-    metres per radian, by autograd; None where the model sees no end effector."""
-    a = angles_rad.detach().clone().requires_grad_(True)
-    e = ee.world(a)
-    if not bool(torch.isfinite(e).all()):
-        return None
-    rows = [torch.autograd.grad(e[i], a, retain_graph=i < 2, allow_unused=True)[0] for i in range(3)]
-    jac = torch.stack([torch.zeros_like(a) if r is None else r for r in rows])
-    return e.detach(), jac
-
-
-def _solve_lm(ee: EndEffectorModel, target: torch.Tensor, a0: torch.Tensor, cfg: IKConfig):
-    """The book's step: damped Gauss-Newton (the module docstring). Returns as :func:`_solve_adam`."""
-    lo, hi = np.radians(cfg.limits_deg)
-    here = ee_and_jacobian(ee, a0)
-    if here is None:
-        return float("inf"), a0, 0
-    a, (e, jac) = a0, here
-    loss_v, damping, it = float(((e - target) ** 2).sum()), LM_START_DAMPING_M2, 0
-    history = [loss_v]
-    eye = torch.eye(3, dtype=jac.dtype, device=jac.device)
-    for it in range(1, cfg.max_iterations + 1):
-        if loss_v < cfg.loss_threshold_m2:
-            it -= 1
-            break
-        step = jac.T @ torch.linalg.solve(jac @ jac.T + damping * eye, e - target)
-        largest = float(step.abs().max())
-        if largest > cfg.lm_max_step_rad:
-            step = step * (cfg.lm_max_step_rad / largest)
-        trial = (a - step).clamp(lo, hi)
-        there = ee_and_jacobian(ee, trial)
-        trial_loss = float(((there[0] - target) ** 2).sum()) if there is not None else float("inf")
-        if trial_loss < loss_v:
-            a, (e, jac), loss_v = trial, there, trial_loss
-            damping = max(damping / 3.0, LM_MIN_DAMPING_M2)
-        else:
-            damping *= 4.0
-            if damping > LM_MAX_DAMPING_M2:
-                break
-        history.append(loss_v)
-        if cfg.lm_patience is not None and len(history) > cfg.lm_patience and loss_v > 0.99 * history[-1 - cfg.lm_patience]:
-            break
-    return loss_v, a, it
+    loss_v, sol = best
+    with torch.no_grad():
+        pred = ee.world(sol).cpu().numpy().astype(np.float64)
+    # clip again in degrees: float32 radians at a limit can come back a hair outside it
+    angles = np.clip(np.degrees(sol.cpu().numpy().astype(np.float64)), *cfg.limits_deg)
+    return IKResult(angles, loss_v, it, loss_v < cfg.loss_threshold_m2, pred)
 
 
 def map_starts(
