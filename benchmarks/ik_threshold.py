@@ -52,20 +52,30 @@ def validation_spiral(points: int) -> np.ndarray:
     return out
 
 
-def _measure(ee, robot, targets: np.ndarray, start_deg, threshold_m2: float) -> dict:
-    sol = solve_trajectory(ee, targets, start_deg, IKConfig(loss_threshold_m2=threshold_m2), progress=False)
+def fresh_estimator(sm, config: EndEffectorConfig) -> EndEffectorModel:
+    """An end-effector estimator with nothing cached. The estimator keeps the cube it reads the
+    end effector in from call to call (moved only when the estimate leaves it), so a variant solved
+    with the estimator another variant used would read through the cubes the other left."""
+    return EndEffectorModel(sm, config)
+
+
+def measure(ee, robot, targets: np.ndarray, start_deg, config: IKConfig) -> dict:
+    """Solve ``targets`` (N, 3) through ``ee`` with ``config``, execute the solution in pybullet, and
+    the true (forward kinematics) and believed errors, iterations and solve seconds."""
+    sol = solve_trajectory(ee, targets, start_deg, config, progress=False)
     with SimBackend(robot) as sim:
         sim.set_joints_deg(sol["angles_deg"][0])
         run = execute_trajectory(sim, robot, sol["angles_deg"], progress=False)
     true_mm = Summary.of(1000 * np.linalg.norm(run["true_world"] - targets, axis=1))
     belief_mm = Summary.of(1000 * np.linalg.norm(sol["predicted_world"] - targets, axis=1))
     return {
-        "threshold_m2": threshold_m2,
-        "stop_distance_mm": 1000 * float(np.sqrt(threshold_m2)),
+        "threshold_m2": config.loss_threshold_m2,
+        "stop_distance_mm": 1000 * float(np.sqrt(config.loss_threshold_m2)),
         "true_median_mm": true_mm.median,
         "true_p90_mm": true_mm.p90,
         "belief_median_mm": belief_mm.median,
         "converged_fraction": float(sol["converged"].mean()),
+        "retried": int(sol["retried"]),
         "iterations_mean": float(sol["iterations"].mean()),
         "solve_seconds": float(sol["seconds"]),
     }
@@ -122,13 +132,14 @@ def main() -> None:
     if args.points < 2 or min(args.thresholds) <= 0:
         ap.error("--points must be at least 2 and every threshold positive")
     sm, meta = load_shipped("arm2_ee")
-    ee = EndEffectorModel(sm, EndEffectorConfig(threshold=shipped_ee_threshold(meta, "arm2_ee")))
+    ee_cfg = EndEffectorConfig(threshold=shipped_ee_threshold(meta, "arm2_ee"))
     robot = load_robot(meta["recipe"]["robot"])
     targets = validation_spiral(args.points)
     start = np.asarray(SpiralConfig().start_deg, float)
     variants = []
     for thr in args.thresholds:
-        variants.append(_measure(ee, robot, targets, start, thr))
+        ee = fresh_estimator(sm, ee_cfg)
+        variants.append(measure(ee, robot, targets, start, IKConfig(loss_threshold_m2=thr)))
         v = variants[-1]
         print(f"{thr:g} m^2: median {v['true_median_mm']:.2f} mm, p90 {v['true_p90_mm']:.2f}, {v['solve_seconds']:.0f} s")
     chosen = choose(variants)
