@@ -414,17 +414,20 @@ fig.tight_layout()
 # that fall short of the dotted line (a bend seen only partly).
 
 # %% [markdown]
-# **Where the evidence runs out.** The cases the localiser gets wrong at book scale are the smallest
+# **Where the evidence runs out.** Most of the cases the localiser gets wrong at book scale are the smallest
 # damages at the far end of the chain: a wrist bent by 10 degrees moves the end effector by a few
 # pixels, and a forearm bent by 10 degrees barely moves the wrist's region, which turns about its
 # own joint. `benchmarks/localisation_evidence.py` measures, on this chapter's family and
 # calibration frames, how well a single frame's region score tells a moved link from the same link
 # on undamaged frames (the ROC AUC, 0.5 telling nothing), by damage size; its table is on the
 # measurements page. For those two pairs one frame's score is little better than a coin at 10
-# degrees, and the same score read from the exact robot description instead of the self-model
-# separates them far better: the reading of the scores is not what limits the localiser, the
-# self-model's own error at the end of the chain is. (One-signed variants of the score, only the
-# body the self-model fills and the camera leaves empty, tell less than the book's score.)
+# degrees, while a score that reads the exact robot description instead of the self-model (the
+# share of the link's described pixels the camera sees empty) separates them far better: the
+# reading of the scores is not what limits the localiser, the self-model's own error at the end of
+# the chain is. The book keeps the localiser on the self-model: in the simulator the undamaged arm
+# is its description exactly, which no real arm is, and the paper's robot knows only what it
+# learned. (A one-signed score, only the body the self-model fills and the camera leaves empty,
+# tells less than the book's.)
 
 # %% [markdown]
 # ## The loop, online, and a repair from ten frames
