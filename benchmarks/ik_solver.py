@@ -28,10 +28,10 @@ Both solve, through the shipped ``arm2_ee`` model, each with an estimator of its
 * then chapter 6's own spiral, as the chapter would, reported after the decision and never used
   for it. The damped step passed the rule on the validation spiral in its first run and was made
   the book's default; chapter 6's book run then missed its floors with it, the model believing its
-  end effector on the targets where the true one was millimetres away: the step drifts through
-  the arm's redundant fourth joint differently from Adam's, into poses where the model is less
-  accurate, and one validation spiral did not show it. So the book keeps Adam, and this record
-  keeps both spirals' figures.
+  end effector on the targets where the true one was millimetres away. With four joints for three
+  coordinates the step reaches the same targets in other poses than Adam's, and on chapter 6's
+  spiral those are poses where the model is less accurate; one validation spiral did not show it.
+  So the book keeps Adam, and this record keeps both spirals' figures.
 
 Writes ``benchmarks/results/ik_solver.json`` with the machine, each solver's errors, iterations
 and solve seconds on both spirals, and the rule's verdict.
